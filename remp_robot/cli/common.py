@@ -1,0 +1,66 @@
+"""Conventions shared by every verb (see shared cli.md).
+
+Exit 0 on success, 1 when the work was done but failed, 2 on bad input or usage (one
+line on stderr).  ``--json`` prints exactly one JSON object on stdout; logs and progress
+go to stderr.
+"""
+from __future__ import annotations
+
+import json
+import logging
+import sys
+from typing import Any, NoReturn
+
+import typer
+from rich.console import Console
+
+from remp_robot.errors import InputError
+
+EXIT_OK, EXIT_FAILED, EXIT_INPUT = 0, 1, 2
+
+stderr = Console(stderr=True)
+
+
+def fail_input(message: str) -> NoReturn:
+    """One clear line on stderr and exit code 2."""
+    print(f"remp-robot: error: {message}", file=sys.stderr)
+    raise typer.Exit(EXIT_INPUT)
+
+
+def emit(payload: dict[str, Any], as_json: bool, human: str | None = None) -> None:
+    """Print the command's result: one JSON object on stdout, or a human summary."""
+    if as_json:
+        sys.stdout.write(json.dumps(payload, default=_default) + "\n")
+        sys.stdout.flush()
+    elif human is not None:
+        print(human)
+
+
+def _default(o: Any):
+    import numpy as np
+
+    if isinstance(o, np.generic):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    return str(o)
+
+
+def setup_logging(verbose: int) -> None:
+    level = logging.WARNING - 10 * verbose
+    logging.basicConfig(level=max(level, logging.DEBUG), stream=sys.stderr,
+                        format="%(levelname)s %(name)s: %(message)s")
+
+
+def guard(fn):
+    """Turn :class:`InputError` raised inside a verb into exit code 2 with one line."""
+    import functools
+
+    @functools.wraps(fn)
+    def wrapper(*args, **kwargs):
+        try:
+            return fn(*args, **kwargs)
+        except InputError as e:
+            fail_input(str(e))
+
+    return wrapper

@@ -1,0 +1,65 @@
+"""Entry point of ``remp-robot``: registers every verb on one typer app."""
+from __future__ import annotations
+
+import os
+import sys
+
+import typer
+
+from remp_robot import __version__
+
+app = typer.Typer(
+    name="remp-robot",
+    help="Tabletop rearrangement with pick-n-place and push: plan, check, benchmark.",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+)
+
+
+def _version(value: bool):
+    if value:
+        print(f"remp-robot {__version__}")
+        raise typer.Exit(0)
+
+
+@app.callback()
+def _root(version: bool = typer.Option(False, "--version", callback=_version, is_eager=True,
+                                       help="Print the version and exit.")):
+    """remp-robot: percept-plan-act rearrangement with multiple manipulation primitives."""
+
+
+def _register() -> None:
+    # Each verb lives in its own module and adds itself to ``app``.
+    from remp_robot.cli import verbs  # noqa: F401
+
+
+def main() -> None:
+    _register()
+    try:
+        code = app(standalone_mode=False)
+    except SystemExit as e:  # typer.Exit inside standalone_mode=False
+        code = e.code
+    except Exception as e:  # click usage errors
+        import click
+
+        if isinstance(e, click.exceptions.Exit):
+            code = e.exit_code
+        elif isinstance(e, click.ClickException):
+            print(f"remp-robot: error: {e.format_message()}", file=sys.stderr)
+            code = 2
+        elif isinstance(e, click.exceptions.Abort):
+            print("remp-robot: aborted", file=sys.stderr)
+            code = 130
+        else:
+            raise
+    code = int(code or 0) if not isinstance(code, int) else code
+    sys.stdout.flush()
+    sys.stderr.flush()
+    # OMPL's nanobind bindings print "leaked instance" lines at interpreter exit; skip
+    # the interpreter teardown once all output is flushed.
+    os._exit(code)
+
+
+if __name__ == "__main__":
+    main()

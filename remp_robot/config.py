@@ -1,0 +1,168 @@
+"""Configuration: typed, validated sections with the paper's values as defaults.
+
+``configs/default.yaml`` spells these defaults out; a YAML file passed with
+``--config`` overrides any subset of keys, and ``--set section.key=value`` on the
+command line overrides single keys on top of that.  Unknown keys are errors.
+"""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any, Literal
+
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
+
+from remp_robot.errors import ConfigError
+
+
+class _Section(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class GeometryConfig(_Section):
+    margin_m: float = Field(0.004, ge=0.0, le=0.05, description="clearance kept between objects by planners")
+
+
+class CostConfig(_Section):
+    """The planner's unitless action cost (the authors' values).
+
+    pick-n-place: ``pick_fixed + pick_per_m * max(d_xy, pick_rot_m_per_rad * |dtheta|)``;
+    push: ``push_fixed + push_per_m * path length``.
+    """
+
+    pick_fixed: float = Field(0.3, ge=0)
+    pick_per_m: float = Field(0.06, ge=0)
+    pick_rot_m_per_rad: float = Field(0.6, ge=0)
+    push_fixed: float = Field(0.2, ge=0)
+    push_per_m: float = Field(0.1, ge=0)
+
+
+class RobotTimeConfig(_Section):
+    """Motion-time model of the UR5e + VGC-10 cell (see docs/robot-time.md)."""
+
+    home_xyz_m: tuple[float, float, float] = (0.39, -0.10, 0.35)
+    speed_m_s: float = Field(0.25, gt=0, description="Cartesian travel speed (moveL)")
+    accel_m_s2: float = Field(1.2, gt=0)
+    approach_speed_m_s: float = Field(0.10, gt=0, description="last approach / first lift")
+    push_speed_m_s: float = Field(0.05, gt=0, description="drag speed at table height")
+    push_accel_m_s2: float = Field(0.25, gt=0)
+    wrist_speed_rad_s: float = Field(1.0, gt=0, description="tool rotation rate")
+    approach_m: float = Field(0.05, ge=0, description="approach height above an object's top")
+    lift_clearance_m: float = Field(0.05, ge=0, description="carry height above the tallest object")
+    vacuum_on_s: float = Field(0.35, ge=0, description="valve open to grip confirmed")
+    vacuum_off_s: float = Field(0.25, ge=0, description="release")
+    return_home: bool = True
+
+
+class SamplingConfig(_Section):
+    """Counts of the paper's four sampling criteria, per object and state."""
+
+    uniform: int = Field(16, ge=0)
+    around_goal: int = Field(10, ge=0)
+    around_goal_at_goal: int = Field(7, ge=0)
+    around_current: int = Field(7, ge=0)
+    grid_max_cells: tuple[int, int] = (8, 5)
+    offset_min_m: float = Field(0.03, ge=0)
+    offset_max_m: float = Field(0.15, gt=0)
+    rollout_uniform: int = Field(7, ge=0)
+    rollout_around_goal: int = Field(7, ge=0)
+    rollout_around_current: int = Field(5, ge=0)
+    rollout_grid_fraction: float = Field(0.5, ge=0, le=1)
+
+
+class PushPathConfig(_Section):
+    """OMPL push-path planning in SE(2)."""
+
+    search_time_s: float = Field(0.3, gt=0, description="RRT-Connect bound during search/expansion")
+    rollout_time_s: float = Field(0.1, gt=0, description="RRT-Connect bound in rollouts")
+    range_m: float = Field(0.3, gt=0)
+    resolution_m: float = Field(0.01, gt=0, description="OMPL motion-check step")
+    execute_planner: Literal["rrtstar", "informed_rrtstar", "aorrtc", "bitstar"] = "aorrtc"
+    execute_time_s: float = Field(1.0, gt=0, description="time for the executed path's optimising planner")
+    simplify_time_s: float = Field(0.3, ge=0)
+    try_straight_first: bool = True
+
+
+class HBFSConfig(_Section):
+    workers: int = Field(0, ge=0, description="parallel searches; 0 = every core")
+    decision_budget_s: float = Field(5.0, gt=0, description="hard bound for one decision")
+    max_actions: int = Field(20, ge=1)
+    blocker_step_m: float = Field(0.02, gt=0)
+    blocker_step_rad: float = Field(math.radians(10.0), gt=0)
+    blocker_samples: int = Field(24, ge=0, description="sampled poses when no step toward the goal is free")
+    random_samples: int = Field(32, ge=1)
+
+
+class Config(_Section):
+    seed: int = 0
+    geometry: GeometryConfig = GeometryConfig()
+    costs: CostConfig = CostConfig()
+    robot_time: RobotTimeConfig = RobotTimeConfig()
+    sampling: SamplingConfig = SamplingConfig()
+    push_path: PushPathConfig = PushPathConfig()
+    hbfs: HBFSConfig = HBFSConfig()
+
+
+def _merge(base: dict, over: dict) -> dict:
+    out = dict(base)
+    for k, v in over.items():
+        if isinstance(v, dict) and isinstance(out.get(k), dict):
+            out[k] = _merge(out[k], v)
+        else:
+            out[k] = v
+    return out
+
+
+def _parse_set(item: str) -> dict:
+    if "=" not in item:
+        raise ConfigError(f"--set {item!r}: expected section.key=value")
+    key, raw = item.split("=", 1)
+    try:
+        value = yaml.safe_load(raw)
+    except yaml.YAMLError:
+        value = raw
+    d: Any = value
+    for part in reversed(key.strip().split(".")):
+        if not part:
+            raise ConfigError(f"--set {item!r}: empty key part")
+        d = {part: d}
+    return d
+
+
+def load_config(path: str | Path | None = None, overrides: list[str] | tuple[str, ...] = ()) -> Config:
+    """Defaults, then the YAML file at ``path``, then ``section.key=value`` overrides."""
+    data: dict = {}
+    if path is not None:
+        try:
+            loaded = yaml.safe_load(Path(path).read_text(encoding="utf-8"))
+        except OSError as e:
+            raise ConfigError(f"{path}: cannot read config: {e}") from None
+        except yaml.YAMLError as e:
+            raise ConfigError(f"{path}: not valid YAML: {str(e).splitlines()[0]}") from None
+        if loaded is not None and not isinstance(loaded, dict):
+            raise ConfigError(f"{path}: a config is a YAML mapping of sections")
+        data = loaded or {}
+    for item in overrides:
+        data = _merge(data, _parse_set(item))
+    try:
+        return Config.model_validate(data)
+    except ValidationError as e:
+        err = e.errors()[0]
+        where = ".".join(str(p) for p in err["loc"])
+        src = f"{path}: " if path else ""
+        raise ConfigError(f"{src}config key {where!r}: {err['msg']}") from None
+
+
+def with_overrides(cfg: Config, overrides: dict) -> Config:
+    """A copy of ``cfg`` with nested ``overrides`` applied (validated)."""
+    try:
+        return Config.model_validate(_merge(cfg.model_dump(), overrides))
+    except ValidationError as e:
+        err = e.errors()[0]
+        raise ConfigError(f"config key {'.'.join(map(str, err['loc']))!r}: {err['msg']}") from None
+
+
+def default_yaml() -> str:
+    """The defaults as YAML (what ``configs/default.yaml`` holds)."""
+    return yaml.safe_dump(Config().model_dump(mode="json"), sort_keys=False)

@@ -1,0 +1,1 @@
+"""Footprints, collision and containment tests (shapely 2, vectorised)."""

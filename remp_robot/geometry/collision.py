@@ -1,0 +1,244 @@
+"""Collision and containment tests for one scene, with a clearance margin.
+
+:class:`CollisionModel` answers "may object ``i`` stand at these poses while the others
+stand where ``state`` puts them?" for many poses at once.  Two rule sets use it:
+
+* the *format rules* of ``remp-plan/1`` (``margin_m = 0``): overlap means an
+  intersection area above 0.1 mm², containment allows 0.1 mm outside the table;
+* the *planner rules*: every pair keeps ``margin_m`` of clearance on top of that.
+
+The margin must never make a valid case unsolvable, so the clearance kept between two
+objects is the pair margin ``m_ij = min(margin, 0.9 gap_start_ij, 0.9 gap_goal_ij)``:
+objects whose start or goal poses sit closer than the margin keep only what their
+start and goal allow (down to plain non-overlap when they touch).  Start and goal
+states are therefore always valid under the planner rules.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import shapely
+
+from remp_robot.geometry.footprint import iou, place_polygons, place_vertices
+from remp_robot.model.pose import interpolate_path
+from remp_robot.model.scene import Scene
+
+OVERLAP_TOL_M2 = 1e-7  # formats.md: an intersection of 0.1 mm² still counts as touching
+CONTAIN_TOL_M = 1e-4  # formats.md: 0.1 mm outside the workspace still counts as inside
+PATH_STEP_M = 0.002  # formats.md: push paths are checked every 2 mm ...
+PATH_STEP_RAD = math.radians(0.5)  # ... and 0.5 degrees
+GOAL_IOU = 0.99  # formats.md: at goal when IoU(placed, goal) >= 0.99
+
+
+@dataclass(frozen=True)
+class Rules:
+    """Tolerances of one rule set (see the module docstring)."""
+
+    margin_m: float = 0.0
+    contain_tol_m: float = CONTAIN_TOL_M
+    step_m: float = PATH_STEP_M
+    step_rad: float = PATH_STEP_RAD
+
+    @staticmethod
+    def formats() -> "Rules":
+        return Rules()
+
+    @staticmethod
+    def planner(margin_m: float) -> "Rules":
+        # A hair inside the format's containment tolerance, so that every planner-valid
+        # pose is format-valid after the 1e-6 rounding of written files.
+        return Rules(margin_m=margin_m, contain_tol_m=CONTAIN_TOL_M - 2e-6)
+
+
+class CollisionModel:
+    """Vectorised validity tests for the objects of one scene.
+
+    States are ``(n, 3)`` arrays of poses in the scene's object order.  No method
+    mutates its inputs.
+    """
+
+    def __init__(self, scene: Scene, rules: Rules):
+        self.scene = scene
+        self.rules = rules
+        self.n = scene.n
+        self.local = [o.polygon for o in scene.objects]
+        self.radius = np.array([o.radius for o in scene.objects])
+        self.width = scene.workspace.width
+        self.depth = scene.workspace.depth
+        self._goal_polys = np.array(
+            [place_polygons(o.polygon, o.goal[None])[0] for o in scene.objects], dtype=object
+        )
+        self.pair_margin = self._pair_margins(scene, rules.margin_m)
+
+    # ------------------------------------------------------------------ set-up
+    def _pair_margins(self, scene: Scene, margin: float) -> np.ndarray:
+        n = scene.n
+        m = np.full((n, n), float(margin))
+        np.fill_diagonal(m, 0.0)
+        if margin <= 0:
+            return np.zeros((n, n))
+        for state in (scene.start_state, scene.goal_state):
+            polys = self.polygons(state)
+            gaps = shapely.distance(polys[:, None], polys[None, :])
+            m = np.minimum(m, 0.9 * gaps)
+        np.fill_diagonal(m, 0.0)
+        return np.maximum(m, 0.0)
+
+    # ------------------------------------------------------------------ basics
+    def polygons(self, state: np.ndarray) -> np.ndarray:
+        """Placed footprints of every object, ``(n,)`` shapely array."""
+        return np.array([place_polygons(self.local[i], state[i][None])[0] for i in range(self.n)], dtype=object)
+
+    def inside(self, i: int, poses: np.ndarray) -> np.ndarray:
+        """``(k,)`` bool: object ``i`` at each pose lies inside the workspace.
+
+        A polygon lies in a rectangle exactly when all its vertices do.
+        """
+        v = place_vertices(self.local[i], np.atleast_2d(poses))
+        tol = self.rules.contain_tol_m
+        return (
+            (v[..., 0] >= -tol).all(-1)
+            & (v[..., 0] <= self.width + tol).all(-1)
+            & (v[..., 1] >= -tol).all(-1)
+            & (v[..., 1] <= self.depth + tol).all(-1)
+        )
+
+    def conflicts(self, state: np.ndarray, i: int, poses: np.ndarray, others=None,
+                  polys: np.ndarray | None = None) -> np.ndarray:
+        """``(k, n)`` bool: object ``i`` at pose ``k`` conflicts with object ``j`` at ``state[j]``.
+
+        ``others``: indices of the objects to test against (default: all but ``i``).
+        ``polys``: the placed footprints of ``state`` if the caller already has them.
+        """
+        poses = np.atleast_2d(np.asarray(poses, dtype=float))
+        k = len(poses)
+        out = np.zeros((k, self.n), dtype=bool)
+        js = np.array([j for j in (range(self.n) if others is None else others) if j != i], dtype=int)
+        if len(js) == 0 or k == 0:
+            return out
+        reach = self.radius[i] + self.radius[js] + self.pair_margin[i, js]
+        d = np.hypot(poses[:, None, 0] - state[None, js, 0], poses[:, None, 1] - state[None, js, 1])
+        near_k, near_c = np.nonzero(d < reach[None, :] + 1e-9)
+        if len(near_k) == 0:
+            return out
+        cand = place_polygons(self.local[i], poses)
+        if polys is None:
+            obst = {int(j): place_polygons(self.local[j], state[j][None])[0] for j in np.unique(js[near_c])}
+            other = np.array([obst[int(j)] for j in js[near_c]], dtype=object)
+        else:
+            other = polys[js[near_c]]
+        a = cand[near_k]
+        m = self.pair_margin[i, js[near_c]]
+        hit = np.zeros(len(near_k), dtype=bool)
+        pos = m > 0
+        if pos.any():
+            hit[pos] = shapely.dwithin(a[pos], other[pos], m[pos])
+        zero = ~pos
+        if zero.any():
+            touching = shapely.intersects(a[zero], other[zero])
+            idx = np.nonzero(zero)[0][touching]
+            if len(idx):
+                hit[idx] = shapely.area(shapely.intersection(a[idx], other[idx])) > OVERLAP_TOL_M2
+        out[near_k[hit], js[near_c][hit]] = True
+        return out
+
+    def valid_poses(self, state: np.ndarray, i: int, poses: np.ndarray, others=None,
+                    polys: np.ndarray | None = None) -> np.ndarray:
+        """``(k,)`` bool: object ``i`` may stand at each pose (inside, no conflict)."""
+        poses = np.atleast_2d(np.asarray(poses, dtype=float))
+        ok = self.inside(i, poses)
+        if ok.any():
+            idx = np.nonzero(ok)[0]
+            ok[idx] = ~self.conflicts(state, i, poses[idx], others, polys).any(axis=1)
+        return ok
+
+    def pose_valid(self, state: np.ndarray, i: int, pose) -> bool:
+        return bool(self.valid_poses(state, i, np.asarray(pose, dtype=float)[None])[0])
+
+    def path_valid(self, state: np.ndarray, i: int, path: np.ndarray, polys: np.ndarray | None = None) -> bool:
+        """Every pose of a push path, checked at the rule set's resolution, is valid."""
+        poses = interpolate_path(path, self.rules.step_m, self.rules.step_rad)
+        return bool(self.valid_poses(state, i, poses, polys=polys).all())
+
+    def path_conflicts(self, state: np.ndarray, i: int, path: np.ndarray) -> set[int]:
+        """Objects (and -1 for the table edge) that some pose of a push path hits."""
+        poses = interpolate_path(path, self.rules.step_m, self.rules.step_rad)
+        hits = set(np.nonzero(self.conflicts(state, i, poses).any(axis=0))[0].tolist())
+        if not self.inside(i, poses).all():
+            hits.add(-1)
+        return hits
+
+    def state_conflicts(self, state: np.ndarray) -> list[tuple[int, int]]:
+        """Pairs ``(i, j)``, ``i < j``, that conflict in ``state``; ``(i, -1)`` off the table."""
+        bad = [(i, -1) for i in range(self.n) if not self.inside(i, state[i][None])[0]]
+        polys = self.polygons(state)
+        for i in range(self.n):
+            c = self.conflicts(state, i, state[i][None], others=range(i + 1, self.n), polys=polys)[0]
+            bad.extend((i, int(j)) for j in np.nonzero(c)[0])
+        return bad
+
+    def point_checker(self, state: np.ndarray, i: int, polys: np.ndarray | None = None):
+        """A fast scalar test ``f(x, y, theta) -> bool`` for object ``i`` among ``state``.
+
+        For callers that test one pose at a time (OMPL's validity callback): the other
+        footprints are merged per pair margin into prepared geometries once, and one
+        polygon template gets new coordinates for every call (~15 µs a call).
+        Same answers as :meth:`valid_poses`.
+        """
+        polys = self.polygons(state) if polys is None else polys
+        others = [j for j in range(self.n) if j != i]
+        groups: dict[float, list[int]] = {}
+        for j in others:
+            groups.setdefault(float(self.pair_margin[i, j]), []).append(j)
+        merged = []
+        for margin, js in groups.items():
+            g = shapely.union_all(polys[js]) if len(js) > 1 else polys[js[0]]
+            shapely.prepare(g)
+            merged.append((margin, g, js))
+        ring = np.vstack([self.local[i], self.local[i][:1]])
+        lx, ly = ring[:, 0].copy(), ring[:, 1].copy()
+        template = shapely.Polygon(ring)
+        tol = self.rules.contain_tol_m
+        lo_x, lo_y, hi_x, hi_y = -tol, -tol, self.width + tol, self.depth + tol
+
+        def valid(x: float, y: float, theta: float) -> bool:
+            c, s = math.cos(theta), math.sin(theta)
+            vx = lx * c - ly * s + x
+            vy = lx * s + ly * c + y
+            if vx.min() < lo_x or vy.min() < lo_y or vx.max() > hi_x or vy.max() > hi_y:
+                return False
+            moving = shapely.set_coordinates(template, np.column_stack([vx, vy]))
+            for margin, g, js in merged:
+                if margin > 0:
+                    if shapely.dwithin(g, moving, margin):
+                        return False
+                elif g.intersects(moving):
+                    # touching is allowed: overlap means area above the tolerance, per object
+                    for j in js:
+                        if polys[j].intersects(moving) and polys[j].intersection(moving).area > OVERLAP_TOL_M2:
+                            return False
+            return True
+
+        return valid
+
+    # ------------------------------------------------------------------ goals
+    def at_goal(self, i: int, pose) -> bool:
+        """Object ``i`` at ``pose`` covers its goal footprint with IoU >= 0.99."""
+        g = self.scene.objects[i].goal
+        dx, dy = float(pose[0]) - g[0], float(pose[1]) - g[1]
+        if dx * dx + dy * dy > (0.5 * self.radius[i]) ** 2:
+            return False
+        if abs(dx) < 1e-9 and abs(dy) < 1e-9 and abs(math.remainder(float(pose[2]) - g[2], 2 * math.pi)) < 1e-9:
+            return True
+        p = place_polygons(self.local[i], np.asarray(pose, dtype=float)[None])[0]
+        return bool(iou(p, self._goal_polys[i]) >= GOAL_IOU)
+
+    def at_goal_mask(self, state: np.ndarray) -> np.ndarray:
+        return np.array([self.at_goal(i, state[i]) for i in range(self.n)], dtype=bool)
+
+    def goal_blockers(self, state: np.ndarray, i: int) -> list[int]:
+        """Objects that, where they stand in ``state``, keep ``i`` off its goal pose."""
+        g = self.scene.objects[i].goal
+        return np.nonzero(self.conflicts(state, i, g[None])[0])[0].tolist()

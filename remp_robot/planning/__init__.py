@@ -1,0 +1,1 @@
+"""Planning: push paths (OMPL), action sampling, costs, lower bound and the planners."""

@@ -1,0 +1,164 @@
+"""Collision-free push paths in SE(2) with OMPL (PyPI ``ompl`` 2.x bindings).
+
+A push drags an object on the table, so every pose on its path must be valid.  The
+planner first tries the straight segment (checked densely, vectorised); otherwise it
+runs OMPL's RRT-Connect with a hard time bound.  The *executed* path of a plan is
+re-planned with an asymptotically optimal planner (AORRTC by default; the 2.x wheel has
+no LazyRRT binding) and then shortened by OMPL's path simplifier.  Every OMPL result is
+verified densely at the format's resolution (2 mm / 0.5°) with the planner margin
+before it is returned, so a coarse motion check can never let a graze through.
+
+OMPL's global RNG is reseeded before each call from a seed the caller draws from its
+own generator, so a run is reproducible for a given seed.
+"""
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass
+
+import numpy as np
+from ompl import base as ob
+from ompl import geometric as og
+from ompl import util as ou
+
+from remp_robot.config import PushPathConfig
+from remp_robot.geometry.collision import CollisionModel
+from remp_robot.model.pose import angle_diff, interpolate_segment, wrap_angle
+
+log = logging.getLogger(__name__)
+ou.setLogLevel(ou.LOG_NONE)  # OMPL's own messages (e.g. on reseeding) are not errors for us
+
+_OPTIMIZERS = {
+    "rrtstar": og.RRTstar,
+    "informed_rrtstar": og.InformedRRTstar,
+    "aorrtc": og.AORRTC,
+    "bitstar": og.BITstar,
+}
+
+
+@dataclass(frozen=True)
+class PushResult:
+    """A push path (``(k, 3)`` poses, or ``None``) and how it was found."""
+
+    path: np.ndarray | None
+    how: str  # "straight", "rrtconnect", "optimised", "no_path"
+    time_s: float
+
+    @property
+    def ok(self) -> bool:
+        return self.path is not None
+
+
+class PushPathPlanner:
+    """Plans push paths for the objects of one scene (one :class:`CollisionModel`)."""
+
+    def __init__(self, model: CollisionModel, cfg: PushPathConfig):
+        self.model = model
+        self.cfg = cfg
+        self.calls = 0
+        self.ompl_calls = 0
+
+    # ---------------------------------------------------------------- helpers
+    def straight_valid(self, state: np.ndarray, i: int, a: np.ndarray, b: np.ndarray,
+                       polys: np.ndarray | None = None) -> bool:
+        m = self.model
+        poses = interpolate_segment(a, b, m.rules.step_m, m.rules.step_rad, include_start=True)
+        return bool(m.valid_poses(state, i, poses, polys=polys).all())
+
+    def _setup(self, state: np.ndarray, i: int, start: np.ndarray, goal: np.ndarray, polys: np.ndarray):
+        m = self.model
+        space = ob.SE2StateSpace()
+        bounds = ob.RealVectorBounds(2)
+        bounds.setLow(0, 0.0)
+        bounds.setHigh(0, m.width)
+        bounds.setLow(1, 0.0)
+        bounds.setHigh(1, m.depth)
+        space.setBounds(bounds)
+        ss = og.SimpleSetup(space)
+        check = m.point_checker(state, i, polys)
+        ss.setStateValidityChecker(lambda s: check(s.getX(), s.getY(), s.getYaw()))
+        si = ss.getSpaceInformation()
+        si.setStateValidityCheckingResolution(min(0.5, self.cfg.resolution_m / space.getMaximumExtent()))
+        s0 = space.allocState()
+        s0.setX(float(start[0])); s0.setY(float(start[1])); s0.setYaw(float(wrap_angle(start[2])))
+        s1 = space.allocState()
+        s1.setX(float(goal[0])); s1.setY(float(goal[1])); s1.setYaw(float(wrap_angle(goal[2])))
+        ss.setStartAndGoalStates(s0, s1)
+        return ss, si
+
+    @staticmethod
+    def _extract(ss, start: np.ndarray, goal: np.ndarray) -> np.ndarray:
+        p = ss.getSolutionPath()
+        pts = np.array([[p.getState(k).getX(), p.getState(k).getY(), p.getState(k).getYaw()]
+                        for k in range(p.getStateCount())])
+        # Exact end poses, and angles unwrapped so each segment takes the shorter arc.
+        pts[0] = start
+        pts[-1, :2] = goal[:2]
+        for k in range(1, len(pts)):
+            pts[k, 2] = pts[k - 1, 2] + float(angle_diff(pts[k - 1, 2], pts[k, 2]))
+        pts[-1, 2] = pts[-2, 2] + float(angle_diff(pts[-2, 2], goal[2]))
+        return pts
+
+    def _verified(self, state, i, path, polys) -> bool:
+        return self.model.path_valid(state, i, path, polys=polys)
+
+    # ---------------------------------------------------------------- planning
+    def plan(self, state: np.ndarray, i: int, goal: np.ndarray, time_s: float, seed: int,
+             refine: bool = False) -> PushResult:
+        """A valid push path for object ``i`` from ``state[i]`` to ``goal``, within ``time_s``.
+
+        ``refine``: spend ``execute_time_s`` on a shorter path (for the executed plan)."""
+        t0 = time.perf_counter()
+        self.calls += 1
+        start = np.asarray(state[i], dtype=float)
+        goal = np.asarray(goal, dtype=float)
+        m = self.model
+        polys = m.polygons(state)
+        if not (m.valid_poses(state, i, goal[None], polys=polys)[0] and m.valid_poses(state, i, start[None], polys=polys)[0]):
+            return PushResult(None, "no_path", time.perf_counter() - t0)
+        if self.cfg.try_straight_first and self.straight_valid(state, i, start, goal, polys):
+            return PushResult(np.array([start, goal]), "straight", time.perf_counter() - t0)
+        self.ompl_calls += 1
+        ou.RNG.setSeed(int(seed) % (2**31 - 1) + 1)
+        ss, si = self._setup(state, i, start, goal, polys)
+        planner = og.RRTConnect(si)
+        planner.setRange(self.cfg.range_m)
+        ss.setPlanner(planner)
+        ss.solve(max(1e-3, float(time_s)))
+        if not ss.haveExactSolutionPath():
+            return PushResult(None, "no_path", time.perf_counter() - t0)
+        ss.simplifySolution(min(0.05, 0.25 * time_s))
+        path = self._extract(ss, start, goal)
+        how = "rrtconnect"
+        if refine:
+            better = self._optimise(state, i, start, goal, polys, seed)
+            if better is not None and _length(better) <= _length(path):
+                path, how = better, "optimised"
+        if not self._verified(state, i, path, polys):
+            log.debug("push path for %s failed dense verification", m.scene.ids[i])
+            return PushResult(None, "no_path", time.perf_counter() - t0)
+        return PushResult(path, how, time.perf_counter() - t0)
+
+    def _optimise(self, state, i, start, goal, polys, seed) -> np.ndarray | None:
+        ss, si = self._setup(state, i, start, goal, polys)
+        ss.setOptimizationObjective(ob.PathLengthOptimizationObjective(si))
+        planner = _OPTIMIZERS[self.cfg.execute_planner](si)
+        if hasattr(planner, "setRange"):
+            planner.setRange(self.cfg.range_m)
+        ss.setPlanner(planner)
+        ou.RNG.setSeed(int(seed * 7 + 3) % (2**31 - 1) + 1)
+        ss.solve(self.cfg.execute_time_s)
+        if not ss.haveExactSolutionPath():
+            return None
+        if self.cfg.simplify_time_s > 0:
+            ss.simplifySolution(self.cfg.simplify_time_s)
+        path = self._extract(ss, start, goal)
+        return path if self._verified(state, i, path, polys) else None
+
+
+def _length(path: np.ndarray) -> float:
+    """Path length with rotation weighted as in the action cost (m)."""
+    d = np.hypot(*np.diff(path[:, :2], axis=0).T).sum()
+    return float(d + 0.05 * np.abs(angle_diff(path[:-1, 2], path[1:, 2])).sum())
+
