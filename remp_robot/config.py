@@ -79,7 +79,7 @@ class PushPathConfig(_Section):
     range_m: float = Field(0.3, gt=0)
     resolution_m: float = Field(0.01, gt=0, description="OMPL motion-check step")
     execute_planner: Literal["rrtstar", "informed_rrtstar", "aorrtc", "bitstar"] = "aorrtc"
-    execute_time_s: float = Field(1.0, gt=0, description="time for the executed path's optimising planner")
+    execute_time_s: float = Field(0.25, gt=0, description="time for the executed path's optimising planner")
     simplify_time_s: float = Field(0.3, ge=0)
     try_straight_first: bool = True
 

@@ -52,6 +52,26 @@ class Rules:
         return Rules(margin_m=margin_m, contain_tol_m=CONTAIN_TOL_M - 2e-6)
 
 
+def symmetry_angles(polygon: np.ndarray, min_iou: float = 0.995) -> tuple[float, ...]:
+    """Rotations about the object origin in (0, 2 pi) that map the footprint onto itself.
+
+    Tested for the rotation orders 2..8; ``min_iou`` is stricter than the goal rule
+    (0.99) so that an object placed at an equivalent pose is at goal with room to spare.
+    """
+    base = shapely.Polygon(polygon)
+    found: set[float] = set()
+    for order in range(2, 9):
+        for k in range(1, order):
+            a = round(2 * math.pi * k / order, 12)
+            if a in found:
+                continue
+            c, s = math.cos(a), math.sin(a)
+            rot = shapely.Polygon(polygon @ np.array([[c, s], [-s, c]]))
+            if iou(base, rot) >= min_iou:
+                found.add(a)
+    return tuple(sorted(found))
+
+
 class CollisionModel:
     """Vectorised validity tests for the objects of one scene.
 
@@ -71,6 +91,7 @@ class CollisionModel:
             [place_polygons(o.polygon, o.goal[None])[0] for o in scene.objects], dtype=object
         )
         self.pair_margin = self._pair_margins(scene, rules.margin_m)
+        self.symmetries = [symmetry_angles(o.polygon) for o in scene.objects]
 
     # ------------------------------------------------------------------ set-up
     def _pair_margins(self, scene: Scene, margin: float) -> np.ndarray:
@@ -200,16 +221,32 @@ class CollisionModel:
         ring = np.vstack([self.local[i], self.local[i][:1]])
         lx, ly = ring[:, 0].copy(), ring[:, 1].copy()
         template = shapely.Polygon(ring)
+        coords = np.empty((len(ring), 2))
         tol = self.rules.contain_tol_m
         lo_x, lo_y, hi_x, hi_y = -tol, -tol, self.width + tol, self.depth + tol
+        r_i = float(self.radius[i])
+        # Bounding circles: (x_j, y_j, squared reach) of every other object.
+        circles = [(float(state[j, 0]), float(state[j, 1]),
+                    (r_i + float(self.radius[j]) + float(self.pair_margin[i, j]) + 1e-9) ** 2) for j in others]
 
         def valid(x: float, y: float, theta: float) -> bool:
             c, s = math.cos(theta), math.sin(theta)
-            vx = lx * c - ly * s + x
-            vy = lx * s + ly * c + y
-            if vx.min() < lo_x or vy.min() < lo_y or vx.max() > hi_x or vy.max() > hi_y:
-                return False
-            moving = shapely.set_coordinates(template, np.column_stack([vx, vy]))
+            np.multiply(lx, c, out=coords[:, 0])
+            coords[:, 0] -= ly * s
+            coords[:, 0] += x
+            np.multiply(lx, s, out=coords[:, 1])
+            coords[:, 1] += ly * c
+            coords[:, 1] += y
+            if not (lo_x <= x - r_i and x + r_i <= hi_x and lo_y <= y - r_i and y + r_i <= hi_y):
+                if coords[:, 0].min() < lo_x or coords[:, 1].min() < lo_y or \
+                        coords[:, 0].max() > hi_x or coords[:, 1].max() > hi_y:
+                    return False
+            for cx, cy, reach2 in circles:
+                if (x - cx) ** 2 + (y - cy) ** 2 < reach2:
+                    break
+            else:
+                return True  # no other object within reach of the bounding circles
+            moving = shapely.set_coordinates(template, coords)
             for margin, g, js in merged:
                 if margin > 0:
                     if shapely.dwithin(g, moving, margin):
@@ -234,6 +271,23 @@ class CollisionModel:
             return True
         p = place_polygons(self.local[i], np.asarray(pose, dtype=float)[None])[0]
         return bool(iou(p, self._goal_polys[i]) >= GOAL_IOU)
+
+    def goal_options(self, i: int) -> np.ndarray:
+        """``(k, 3)``: the goal pose and its equivalents under the footprint's symmetry.
+
+        A rectangle turned by pi covers its goal footprint exactly, and so counts as at
+        goal under the IoU rule; moving it there may need far less rotation.
+        """
+        g = self.scene.objects[i].goal
+        return np.array([[g[0], g[1], g[2] + a] for a in (0.0, *self.symmetries[i])])
+
+    def nearest_goal(self, i: int, pose) -> np.ndarray:
+        """The equivalent goal pose needing the least rotation from ``pose``."""
+        opts = self.goal_options(i)
+        turn = np.abs(np.remainder(opts[:, 2] - float(pose[2]) + math.pi, 2 * math.pi) - math.pi)
+        best = opts[int(np.argmin(turn))].copy()
+        best[2] = float(pose[2]) + math.remainder(best[2] - float(pose[2]), 2 * math.pi)
+        return best
 
     def at_goal_mask(self, state: np.ndarray) -> np.ndarray:
         return np.array([self.at_goal(i, state[i]) for i in range(self.n)], dtype=bool)

@@ -1,0 +1,65 @@
+"""``remp-robot plan SCENE --planner hbfs|pmmr -o PLAN``: plan a case, write ``remp-plan/1``."""
+from __future__ import annotations
+
+from pathlib import Path
+from typing import List, Optional
+
+import typer
+
+from remp_robot.cli.common import EXIT_FAILED, EXIT_OK, emit, fail_input, guard, setup_logging
+from remp_robot.cli.main import app
+from remp_robot.config import load_config
+from remp_robot.geometry.plan_check import check_plan
+from remp_robot.geometry.scene_rules import load_scene
+from remp_robot.model.io import plan_to_dict, write_json
+from remp_robot.planning.api import Mode, PlanOptions, plan_scene, planner_names
+
+
+@app.command("plan")
+@guard
+def plan(
+    scene_path: Path = typer.Argument(..., metavar="SCENE", help="remp-scene/1 case"),
+    planner: str = typer.Option("hbfs", "--planner", "-p", help="hbfs or pmmr"),
+    out: Optional[Path] = typer.Option(None, "--out", "-o", help="where to write the remp-plan/1 file"),
+    seed: Optional[int] = typer.Option(None, "--seed", help="random seed (default: config seed)"),
+    workers: int = typer.Option(0, "--workers", "-j", min=0, help="parallel searches; 0 = every core"),
+    budget: Optional[float] = typer.Option(None, "--budget", min=0.001, help="seconds per decision"),
+    mode: Mode = typer.Option(Mode.RECEDING, "--mode", help="receding (one action per decision) or once"),
+    max_actions: Optional[int] = typer.Option(None, "--max-actions", min=1),
+    time_limit: Optional[float] = typer.Option(None, "--time-limit", min=0.001,
+                                               help="hard bound on the whole plan (s)"),
+    config: Optional[Path] = typer.Option(None, "--config", help="YAML config overriding the defaults"),
+    overrides: List[str] = typer.Option([], "--set", help="override a config key: section.key=value"),
+    as_json: bool = typer.Option(False, "--json", help="print one JSON object"),
+    verbose: int = typer.Option(0, "--verbose", "-v", count=True),
+):
+    """Plan a rearrangement case and write the plan (remp-plan/1)."""
+    setup_logging(verbose)
+    names = planner_names()
+    if planner not in names:
+        fail_input(f"unknown planner {planner!r} (valid: {', '.join(names)})")
+    cfg = load_config(config, overrides)
+    scene = load_scene(scene_path)
+    opts = PlanOptions(seed=cfg.seed if seed is None else seed, workers=workers, budget_s=budget, mode=mode,
+                       max_actions=max_actions, time_limit_s=time_limit)
+    result = plan_scene(scene, planner, cfg, opts)
+    verdict = check_plan(scene, result)
+    if not verdict.valid:  # a planner bug, never expected: say so loudly and do not claim success
+        raise RuntimeError(f"planner {planner} produced an invalid plan: {verdict.errors[0]}")
+    if out is not None:
+        write_json(out, plan_to_dict(result))
+    payload = {
+        "solved": result.solved,
+        "actions": result.n_actions,
+        "plan_time_s": round(result.plan_time_s, 4),
+        "robot_time_s": round(result.robot_time_s, 3),
+        "planner": planner,
+        "scene": scene.name,
+        "plan": str(out) if out else None,
+        "status": result.extra.get("status"),
+    }
+    human = (f"{scene.name}: {'solved' if result.solved else 'NOT solved'} with {result.n_actions} actions "
+             f"in {result.plan_time_s:.2f} s (robot time {result.robot_time_s:.1f} s)"
+             + (f" -> {out}" if out else ""))
+    emit(payload, as_json, human)
+    raise typer.Exit(EXIT_OK if result.solved else EXIT_FAILED)

@@ -1,0 +1,291 @@
+"""Hierarchical best-first search (HBFS, Algorithm 1 of the paper), parallel, receding.
+
+One decision runs three tiers and returns the cheapest action of the first tier that
+has any:
+
+1. move an object straight to its goal (pick-n-place when the goal is free; push when
+   a collision-free push path exists);
+2. for every object whose goal is occupied, move each occupant *toward its own goal*
+   (translation and rotation in step, so a pure rotation or translation works too —
+   the authors' code skipped this tier whenever Δθ = 0), else to a sampled pose, in
+   both cases to a pose that frees the goal.  For a push object whose goal is free but
+   unreachable, the objects on its straight corridor count as occupants;
+3. a random valid action.
+
+Beyond the paper: tier-2 candidates are ranked by action cost plus a penalty for each
+goal footprint of an unfinished object they would cover (so displaced objects are not
+parked on someone else's goal), and the receding loop never returns to a state it has
+already visited (so greedy choices cannot oscillate).
+
+Several searches run in parallel in worker processes, each with its own seed drawn
+from the run's seed (never a shared seed), and the cheapest answer is taken; the
+chosen action is applied and the search repeats from the new state, up to
+``max_actions``.  ``--workers 1`` runs in-process and is reproducible for a seed.
+"""
+from __future__ import annotations
+
+import logging
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import shapely
+
+from remp_robot.config import Config
+from remp_robot.geometry.footprint import place_polygons
+from remp_robot.model.plan import Action, Plan
+from remp_robot.model.pose import interpolate_segment
+from remp_robot.model.scene import Scene
+from remp_robot.planning.api import PlanOptions, register
+from remp_robot.planning.context import PlanningContext
+from remp_robot.planning.costs import action_cost
+from remp_robot.planning.parallel import DecisionPool
+
+log = logging.getLogger(__name__)
+
+GOAL_OVERLAP_PENALTY = 0.5  # cost units per covered goal footprint (tier 2 ranking)
+AT_GOAL_PENALTY = 1.0  # moving an object off its goal costs it a second action later
+FAR_AWAY = 1e3  # where ignored objects are put when planning a corridor (never in reach)
+MAX_PUSH_TRIES = 4  # push-path calls per blocker before giving up on it
+
+
+@dataclass(frozen=True)
+class Candidate:
+    """A ranked action: lower ``(tier, score)`` is better; ``score`` = cost + penalties."""
+
+    tier: int
+    score: float
+    action: Action
+
+    @property
+    def key(self) -> tuple[int, float]:
+        return (self.tier, self.score)
+
+
+class _Clock:
+    def __init__(self, deadline: float):
+        self.deadline = deadline
+
+    def left(self) -> float:
+        return self.deadline - time.monotonic()
+
+    def push_time(self, cap: float) -> float:
+        return max(0.0, min(cap, self.left()))
+
+
+def _seed(rng: np.random.Generator) -> int:
+    return int(rng.integers(1, 2**31 - 1))
+
+
+def decide(ctx: PlanningContext, state: np.ndarray, rng: np.random.Generator, deadline: float,
+           keep: int = 6, random_only: bool = False) -> list[Candidate]:
+    """One HBFS decision: the best few candidates of the first tier that has any.
+
+    ``random_only`` skips to tier 3 and returns up to ``keep`` random actions (used when
+    every better candidate leads back to a visited state)."""
+    clock = _Clock(deadline)
+    model = ctx.model
+    polys = model.polygons(state)
+    at_goal = model.at_goal_mask(state)
+    todo = [int(i) for i in rng.permutation(np.nonzero(~at_goal)[0])]
+    search_t = ctx.cfg.push_path.search_time_s
+
+    if random_only:
+        return _random_actions(ctx, state, polys, rng, clock, keep)
+
+    # Tier 1: straight to goal.
+    tier1: list[Candidate] = []
+    for i in todo:
+        goal = model.nearest_goal(i, state[i])  # the symmetric equivalent needing least turn
+        if not model.valid_poses(state, i, goal[None], polys=polys)[0]:
+            continue
+        if clock.left() <= 0:
+            break
+        a = ctx.make_action(state, i, goal, _seed(rng), clock.push_time(search_t))
+        if a is not None:
+            tier1.append(Candidate(1, a.cost, a))
+    if tier1:
+        return sorted(tier1, key=lambda c: c.key)[:keep]
+
+    # Tier 2: free the goals (or push corridors) of unfinished objects.
+    hbfs = ctx.cfg.hbfs
+    tier2: list[Candidate] = []
+    for i in todo:
+        if clock.left() <= 0:
+            break
+        goal = model.nearest_goal(i, state[i])
+        blockers = model.goal_blockers(state, i)
+        region = ctx.goal_polys[i]
+        if not blockers and ctx.pushed[i]:
+            path = _corridor(ctx, state, i, goal, at_goal, rng, clock)
+            blockers = sorted(j for j in model.path_conflicts(state, i, path) if j >= 0)
+            poses = np.concatenate([interpolate_segment(a, b, 0.01, math.radians(5), include_start=True)
+                                    for a, b in zip(path[:-1], path[1:])])
+            region = shapely.union_all(place_polygons(model.local[i], poses))
+        unfinished = [k for k in todo if k != i]
+        for j in blockers:
+            extra = AT_GOAL_PENALTY if at_goal[j] else 0.0
+            tier2.extend(_displace(ctx, state, polys, i, j, region, unfinished, rng, clock, hbfs, extra))
+    if tier2:
+        return sorted(tier2, key=lambda c: c.key)[:keep]
+
+    # Tier 3: a random valid action.
+    return _random_actions(ctx, state, polys, rng, clock, 1)
+
+
+def _random_actions(ctx: PlanningContext, state, polys, rng: np.random.Generator, clock: _Clock,
+                    count: int) -> list[Candidate]:
+    """Up to ``count`` random valid actions, each on a different random object."""
+    out: list[Candidate] = []
+    search_t = ctx.cfg.push_path.search_time_s
+    for j in (int(j) for j in rng.permutation(ctx.n)):
+        if clock.left() <= 0 or len(out) >= count:
+            break
+        poses = ctx.sampler.candidates(state, j, rng, polys=polys)
+        poses = poses[rng.permutation(len(poses))][: ctx.cfg.hbfs.random_samples]
+        for p in poses[:MAX_PUSH_TRIES] if ctx.pushed[j] else poses[:1]:
+            a = ctx.make_action(state, j, p, _seed(rng), clock.push_time(search_t))
+            if a is not None:
+                out.append(Candidate(3, a.cost, a))
+                break
+    return out
+
+
+def _corridor(ctx: PlanningContext, state, i: int, goal, at_goal, rng, clock: _Clock) -> np.ndarray:
+    """The way a push object ``i`` would take to its free goal if others made room.
+
+    A push path that avoids only the objects already at their goals (the others are
+    taken off the table for this query); the straight segment when there is none.
+    Objects it crosses are the ones to move.
+    """
+    ghost = state.copy()
+    movable = [j for j in range(ctx.n) if j != i and not at_goal[j]]
+    ghost[movable, 0] = FAR_AWAY
+    res = ctx.pushes.plan(ghost, i, goal, clock.push_time(ctx.cfg.push_path.search_time_s), _seed(rng))
+    return res.path if res.ok else np.array([state[i], goal])
+
+
+def _displace(ctx: PlanningContext, state, polys, i: int, j: int, region, unfinished: list[int],
+              rng: np.random.Generator, clock: _Clock, hbfs, extra: float = 0.0) -> list[Candidate]:
+    """Tier-2 candidates moving blocker ``j`` off ``region`` (``i``'s goal or corridor)."""
+    model = ctx.model
+    others_goals = [k for k in unfinished if k != j]
+    poses = ctx.sampler.toward(state, j, hbfs.blocker_step_m, hbfs.blocker_step_rad, polys=polys)
+    poses = poses[ctx.region_clear(region, j, poses)]
+    if len(poses) == 0:
+        sampled = ctx.sampler.candidates(state, j, rng, polys=polys, include_goal=False)
+        sampled = sampled[: hbfs.blocker_samples + 64]
+        poses = sampled[ctx.region_clear(region, j, sampled)][: hbfs.blocker_samples]
+    if len(poses) == 0:
+        return []
+    cfg = ctx.cfg.costs
+    d = np.hypot(poses[:, 0] - state[j, 0], poses[:, 1] - state[j, 1])
+    if ctx.pushed[j]:
+        est = cfg.push_fixed + cfg.push_per_m * d
+    else:
+        dth = np.abs(np.remainder(poses[:, 2] - state[j, 2] + math.pi, 2 * math.pi) - math.pi)
+        est = cfg.pick_fixed + cfg.pick_per_m * np.maximum(d, cfg.pick_rot_m_per_rad * dth)
+    score = est + GOAL_OVERLAP_PENALTY * ctx.goal_overlaps(j, poses, others_goals)
+    out: list[Candidate] = []
+    tries = 0
+    for k in np.argsort(score, kind="stable"):
+        if ctx.pushed[j]:
+            if tries >= MAX_PUSH_TRIES or clock.left() <= 0:
+                break
+            tries += 1
+        a = ctx.make_action(state, j, poses[k], _seed(rng), clock.push_time(ctx.cfg.push_path.search_time_s))
+        if a is None:
+            continue
+        out.append(Candidate(2, float(score[k] - est[k] + a.cost + extra), a))
+        break
+    return out
+
+
+def _state_key(state: np.ndarray) -> tuple:
+    """A coarse signature of a state (1 mm, ~0.6°) for loop avoidance."""
+    q = np.column_stack([np.round(state[:, :2] * 1000), np.round(np.remainder(state[:, 2], 2 * math.pi) * 100)])
+    return tuple(q.astype(np.int64).ravel().tolist())
+
+
+def run_hbfs(scene: Scene, cfg: Config, opts: PlanOptions) -> Plan:
+    """Plan ``scene`` with receding-horizon parallel HBFS."""
+    t0 = time.monotonic()
+    max_actions = opts.max_actions or cfg.hbfs.max_actions
+    budget = opts.budget_s or cfg.hbfs.decision_budget_s
+    ctx = PlanningContext(scene, cfg)
+    state = scene.start_state
+    actions: list[Action] = []
+    visited = {_state_key(state)}
+    status = "max_actions"
+    root_seq = np.random.SeedSequence(opts.seed)
+    with DecisionPool(decide, scene, cfg, opts.n_workers) as pool:
+        for step in range(max_actions):
+            if ctx.model.at_goal_mask(state).all():
+                break
+            if opts.time_limit_s is not None and time.monotonic() - t0 >= opts.time_limit_s:
+                status = "time_limit"
+                break
+            deadline = time.monotonic() + budget
+            if opts.time_limit_s is not None:
+                deadline = min(deadline, t0 + opts.time_limit_s)
+            chosen = None
+            for random_only in (False, True):
+                seeds = root_seq.spawn(1)[0].spawn(opts.n_workers)
+                answers = pool.decide(state, seeds, deadline, random_only=random_only)
+                ranked = sorted((c for ans in answers for c in ans), key=lambda c: c.key)
+                for c in ranked:
+                    nxt = state.copy()
+                    nxt[scene.index(c.action.object_id)] = c.action.end
+                    if _state_key(nxt) not in visited:
+                        chosen, state = c, nxt
+                        break
+                if chosen is not None or time.monotonic() >= deadline:
+                    break
+            if chosen is None:
+                status = "stuck"
+                log.info("hbfs: no new action at step %d", step)
+                break
+            visited.add(_state_key(state))
+            actions.append(chosen.action)
+            log.debug("hbfs step %d: tier %d %s %s", step, chosen.tier, chosen.action.object_id,
+                      chosen.action.primitive.value)
+    solved = bool(ctx.model.at_goal_mask(state).all())
+    actions = refine_pushes(ctx, scene, actions, opts.seed) if solved else actions
+    if solved:
+        status = "solved"
+    return Plan(
+        scene=scene.name, planner="hbfs", solved=solved, actions=actions,
+        plan_time_s=time.monotonic() - t0,
+        robot_time_s=ctx.robot_time.plan_time(actions),
+        extra={"status": status, "seed": opts.seed, "workers": opts.n_workers},
+    )
+
+
+def refine_pushes(ctx: PlanningContext, scene: Scene, actions: list[Action], seed: int) -> list[Action]:
+    """Re-plan each non-straight push of a finished plan with the optimising planner.
+
+    The state before every action is replayed, and a refined path replaces the search
+    path only when it is valid there and shorter; so the plan stays valid.
+    """
+    state = scene.start_state
+    out = []
+    rng = np.random.default_rng(np.random.SeedSequence([seed, 7]))
+    for a in actions:
+        i = scene.index(a.object_id)
+        if a.primitive.value == "push" and len(a.path) > 2:
+            res = ctx.pushes.plan(state, i, a.end, ctx.cfg.push_path.search_time_s, _seed(rng), refine=True)
+            if res.ok:
+                cost = action_cost(a.primitive, res.path, ctx.cfg.costs)
+                if cost < a.cost:
+                    a = Action(a.object_id, a.primitive, res.path, cost)
+        out.append(a)
+        state = state.copy()
+        state[i] = a.end
+    return out
+
+
+@register("hbfs")
+def _plan_hbfs(scene: Scene, cfg: Config, opts: PlanOptions) -> Plan:
+    # HBFS decides one action at a time, so offline both modes give the same plan.
+    return run_hbfs(scene, cfg, opts)

@@ -1,0 +1,80 @@
+"""Running one decision function in several worker processes with different seeds.
+
+Each worker process builds its own :class:`PlanningContext` once (OMPL objects cannot
+cross processes) and answers ``decide(ctx, state, rng, deadline)`` calls.  Every call
+gets its own child ``SeedSequence``, so no two searches share a seed.  With one worker
+the function runs in-process (no pool), which keeps ``--workers 1 --seed N`` exactly
+reproducible.
+"""
+from __future__ import annotations
+
+import logging
+import multiprocessing as mp
+import time
+from collections.abc import Callable
+from concurrent.futures import ProcessPoolExecutor, TimeoutError as FutureTimeout
+
+import numpy as np
+
+from remp_robot.config import Config
+from remp_robot.model.scene import Scene
+from remp_robot.planning.context import PlanningContext
+
+log = logging.getLogger(__name__)
+
+_worker_ctx: PlanningContext | None = None  # one per worker process, set by the initializer
+
+
+def _init_worker(scene: Scene, cfg: Config) -> None:
+    global _worker_ctx
+    _worker_ctx = PlanningContext(scene, cfg)
+
+
+def _run(fn: Callable, state: np.ndarray, seed: np.random.SeedSequence, deadline_wall: float, kwargs: dict):
+    # Deadlines cross processes as wall-clock times (monotonic clocks are per process).
+    deadline = time.monotonic() + (deadline_wall - time.time())
+    assert _worker_ctx is not None
+    return fn(_worker_ctx, state, np.random.default_rng(seed), deadline, **kwargs)
+
+
+class DecisionPool:
+    """``decide(state, seeds, deadline)`` → one answer per seed (failed workers give ``[]``)."""
+
+    def __init__(self, fn: Callable, scene: Scene, cfg: Config, workers: int):
+        self.fn = fn
+        self.scene = scene
+        self.cfg = cfg
+        self.workers = max(1, int(workers))
+        self._ctx: PlanningContext | None = None
+        self._pool: ProcessPoolExecutor | None = None
+
+    def __enter__(self) -> "DecisionPool":
+        if self.workers == 1:
+            self._ctx = PlanningContext(self.scene, self.cfg)
+        else:
+            self._pool = ProcessPoolExecutor(
+                max_workers=self.workers, mp_context=mp.get_context("fork"),
+                initializer=_init_worker, initargs=(self.scene, self.cfg),
+            )
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if self._pool is not None:
+            self._pool.shutdown(wait=False, cancel_futures=True)
+            self._pool = None
+
+    def decide(self, state: np.ndarray, seeds: list[np.random.SeedSequence], deadline: float,
+               **kwargs) -> list:
+        if self._ctx is not None:
+            return [self.fn(self._ctx, state, np.random.default_rng(s), deadline, **kwargs) for s in seeds[:1]]
+        assert self._pool is not None
+        wall = time.time() + (deadline - time.monotonic())
+        futures = [self._pool.submit(_run, self.fn, state, s, wall, kwargs) for s in seeds]
+        out = []
+        for f in futures:
+            try:
+                out.append(f.result(timeout=max(0.0, deadline - time.monotonic()) + 1.0))
+            except FutureTimeout:
+                log.warning("a search worker overran its deadline; its answer is dropped")
+                out.append([])
+        return out
