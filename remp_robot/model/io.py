@@ -37,12 +37,17 @@ def read_json(path: Path, error: type[Exception]) -> Any:
         raise error(f"{path}: cannot read file: {e.__class__.__name__}: {e}") from None
     try:
         return json.loads(text)
-    except (json.JSONDecodeError, RecursionError) as e:
+    except (ValueError, RecursionError) as e:  # JSONDecodeError, or an int of > 4300 digits
         raise error(f"{path}: not valid JSON: {e}") from None
 
 
 def _finite(value: Any) -> bool:
-    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+    if not isinstance(value, (int, float)) or isinstance(value, bool):
+        return False
+    try:
+        return math.isfinite(value)
+    except OverflowError:  # a JSON integer too large for a float, e.g. 10**400
+        return False
 
 
 def _pose(value: Any, where: str, error: type[Exception]) -> np.ndarray:
