@@ -32,6 +32,24 @@ class PlanVerdict:
     path_length_m: float = 0.0
 
 
+def _push_hits(model: CollisionModel, state: np.ndarray, i: int, path: np.ndarray) -> set[int]:
+    """What a push path hits (-1: the table edge), with bounded work for any input.
+
+    A segment between two on-table waypoints is at most the table's diagonal plus twice
+    the object's radius long, so interpolating it costs a bounded number of poses.  A
+    waypoint off the table already breaks the rule; interpolating a segment towards it
+    would cost poses in proportion to its distance (billions for a waypoint 1e6 m away).
+    """
+    on_table = model.inside(i, path)
+    if on_table.all():
+        return model.path_conflicts(state, i, path)
+    hits = {-1}
+    hits.update(np.nonzero(model.conflicts(state, i, path).any(axis=0))[0].tolist())
+    for k in np.nonzero(on_table[:-1] & on_table[1:])[0]:
+        hits |= model.path_conflicts(state, i, path[k:k + 2])
+    return hits
+
+
 def check_plan(scene: Scene, plan: Plan) -> PlanVerdict:
     model = CollisionModel(scene, Rules.formats())
     ids = scene.ids
@@ -67,7 +85,7 @@ def check_plan(scene: Scene, plan: Plan) -> PlanVerdict:
                 errors.append(f"{where}: place pose hits {names(hits)}")
         else:
             pushes += 1
-            hits = model.path_conflicts(state, i, path)
+            hits = _push_hits(model, state, i, path)
             if hits:
                 errors.append(f"{where}: push path hits {names(hits)}")
         state = state.copy()
