@@ -11,7 +11,7 @@ from remp_robot.cli.main import app
 from remp_robot.errors import InputError, PlanFormatError, SceneFormatError
 from remp_robot.geometry.plan_check import check_plan
 from remp_robot.geometry.scene_rules import scene_rule_breaks
-from remp_robot.model.io import read_json, read_plan, scene_from_dict
+from remp_robot.model.io import plan_from_dict, read_json, scene_from_dict
 
 
 @app.command("check")
@@ -35,9 +35,13 @@ def check(
     reached = None
     if plan_path is not None:
         try:
-            plan = read_plan(plan_path)
-        except (PlanFormatError, InputError) as e:
+            plan_doc = read_json(plan_path, PlanFormatError)
+        except InputError as e:
             fail_input(str(e))
+        try:
+            plan = plan_from_dict(plan_doc, str(plan_path))
+        except PlanFormatError as e:
+            plan, errors = None, [*errors, f"plan: {e}"]
         if not errors:
             verdict = check_plan(scene, plan)
             errors.extend(verdict.errors)
