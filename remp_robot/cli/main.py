@@ -36,24 +36,27 @@ def _register() -> None:
 
 def main() -> None:
     _register()
+    # typer >= 0.20 vendors click as typer._click; older releases use click itself.
+    try:
+        from typer._click import exceptions as click_exc
+    except ImportError:  # pragma: no cover - depends on the typer release
+        import click.exceptions as click_exc
     try:
         code = app(standalone_mode=False)
-    except SystemExit as e:  # typer.Exit inside standalone_mode=False
+    except SystemExit as e:
         code = e.code
-    except Exception as e:  # click usage errors
-        import click
-
-        if isinstance(e, click.exceptions.Exit):
-            code = e.exit_code
-        elif isinstance(e, click.ClickException):
-            print(f"remp-robot: error: {e.format_message()}", file=sys.stderr)
-            code = 2
-        elif isinstance(e, click.exceptions.Abort):
-            print("remp-robot: aborted", file=sys.stderr)
-            code = 130
-        else:
-            raise
-    code = int(code or 0) if not isinstance(code, int) else code
+    except click_exc.NoArgsIsHelpError:
+        code = 2
+    except click_exc.ClickException as e:
+        print(f"remp-robot: error: {e.format_message()}", file=sys.stderr)
+        code = 2
+    except (typer.Abort, KeyboardInterrupt):
+        print("remp-robot: aborted", file=sys.stderr)
+        code = 130
+    except typer.Exit as e:
+        code = e.exit_code
+    if not isinstance(code, int):
+        code = 0 if code is None else 2
     sys.stdout.flush()
     sys.stderr.flush()
     # OMPL's nanobind bindings print "leaked instance" lines at interpreter exit; skip
@@ -62,4 +65,7 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    # Run through the package module so that verbs register on the same app object.
+    from remp_robot.cli.main import main as _main
+
+    _main()

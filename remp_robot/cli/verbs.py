@@ -1,2 +1,5 @@
 """Imports every verb module so that each registers its command on the app."""
 from remp_robot.cli import check_cmd  # noqa: F401
+from remp_robot.cli import generate_cmd  # noqa: F401
+from remp_robot.cli import plan_cmd  # noqa: F401
+from remp_robot.cli import bench_cmd  # noqa: F401

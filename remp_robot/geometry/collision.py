@@ -200,8 +200,17 @@ class CollisionModel:
             bad.extend((i, int(j)) for j in np.nonzero(c)[0])
         return bad
 
-    def point_checker(self, state: np.ndarray, i: int, polys: np.ndarray | None = None):
+    def edge_clearance(self, i: int, pose) -> float:
+        """Distance from object ``i`` at ``pose`` to the nearest table edge (m, < 0 outside)."""
+        v = place_vertices(self.local[i], np.asarray(pose, dtype=float))
+        return float(min(v[:, 0].min(), v[:, 1].min(), self.width - v[:, 0].max(), self.depth - v[:, 1].max()))
+
+    def point_checker(self, state: np.ndarray, i: int, polys: np.ndarray | None = None,
+                      edge_margin_m: float = 0.0):
         """A fast scalar test ``f(x, y, theta) -> bool`` for object ``i`` among ``state``.
+
+        ``edge_margin_m`` keeps that much extra distance from the table edges (a coarse
+        motion check sampling the path may otherwise graze past them between samples).
 
         For callers that test one pose at a time (OMPL's validity callback): the other
         footprints are merged per pair margin into prepared geometries once, and one
@@ -222,7 +231,7 @@ class CollisionModel:
         lx, ly = ring[:, 0].copy(), ring[:, 1].copy()
         template = shapely.Polygon(ring)
         coords = np.empty((len(ring), 2))
-        tol = self.rules.contain_tol_m
+        tol = self.rules.contain_tol_m - edge_margin_m
         lo_x, lo_y, hi_x, hi_y = -tol, -tol, self.width + tol, self.depth + tol
         r_i = float(self.radius[i])
         # Bounding circles: (x_j, y_j, squared reach) of every other object.

@@ -187,13 +187,16 @@ def _displace(ctx: PlanningContext, state, polys, i: int, j: int, region, unfini
         dth = np.abs(np.remainder(poses[:, 2] - state[j, 2] + math.pi, 2 * math.pi) - math.pi)
         est = cfg.pick_fixed + cfg.pick_per_m * np.maximum(d, cfg.pick_rot_m_per_rad * dth)
     score = est + GOAL_OVERLAP_PENALTY * ctx.goal_overlaps(j, poses, others_goals)
+    order = np.argsort(score, kind="stable")
+    if ctx.pushed[j]:
+        # Straight pushes need no OMPL call: take the best candidate reachable in a
+        # straight line if there is one, and spend push-path calls on the best few else.
+        straight = [k for k in order[:16] if ctx.pushes.straight_valid(state, j, state[j], poses[k], polys)]
+        order = straight[:1] + [k for k in order if k not in straight[:1]][: MAX_PUSH_TRIES - 1]
     out: list[Candidate] = []
-    tries = 0
-    for k in np.argsort(score, kind="stable"):
-        if ctx.pushed[j]:
-            if tries >= MAX_PUSH_TRIES or clock.left() <= 0:
-                break
-            tries += 1
+    for k in order:
+        if clock.left() <= 0:
+            break
         a = ctx.make_action(state, j, poses[k], _seed(rng), clock.push_time(ctx.cfg.push_path.search_time_s))
         if a is None:
             continue

@@ -29,6 +29,7 @@ from remp_robot.model.pose import angle_diff, interpolate_segment, wrap_angle
 log = logging.getLogger(__name__)
 ou.setLogLevel(ou.LOG_NONE)  # OMPL's own messages (e.g. on reseeding) are not errors for us
 
+EDGE_MARGIN_M = 0.002
 _OPTIMIZERS = {
     "rrtstar": og.RRTstar,
     "informed_rrtstar": og.InformedRRTstar,
@@ -66,7 +67,8 @@ class PushPathPlanner:
         poses = interpolate_segment(a, b, m.rules.step_m, m.rules.step_rad, include_start=True)
         return bool(m.valid_poses(state, i, poses, polys=polys).all())
 
-    def _setup(self, state: np.ndarray, i: int, start: np.ndarray, goal: np.ndarray, polys: np.ndarray):
+    def _setup(self, state: np.ndarray, i: int, start: np.ndarray, goal: np.ndarray, polys: np.ndarray,
+               fine: bool = False):
         m = self.model
         space = ob.SE2StateSpace()
         bounds = ob.RealVectorBounds(2)
@@ -76,10 +78,14 @@ class PushPathPlanner:
         bounds.setHigh(1, m.depth)
         space.setBounds(bounds)
         ss = og.SimpleSetup(space)
-        check = m.point_checker(state, i, polys)
+        # Keep a little from the table edges during the coarse search (the edges have no
+        # margin), but never more than start and goal themselves have.
+        edge = max(0.0, min(EDGE_MARGIN_M, 0.9 * m.edge_clearance(i, start), 0.9 * m.edge_clearance(i, goal)))
+        check = m.point_checker(state, i, polys, edge_margin_m=edge)
         ss.setStateValidityChecker(lambda s: check(s.getX(), s.getY(), s.getYaw()))
         si = ss.getSpaceInformation()
-        si.setStateValidityCheckingResolution(min(0.5, self.cfg.resolution_m / space.getMaximumExtent()))
+        resolution = self.cfg.resolution_m / (4.0 if fine else 1.0)
+        si.setStateValidityCheckingResolution(min(0.5, resolution / space.getMaximumExtent()))
         s0 = space.allocState()
         s0.setX(float(start[0])); s0.setY(float(start[1])); s0.setYaw(float(wrap_angle(start[2])))
         s1 = space.allocState()
@@ -120,25 +126,36 @@ class PushPathPlanner:
         if self.cfg.try_straight_first and self.straight_valid(state, i, start, goal, polys):
             return PushResult(np.array([start, goal]), "straight", time.perf_counter() - t0)
         self.ompl_calls += 1
-        ou.RNG.setSeed(int(seed) % (2**31 - 1) + 1)
-        ss, si = self._setup(state, i, start, goal, polys)
-        planner = og.RRTConnect(si)
-        planner.setRange(self.cfg.range_m)
-        ss.setPlanner(planner)
-        ss.solve(max(1e-3, float(time_s)))
-        if not ss.haveExactSolutionPath():
+        path = None
+        for fine in (False, True):  # a rare graze between coarse checks: retry finer once
+            left = time_s - (time.perf_counter() - t0)
+            if left <= 1e-3:
+                break
+            path = self._rrt_connect(state, i, start, goal, polys, left, seed + int(fine), fine)
+            if path is None or self._verified(state, i, path, polys):
+                break
+            log.debug("push path for %s failed dense verification", m.scene.ids[i])
+            path = None
+        if path is None:
             return PushResult(None, "no_path", time.perf_counter() - t0)
-        ss.simplifySolution(min(0.05, 0.25 * time_s))
-        path = self._extract(ss, start, goal)
         how = "rrtconnect"
         if refine:
             better = self._optimise(state, i, start, goal, polys, seed)
             if better is not None and _length(better) <= _length(path):
                 path, how = better, "optimised"
-        if not self._verified(state, i, path, polys):
-            log.debug("push path for %s failed dense verification", m.scene.ids[i])
-            return PushResult(None, "no_path", time.perf_counter() - t0)
         return PushResult(path, how, time.perf_counter() - t0)
+
+    def _rrt_connect(self, state, i, start, goal, polys, time_s: float, seed: int, fine: bool):
+        ou.RNG.setSeed(int(seed) % (2**31 - 1) + 1)
+        ss, si = self._setup(state, i, start, goal, polys, fine)
+        planner = og.RRTConnect(si)
+        planner.setRange(self.cfg.range_m)
+        ss.setPlanner(planner)
+        ss.solve(max(1e-3, float(time_s)))
+        if not ss.haveExactSolutionPath():
+            return None
+        ss.simplifySolution(min(0.05, 0.25 * time_s))
+        return self._extract(ss, start, goal)
 
     def _optimise(self, state, i, start, goal, polys, seed) -> np.ndarray | None:
         ss, si = self._setup(state, i, start, goal, polys)

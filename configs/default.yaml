@@ -1,0 +1,59 @@
+# remp-robot defaults (the paper's values where it gives them). Every key can be overridden
+# with --config FILE (any subset) or --set section.key=value on the command line.
+# tests/test_config.py keeps this file equal to the defaults in remp_robot/config.py.
+seed: 0
+geometry:
+  margin_m: 0.004
+costs:
+  pick_fixed: 0.3
+  pick_per_m: 0.06
+  pick_rot_m_per_rad: 0.6
+  push_fixed: 0.2
+  push_per_m: 0.1
+robot_time:
+  home_xyz_m:
+  - 0.39
+  - -0.1
+  - 0.35
+  speed_m_s: 0.25
+  accel_m_s2: 1.2
+  approach_speed_m_s: 0.1
+  push_speed_m_s: 0.05
+  push_accel_m_s2: 0.25
+  wrist_speed_rad_s: 1.0
+  approach_m: 0.05
+  lift_clearance_m: 0.05
+  vacuum_on_s: 0.35
+  vacuum_off_s: 0.25
+  return_home: true
+sampling:
+  uniform: 16
+  around_goal: 10
+  around_goal_at_goal: 7
+  around_current: 7
+  grid_max_cells:
+  - 8
+  - 5
+  offset_min_m: 0.03
+  offset_max_m: 0.15
+  rollout_uniform: 7
+  rollout_around_goal: 7
+  rollout_around_current: 5
+  rollout_grid_fraction: 0.5
+push_path:
+  search_time_s: 0.3
+  rollout_time_s: 0.1
+  range_m: 0.3
+  resolution_m: 0.01
+  execute_planner: aorrtc
+  execute_time_s: 0.25
+  simplify_time_s: 0.3
+  try_straight_first: true
+hbfs:
+  workers: 0
+  decision_budget_s: 5.0
+  max_actions: 20
+  blocker_step_m: 0.02
+  blocker_step_rad: 0.17453292519943295
+  blocker_samples: 24
+  random_samples: 32

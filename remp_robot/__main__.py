@@ -1,0 +1,4 @@
+"""``python -m remp_robot`` = ``remp-robot``."""
+from remp_robot.cli.main import main
+
+main()

@@ -1,0 +1,42 @@
+"""Shared fixtures: small crafted scenes (tests never read ../shared)."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from remp_robot.model.scene import ObjectSpec, Primitive, Scene, Workspace
+
+DATA = Path(__file__).parent / "data"
+
+
+def rect(w: float, h: float) -> np.ndarray:
+    return np.array([[-w / 2, -h / 2], [w / 2, -h / 2], [w / 2, h / 2], [-w / 2, h / 2]])
+
+
+def obj(oid: str, poly, start, goal, primitive: str = "pick_place", height: float = 0.05) -> ObjectSpec:
+    return ObjectSpec(oid, np.asarray(poly, float), height, Primitive(primitive),
+                      np.asarray(start, float), np.asarray(goal, float))
+
+
+def make_scene(*objects: ObjectSpec, name: str = "t", width: float = 0.78, depth: float = 0.52) -> Scene:
+    return Scene(name, Workspace(width, depth), tuple(objects))
+
+
+@pytest.fixture
+def swap_scene() -> Scene:
+    """Two boxes that must swap places: a 2-cycle (needs a third action)."""
+    return make_scene(
+        obj("a", rect(0.10, 0.08), [0.25, 0.26, 0.0], [0.45, 0.26, 0.0]),
+        obj("b", rect(0.10, 0.08), [0.45, 0.26, 0.0], [0.25, 0.26, 0.0]),
+    )
+
+
+@pytest.fixture
+def wall_scene() -> Scene:
+    """A push object that must go around a long wall to reach its goal."""
+    return make_scene(
+        obj("box", rect(0.08, 0.08), [0.12, 0.15, 0.0], [0.66, 0.15, 0.0], "push"),
+        obj("wall", rect(0.04, 0.40), [0.39, 0.20, 0.0], [0.39, 0.20, 0.0], "push"),
+    )

@@ -1,0 +1,79 @@
+import time
+
+import numpy as np
+
+from remp_robot.config import PushPathConfig
+from remp_robot.geometry.collision import CollisionModel, Rules
+from remp_robot.planning.pushpath import PushPathPlanner
+from tests.conftest import make_scene, obj, rect
+
+
+def planner_for(scene, **cfg):
+    model = CollisionModel(scene, Rules.planner(0.004))
+    return model, PushPathPlanner(model, PushPathConfig(**cfg))
+
+
+def test_push_must_go_around_an_obstacle(wall_scene):
+    model, pp = planner_for(wall_scene)
+    state = wall_scene.start_state
+    goal = wall_scene.goal_state[0]
+    assert not pp.straight_valid(state, 0, state[0], goal)
+    res = pp.plan(state, 0, goal, time_s=1.0, seed=3)
+    assert res.ok and res.how in ("rrtconnect", "optimised")
+    path = res.path
+    assert np.allclose(path[0], state[0]) and np.allclose(path[-1], goal)
+    assert len(path) > 2
+    # every pose, checked every 2 mm / 0.5 deg, keeps the margin and stays on the table
+    assert model.path_valid(state, 0, path)
+    assert CollisionModel(wall_scene, Rules.formats()).path_valid(state, 0, path)
+    # it really goes around: above the wall's top end (y > 0.40)
+    assert path[:, 1].max() > 0.40
+
+
+def test_straight_push_needs_no_search():
+    scene = make_scene(obj("a", rect(0.1, 0.1), [0.2, 0.2, 0], [0.5, 0.3, 1.0], "push"))
+    _, pp = planner_for(scene)
+    res = pp.plan(scene.start_state, 0, scene.goal_state[0], 0.3, seed=1)
+    assert res.how == "straight" and len(res.path) == 2
+    assert pp.ompl_calls == 0
+
+
+def test_unsolvable_push_returns_no_path_within_its_bound():
+    # the box is walled in on all sides by a ring of objects
+    walls = [
+        obj("n", rect(0.30, 0.04), [0.39, 0.40, 0], [0.39, 0.40, 0]),
+        obj("s", rect(0.30, 0.04), [0.39, 0.12, 0], [0.39, 0.12, 0]),
+        obj("w", rect(0.04, 0.24), [0.26, 0.26, 0], [0.26, 0.26, 0]),
+        obj("e", rect(0.04, 0.24), [0.52, 0.26, 0], [0.52, 0.26, 0]),
+    ]
+    scene = make_scene(obj("box", rect(0.08, 0.08), [0.39, 0.26, 0], [0.68, 0.26, 0], "push"), *walls)
+    _, pp = planner_for(scene)
+    t = time.perf_counter()
+    res = pp.plan(scene.start_state, 0, scene.goal_state[0], time_s=0.3, seed=5)
+    elapsed = time.perf_counter() - t
+    assert not res.ok and res.how == "no_path"
+    assert elapsed < 5.0  # bounded (0.3 s of search plus set-up); generous for loaded CI machines
+
+
+def test_invalid_goal_is_rejected_without_search(wall_scene):
+    _, pp = planner_for(wall_scene)
+    res = pp.plan(wall_scene.start_state, 0, wall_scene.start_state[1], 0.3, seed=1)
+    assert not res.ok and pp.ompl_calls == 0
+
+
+def test_same_seed_same_path(wall_scene):
+    _, pp = planner_for(wall_scene)
+    state, goal = wall_scene.start_state, wall_scene.goal_state[0]
+    a = pp.plan(state, 0, goal, 1.0, seed=11).path
+    b = pp.plan(state, 0, goal, 1.0, seed=11).path
+    assert np.array_equal(a, b)
+
+
+def test_refined_path_is_valid_and_not_longer(wall_scene):
+    model, pp = planner_for(wall_scene, execute_time_s=0.3)
+    state, goal = wall_scene.start_state, wall_scene.goal_state[0]
+    rough = pp.plan(state, 0, goal, 1.0, seed=2)
+    fine = pp.plan(state, 0, goal, 1.0, seed=2, refine=True)
+    assert fine.ok and model.path_valid(state, 0, fine.path)
+    length = lambda p: np.hypot(*np.diff(p[:, :2], axis=0).T).sum()  # noqa: E731
+    assert length(fine.path) <= length(rough.path) + 0.05
