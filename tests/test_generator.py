@@ -100,6 +100,7 @@ def test_deterministic_per_seed(cases, tmp_path):
     again = generate_cases([4], 2, seed=11, out_dir=tmp_path)
     for a, b in zip(written[:2], again):
         assert a.path.read_text() == b.path.read_text()
+        assert a.witness_path.read_text() == b.witness_path.read_text()  # no OMPL timing in it
     other = generate_case(4, case_rng(12, 4, 1), "gen-4.1")
     assert not np.allclose(other.scene.goal_state, written[0].case.scene.goal_state)
 

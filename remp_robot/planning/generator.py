@@ -26,9 +26,14 @@ with room to spare after the 1e-6 rounding of written files.
 
 Everything random is drawn from one :class:`numpy.random.Generator`; the generator of
 case ``k`` of size ``n`` is seeded from ``(seed, n, k)``, so a case does not depend on
-which other cases were generated.  OMPL is seeded from it too; a push is tried as a
-straight segment first, and OMPL only gets queries with a generous time bound, so the
-outcome (found / not found) does not depend on machine load in practice.
+which other cases were generated.
+
+Push moves are straight segments, or two segments through a random waypoint, each
+checked densely (the format's 2 mm / 0.5° steps, with the clearance) by
+:meth:`PushPathPlanner.straight_valid`.  OMPL's searches are bounded by wall-clock
+time, so whether they find a path depends on machine load, and so would the case;
+``GeneratorConfig.ompl_pushes`` turns them on as a last resort for hard pushes, at
+the price of that determinism.
 """
 from __future__ import annotations
 
@@ -86,7 +91,9 @@ class GeneratorConfig:
     away_iou: float = 0.5
     candidates: int = 64  # target poses drawn per move
     greedy: float = 0.7  # chance that a move takes the best-scoring target (else random)
-    push_tries: int = 2  # OMPL queries per push move (straight segments are tried first)
+    push_targets: int = 6  # best targets tried with a two-segment push when no straight one is free
+    waypoints: int = 8  # waypoints tried per target
+    ompl_pushes: bool = False  # also ask OMPL (breaks determinism under load, see module doc)
     push_time_s: float = 0.3
     cycle_chance: float = 0.6  # chance that a case keeps scrambling until it has a cycle
     max_moves_factor: int = 3  # at most factor * n moves per attempt
@@ -320,21 +327,10 @@ def _move(rng: np.random.Generator, c: _Construction, i: int, cfg: GeneratorConf
     poses = poses[order]
     obj = c.model.scene.objects[i]
     start = c.state[i].copy()
-    path = None
     if obj.primitive is Primitive.PICK_PLACE:
-        path = np.array([start, poses[0]])
+        path = np.array([start, poses[0]])  # only the place pose must be free
     else:
-        polys = c.model.polygons(c.state)
-        for p in poses:  # straight pushes first: no OMPL, no timing
-            if c.pusher.straight_valid(c.state, i, start, p, polys):
-                path = np.array([start, p])
-                break
-        if path is None:
-            for p in poses[: cfg.push_tries]:
-                res = c.pusher.plan(c.state, i, p, cfg.push_time_s, int(rng.integers(2**31 - 1)))
-                if res.ok:
-                    path = res.path
-                    break
+        path = _push_path(rng, c, i, start, poses, cfg)
     if path is None:
         return False
     c.actions.append(Action(obj.id, obj.primitive, path))
@@ -342,6 +338,37 @@ def _move(rng: np.random.Generator, c: _Construction, i: int, cfg: GeneratorConf
     c.state[i] = path[-1]
     c.state[i, 2] = float(wrap_angle(path[-1, 2]))
     return True
+
+
+def _push_path(rng: np.random.Generator, c: _Construction, i: int, start: np.ndarray, targets: np.ndarray,
+               cfg: GeneratorConfig) -> np.ndarray | None:
+    """A valid push from ``start`` to one of ``targets`` (tried in order), or ``None``."""
+    polys = c.model.polygons(c.state)
+
+    def free(a: np.ndarray, b: np.ndarray) -> bool:
+        return c.pusher.straight_valid(c.state, i, a, b, polys)
+
+    for p in targets:
+        if free(start, p):
+            return np.array([start, p])
+    for p in targets[: cfg.push_targets]:
+        mid = 0.5 * (start[:2] + p[:2])
+        k = cfg.waypoints
+        xy = np.vstack([mid + rng.normal(0, 0.1, (k // 2, 2)),
+                        np.column_stack([rng.uniform(0, cfg.width_m, k - k // 2),
+                                         rng.uniform(0, cfg.depth_m, k - k // 2)])])
+        th = start[2] + 0.5 * float(wrap_angle(p[2] - start[2])) + rng.normal(0, 0.3, k)
+        ways = np.column_stack([xy, th])
+        ok = c.model.valid_poses(c.state, i, ways, polys=polys)
+        for w in ways[ok]:
+            if free(start, w) and free(w, p):
+                return np.array([start, w, p])
+    if cfg.ompl_pushes:
+        for p in targets[:2]:
+            res = c.pusher.plan(c.state, i, p, cfg.push_time_s, int(rng.integers(2**31 - 1)))
+            if res.ok:
+                return res.path
+    return None
 
 
 def _witness(scene: Scene, actions: list[Action]) -> Plan:

@@ -1,0 +1,1 @@
+"""Benchmarks: run planners over cases (runner), tabulate (table) and plot (plot) like the paper."""

@@ -1,0 +1,199 @@
+"""Benchmark tables: the paper's Table I per planner, and a per-case table.
+
+Which runs each figure averages over (the paper reports robot time and actions of
+successful runs):
+
+* ``completion``: solved runs / all runs (timeouts, crashes and invalid plans count
+  as failed);
+* ``actions_mean``, ``robot_time_mean_s``, ``actions_over_bound``: means over the
+  *solved* runs (``None`` when a planner solved nothing); ``actions_over_bound`` is the
+  mean of actions ÷ the case's lower bound (cases with a bound of 0 left out);
+* ``plan_time_mean_s``, ``plan_time_median_s``: over *all* runs; a timed-out or
+  crashed run counts with the wall time it ran for (a lower bound on its plan time).
+"""
+from __future__ import annotations
+
+import statistics
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass
+
+from remp_robot.bench.runner import RunRow, Status, natural_key
+
+
+@dataclass(frozen=True)
+class PlannerSummary:
+    planner: str
+    runs: int
+    solved: int
+    unsolved: int
+    invalid: int
+    timeout: int
+    crashed: int
+    completion: float
+    actions_mean: float | None
+    actions_over_bound: float | None
+    plan_time_mean_s: float | None
+    plan_time_median_s: float | None
+    robot_time_mean_s: float | None
+
+    def as_json(self) -> dict:
+        return asdict(self)
+
+
+@dataclass(frozen=True)
+class CaseCell:
+    """One planner on one case: solved trials and means over them."""
+
+    trials: int
+    solved: int
+    actions_mean: float | None
+    robot_time_mean_s: float | None
+    plan_time_mean_s: float | None
+
+
+@dataclass(frozen=True)
+class CaseSummary:
+    case: str
+    n_objects: int
+    lower_bound: int
+    cells: dict[str, CaseCell]
+
+
+def _mean(xs: Sequence[float]) -> float | None:
+    return float(statistics.fmean(xs)) if xs else None
+
+
+def planner_order(rows: Sequence[RunRow]) -> list[str]:
+    """Planners in the order they first appear."""
+    return list(dict.fromkeys(r.planner for r in rows))
+
+
+def summarize(rows: Sequence[RunRow]) -> dict[str, PlannerSummary]:
+    out = {}
+    for p in planner_order(rows):
+        rs = [r for r in rows if r.planner == p]
+        ok = [r for r in rs if r.status == Status.SOLVED.value]
+        count = {s: sum(r.status == s.value for r in rs) for s in Status}
+        times = [r.plan_time_s for r in rs]
+        out[p] = PlannerSummary(
+            planner=p,
+            runs=len(rs),
+            solved=len(ok),
+            unsolved=count[Status.UNSOLVED],
+            invalid=count[Status.INVALID],
+            timeout=count[Status.TIMEOUT],
+            crashed=count[Status.CRASHED],
+            completion=len(ok) / len(rs) if rs else 0.0,
+            actions_mean=_mean([r.actions for r in ok if r.actions is not None]),
+            actions_over_bound=_mean([r.actions_over_bound for r in ok if r.actions_over_bound is not None]),
+            plan_time_mean_s=_mean(times),
+            plan_time_median_s=float(statistics.median(times)) if times else None,
+            robot_time_mean_s=_mean([r.robot_time_s for r in ok if r.robot_time_s is not None]),
+        )
+    return out
+
+
+def per_case(rows: Sequence[RunRow]) -> list[CaseSummary]:
+    planners = planner_order(rows)
+    out = []
+    for case in sorted({r.case for r in rows}, key=natural_key):
+        rs = [r for r in rows if r.case == case]
+        cells = {}
+        for p in planners:
+            mine = [r for r in rs if r.planner == p]
+            ok = [r for r in mine if r.status == Status.SOLVED.value]
+            cells[p] = CaseCell(
+                trials=len(mine),
+                solved=len(ok),
+                actions_mean=_mean([r.actions for r in ok if r.actions is not None]),
+                robot_time_mean_s=_mean([r.robot_time_s for r in ok if r.robot_time_s is not None]),
+                plan_time_mean_s=_mean([r.plan_time_s for r in mine]),
+            )
+        out.append(CaseSummary(case, rs[0].n_objects, rs[0].lower_bound, cells))
+    return out
+
+
+# ----------------------------------------------------------------------- text
+def fmt(value: float | None, unit: str = "", digits: int = 2) -> str:
+    return "–" if value is None else f"{value:.{digits}f}{unit}"
+
+
+TABLE_ONE_HEADER = ["planner", "robot time", "completion", "actions", "plan time", "actions ÷ bound",
+                    "median plan time", "runs", "unsolved/timeout/crashed/invalid"]
+
+
+def table_one_rows(summaries: dict[str, PlannerSummary]) -> list[list[str]]:
+    return [
+        [s.planner, fmt(s.robot_time_mean_s, "s"), f"{100 * s.completion:.2f}%", fmt(s.actions_mean),
+         fmt(s.plan_time_mean_s, "s"), fmt(s.actions_over_bound), fmt(s.plan_time_median_s, "s"), str(s.runs),
+         f"{s.unsolved}/{s.timeout}/{s.crashed}/{s.invalid}"]
+        for s in summaries.values()
+    ]
+
+
+def per_case_header(planners: Sequence[str]) -> list[str]:
+    head = ["case", "objects", "bound"]
+    for p in planners:
+        head += [f"{p} solved", f"{p} actions", f"{p} robot time", f"{p} plan time"]
+    return head
+
+
+def per_case_rows(cases: Sequence[CaseSummary], planners: Sequence[str]) -> list[list[str]]:
+    out = []
+    for c in cases:
+        row = [c.case, str(c.n_objects), str(c.lower_bound)]
+        for p in planners:
+            cell = c.cells[p]
+            row += [f"{cell.solved}/{cell.trials}", fmt(cell.actions_mean, digits=1),
+                    fmt(cell.robot_time_mean_s, "s", 1), fmt(cell.plan_time_mean_s, "s", 1)]
+        out.append(row)
+    return out
+
+
+def per_case_compact(cases: Sequence[CaseSummary], planners: Sequence[str]) -> tuple[list[str], list[list[str]]]:
+    """The per-case table with one column per planner: ``solved/trials actions robot-time plan-time``."""
+    head = ["case", "objects", "bound", *planners]
+    rows = []
+    for c in cases:
+        row = [c.case, str(c.n_objects), str(c.lower_bound)]
+        for p in planners:
+            cell = c.cells[p]
+            row.append(f"{cell.solved}/{cell.trials}  {fmt(cell.actions_mean, digits=1)}  "
+                       f"{fmt(cell.robot_time_mean_s, 's', 1)}  {fmt(cell.plan_time_mean_s, 's', 1)}")
+        rows.append(row)
+    return head, rows
+
+
+def markdown_table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
+    def line(cells: Sequence[str]) -> str:
+        return "| " + " | ".join(str(c).replace("|", "\\|") for c in cells) + " |"
+
+    return "\n".join([line(header), "| " + " | ".join("---" for _ in header) + " |", *map(line, rows)])
+
+
+def summary_markdown(rows: Sequence[RunRow], title: str = "Benchmark") -> str:
+    """``summary.md``: Table I, the per-case table, and every failed run that is not 'unsolved'."""
+    planners = planner_order(rows)
+    summaries = summarize(rows)
+    parts = [
+        f"# {title}",
+        "",
+        "Robot time, actions and actions ÷ bound: means over solved runs. Plan times: over all runs "
+        "(a timed-out or crashed run counts with the time it ran). Bound: objects not at goal + "
+        "minimum feedback vertex set of the dependency graph.",
+        "",
+        "## Table I",
+        "",
+        markdown_table(TABLE_ONE_HEADER, table_one_rows(summaries)),
+        "",
+        "## Per case",
+        "",
+        markdown_table(per_case_header(planners), per_case_rows(per_case(rows), planners)),
+    ]
+    bad = [r for r in rows if r.status in (Status.INVALID.value, Status.CRASHED.value, Status.TIMEOUT.value)]
+    if bad:
+        parts += ["", "## Failed runs", "",
+                  markdown_table(["case", "planner", "seed", "status", "error"],
+                                 [[r.case, r.planner, str(r.seed), r.status.upper() if r.status == "invalid" else r.status,
+                                   r.error] for r in bad])]
+    return "\n".join(parts) + "\n"
