@@ -11,7 +11,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from remp_robot.bench.runner import BenchOptions, Status, collect_cases, read_runs, run_bench, run_one
+from remp_robot.bench.runner import (
+    BenchOptions, Status, collect_cases, natural_key, read_runs, run_bench, run_one,
+)
 from remp_robot.bench.table import summarize, summary_markdown
 from remp_robot.config import Config
 from remp_robot.errors import InputError
@@ -178,6 +180,11 @@ def test_collect_cases_skips_other_documents_and_rejects_duplicates(case_dir, tm
         collect_cases([case_dir, case_dir / "chain.json"])
     with pytest.raises(InputError):
         collect_cases([tmp_path / "missing"])
+
+
+def test_natural_case_order():
+    names = ["r.4.1", "10.1", "4.10", "gen-8.1", "4.2", "gen-10.1"]
+    assert sorted(names, key=natural_key) == ["4.2", "4.10", "10.1", "gen-8.1", "gen-10.1", "r.4.1"]
 
 
 # ----------------------------------------------------------------------- tables

@@ -29,12 +29,12 @@ from remp_robot.planning.lower_bound import dependency_graph
 @pytest.fixture(scope="module")
 def cases(tmp_path_factory):
     out = tmp_path_factory.mktemp("gen")
-    return out, generate_cases([4, 6], 2, seed=11, out_dir=out)
+    return out, generate_cases([4, 6, 8], 2, seed=11, out_dir=out)
 
 
 def test_files_named_and_valid(cases):
     out, written = cases
-    assert sorted(p.name for p in out.glob("*.json")) == ["gen-4.1.json", "gen-4.2.json", "gen-6.1.json", "gen-6.2.json"]
+    assert sorted(p.name for p in out.glob("*.json")) == [f"gen-{n}.{k}.json" for n in (4, 6, 8) for k in (1, 2)]
     for w in written:
         scene = load_scene(w.path)  # raises on any broken rule
         assert scene.name == w.path.stem
@@ -138,6 +138,20 @@ def test_cli_generate(tmp_path):
     payload = json.loads(res.stdout)
     assert payload["cases"] == [str(tmp_path / "gen-4.1.json")]
     load_scene(payload["cases"][0])
-    bad = runner.invoke(app, ["generate", "--objects", "6..4", "--out", str(tmp_path), "--json"])
-    assert bad.exit_code == 2
-    assert bad.stdout == ""
+    for args in (["--objects", "6..4"], ["--objects", "4", "--per-size", "0"], ["--objects", "4..x"],
+                 ["--objects", "4", "--push-fraction", "1.5"], ["--objects", "4", "--coverage", "0.3"]):
+        bad = runner.invoke(app, ["generate", *args, "--out", str(tmp_path), "--json"])
+        assert bad.exit_code == 2, args
+        assert bad.stdout == ""
+
+
+def test_push_fraction_option(tmp_path):
+    cfg = GeneratorConfig(push_fraction=0.5)
+    case = generate_case(6, case_rng(1, 6, 1), "gen-6.1", cfg)
+    assert int(case.scene.pushed_mask.sum()) == 3
+    assert verdict_ok(case)
+
+
+def verdict_ok(case) -> bool:
+    v = check_plan(case.scene, case.witness)
+    return v.valid and v.reached_goal

@@ -118,12 +118,13 @@ def test_minimum_fvs_matches_brute_force():
         assert _acyclic_without(range(n), edges, set(fvs))
 
 
-def test_paper_case_bound():
-    from remp_robot.geometry.scene_rules import load_scene
+def test_bundled_example_case():
     from pathlib import Path
 
-    path = Path(__file__).resolve().parents[2] / "shared" / "benchmarks" / "paper40" / "4.1.json"
-    if not path.exists():
-        pytest.skip("paper cases not present")
-    scene = load_scene(path)
-    assert action_lower_bound(scene) == 5  # 4 objects, one dependency cycle
+    import remp_robot
+    from remp_robot.geometry.scene_rules import load_scene
+
+    scene = load_scene(Path(remp_robot.__file__).parent / "data" / "scene-5.1.json")
+    g = dependency_graph(scene)
+    assert set(g.edges) == {(1, 0), (2, 0), (2, 1), (4, 2)}  # a chain-like DAG: no cycle
+    assert action_lower_bound(scene) == 5

@@ -1,6 +1,7 @@
 """``remp-robot generate --objects A..B --per-size K --seed S --out DIR``: random feasible cases."""
 from __future__ import annotations
 
+import math
 import re
 from pathlib import Path
 
@@ -34,6 +35,10 @@ def generate(
     per_size: int = typer.Option(5, "--per-size", metavar="K", help="cases per object count"),
     seed: int = typer.Option(0, "--seed", help="random seed (cases are deterministic per seed)"),
     out: Path = typer.Option(..., "--out", metavar="DIR", help="folder for gen-<n>.<k>.json"),
+    push_fraction: float = typer.Option(1 / 3, "--push-fraction", metavar="F",
+                                        help="share of push-only objects (rounded per case)"),
+    coverage: str = typer.Option("0.15..0.30", "--coverage", metavar="LO..HI",
+                                 help="total footprint area / table area, drawn per case"),
     as_json: bool = typer.Option(False, "--json", help="print one JSON object"),
     verbose: int = typer.Option(0, "--verbose", "-v", count=True, help="more logging on stderr"),
 ):
@@ -44,13 +49,23 @@ def generate(
     ceil(n/2) goal-start overlaps) are rejected.  Exit 1 if some size could not be
     generated.
     """
-    from remp_robot.planning.generator import GenerationError, generate_cases
+    from remp_robot.planning.generator import GenerationError, GeneratorConfig, generate_cases
 
     setup_logging(verbose)
     try:
         sizes = parse_range(objects)
     except ValueError as e:
         fail_input(str(e))
+    if not 0.0 <= push_fraction <= 1.0:
+        fail_input(f"--push-fraction {push_fraction:g}: must be between 0 and 1")
+    m = re.match(r"^\s*([0-9.]+)\s*\.\.\s*([0-9.]+)\s*$", coverage)
+    try:
+        lo, hi = (float(m.group(1)), float(m.group(2))) if m else (math.nan, math.nan)
+    except ValueError:
+        lo = hi = math.nan
+    if not (0.0 < lo <= hi <= 0.6):
+        fail_input(f"--coverage {coverage!r}: expected LO..HI with 0 < LO <= HI <= 0.6")
+    cfg = GeneratorConfig(push_fraction=push_fraction, coverage=(lo, hi))
     if per_size < 1:
         fail_input(f"--per-size {per_size}: must be at least 1")
     if out.exists() and not out.is_dir():
@@ -68,7 +83,7 @@ def generate(
             bar.update(task, advance=1, last=w.path.name)
 
         try:
-            generate_cases(sizes, per_size, seed, out, on_case=on_case)
+            generate_cases(sizes, per_size, seed, out, cfg, on_case=on_case)
         except GenerationError as e:
             error = str(e)
     payload = {"cases": written, "witnesses": witnesses, "error": error}
