@@ -264,3 +264,33 @@ def test_cli_bench_bad_input_is_exit_2(case_dir, tmp_path, args):
 def test_cli_bench_missing_case_is_exit_2(tmp_path):
     res = _invoke(["bench", str(tmp_path / "nope.json"), "--planner", "t-direct", "--out", str(tmp_path / "b")])
     assert res.exit_code == 2
+
+
+_CHATTY = """
+import sys
+from remp_robot.planning import api
+api._load_builtin = lambda: None
+from remp_robot.model.plan import Plan
+
+@api.register("t-chatty")
+def chatty(scene, cfg, opts):
+    print("planner noise on stdout")
+    sys.stdout.flush()
+    return Plan(scene.name, "t-chatty", False, [])
+
+from remp_robot.cli.main import main
+sys.argv = ["remp-robot", *sys.argv[1:]]
+main()
+"""
+
+
+def test_cli_bench_stdout_is_one_json_object_even_if_the_planner_prints(case_dir, tmp_path):
+    import sys
+
+    res = subprocess.run([sys.executable, "-c", _CHATTY, "bench", str(case_dir / "chain.json"), "--planner",
+                          "t-chatty", "--trials", "1", "--out", str(tmp_path / "b"), "--json"],
+                         capture_output=True, text=True, timeout=60)
+    assert res.returncode == 0, res.stderr
+    payload = json.loads(res.stdout)  # nothing else on stdout
+    assert payload["planners"]["t-chatty"]["completion"] == 0.0
+    assert "planner noise" in res.stderr
