@@ -38,7 +38,7 @@ from remp_robot.config import Config
 from remp_robot.errors import InputError, PlanFormatError, SceneFormatError
 from remp_robot.geometry.plan_check import check_plan
 from remp_robot.geometry.scene_rules import validated
-from remp_robot.model.io import SCENE_FORMAT, plan_from_dict, read_json, scene_from_dict, write_json
+from remp_robot.model.io import SCENE_FORMAT, plan_from_dict, plan_to_dict, read_json, scene_from_dict, write_json
 from remp_robot.model.scene import Scene
 from remp_robot.planning.api import PlanOptions, plan_scene
 from remp_robot.planning.costs import RobotTimeModel
@@ -157,7 +157,7 @@ def collect_cases(paths: Iterable[str | Path]) -> list[BenchCase]:
 
 
 def natural_key(text: str) -> tuple:
-    """Sort key that orders ``4.2`` before ``4.10`` and ``gen-8.1`` after ``gen-10.1``'s peers."""
+    """Sort key that orders ``4.2`` before ``4.10`` and ``gen-8.1`` before ``gen-10.1``."""
     return tuple((0, int(t), "") if t.isdigit() else (1, 0, t) for t in re.split(r"(\d+)", text) if t)
 
 
@@ -177,8 +177,6 @@ def _child(conn, scene: Scene, planner: str, cfg: Config, options: PlanOptions) 
     sys.stdout = sys.stderr = sys.__stderr__
     t0 = time.perf_counter()
     try:
-        from remp_robot.model.io import plan_to_dict
-
         plan = plan_scene(scene, planner, cfg, options)
         conn.send(("ok", plan_to_dict(plan), time.perf_counter() - t0))
     except BaseException as e:  # noqa: BLE001 - every failure becomes a row
