@@ -256,6 +256,14 @@ def test_degenerate_polygon(tmp_path, scene_doc):
     assert "'o1'" in msg and "not simple" in msg
 
 
+def test_microscopic_polygon(tmp_path, scene_doc):
+    # valid for shapely, but no bigger than 0.01 mm^2: the project's own floor (formats.md sets none);
+    # the message used to call it 'not simple (... degenerate: Valid Geometry)'
+    scene_doc["objects"][1]["polygon"] = [[0, 0], [0.0001, 0], [0.0001, 0.0001], [0, 0.0001]]
+    msg = _load_error(tmp_path, scene_doc)
+    assert "'o1'" in msg and "too small" in msg and "Valid Geometry" not in msg
+
+
 @pytest.mark.parametrize("poly", [[[0, 0], [0.05, 0]], [[0, 0]], [], "square", [[0, 0], [0.1, 0], [0.1]]])
 def test_fewer_than_three_vertices(tmp_path, scene_doc, poly):
     scene_doc["objects"][2]["polygon"] = poly

@@ -78,9 +78,12 @@ def _polygon(value: Any, where: str) -> np.ndarray:
     if np.allclose(pts[0], pts[-1]) and len(pts) > 3:
         pts = pts[:-1]  # a closed ring written with its first point repeated
     poly = shapely.Polygon(pts)
-    if not poly.is_valid or poly.area <= 1e-8:
+    if not poly.is_valid:
         reason = shapely.is_valid_reason(poly)
         raise SceneFormatError(f"{where}: polygon is not simple (self-crossing or degenerate: {reason})")
+    if poly.area <= 1e-8:
+        raise SceneFormatError(f"{where}: polygon area {poly.area:.3g} m^2 is too small for a footprint "
+                               f"(at most 1e-8 m^2, 0.01 mm^2)")
     if not shapely.Polygon(pts).exterior.is_ccw:
         pts = pts[::-1].copy()  # normalise clockwise input to the format's orientation
     return pts
