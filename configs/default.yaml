@@ -57,3 +57,26 @@ hbfs:
   blocker_step_rad: 0.17453292519943295
   blocker_samples: 24
   random_samples: 32
+pmmr:
+  workers: 0
+  budget_s: 5.0
+  max_actions: 20
+  c: 1.5
+  top_k: 100
+  r_o: 0.7
+  push_factor: 1.1
+  beta: 0.5
+  gamma: 0.9
+  max_depth: null
+  rollout_fraction: 0.8
+  base_reward: true
+  widening_k: 1.0
+  widening_alpha: 0.5
+  max_push_targets: 4
+  rollout_push_search: false
+  max_root_visits: 20000
+  goal_child_visits: 500
+  stop_at_lower_bound: true
+  solution_visits: 200
+  warm_start: hbfs
+  warm_start_time_s: 15.0

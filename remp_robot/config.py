@@ -94,6 +94,34 @@ class HBFSConfig(_Section):
     random_samples: int = Field(32, ge=1)
 
 
+class PMMRConfig(_Section):
+    """Parallel MCTS for multi-primitive rearrangement (paper Sec. IV-C/D)."""
+
+    workers: int = Field(0, ge=0, description="rollout worker processes; 0 = every core")
+    budget_s: float = Field(5.0, gt=0, description="search seconds per decision (PMMR-X)")
+    max_actions: int = Field(20, ge=1)
+    c: float = Field(1.5, ge=0, description="exploration constant of Eq. 2")
+    top_k: int = Field(100, ge=1, description="Q is the mean of the top-k rewards")
+    r_o: float = Field(0.7, ge=0, description="reward per object at goal")
+    push_factor: float = Field(1.1, ge=0, description="r_o multiplier for push objects")
+    beta: float = Field(0.5, gt=0, le=1, description="weight of the best intermediate reward")
+    gamma: float = Field(0.9, gt=0, le=1, description="discount per action")
+    max_depth: int | None = Field(None, ge=1, description="tree depth D; None = 2 N + 2")
+    rollout_fraction: float = Field(0.8, gt=0, le=1, description="rollout length = round(fraction * D)")
+    base_reward: bool = Field(True, description="subtract R_b = R_o(root) (Table II ablation: off)")
+    widening_k: float = Field(1.0, gt=0, description="children allowed = ceil(k * visits^alpha)")
+    widening_alpha: float = Field(0.5, ge=0, le=1)
+    max_push_targets: int = Field(4, ge=0, description="non-straight push targets per object and node")
+    rollout_push_search: bool = Field(False, description="rollouts may plan curved pushes with OMPL "
+                                      "(else straight pushes only: the smaller rollout action space)")
+    max_root_visits: int = Field(20000, ge=1)
+    goal_child_visits: int = Field(500, ge=1, description="stop once a depth-1 goal child has this many root visits")
+    stop_at_lower_bound: bool = Field(True, description="stop when a found solution has the lower-bound length")
+    solution_visits: int = Field(200, ge=0, description="root visits to keep searching after a first solution")
+    warm_start: Literal["hbfs", "none"] = Field("hbfs", description="seed the tree with an HBFS solution")
+    warm_start_time_s: float = Field(15.0, gt=0, description="time bound of the warm-start HBFS run")
+
+
 class Config(_Section):
     seed: int = 0
     geometry: GeometryConfig = GeometryConfig()
@@ -102,6 +130,7 @@ class Config(_Section):
     sampling: SamplingConfig = SamplingConfig()
     push_path: PushPathConfig = PushPathConfig()
     hbfs: HBFSConfig = HBFSConfig()
+    pmmr: PMMRConfig = PMMRConfig()
 
 
 def _merge(base: dict, over: dict) -> dict:

@@ -159,10 +159,6 @@ def test_plan_unknown_keys_preserved(plan_doc):
     assert out["seed"] == 7
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "model/plan.py Action has no 'extra' field, so io.plan_from_dict drops unknown keys of "
-    "an action (formats.md: add keys freely; io.py docstring: unknown keys are kept and "
-    "written back)"))
 def test_plan_action_unknown_keys_preserved(plan_doc):
     plan_doc["actions"][0]["x-grasp"] = {"cups": 2}
     out = plan_to_dict(plan_from_dict(plan_doc))

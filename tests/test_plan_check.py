@@ -273,10 +273,6 @@ def test_off_table_waypoint_still_reports_obstacles_between_on_table_waypoints()
     only_error(verdict(doc), "push path hits the table edge, 'w'")
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "collision.py CollisionModel.at_goal pre-filters on the distance between frame origins "
-    "(dx*dx+dy*dy > (0.5*radius)**2 -> False); a symmetric footprint off its frame origin "
-    "covers its goal turned by pi from a different origin, so IoU = 1 but at_goal says no"))
 def test_off_centre_symmetric_object_turned_by_pi_is_at_goal():
     # a square centred at (0.08, 0) in its own frame; at (0.66, 0.25, pi) it lies exactly on
     # its goal footprint at (0.5, 0.25, 0): both cover [0.55, 0.61] x [0.22, 0.28]

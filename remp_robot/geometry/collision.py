@@ -20,6 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import shapely
+from shapely import affinity
 
 from remp_robot.geometry.footprint import iou, place_polygons, place_vertices
 from remp_robot.model.pose import interpolate_path
@@ -53,20 +54,20 @@ class Rules:
 
 
 def symmetry_angles(polygon: np.ndarray, min_iou: float = 0.995) -> tuple[float, ...]:
-    """Rotations about the object origin in (0, 2 pi) that map the footprint onto itself.
+    """Rotations about the footprint's centroid in (0, 2 pi) that map it onto itself.
 
     Tested for the rotation orders 2..8; ``min_iou`` is stricter than the goal rule
     (0.99) so that an object placed at an equivalent pose is at goal with room to spare.
     """
     base = shapely.Polygon(polygon)
+    centre = base.centroid
     found: set[float] = set()
     for order in range(2, 9):
         for k in range(1, order):
             a = round(2 * math.pi * k / order, 12)
             if a in found:
                 continue
-            c, s = math.cos(a), math.sin(a)
-            rot = shapely.Polygon(polygon @ np.array([[c, s], [-s, c]]))
+            rot = affinity.rotate(base, a, origin=centre, use_radians=True)
             if iou(base, rot) >= min_iou:
                 found.add(a)
     return tuple(sorted(found))
@@ -92,6 +93,7 @@ class CollisionModel:
         )
         self.pair_margin = self._pair_margins(scene, rules.margin_m)
         self.symmetries = [symmetry_angles(o.polygon) for o in scene.objects]
+        self.centroids = np.array([shapely.Polygon(o.polygon).centroid.coords[0] for o in scene.objects])
 
     # ------------------------------------------------------------------ set-up
     def _pair_margins(self, scene: Scene, margin: float) -> np.ndarray:
@@ -274,7 +276,13 @@ class CollisionModel:
         """Object ``i`` at ``pose`` covers its goal footprint with IoU >= 0.99."""
         g = self.scene.objects[i].goal
         dx, dy = float(pose[0]) - g[0], float(pose[1]) - g[1]
-        if dx * dx + dy * dy > (0.5 * self.radius[i]) ** 2:
+        # IoU >= 0.99 needs the footprints' centroids close (origins may differ for a
+        # symmetric footprint turned about its centroid).
+        cx, cy = self.centroids[i]
+        t0, t1 = float(pose[2]), float(g[2])
+        ex = dx + (math.cos(t0) - math.cos(t1)) * cx - (math.sin(t0) - math.sin(t1)) * cy
+        ey = dy + (math.sin(t0) - math.sin(t1)) * cx + (math.cos(t0) - math.cos(t1)) * cy
+        if ex * ex + ey * ey > (0.5 * self.radius[i]) ** 2:
             return False
         if abs(dx) < 1e-9 and abs(dy) < 1e-9 and abs(math.remainder(float(pose[2]) - g[2], 2 * math.pi)) < 1e-9:
             return True
@@ -288,7 +296,15 @@ class CollisionModel:
         goal under the IoU rule; moving it there may need far less rotation.
         """
         g = self.scene.objects[i].goal
-        return np.array([[g[0], g[1], g[2] + a] for a in (0.0, *self.symmetries[i])])
+        c = self.centroids[i]
+        out = []
+        for a in (0.0, *self.symmetries[i]):
+            # turning by a about the centroid: the frame origin moves by R(g)(c - R(a) c)
+            ca, sa = math.cos(a), math.sin(a)
+            d = c - np.array([ca * c[0] - sa * c[1], sa * c[0] + ca * c[1]])
+            cg, sg = math.cos(g[2]), math.sin(g[2])
+            out.append([g[0] + cg * d[0] - sg * d[1], g[1] + sg * d[0] + cg * d[1], g[2] + a])
+        return np.array(out)
 
     def nearest_goal(self, i: int, pose) -> np.ndarray:
         """The equivalent goal pose needing the least rotation from ``pose``."""

@@ -23,9 +23,11 @@ from remp_robot.model.scene import ObjectSpec, Primitive, Scene, Workspace
 
 SCENE_FORMAT = "remp-scene/1"
 PLAN_FORMAT = "remp-plan/1"
+MAX_COORD_M = 1e3  # far beyond any table; keeps the geometry away from float overflow
 _COLOR = re.compile(r"^#[0-9a-fA-F]{6}$")
 _SCENE_KEYS = {"format", "name", "workspace", "objects"}
 _OBJECT_KEYS = {"id", "polygon", "height", "primitive", "start", "goal", "color", "mass", "label"}
+_ACTION_KEYS = {"object", "primitive", "path", "cost"}
 _PLAN_KEYS = {"format", "scene", "planner", "solved", "actions", "plan_time_s", "robot_time_s"}
 
 
@@ -50,9 +52,11 @@ def _finite(value: Any) -> bool:
         return False
 
 
-def _pose(value: Any, where: str, error: type[Exception]) -> np.ndarray:
+def _pose(value: Any, where: str, error: type[Exception], bounded: bool = False) -> np.ndarray:
     if not isinstance(value, (list, tuple)) or len(value) != 3 or not all(_finite(v) for v in value):
         raise error(f"{where}: a pose is a list of three finite numbers [x, y, theta], got {_short(value)}")
+    if bounded and max(abs(float(v)) for v in value) > MAX_COORD_M:
+        raise error(f"{where}: pose {_short(value)} is beyond ±{MAX_COORD_M:g} (m, rad)")
     return np.array(value, dtype=float)
 
 
@@ -75,6 +79,8 @@ def _polygon(value: Any, where: str) -> np.ndarray:
     ):
         raise SceneFormatError(f"{where}: 'polygon' must be a list of at least 3 [x, y] points of finite numbers")
     pts = np.array(value, dtype=float)
+    if np.abs(pts).max() > MAX_COORD_M:
+        raise SceneFormatError(f"{where}: polygon coordinates beyond ±{MAX_COORD_M:g} m of the object origin")
     if np.allclose(pts[0], pts[-1]) and len(pts) > 3:
         pts = pts[:-1]  # a closed ring written with its first point repeated
     poly = shapely.Polygon(pts)
@@ -132,8 +138,8 @@ def scene_from_dict(d: Any, source: str = "<scene>") -> Scene:
             primitive = Primitive.parse(prim_raw if isinstance(prim_raw, str) else repr(prim_raw))
         except ValueError as e:
             raise SceneFormatError(f"{where}: {e}") from None
-        start = _pose(_require(o, "start", where, SceneFormatError), f"{where}: start", SceneFormatError)
-        goal = _pose(_require(o, "goal", where, SceneFormatError), f"{where}: goal", SceneFormatError)
+        start = _pose(_require(o, "start", where, SceneFormatError), f"{where}: start", SceneFormatError, True)
+        goal = _pose(_require(o, "goal", where, SceneFormatError), f"{where}: goal", SceneFormatError, True)
         color = o.get("color")
         if color is not None and (not isinstance(color, str) or not _COLOR.match(color)):
             raise SceneFormatError(f"{where}: 'color' must look like '#rrggbb', got {_short(color)}")
@@ -217,7 +223,8 @@ def plan_from_dict(d: Any, source: str = "<plan>") -> Plan:
         if primitive is Primitive.PICK_PLACE and len(poses) != 2:
             raise PlanFormatError(f"{where} ({oid}): a pick_place path has exactly two poses, got {len(poses)}")
         cost = a.get("cost", 0.0)
-        actions.append(Action(str(oid), primitive, poses, float(cost) if _finite(cost) else 0.0))
+        extra = {k2: v for k2, v in a.items() if k2 not in _ACTION_KEYS}
+        actions.append(Action(str(oid), primitive, poses, float(cost) if _finite(cost) else 0.0, extra))
     solved = d.get("solved", False)
     extra = {k: v for k, v in d.items() if k not in _PLAN_KEYS}
     return Plan(
@@ -247,6 +254,7 @@ def plan_to_dict(plan: Plan) -> dict:
                 "primitive": a.primitive.value,
                 "path": [[round(float(v), 6) for v in p] for p in a.path],
                 "cost": round(float(a.cost), 6),
+                **a.extra,
             }
             for a in plan.actions
         ],

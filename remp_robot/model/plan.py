@@ -21,6 +21,7 @@ class Action:
     primitive: Primitive
     path: np.ndarray  # (k, 3)
     cost: float = 0.0
+    extra: dict[str, Any] = field(default_factory=dict)  # unknown keys of a read action, kept
 
     @property
     def start(self) -> np.ndarray:

@@ -14,6 +14,11 @@ from remp_robot.planning.pushpath import PushPathPlanner
 from remp_robot.planning.sampling import PoseSampler
 
 
+def draw_seed(rng: np.random.Generator) -> int:
+    """A seed for a seeded sub-call (e.g. one OMPL query) drawn from ``rng``."""
+    return int(rng.integers(1, 2**31 - 1))
+
+
 class PlanningContext:
     """Everything a planner needs for one scene; built once per process."""
 

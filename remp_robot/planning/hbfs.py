@@ -38,8 +38,8 @@ from remp_robot.model.plan import Action, Plan
 from remp_robot.model.pose import interpolate_segment
 from remp_robot.model.scene import Scene
 from remp_robot.planning.api import PlanOptions, register
-from remp_robot.planning.context import PlanningContext
-from remp_robot.planning.costs import action_cost
+from remp_robot.planning.context import PlanningContext, draw_seed
+from remp_robot.planning.refine import refine_pushes
 from remp_robot.planning.parallel import DecisionPool
 
 log = logging.getLogger(__name__)
@@ -74,10 +74,6 @@ class _Clock:
         return max(0.0, min(cap, self.left()))
 
 
-def _seed(rng: np.random.Generator) -> int:
-    return int(rng.integers(1, 2**31 - 1))
-
-
 def decide(ctx: PlanningContext, state: np.ndarray, rng: np.random.Generator, deadline: float,
            keep: int = 6, random_only: bool = False) -> list[Candidate]:
     """One HBFS decision: the best few candidates of the first tier that has any.
@@ -102,7 +98,7 @@ def decide(ctx: PlanningContext, state: np.ndarray, rng: np.random.Generator, de
             continue
         if clock.left() <= 0:
             break
-        a = ctx.make_action(state, i, goal, _seed(rng), clock.push_time(search_t))
+        a = ctx.make_action(state, i, goal, draw_seed(rng), clock.push_time(search_t))
         if a is not None:
             tier1.append(Candidate(1, a.cost, a))
     if tier1:
@@ -145,7 +141,7 @@ def _random_actions(ctx: PlanningContext, state, polys, rng: np.random.Generator
         poses = ctx.sampler.candidates(state, j, rng, polys=polys)
         poses = poses[rng.permutation(len(poses))][: ctx.cfg.hbfs.random_samples]
         for p in poses[:MAX_PUSH_TRIES] if ctx.pushed[j] else poses[:1]:
-            a = ctx.make_action(state, j, p, _seed(rng), clock.push_time(search_t))
+            a = ctx.make_action(state, j, p, draw_seed(rng), clock.push_time(search_t))
             if a is not None:
                 out.append(Candidate(3, a.cost, a))
                 break
@@ -162,7 +158,7 @@ def _corridor(ctx: PlanningContext, state, i: int, goal, at_goal, rng, clock: _C
     ghost = state.copy()
     movable = [j for j in range(ctx.n) if j != i and not at_goal[j]]
     ghost[movable, 0] = FAR_AWAY
-    res = ctx.pushes.plan(ghost, i, goal, clock.push_time(ctx.cfg.push_path.search_time_s), _seed(rng))
+    res = ctx.pushes.plan(ghost, i, goal, clock.push_time(ctx.cfg.push_path.search_time_s), draw_seed(rng))
     return res.path if res.ok else np.array([state[i], goal])
 
 
@@ -197,7 +193,7 @@ def _displace(ctx: PlanningContext, state, polys, i: int, j: int, region, unfini
     for k in order:
         if clock.left() <= 0:
             break
-        a = ctx.make_action(state, j, poses[k], _seed(rng), clock.push_time(ctx.cfg.push_path.search_time_s))
+        a = ctx.make_action(state, j, poses[k], draw_seed(rng), clock.push_time(ctx.cfg.push_path.search_time_s))
         if a is None:
             continue
         out.append(Candidate(2, float(score[k] - est[k] + a.cost + extra), a))
@@ -263,29 +259,6 @@ def run_hbfs(scene: Scene, cfg: Config, opts: PlanOptions) -> Plan:
         robot_time_s=ctx.robot_time.plan_time(actions),
         extra={"status": status, "seed": opts.seed, "workers": opts.n_workers},
     )
-
-
-def refine_pushes(ctx: PlanningContext, scene: Scene, actions: list[Action], seed: int) -> list[Action]:
-    """Re-plan each non-straight push of a finished plan with the optimising planner.
-
-    The state before every action is replayed, and a refined path replaces the search
-    path only when it is valid there and shorter; so the plan stays valid.
-    """
-    state = scene.start_state
-    out = []
-    rng = np.random.default_rng(np.random.SeedSequence([seed, 7]))
-    for a in actions:
-        i = scene.index(a.object_id)
-        if a.primitive.value == "push" and len(a.path) > 2:
-            res = ctx.pushes.plan(state, i, a.end, ctx.cfg.push_path.search_time_s, _seed(rng), refine=True)
-            if res.ok:
-                cost = action_cost(a.primitive, res.path, ctx.cfg.costs)
-                if cost < a.cost:
-                    a = Action(a.object_id, a.primitive, res.path, cost)
-        out.append(a)
-        state = state.copy()
-        state[i] = a.end
-    return out
 
 
 @register("hbfs")

@@ -12,7 +12,7 @@ import logging
 import multiprocessing as mp
 import time
 from collections.abc import Callable
-from concurrent.futures import ProcessPoolExecutor, TimeoutError as FutureTimeout
+from concurrent.futures import Future, ProcessPoolExecutor, TimeoutError as FutureTimeout
 
 import numpy as np
 
@@ -78,3 +78,48 @@ class DecisionPool:
                 log.warning("a search worker overran its deadline; its answer is dropped")
                 out.append([])
         return out
+
+
+def _call(fn: Callable, args: tuple):
+    assert _worker_ctx is not None
+    return fn(_worker_ctx, *args)
+
+
+class JobPool:
+    """Asynchronous jobs ``fn(ctx, *args)`` on worker processes, each with its own context.
+
+    ``submit`` returns a :class:`concurrent.futures.Future`; with one worker the job
+    runs at once in-process and the future is already done (reproducible order).
+    """
+
+    def __init__(self, scene: Scene, cfg: Config, workers: int):
+        self.scene = scene
+        self.cfg = cfg
+        self.workers = max(1, int(workers))
+        self.ctx: PlanningContext | None = None
+        self._pool: ProcessPoolExecutor | None = None
+
+    def __enter__(self) -> "JobPool":
+        if self.workers == 1:
+            self.ctx = PlanningContext(self.scene, self.cfg)
+        else:
+            self._pool = ProcessPoolExecutor(
+                max_workers=self.workers, mp_context=mp.get_context("fork"),
+                initializer=_init_worker, initargs=(self.scene, self.cfg),
+            )
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if self._pool is not None:
+            self._pool.shutdown(wait=False, cancel_futures=True)
+            self._pool = None
+
+    def submit(self, fn: Callable, *args) -> Future:
+        if self._pool is not None:
+            return self._pool.submit(_call, fn, args)
+        fut: Future = Future()
+        try:
+            fut.set_result(fn(self.ctx, *args))
+        except Exception as e:  # surfaced by fut.result(), as from a worker
+            fut.set_exception(e)
+        return fut

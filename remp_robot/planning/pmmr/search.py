@@ -1,0 +1,299 @@
+"""One PMMR search: tree parallelism with virtual loss over a pool of workers.
+
+The tree lives in this process.  Selection walks down by Eq. 2 (virtual visits count
+as visits that returned nothing yet), adding a virtual visit to every node on the way;
+the selected node gets a new child from its sampled targets (progressive widening:
+``ceil(k · visits^alpha)`` children at most), and a worker makes the child's action
+and rolls out from it.  When the result comes back it is backed up along the path and
+the virtual visits are released.  Up to one simulation per worker is in flight.
+
+Rollouts that reach the goal are whole solutions (tree path + rollout actions): the
+best one is kept (fewest actions, then cost), and the search stops early once it has
+the action lower bound's length.
+"""
+from __future__ import annotations
+
+import logging
+import math
+import time
+from concurrent.futures import FIRST_COMPLETED, wait
+from dataclasses import dataclass
+
+import numpy as np
+
+from remp_robot.model.plan import Action
+from remp_robot.planning.context import PlanningContext
+from remp_robot.planning.lower_bound import dependency_graph
+from remp_robot.planning.parallel import JobPool
+from remp_robot.planning.pmmr.reward import object_rewards, returned_reward, state_reward
+from remp_robot.planning.pmmr.rollout import SimJob, SimResult, simulate
+from remp_robot.planning.pmmr.tree import Node, add_virtual, backup, release, reset_stats, ucb
+
+log = logging.getLogger(__name__)
+
+
+@dataclass
+class Solution:
+    actions: list[Action]
+    cost: float
+
+    def better_than(self, other: "Solution | None") -> bool:
+        return other is None or (len(self.actions), self.cost) < (len(other.actions), other.cost)
+
+
+@dataclass
+class SearchStats:
+    simulations: int = 0
+    failed_children: int = 0
+    immediate: int = 0
+    stop: str = "budget"
+
+
+class Search:
+    """A search tree over one scene, re-rooted after every committed action."""
+
+    def __init__(self, ctx: PlanningContext, pool: JobPool, rng: np.random.Generator, root_state: np.ndarray):
+        self.ctx = ctx
+        self.cfg = ctx.cfg.pmmr
+        self.pool = pool
+        self.rng = rng
+        n = ctx.n
+        self.max_depth = self.cfg.max_depth or 2 * n + 2
+        self.rollout_len = max(1, round(self.cfg.rollout_fraction * self.max_depth))
+        self.per_object = object_rewards(ctx.pushed, self.cfg)
+        self.root = self._node(np.asarray(root_state, dtype=float), 0, 0.0, None, None)
+        self.best: Solution | None = None
+        self.max_solution = 10**9  # longest solution worth keeping (actions left)
+        self._rebase()
+
+    # ------------------------------------------------------------------ nodes
+    def _node(self, state, depth, cost, parent, action) -> Node:
+        return Node(state=state, at_goal=self.ctx.model.at_goal_mask(state), depth=depth, cost=cost,
+                    parent=parent, action=action)
+
+    def _rebase(self) -> None:
+        self.base = float(self.per_object[self.root.at_goal].sum()) if self.cfg.base_reward else 0.0
+        self.lower_bound = dependency_graph(self.ctx.scene, self.root.state).lower_bound
+
+    def _targets(self, node: Node) -> list[tuple[int, np.ndarray]]:
+        """Sampled moves of a node, in the order children are made from them.
+
+        Direct-to-goal moves first; then, shuffled, the moves that need no path search
+        (pick-n-place, straight pushes); last, shuffled, a few pushes that need OMPL
+        (each may cost a push-path search, and many such targets are unreachable).
+        """
+        ctx = self.ctx
+        polys = ctx.model.polygons(node.state)
+        first, cheap, curved = [], [], []
+        for i in range(ctx.n):
+            poses = ctx.sampler.candidates(node.state, i, self.rng, at_goal=bool(node.at_goal[i]), polys=polys)
+            if len(poses) == 0:
+                continue
+            skip = 0
+            if not node.at_goal[i] and ctx.model.at_goal(i, poses[0]):
+                first.append((i, poses[0]))
+                skip = 1
+            others = poses[skip:]
+            if not ctx.pushed[i]:
+                cheap.extend((i, p) for p in others)
+                continue
+            straight = np.array([ctx.pushes.straight_valid(node.state, i, node.state[i], p, polys) for p in others],
+                                dtype=bool)
+            cheap.extend((i, p) for p in others[straight])
+            rest = others[~straight]
+            rest = rest[self.rng.permutation(len(rest))][: self.cfg.max_push_targets]
+            curved.extend((i, p) for p in rest)
+        cheap = [cheap[k] for k in self.rng.permutation(len(cheap))]
+        curved = [curved[k] for k in self.rng.permutation(len(curved))]
+        return first + cheap + curved
+
+    # ------------------------------------------------------------------ selection
+    def _select(self) -> tuple[list[Node], Node]:
+        node = self.root
+        path = [node]
+        cfg = self.cfg
+        while True:
+            if node.terminal or node.depth >= self.max_depth or node.dead:
+                return path, node
+            allowed = max(1, math.ceil(cfg.widening_k * (node.visits + node.virtual) ** cfg.widening_alpha))
+            can_grow = node.targets is None or len(node.targets) > 0
+            if can_grow and len(node.children) < allowed:
+                return path, node
+            live = [c for c in node.children if not (c.dead and c.visits > 0)] or node.children
+            if not live:
+                if not can_grow:
+                    node.dead = True
+                return path, node
+            node = max(live, key=lambda ch: ucb(ch, path[-1], cfg.c))
+            path.append(node)
+
+    def _leaf_reward(self, node: Node) -> float:
+        r = state_reward(node.at_goal, self.per_object, node.cost, self.base, self.cfg)
+        return returned_reward([r], node.depth, self.cfg)
+
+    # ------------------------------------------------------------------ results
+    def _accept(self, path: list[Node], parent: Node, res: SimResult, stats: SearchStats) -> None:
+        stats.simulations += 1
+        if res.action is None:
+            stats.failed_children += 1
+            release(path)
+            return
+        i = self.ctx.scene.index(res.action.object_id)
+        state = parent.state.copy()
+        state[i] = res.action.end
+        child = self._node(state, parent.depth + 1, parent.cost + res.action.cost, parent, res.action)
+        parent.children.append(child)
+        child.virtual += 1
+        backup(path + [child], res.reward, self.cfg.top_k)
+        if child.terminal or res.solved:
+            actions = child.path_actions() + list(res.rollout)
+            sol = Solution(actions, sum(a.cost for a in actions))
+            if len(actions) <= self.max_solution and sol.better_than(self.best):
+                self.best = sol
+                log.debug("pmmr: solution with %d actions (bound %d)", len(actions), self.lower_bound)
+
+    def inject(self, actions: list[Action]) -> None:
+        """Add a known solution from the root to the tree (e.g. a warm start).
+
+        Its nodes become children along the path, its reward is backed up once as if
+        a simulation had returned it, and it becomes the best solution.
+        """
+        node, path = self.root, [self.root]
+        for a in actions:
+            i = self.ctx.scene.index(a.object_id)
+            state = node.state.copy()
+            state[i] = a.end
+            child = self._node(state, node.depth + 1, node.cost + a.cost, node, a)
+            node.children.append(child)
+            node, path = child, path + [child]
+            if node.depth >= self.max_depth:
+                break
+        rewards = []
+        for n in path[1:]:
+            rewards.append(state_reward(n.at_goal, self.per_object, n.cost, self.base, self.cfg))
+        if rewards:
+            add_virtual(path)
+            backup(path, returned_reward(rewards, len(rewards), self.cfg), self.cfg.top_k)
+        sol = Solution(list(actions), sum(a.cost for a in actions))
+        if len(actions) <= self.max_solution and sol.better_than(self.best):
+            self.best = sol
+
+    # ------------------------------------------------------------------ search
+    def run(self, budget_s: float, hard_deadline: float | None = None) -> SearchStats:
+        """Search for ``budget_s`` seconds (or until an early stop) from the current root."""
+        cfg = self.cfg
+        stats = SearchStats()
+        start = time.monotonic()
+        deadline = start + budget_s if hard_deadline is None else min(start + budget_s, hard_deadline)
+        wall_deadline = time.time() + (deadline - time.monotonic())
+        in_flight: dict = {}
+        first_solution_visits: int | None = None if self.best is None else self.root.visits
+        workers = self.pool.workers
+        while True:
+            if time.monotonic() >= deadline:
+                break
+            stop = self._early_stop(first_solution_visits)
+            if stop:
+                stats.stop = stop
+                break
+            spins = 0
+            while len(in_flight) < workers and spins < 64:
+                spins += 1
+                path, node = self._select()
+                add_virtual(path)
+                if node.terminal or node.depth >= self.max_depth or node.dead:
+                    backup(path, self._leaf_reward(node), cfg.top_k)
+                    stats.immediate += 1
+                    continue
+                if node.targets is None:
+                    node.targets = self._targets(node)
+                if not node.targets:
+                    release(path)
+                    if not node.children:
+                        node.dead = True
+                    continue
+                i, target = node.targets.pop(0)
+                job = SimJob(node.state, i, target, node.depth + 1, node.cost, self.base, self.max_depth,
+                             self.rollout_len, int(self.rng.integers(1, 2**31 - 1)), wall_deadline)
+                in_flight[self.pool.submit(simulate, job)] = (path, node)
+            if not in_flight:
+                if self.root.dead or spins >= 64 and stats.simulations == 0 and stats.immediate > 10000:
+                    stats.stop = "exhausted"
+                    break
+                continue
+            done, _ = wait(list(in_flight), timeout=max(0.0, deadline - time.monotonic()),
+                           return_when=FIRST_COMPLETED)
+            for fut in done:
+                path, node = in_flight.pop(fut)
+                self._accept(path, node, fut.result(), stats)
+            if self.best is not None and first_solution_visits is None:
+                first_solution_visits = self.root.visits
+        for path, _node in in_flight.values():  # abandoned: their results are ignored
+            release(path)
+        return stats
+
+    def _early_stop(self, first_solution_visits: int | None) -> str | None:
+        cfg = self.cfg
+        root = self.root
+        if root.visits >= cfg.max_root_visits:
+            return "max_root_visits"
+        if self.best is not None:
+            if cfg.stop_at_lower_bound and len(self.best.actions) <= self.lower_bound:
+                return "lower_bound"
+            if first_solution_visits is not None and root.visits - first_solution_visits >= cfg.solution_visits:
+                return "solution_visits"
+        if any(c.terminal for c in root.children) and root.visits >= cfg.goal_child_visits:
+            return "goal_child"
+        return None
+
+    # ------------------------------------------------------------------ decisions
+    def best_child(self) -> Node | None:
+        kids = [c for c in self.root.children if c.visits > 0]
+        if not kids:
+            return None
+        goal = [c for c in kids if c.terminal]
+        if goal:
+            return min(goal, key=lambda c: c.action.cost)
+        return max(kids, key=lambda c: (c.q(), c.visits))
+
+    def solution_child(self) -> Node | None:
+        """The root child the best known solution starts with."""
+        if self.best is None or not self.best.actions:
+            return None
+        first = self.best.actions[0]
+        for c in self.root.children:
+            if c.action is first:
+                return c
+        # the solution came from a rollout below a child made with an equal move
+        i = self.ctx.scene.index(first.object_id)
+        state = self.root.state.copy()
+        state[i] = first.end
+        child = self._node(state, 1, first.cost, self.root, first)
+        self.root.children.append(child)
+        return child
+
+    def commit(self, child: Node) -> None:
+        """Make ``child`` the root (its subtree and sampled targets are kept, stats reset).
+
+        Rewards below it were measured against the old root's base reward and costs,
+        so they are discarded; what is reused is the expensive part, the states with
+        their validated actions (push paths) and sampled targets.  The best solution
+        is kept when it starts with the committed action.
+        """
+        moved = child.action
+        if self.best is not None and self.best.actions and self.best.actions[0] is moved:
+            self.best = Solution(self.best.actions[1:], self.best.cost - moved.cost)
+        else:
+            self.best = None
+        d0, c0 = child.depth, child.cost
+        child.parent = None
+        child.action = None
+        stack = [child]
+        while stack:
+            n = stack.pop()
+            n.depth -= d0
+            n.cost -= c0
+            stack.extend(n.children)
+        reset_stats(child)
+        self.root = child
+        self._rebase()
