@@ -175,6 +175,19 @@ def test_plan_readers_errors_name_the_file(tmp_path, plan_doc):
     assert "finite" in msg
 
 
+@pytest.mark.parametrize("oid", ["\n", "a\nb", "x\r", "\u2028", ""])
+def test_plan_errors_with_odd_object_ids_are_one_line(tmp_path, plan_doc, oid):
+    # the id of an action used to go into the message as is: a newline in it split the line
+    plan_doc["actions"][0]["object"] = oid
+    plan_doc["actions"][0]["primitive"] = "lift"
+    path = _write(tmp_path, plan_doc, "odd-id-plan.json")
+    with pytest.raises(PlanFormatError) as info:
+        read_plan(path)
+    msg = str(info.value)
+    assert len(msg.splitlines()) == 1 and str(path) in msg and "unknown primitive" in msg, msg
+    assert repr(oid) in msg
+
+
 @pytest.mark.parametrize("mutate, words", [
     (lambda d: d.update(format="remp-plan/2"), ["unknown format", "remp-plan/2"]),
     (lambda d: d.pop("actions"), ["missing key 'actions'"]),

@@ -16,9 +16,13 @@ from pathlib import Path
 
 import pytest
 
+import numpy as np
+
 from remp_robot.geometry.plan_check import check_plan
 from remp_robot.geometry.scene_rules import load_scene, scene_from_valid_dict
 from remp_robot.model.io import plan_from_dict
+from remp_robot.model.plan import Action, Plan
+from remp_robot.model.scene import Primitive
 
 DATA = Path(__file__).parent / "data"
 
@@ -260,12 +264,21 @@ def test_every_error_is_reported():
 
 
 def test_far_off_table_push_waypoint_is_cheap():
-    # before the fix, interpolating a push towards (1e6, 0.25) asked for 5e8 poses (minutes, GBs)
+    # before the fix, interpolating a push towards (1e6, 0.25) asked for 5e8 poses (minutes, GBs).
+    # The Plan is built directly: check_plan takes plans from planners too, not only from files
+    # (whose reader may bound coordinates).
     t0 = time.perf_counter()
-    for far in (1e6, 1e300, -1e12):
-        doc = plan(act("p", "push", [0.1, 0.25, 0.0], [far, 0.25, 0.0], [0.1, 0.45, 0.0]))
-        only_error(verdict(doc), "push path hits the table edge")
+    for far in (999.0, 1e6, 1e300, -1e12):
+        path = np.array([[0.1, 0.25, 0.0], [far, 0.25, 0.0], [0.1, 0.45, 0.0]])
+        v = check_plan(SCENE, Plan("corridor", "test", True, [Action("p", Primitive.PUSH, path)]))
+        only_error(v, "push path hits the table edge")
     assert time.perf_counter() - t0 < 5.0
+
+
+def test_odd_object_ids_give_one_line_errors():
+    v = verdict(plan(act("bad\nid", "pick_place", [0.2, 0.08, 0.0], [0.2, 0.42, 0.0])))
+    assert not v.valid and len(v.errors) == 1 and len(v.errors[0].splitlines()) == 1, v.errors
+    assert "unknown object" in v.errors[0] and "'bad\\nid'" in v.errors[0]
 
 
 def test_off_table_waypoint_still_reports_obstacles_between_on_table_waypoints():

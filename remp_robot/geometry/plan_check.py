@@ -63,7 +63,8 @@ def check_plan(scene: Scene, plan: Plan) -> PlanVerdict:
         return ", ".join("the table edge" if j < 0 else repr(ids[j]) for j in sorted(hits))
 
     for k, a in enumerate(plan.actions):
-        where = f"action {k} ({a.object_id}, {a.primitive.value})"
+        oid = a.object_id if a.object_id.isprintable() and a.object_id else repr(a.object_id)
+        where = f"action {k} ({oid}, {a.primitive.value})"
         if a.object_id not in index:
             errors.append(f"{where}: unknown object")
             continue

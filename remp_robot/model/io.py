@@ -65,6 +65,12 @@ def _short(value: Any) -> str:
     return text if len(text) <= 60 else text[:57] + "..."
 
 
+def _label(value: Any) -> str:
+    """An id as text for a one-line message: as is when printable, else quoted (repr)."""
+    text = str(value)
+    return text if text.isprintable() and text else repr(text)
+
+
 def _require(d: dict, key: str, where: str, error: type[Exception]) -> Any:
     if key not in d:
         raise error(f"{where}: missing key {key!r}")
@@ -211,17 +217,18 @@ def plan_from_dict(d: Any, source: str = "<plan>") -> Plan:
         oid = _require(a, "object", where, PlanFormatError)
         if not isinstance(oid, (str, int)) or isinstance(oid, bool):
             raise PlanFormatError(f"{where}: 'object' must be an object id string")
+        label = _label(oid)
         prim_raw = _require(a, "primitive", where, PlanFormatError)
         try:
             primitive = Primitive.parse(prim_raw if isinstance(prim_raw, str) else repr(prim_raw))
         except ValueError as e:
-            raise PlanFormatError(f"{where} ({oid}): {e}") from None
+            raise PlanFormatError(f"{where} ({label}): {e}") from None
         path = _require(a, "path", where, PlanFormatError)
         if not isinstance(path, list) or len(path) < 2:
-            raise PlanFormatError(f"{where} ({oid}): 'path' must be a list of at least two poses")
-        poses = np.array([_pose(p, f"{where} ({oid}): path", PlanFormatError) for p in path])
+            raise PlanFormatError(f"{where} ({label}): 'path' must be a list of at least two poses")
+        poses = np.array([_pose(p, f"{where} ({label}): path", PlanFormatError) for p in path])
         if primitive is Primitive.PICK_PLACE and len(poses) != 2:
-            raise PlanFormatError(f"{where} ({oid}): a pick_place path has exactly two poses, got {len(poses)}")
+            raise PlanFormatError(f"{where} ({label}): a pick_place path has exactly two poses, got {len(poses)}")
         cost = a.get("cost", 0.0)
         extra = {k2: v for k2, v in a.items() if k2 not in _ACTION_KEYS}
         actions.append(Action(str(oid), primitive, poses, float(cost) if _finite(cost) else 0.0, extra))
