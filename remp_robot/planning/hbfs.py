@@ -92,6 +92,7 @@ def decide(ctx: PlanningContext, state: np.ndarray, rng: np.random.Generator, de
 
     # Tier 1: straight to goal.
     tier1: list[Candidate] = []
+    stuck_corridors = []  # swept straight corridors of pushes whose free goal is unreachable
     for i in todo:
         goal = model.nearest_goal(i, state[i])  # the symmetric equivalent needing least turn
         if not model.valid_poses(state, i, goal[None], polys=polys)[0]:
@@ -101,6 +102,13 @@ def decide(ctx: PlanningContext, state: np.ndarray, rng: np.random.Generator, de
         a = ctx.make_action(state, i, goal, draw_seed(rng), clock.push_time(search_t))
         if a is not None:
             tier1.append(Candidate(1, a.cost, a))
+        elif ctx.pushed[i]:
+            stuck_corridors.append(_swept(ctx, i, np.array([state[i], goal])))
+    if tier1 and stuck_corridors:
+        # Do not put an object back on the way of a push that is waiting for it to clear.
+        way = shapely.union_all(stuck_corridors)
+        tier1 = [c for c in tier1
+                 if not shapely.intersects(way, ctx.goal_polys[ctx.scene.index(c.action.object_id)])]
     if tier1:
         return sorted(tier1, key=lambda c: c.key)[:keep]
 
@@ -116,9 +124,7 @@ def decide(ctx: PlanningContext, state: np.ndarray, rng: np.random.Generator, de
         if not blockers and ctx.pushed[i]:
             path = _corridor(ctx, state, i, goal, at_goal, rng, clock)
             blockers = sorted(j for j in model.path_conflicts(state, i, path) if j >= 0)
-            poses = np.concatenate([interpolate_segment(a, b, 0.01, math.radians(5), include_start=True)
-                                    for a, b in zip(path[:-1], path[1:])])
-            region = shapely.union_all(place_polygons(model.local[i], poses))
+            region = _swept(ctx, i, path)
         unfinished = [k for k in todo if k != i]
         for j in blockers:
             extra = AT_GOAL_PENALTY if at_goal[j] else 0.0
@@ -146,6 +152,13 @@ def _random_actions(ctx: PlanningContext, state, polys, rng: np.random.Generator
                 out.append(Candidate(3, a.cost, a))
                 break
     return out
+
+
+def _swept(ctx: PlanningContext, i: int, path: np.ndarray):
+    """The area object ``i``'s footprint sweeps along ``path`` (sampled every 1 cm / 5°)."""
+    poses = np.concatenate([interpolate_segment(a, b, 0.01, math.radians(5), include_start=True)
+                            for a, b in zip(path[:-1], path[1:])])
+    return shapely.union_all(place_polygons(ctx.model.local[i], poses))
 
 
 def _corridor(ctx: PlanningContext, state, i: int, goal, at_goal, rng, clock: _Clock) -> np.ndarray:
