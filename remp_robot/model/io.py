@@ -95,7 +95,7 @@ def _polygon(value: Any, where: str) -> np.ndarray:
         raise SceneFormatError(f"{where}: polygon is not simple (self-crossing or degenerate: {reason})")
     if poly.area <= 1e-8:
         raise SceneFormatError(f"{where}: polygon area {poly.area:.3g} m^2 is too small for a footprint "
-                               f"(at most 1e-8 m^2, 0.01 mm^2)")
+                               f"(it must exceed 1e-8 m^2 = 0.01 mm^2)")
     if not shapely.Polygon(pts).exterior.is_ccw:
         pts = pts[::-1].copy()  # normalise clockwise input to the format's orientation
     return pts
