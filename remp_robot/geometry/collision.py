@@ -92,7 +92,7 @@ class CollisionModel:
             [place_polygons(o.polygon, o.goal[None])[0] for o in scene.objects], dtype=object
         )
         self.pair_margin = self._pair_margins(scene, rules.margin_m)
-        self.symmetries = [symmetry_angles(o.polygon) for o in scene.objects]
+        self._symmetries: list[tuple[float, ...]] | None = None  # computed on first use
         self.centroids = np.array([shapely.Polygon(o.polygon).centroid.coords[0] for o in scene.objects])
 
     # ------------------------------------------------------------------ set-up
@@ -288,6 +288,13 @@ class CollisionModel:
             return True
         p = place_polygons(self.local[i], np.asarray(pose, dtype=float)[None])[0]
         return bool(iou(p, self._goal_polys[i]) >= GOAL_IOU)
+
+    @property
+    def symmetries(self) -> list[tuple[float, ...]]:
+        """Rotational symmetries of every footprint (see :func:`symmetry_angles`)."""
+        if self._symmetries is None:
+            self._symmetries = [symmetry_angles(o.polygon) for o in self.scene.objects]
+        return self._symmetries
 
     def goal_options(self, i: int) -> np.ndarray:
         """``(k, 3)``: the goal pose and its equivalents under the footprint's symmetry.

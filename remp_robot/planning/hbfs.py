@@ -126,6 +126,7 @@ def decide(ctx: PlanningContext, state: np.ndarray, rng: np.random.Generator, de
             blockers = sorted(j for j in model.path_conflicts(state, i, path) if j >= 0)
             region = _swept(ctx, i, path)
         unfinished = [k for k in todo if k != i]
+        log.debug("hbfs tier 2: %s blocked by %s", ctx.scene.ids[i], [ctx.scene.ids[j] for j in blockers])
         for j in blockers:
             extra = AT_GOAL_PENALTY if at_goal[j] else 0.0
             tier2.extend(_displace(ctx, state, polys, i, j, region, unfinished, rng, clock, hbfs, extra))
@@ -141,7 +142,11 @@ def _random_actions(ctx: PlanningContext, state, polys, rng: np.random.Generator
     """Up to ``count`` random valid actions, each on a different random object."""
     out: list[Candidate] = []
     search_t = ctx.cfg.push_path.search_time_s
-    for j in (int(j) for j in rng.permutation(ctx.n)):
+    # Unfinished objects first (random order), then the ones already at goal.
+    at_goal = ctx.model.at_goal_mask(state)
+    order = [int(j) for j in rng.permutation(ctx.n)]
+    order = [j for j in order if not at_goal[j]] + [j for j in order if at_goal[j]]
+    for j in order:
         if clock.left() <= 0 or len(out) >= count:
             break
         poses = ctx.sampler.candidates(state, j, rng, polys=polys)
@@ -187,6 +192,7 @@ def _displace(ctx: PlanningContext, state, polys, i: int, j: int, region, unfini
         sampled = sampled[: hbfs.blocker_samples + 64]
         poses = sampled[ctx.region_clear(region, j, sampled)][: hbfs.blocker_samples]
     if len(poses) == 0:
+        log.debug("hbfs tier 2: no pose for %s clears the way of %s", ctx.scene.ids[j], ctx.scene.ids[i])
         return []
     cfg = ctx.cfg.costs
     d = np.hypot(poses[:, 0] - state[j, 0], poses[:, 1] - state[j, 1])
@@ -243,6 +249,10 @@ def run_hbfs(scene: Scene, cfg: Config, opts: PlanOptions) -> Plan:
                 deadline = min(deadline, t0 + opts.time_limit_s)
             chosen = None
             for random_only in (False, True):
+                if random_only:  # a fresh (bounded) budget for the fallback
+                    deadline = time.monotonic() + budget
+                    if opts.time_limit_s is not None:
+                        deadline = min(deadline, t0 + opts.time_limit_s)
                 seeds = root_seq.spawn(1)[0].spawn(opts.n_workers)
                 answers = pool.decide(state, seeds, deadline, random_only=random_only)
                 ranked = sorted((c for ans in answers for c in ans), key=lambda c: c.key)
@@ -252,7 +262,7 @@ def run_hbfs(scene: Scene, cfg: Config, opts: PlanOptions) -> Plan:
                     if _state_key(nxt) not in visited:
                         chosen, state = c, nxt
                         break
-                if chosen is not None or time.monotonic() >= deadline:
+                if chosen is not None:
                     break
             if chosen is None:
                 status = "stuck"
