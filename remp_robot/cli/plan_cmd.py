@@ -28,6 +28,10 @@ def plan(
     max_actions: Optional[int] = typer.Option(None, "--max-actions", min=1),
     time_limit: Optional[float] = typer.Option(None, "--time-limit", min=0.001,
                                                help="hard bound on the whole plan (s)"),
+    max_depth: Optional[int] = typer.Option(None, "--max-depth", min=1,
+                                            help="PMMR tree depth D (default 2N+2; Table II: 3)"),
+    no_base_reward: bool = typer.Option(False, "--no-base-reward", help="PMMR without R_b (Table II ablation)"),
+    no_warm_start: bool = typer.Option(False, "--no-warm-start", help="PMMR as in the paper, without the HBFS seed"),
     config: Optional[Path] = typer.Option(None, "--config", help="YAML config overriding the defaults"),
     overrides: List[str] = typer.Option([], "--set", help="override a config key: section.key=value"),
     as_json: bool = typer.Option(False, "--json", help="print one JSON object"),
@@ -38,7 +42,14 @@ def plan(
     names = planner_names()
     if planner not in names:
         fail_input(f"unknown planner {planner!r} (valid: {', '.join(names)})")
-    cfg = load_config(config, overrides)
+    flags = list(overrides)
+    if max_depth is not None:
+        flags.append(f"pmmr.max_depth={max_depth}")
+    if no_base_reward:
+        flags.append("pmmr.base_reward=false")
+    if no_warm_start:
+        flags.append("pmmr.warm_start=none")
+    cfg = load_config(config, flags)
     scene = load_scene(scene_path)
     opts = PlanOptions(seed=cfg.seed if seed is None else seed, workers=workers, budget_s=budget, mode=mode,
                        max_actions=max_actions, time_limit_s=time_limit)
