@@ -92,3 +92,25 @@ def test_symmetry_and_equivalent_goal():
     assert abs(math.remainder(g[2] - 3.0, 2 * math.pi)) < abs(math.remainder(0.1 - 3.0, 2 * math.pi))
     assert m.at_goal(0, g)
     assert not m.at_goal(0, [0.5, 0.3, 0.1 + math.pi / 2])
+
+
+def test_pair_margin_covers_mixed_start_goal_states():
+    # a's goal sits 1 mm from b's start: "a at goal, b still at start" must be valid
+    scene = make_scene(
+        obj("a", rect(0.10, 0.10), [0.10, 0.10, 0], [0.20, 0.40, 0]),
+        obj("b", rect(0.10, 0.10), [0.301, 0.40, 0], [0.60, 0.10, 0]),
+    )
+    m = CollisionModel(scene, Rules.planner(0.004))
+    assert m.pair_margin[0, 1] == pytest.approx(0.0009, abs=1e-6)
+    mixed = np.array([scene.goal_state[0], scene.start_state[1]])
+    assert m.state_conflicts(mixed) == []
+
+
+def test_pair_margin_ignores_overlapping_start_goal_pairs():
+    # a's goal overlaps b's start (a dependency): that mix never exists, keep the full margin
+    scene = make_scene(
+        obj("a", rect(0.10, 0.10), [0.10, 0.10, 0], [0.40, 0.40, 0]),
+        obj("b", rect(0.10, 0.10), [0.42, 0.40, 0], [0.60, 0.10, 0]),
+    )
+    m = CollisionModel(scene, Rules.planner(0.004))
+    assert m.pair_margin[0, 1] == pytest.approx(0.004)

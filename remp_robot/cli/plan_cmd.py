@@ -11,7 +11,7 @@ from remp_robot.cli.main import app
 from remp_robot.config import load_config
 from remp_robot.geometry.plan_check import check_plan
 from remp_robot.geometry.scene_rules import load_scene
-from remp_robot.model.io import plan_to_dict, write_json
+from remp_robot.model.io import plan_from_dict, plan_to_dict, write_json
 from remp_robot.planning.api import Mode, PlanOptions, plan_scene, planner_names
 
 
@@ -54,11 +54,12 @@ def plan(
     opts = PlanOptions(seed=cfg.seed if seed is None else seed, workers=workers, budget_s=budget, mode=mode,
                        max_actions=max_actions, time_limit_s=time_limit)
     result = plan_scene(scene, planner, cfg, opts)
-    verdict = check_plan(scene, result)
+    doc = plan_to_dict(result)
+    verdict = check_plan(scene, plan_from_dict(doc))  # the plan as written (rounded), not in memory
     if not verdict.valid:  # a planner bug, never expected: say so loudly and do not claim success
         raise RuntimeError(f"planner {planner} produced an invalid plan: {verdict.errors[0]}")
     if out is not None:
-        write_json(out, plan_to_dict(result))
+        write_json(out, doc)
     payload = {
         "solved": result.solved,
         "actions": result.n_actions,

@@ -39,6 +39,7 @@ class Rules:
 
     margin_m: float = 0.0
     contain_tol_m: float = CONTAIN_TOL_M
+    overlap_tol_m2: float = OVERLAP_TOL_M2
     step_m: float = PATH_STEP_M
     step_rad: float = PATH_STEP_RAD
 
@@ -50,7 +51,8 @@ class Rules:
     def planner(margin_m: float) -> "Rules":
         # A hair inside the format's containment tolerance, so that every planner-valid
         # pose is format-valid after the 1e-6 rounding of written files.
-        return Rules(margin_m=margin_m, contain_tol_m=CONTAIN_TOL_M - 2e-6)
+        # Likewise half the format's overlap tolerance, for pairs that keep no margin.
+        return Rules(margin_m=margin_m, contain_tol_m=CONTAIN_TOL_M - 2e-6, overlap_tol_m2=0.5 * OVERLAP_TOL_M2)
 
 
 def symmetry_angles(polygon: np.ndarray, min_iou: float = 0.995) -> tuple[float, ...]:
@@ -102,10 +104,14 @@ class CollisionModel:
         np.fill_diagonal(m, 0.0)
         if margin <= 0:
             return np.zeros((n, n))
-        for state in (scene.start_state, scene.goal_state):
-            polys = self.polygons(state)
-            gaps = shapely.distance(polys[:, None], polys[None, :])
-            m = np.minimum(m, 0.9 * gaps)
+        start, goal = self.polygons(scene.start_state), self.polygons(scene.goal_state)
+        for polys in (start, goal):
+            m = np.minimum(m, 0.9 * shapely.distance(polys[:, None], polys[None, :]))
+        # Mixed states (one object already at its goal, the other still at its start)
+        # must be valid too; pairs whose start and goal overlap can never coexist there.
+        cross = shapely.distance(start[:, None], goal[None, :])
+        cross = np.minimum(cross, cross.T)
+        m = np.where(cross > 0, np.minimum(m, 0.9 * cross), m)
         np.fill_diagonal(m, 0.0)
         return np.maximum(m, 0.0)
 
@@ -163,7 +169,7 @@ class CollisionModel:
             touching = shapely.intersects(a[zero], other[zero])
             idx = np.nonzero(zero)[0][touching]
             if len(idx):
-                hit[idx] = shapely.area(shapely.intersection(a[idx], other[idx])) > OVERLAP_TOL_M2
+                hit[idx] = shapely.area(shapely.intersection(a[idx], other[idx])) > self.rules.overlap_tol_m2
         out[near_k[hit], js[near_c][hit]] = True
         return out
 
@@ -234,6 +240,7 @@ class CollisionModel:
         template = shapely.Polygon(ring)
         coords = np.empty((len(ring), 2))
         tol = self.rules.contain_tol_m - edge_margin_m
+        overlap_tol = self.rules.overlap_tol_m2
         lo_x, lo_y, hi_x, hi_y = -tol, -tol, self.width + tol, self.depth + tol
         r_i = float(self.radius[i])
         # Bounding circles: (x_j, y_j, squared reach) of every other object.
@@ -265,7 +272,7 @@ class CollisionModel:
                 elif g.intersects(moving):
                     # touching is allowed: overlap means area above the tolerance, per object
                     for j in js:
-                        if polys[j].intersects(moving) and polys[j].intersection(moving).area > OVERLAP_TOL_M2:
+                        if polys[j].intersects(moving) and polys[j].intersection(moving).area > overlap_tol:
                             return False
             return True
 

@@ -99,10 +99,11 @@ def decide(ctx: PlanningContext, state: np.ndarray, rng: np.random.Generator, de
             continue
         if clock.left() <= 0:
             break
+        full_search = clock.left() >= search_t  # a failure with less time proves little
         a = ctx.make_action(state, i, goal, draw_seed(rng), clock.push_time(search_t))
         if a is not None:
             tier1.append(Candidate(1, a.cost, a))
-        elif ctx.pushed[i]:
+        elif ctx.pushed[i] and full_search:
             stuck_corridors.append(_swept(ctx, i, np.array([state[i], goal])))
     if tier1 and stuck_corridors:
         # Do not put an object back on the way of a push that is waiting for it to clear.
@@ -222,12 +223,16 @@ def _displace(ctx: PlanningContext, state, polys, i: int, j: int, region, unfini
 
 def _state_key(state: np.ndarray) -> tuple:
     """A coarse signature of a state (1 mm, ~0.6°) for loop avoidance."""
-    q = np.column_stack([np.round(state[:, :2] * 1000), np.round(np.remainder(state[:, 2], 2 * math.pi) * 100)])
+    turn = np.round(np.remainder(state[:, 2], 2 * math.pi) * 100) % round(200 * math.pi)
+    q = np.column_stack([np.round(state[:, :2] * 1000), turn])
     return tuple(q.astype(np.int64).ravel().tolist())
 
 
-def run_hbfs(scene: Scene, cfg: Config, opts: PlanOptions) -> Plan:
-    """Plan ``scene`` with receding-horizon parallel HBFS."""
+def run_hbfs(scene: Scene, cfg: Config, opts: PlanOptions, refine: bool = True) -> Plan:
+    """Plan ``scene`` with receding-horizon parallel HBFS.
+
+    ``refine``: re-plan the curved pushes of a solved plan for execution (off when the
+    plan only seeds another planner)."""
     t0 = time.monotonic()
     max_actions = opts.max_actions or cfg.hbfs.max_actions
     budget = opts.budget_s or cfg.hbfs.decision_budget_s
@@ -237,7 +242,8 @@ def run_hbfs(scene: Scene, cfg: Config, opts: PlanOptions) -> Plan:
     visited = {_state_key(state)}
     status = "max_actions"
     root_seq = np.random.SeedSequence(opts.seed)
-    with DecisionPool(decide, scene, cfg, opts.n_workers) as pool:
+    workers = opts.workers or cfg.hbfs.workers or opts.n_workers
+    with DecisionPool(decide, scene, cfg, workers) as pool:
         for step in range(max_actions):
             if ctx.model.at_goal_mask(state).all():
                 break
@@ -253,7 +259,7 @@ def run_hbfs(scene: Scene, cfg: Config, opts: PlanOptions) -> Plan:
                     deadline = time.monotonic() + budget
                     if opts.time_limit_s is not None:
                         deadline = min(deadline, t0 + opts.time_limit_s)
-                seeds = root_seq.spawn(1)[0].spawn(opts.n_workers)
+                seeds = root_seq.spawn(1)[0].spawn(workers)
                 answers = pool.decide(state, seeds, deadline, random_only=random_only)
                 ranked = sorted((c for ans in answers for c in ans), key=lambda c: c.key)
                 for c in ranked:
@@ -273,14 +279,16 @@ def run_hbfs(scene: Scene, cfg: Config, opts: PlanOptions) -> Plan:
             log.debug("hbfs step %d: tier %d %s %s", step, chosen.tier, chosen.action.object_id,
                       chosen.action.primitive.value)
     solved = bool(ctx.model.at_goal_mask(state).all())
-    actions = refine_pushes(ctx, scene, actions, opts.seed) if solved else actions
+    if solved and refine:
+        limit = None if opts.time_limit_s is None else t0 + opts.time_limit_s
+        actions = refine_pushes(ctx, scene, actions, opts.seed, deadline=limit)
     if solved:
         status = "solved"
     return Plan(
         scene=scene.name, planner="hbfs", solved=solved, actions=actions,
         plan_time_s=time.monotonic() - t0,
         robot_time_s=ctx.robot_time.plan_time(actions),
-        extra={"status": status, "seed": opts.seed, "workers": opts.n_workers},
+        extra={"status": status, "seed": opts.seed, "workers": workers},
     )
 
 

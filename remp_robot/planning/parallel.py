@@ -76,6 +76,10 @@ class DecisionPool:
                 out.append(f.result(timeout=max(0.0, deadline - time.monotonic()) + 1.0))
             except FutureTimeout:
                 log.warning("a search worker overran its deadline; its answer is dropped")
+                f.cancel()
+                out.append([])
+            except Exception as e:  # a crashed worker (e.g. BrokenProcessPool) or a raised error
+                log.warning("a search worker failed (%s: %s); its answer is dropped", type(e).__name__, e)
                 out.append([])
         return out
 

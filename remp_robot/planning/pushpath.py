@@ -158,13 +158,13 @@ class PushPathPlanner:
         return self._extract(ss, start, goal)
 
     def _optimise(self, state, i, start, goal, polys, seed) -> np.ndarray | None:
+        ou.RNG.setSeed(int(seed * 7 + 3) % (2**31 - 1) + 1)  # before any planner object exists
         ss, si = self._setup(state, i, start, goal, polys)
         ss.setOptimizationObjective(ob.PathLengthOptimizationObjective(si))
         planner = _OPTIMIZERS[self.cfg.execute_planner](si)
         if hasattr(planner, "setRange"):
             planner.setRange(self.cfg.range_m)
         ss.setPlanner(planner)
-        ou.RNG.setSeed(int(seed * 7 + 3) % (2**31 - 1) + 1)
         ss.solve(self.cfg.execute_time_s)
         if not ss.haveExactSolutionPath():
             return None
@@ -172,6 +172,12 @@ class PushPathPlanner:
             ss.simplifySolution(self.cfg.simplify_time_s)
         path = self._extract(ss, start, goal)
         return path if self._verified(state, i, path, polys) else None
+
+    def optimise(self, state: np.ndarray, i: int, goal: np.ndarray, seed: int) -> np.ndarray | None:
+        """A short valid push path for the executed plan (optimising planner + simplifier),
+        or ``None``; takes about ``execute_time_s + simplify_time_s``."""
+        start = np.asarray(state[i], dtype=float)
+        return self._optimise(state, i, start, np.asarray(goal, dtype=float), self.model.polygons(state), seed)
 
 
 def _length(path: np.ndarray) -> float:

@@ -77,7 +77,7 @@ def run_pmmr(scene: Scene, cfg: Config, opts: PlanOptions) -> Plan:
         solved = bool(ctx.model.at_goal_mask(state).all()) and len(actions) <= max_actions
         if solved:
             status = "solved"
-            actions = refine_pushes(ctx, scene, actions, opts.seed)
+            actions = refine_pushes(ctx, scene, actions, opts.seed, deadline=hard)
         robot_time = ctx.robot_time.plan_time(actions)
     return Plan(
         scene=scene.name, planner="pmmr", solved=solved, actions=actions,
@@ -99,7 +99,7 @@ def _warm_start(scene: Scene, cfg: Config, opts: PlanOptions, workers: int, hard
     if limit <= 0:
         return None
     plan = run_hbfs(scene, cfg, PlanOptions(seed=opts.seed, workers=workers, time_limit_s=limit,
-                                            max_actions=opts.max_actions or cfg.pmmr.max_actions))
+                                            max_actions=opts.max_actions or cfg.pmmr.max_actions), refine=False)
     log.info("pmmr: warm start from hbfs: %s, %d actions", "solved" if plan.solved else "unsolved", plan.n_actions)
     return plan if plan.solved else None
 

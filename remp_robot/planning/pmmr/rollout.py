@@ -29,6 +29,7 @@ class SimJob:
     rollout_len: int
     seed: int
     deadline_wall: float  # time.time() after which the rollout stops
+    push_time_s: float  # bound of the child's push-path search
 
 
 @dataclass(frozen=True)
@@ -79,7 +80,7 @@ def simulate(ctx: PlanningContext, job: SimJob) -> SimResult:
     rng = np.random.default_rng(job.seed)
     cfg = ctx.cfg.pmmr
     i = job.object_index
-    action = ctx.make_action(job.parent_state, i, job.target, draw_seed(rng), ctx.cfg.push_path.search_time_s)
+    action = ctx.make_action(job.parent_state, i, job.target, draw_seed(rng), job.push_time_s)
     if action is None:
         return SimResult(None, 0.0, [], False)
     per_object = object_rewards(ctx.pushed, cfg)

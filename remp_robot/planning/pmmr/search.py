@@ -22,7 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from remp_robot.model.plan import Action
-from remp_robot.planning.context import PlanningContext
+from remp_robot.planning.context import PlanningContext, draw_seed
 from remp_robot.planning.lower_bound import dependency_graph
 from remp_robot.planning.parallel import JobPool
 from remp_robot.planning.pmmr.reward import object_rewards, returned_reward, state_reward
@@ -108,22 +108,31 @@ class Search:
         return first + cheap + curved
 
     # ------------------------------------------------------------------ selection
-    def _select(self) -> tuple[list[Node], Node]:
+    def _select(self) -> tuple[list[Node], Node, str]:
+        """Walk down by Eq. 2; returns the path, its last node and what to do there.
+
+        ``"grow"``: make a new child of the node; ``"leaf"``: evaluate the node's own
+        state (goal, depth limit, or no move left); ``"busy"``: the only way on is a
+        child still being made, wait for it.
+        """
         node = self.root
         path = [node]
         cfg = self.cfg
         while True:
             if node.terminal or node.depth >= self.max_depth or node.dead:
-                return path, node
+                return path, node, "leaf"
             allowed = max(1, math.ceil(cfg.widening_k * (node.visits + node.virtual) ** cfg.widening_alpha))
             can_grow = node.targets is None or len(node.targets) > 0
             if can_grow and len(node.children) < allowed:
-                return path, node
-            live = [c for c in node.children if not (c.dead and c.visits > 0)] or node.children
+                return path, node, "grow"
+            live = [c for c in node.children if not c.dead]
             if not live:
-                if not can_grow:
-                    node.dead = True
-                return path, node
+                if can_grow:
+                    return path, node, "grow"
+                if node.pending:
+                    return path, node, "busy"
+                node.dead = True  # no valid move from here, and none on the way
+                return path, node, "leaf"
             node = max(live, key=lambda ch: ucb(ch, path[-1], cfg.c))
             path.append(node)
 
@@ -187,7 +196,10 @@ class Search:
         deadline = start + budget_s if hard_deadline is None else min(start + budget_s, hard_deadline)
         wall_deadline = time.time() + (deadline - time.monotonic())
         in_flight: dict = {}
-        first_solution_visits: int | None = None if self.best is None else self.root.visits
+        # "solution_visits" counts from a solution found in this search (not one inherited
+        # from a warm start or an earlier decision).
+        best_at_start = self.best
+        first_solution_visits: int | None = None
         workers = self.pool.workers
         while True:
             if time.monotonic() >= deadline:
@@ -197,38 +209,50 @@ class Search:
                 stats.stop = stop
                 break
             spins = 0
-            while len(in_flight) < workers and spins < 64:
+            while len(in_flight) < workers and spins < 64 and time.monotonic() < deadline:
                 spins += 1
-                path, node = self._select()
+                path, node, kind = self._select()
+                if kind == "busy":
+                    break
                 add_virtual(path)
-                if node.terminal or node.depth >= self.max_depth or node.dead:
+                if kind == "leaf":
                     backup(path, self._leaf_reward(node), cfg.top_k)
                     stats.immediate += 1
                     continue
                 if node.targets is None:
                     node.targets = self._targets(node)
                 if not node.targets:
-                    release(path)
-                    if not node.children:
-                        node.dead = True
+                    release(path)  # the next selection sees the node as exhausted
                     continue
                 i, target = node.targets.pop(0)
+                push_time = min(self.ctx.cfg.push_path.search_time_s, max(0.01, deadline - time.monotonic()))
                 job = SimJob(node.state, i, target, node.depth + 1, node.cost, self.base, self.max_depth,
-                             self.rollout_len, int(self.rng.integers(1, 2**31 - 1)), wall_deadline)
+                             self.rollout_len, draw_seed(self.rng), wall_deadline, push_time)
+                node.pending += 1
                 in_flight[self.pool.submit(simulate, job)] = (path, node)
+            if self.root.dead:
+                stats.stop = "exhausted"
+                break
             if not in_flight:
-                if self.root.dead or spins >= 64 and stats.simulations == 0 and stats.immediate > 10000:
-                    stats.stop = "exhausted"
-                    break
                 continue
             done, _ = wait(list(in_flight), timeout=max(0.0, deadline - time.monotonic()),
                            return_when=FIRST_COMPLETED)
             for fut in done:
                 path, node = in_flight.pop(fut)
-                self._accept(path, node, fut.result(), stats)
-            if self.best is not None and first_solution_visits is None:
+                node.pending -= 1
+                try:
+                    res = fut.result()
+                except Exception as e:  # a worker that crashed or raised: the child is lost
+                    log.warning("pmmr: a simulation failed (%s: %s)", type(e).__name__, e)
+                    release(path)
+                    stats.failed_children += 1
+                    continue
+                self._accept(path, node, res, stats)
+            if self.best is not best_at_start and first_solution_visits is None:
                 first_solution_visits = self.root.visits
-        for path, _node in in_flight.values():  # abandoned: their results are ignored
+        for fut, (path, node) in in_flight.items():  # abandoned: their results are ignored
+            fut.cancel()
+            node.pending -= 1
             release(path)
         return stats
 

@@ -31,7 +31,8 @@ class Node:
     visits: int = 0
     virtual: int = 0
     top: list[float] = field(default_factory=list)  # min-heap of the best rewards
-    dead: bool = False  # no valid child can be made
+    dead: bool = False  # no valid move from here (targets used up, none pending, no live child)
+    pending: int = 0  # children being made by workers right now
 
     @property
     def terminal(self) -> bool:
@@ -89,6 +90,6 @@ def reset_stats(root: Node) -> None:
     stack = [root]
     while stack:
         n = stack.pop()
-        n.visits = n.virtual = 0
+        n.visits = n.virtual = n.pending = 0
         n.top = []
         stack.extend(n.children)
