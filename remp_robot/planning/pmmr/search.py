@@ -243,7 +243,7 @@ class Search:
                 try:
                     res = fut.result()
                 except Exception as e:  # a worker that crashed or raised: the child is lost
-                    log.warning("pmmr: a simulation failed (%s: %s)", type(e).__name__, e)
+                    log.error("pmmr: a simulation failed (%s: %s)", type(e).__name__, e, exc_info=e)
                     release(path)
                     stats.failed_children += 1
                     continue
