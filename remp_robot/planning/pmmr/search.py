@@ -71,6 +71,14 @@ class Search:
         return Node(state=state, at_goal=self.ctx.model.at_goal_mask(state), depth=depth, cost=cost,
                     parent=parent, action=action)
 
+    def _child(self, parent: Node, action: Action) -> Node:
+        """A new child of ``parent`` reached by ``action`` (added to its children)."""
+        state = parent.state.copy()
+        state[self.ctx.scene.index(action.object_id)] = action.end
+        child = self._node(state, parent.depth + 1, parent.cost + action.cost, parent, action)
+        parent.children.append(child)
+        return child
+
     def _rebase(self) -> None:
         self.base = float(self.per_object[self.root.at_goal].sum()) if self.cfg.base_reward else 0.0
         self.lower_bound = dependency_graph(self.ctx.scene, self.root.state).lower_bound
@@ -147,12 +155,8 @@ class Search:
             stats.failed_children += 1
             release(path)
             return
-        i = self.ctx.scene.index(res.action.object_id)
-        state = parent.state.copy()
-        state[i] = res.action.end
-        child = self._node(state, parent.depth + 1, parent.cost + res.action.cost, parent, res.action)
-        parent.children.append(child)
-        child.virtual += 1
+        child = self._child(parent, res.action)
+        child.virtual += 1  # the child joins the simulation's path before the backup
         backup(path + [child], res.reward, self.cfg.top_k)
         if child.terminal or res.solved:
             actions = child.path_actions() + list(res.rollout)
@@ -169,12 +173,8 @@ class Search:
         """
         node, path = self.root, [self.root]
         for a in actions:
-            i = self.ctx.scene.index(a.object_id)
-            state = node.state.copy()
-            state[i] = a.end
-            child = self._node(state, node.depth + 1, node.cost + a.cost, node, a)
-            node.children.append(child)
-            node, path = child, path + [child]
+            node = self._child(node, a)
+            path.append(node)
             if node.depth >= self.max_depth:
                 break
         rewards = []
@@ -288,13 +288,8 @@ class Search:
         for c in self.root.children:
             if c.action is first:
                 return c
-        # the solution came from a rollout below a child made with an equal move
-        i = self.ctx.scene.index(first.object_id)
-        state = self.root.state.copy()
-        state[i] = first.end
-        child = self._node(state, 1, first.cost, self.root, first)
-        self.root.children.append(child)
-        return child
+        # the solution's first move came from a rollout: add it to the tree
+        return self._child(self.root, first)
 
     def commit(self, child: Node) -> None:
         """Make ``child`` the root (its subtree and sampled targets are kept, stats reset).
