@@ -143,3 +143,20 @@ def test_reproducible_with_one_worker_when_stopped_by_counts():
     assert [x.object_id for x in a.actions] == [x.object_id for x in b.actions]
     assert all(np.allclose(x.path, y.path) for x, y in zip(a.actions, b.actions))
     assert all(math.isfinite(x.cost) for x in a.actions)
+
+
+def test_injected_solution_is_followed_and_kept_across_commits(swap_scene):
+    cfg = load_config(None, PURE)
+    hbfs_plan = plan_scene(swap_scene, "hbfs", cfg, PlanOptions(seed=0, workers=1))
+    assert hbfs_plan.solved
+    with JobPool(swap_scene, cfg, 1) as pool:
+        search = Search(pool.ctx, pool, np.random.default_rng(0), swap_scene.start_state)
+        search.inject(hbfs_plan.actions)
+        assert search.best is not None and len(search.best.actions) == hbfs_plan.n_actions
+        assert search.root.visits == 1 and search.root.virtual == 0
+        first = search.solution_child()
+        assert first.action is hbfs_plan.actions[0]
+        search.commit(first)
+        assert search.root is first and search.root.depth == 0 and search.root.cost == 0
+        assert len(search.best.actions) == hbfs_plan.n_actions - 1
+        assert search.best.actions[0] is hbfs_plan.actions[1]
