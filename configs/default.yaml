@@ -21,7 +21,6 @@ robot_time:
   push_speed_m_s: 0.05
   push_accel_m_s2: 0.25
   wrist_speed_rad_s: 1.0
-  approach_m: 0.05
   lift_clearance_m: 0.05
   vacuum_on_s: 0.35
   vacuum_off_s: 0.25
