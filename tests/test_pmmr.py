@@ -7,7 +7,6 @@ import pytest
 from remp_robot.config import load_config
 from remp_robot.geometry.plan_check import check_plan
 from remp_robot.planning.api import Mode, PlanOptions, plan_scene
-from remp_robot.planning.context import PlanningContext
 from remp_robot.planning.parallel import JobPool
 from remp_robot.planning.pmmr.reward import (object_rewards, random_action_probability, returned_reward,
                                              state_reward)

@@ -20,10 +20,23 @@ from remp_robot.model.pose import angle_diff, path_length_xy, path_rotation
 from remp_robot.model.scene import Primitive, Scene
 
 
+def straight_move_costs(primitive: Primitive, start: np.ndarray, targets: np.ndarray,
+                        cfg: CostConfig) -> np.ndarray:
+    """``(k,)`` costs of moving from ``start`` to each of ``targets`` (``(k, 3)``).
+
+    Exact for pick-n-place; for a push it is the cost of the straight push, a lower
+    bound on any push path to that target.
+    """
+    targets = np.atleast_2d(np.asarray(targets, dtype=float))
+    d = np.hypot(targets[:, 0] - start[0], targets[:, 1] - start[1])
+    if primitive is Primitive.PUSH:
+        return cfg.push_fixed + cfg.push_per_m * d
+    r = np.abs(angle_diff(start[2], targets[:, 2]))
+    return cfg.pick_fixed + cfg.pick_per_m * np.maximum(d, cfg.pick_rot_m_per_rad * r)
+
+
 def pick_place_cost(a: np.ndarray, b: np.ndarray, cfg: CostConfig) -> float:
-    d = math.hypot(float(b[0] - a[0]), float(b[1] - a[1]))
-    r = abs(float(angle_diff(a[2], b[2])))
-    return cfg.pick_fixed + cfg.pick_per_m * max(d, cfg.pick_rot_m_per_rad * r)
+    return float(straight_move_costs(Primitive.PICK_PLACE, np.asarray(a, dtype=float), b, cfg)[0])
 
 
 def push_cost(path: np.ndarray, cfg: CostConfig) -> float:

@@ -274,7 +274,6 @@ def _away(c: _Construction, i: int, poses: np.ndarray, cfg: GeneratorConfig) -> 
 
 def _reach_from(c: _Construction, i: int) -> set[int]:
     """Objects reachable from ``i`` in the current dependency graph, not through ``i``."""
-    n = c.model.n
     cur = c.model.polygons(c.state)
     over = shapely.area(shapely.intersection(c.goal_polys[:, None], cur[None, :])) > OVERLAP_TOL_M2
     np.fill_diagonal(over, False)

@@ -39,6 +39,7 @@ from remp_robot.model.pose import interpolate_segment
 from remp_robot.model.scene import Scene
 from remp_robot.planning.api import PlanOptions, register
 from remp_robot.planning.context import PlanningContext, draw_seed
+from remp_robot.planning.costs import straight_move_costs
 from remp_robot.planning.refine import refine_pushes
 from remp_robot.planning.parallel import DecisionPool
 
@@ -184,7 +185,6 @@ def _corridor(ctx: PlanningContext, state, i: int, goal, at_goal, rng, clock: _C
 def _displace(ctx: PlanningContext, state, polys, i: int, j: int, region, unfinished: list[int],
               rng: np.random.Generator, clock: _Clock, hbfs, extra: float = 0.0) -> list[Candidate]:
     """Tier-2 candidates moving blocker ``j`` off ``region`` (``i``'s goal or corridor)."""
-    model = ctx.model
     others_goals = [k for k in unfinished if k != j]
     poses = ctx.sampler.toward(state, j, hbfs.blocker_step_m, hbfs.blocker_step_rad, polys=polys)
     poses = poses[ctx.region_clear(region, j, poses)]
@@ -195,13 +195,7 @@ def _displace(ctx: PlanningContext, state, polys, i: int, j: int, region, unfini
     if len(poses) == 0:
         log.debug("hbfs tier 2: no pose for %s clears the way of %s", ctx.scene.ids[j], ctx.scene.ids[i])
         return []
-    cfg = ctx.cfg.costs
-    d = np.hypot(poses[:, 0] - state[j, 0], poses[:, 1] - state[j, 1])
-    if ctx.pushed[j]:
-        est = cfg.push_fixed + cfg.push_per_m * d
-    else:
-        dth = np.abs(np.remainder(poses[:, 2] - state[j, 2] + math.pi, 2 * math.pi) - math.pi)
-        est = cfg.pick_fixed + cfg.pick_per_m * np.maximum(d, cfg.pick_rot_m_per_rad * dth)
+    est = straight_move_costs(ctx.primitive(j), state[j], poses, ctx.cfg.costs)
     score = est + GOAL_OVERLAP_PENALTY * ctx.goal_overlaps(j, poses, others_goals)
     order = np.argsort(score, kind="stable")
     if ctx.pushed[j]:

@@ -16,6 +16,7 @@ import shapely
 
 from remp_robot.config import SamplingConfig
 from remp_robot.geometry.collision import CollisionModel
+from remp_robot.model.pose import interpolate_segment
 
 
 class PoseSampler:
@@ -104,11 +105,5 @@ class PoseSampler:
         (whichever needs more steps), so a pure rotation or a pure translation both give
         candidates.  Ordered from the farthest (closest to the goal) to the nearest.
         """
-        a = state[i]
-        g = self.model.nearest_goal(i, a)
-        dx, dy = g[0] - a[0], g[1] - a[1]
-        dth = math.remainder(g[2] - a[2], 2 * math.pi)
-        n = max(1, int(math.ceil(max(math.hypot(dx, dy) / step_m, abs(dth) / step_rad))))
-        t = np.arange(n, 0, -1, dtype=float) / n
-        poses = np.column_stack([a[0] + t * dx, a[1] + t * dy, a[2] + t * dth])
+        poses = interpolate_segment(state[i], self.model.nearest_goal(i, state[i]), step_m, step_rad)[::-1]
         return poses[self.model.valid_poses(state, i, poses, polys=polys)]
