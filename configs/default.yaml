@@ -13,8 +13,8 @@ costs:
 robot_time:
   home_xyz_m:
   - 0.39
-  - -0.1
-  - 0.35
+  - 0.12
+  - 0.3
   speed_m_s: 0.25
   accel_m_s2: 1.2
   approach_speed_m_s: 0.1
@@ -79,3 +79,64 @@ pmmr:
   solution_visits: 200
   warm_start: hbfs
   warm_start_time_s: 15.0
+cell:
+  workspace_in_base:
+  - 0.39
+  - -0.24
+  - 0.0
+  - 3.141592653589793
+  camera_in_flange:
+  - 0.0
+  - 0.085
+  - 0.03
+  - -0.274636
+  - 0.274636
+  - 1.553293
+  tcp_length_m: 0.16
+  home_q:
+  - 1.1915
+  - -1.9504
+  - 1.9444
+  - -1.5648
+  - -1.5708
+  - -0.3793
+  survey_height_m: 0.62
+  fence_margin_m: 0.1
+  fence_max_z_m: 0.8
+gripper:
+  cup_spacing_m: 0.04
+  cup_radius_m: 0.01
+  vacuum_pct: 60.0
+  confirm_pct: 40.0
+  confirm_timeout_s: 1.0
+  require_both_cups: true
+  press_m: 0.002
+  shear_coefficient: 0.5
+camera:
+  width: 1280
+  height: 720
+  fx: 640.0
+  fy: 640.0
+  cx: 640.0
+  cy: 360.0
+  depth_scale_m: 0.0001
+  min_depth_m: 0.2
+  max_depth_m: 6.0
+sim:
+  time_step_s: 0.004166666666666667
+  camera_in_flange_true:
+  - 0.0
+  - 0.085
+  - 0.03
+  - -0.274636
+  - 0.274636
+  - 1.553293
+  mass_pick_place_kg: 0.3
+  mass_push_kg: 1.5
+  friction_table: 0.4
+  depth_noise: true
+  depth_baseline_m: 0.095
+  depth_subpixel_px: 0.08
+  depth_edge_dropout: 0.3
+  vacuum_rise_s: 0.2
+  renderer: tiny

@@ -41,14 +41,14 @@ class CostConfig(_Section):
 class RobotTimeConfig(_Section):
     """Motion-time model of the UR5e + VGC-10 cell (see docs/robot-time.md)."""
 
-    home_xyz_m: tuple[float, float, float] = (0.39, -0.10, 0.35)
+    home_xyz_m: tuple[float, float, float] = (0.39, 0.12, 0.30)
     speed_m_s: float = Field(0.25, gt=0, description="Cartesian travel speed (moveL)")
     accel_m_s2: float = Field(1.2, gt=0)
     approach_speed_m_s: float = Field(0.10, gt=0, description="vertical moves between carry height and an object")
     push_speed_m_s: float = Field(0.05, gt=0, description="drag speed at table height")
     push_accel_m_s2: float = Field(0.25, gt=0)
     wrist_speed_rad_s: float = Field(1.0, gt=0, description="tool rotation rate")
-    lift_clearance_m: float = Field(0.05, ge=0, description="carry height above the tallest object")
+    lift_clearance_m: float = Field(0.05, ge=0, description="travel height of the TCP, and of a carried object's underside, above the tallest object")
     vacuum_on_s: float = Field(0.35, ge=0, description="valve open to grip confirmed")
     vacuum_off_s: float = Field(0.25, ge=0, description="release")
     return_home: bool = True
@@ -121,6 +121,71 @@ class PMMRConfig(_Section):
     warm_start_time_s: float = Field(15.0, gt=0, description="time bound of the warm-start HBFS run")
 
 
+class CellConfig(_Section):
+    """Where things are in the cell: the table in the robot's base frame, the tool and
+    the camera on the flange (the results of calibration; defaults = the sim cell)."""
+
+    workspace_in_base: tuple[float, float, float, float] = Field(
+        (0.39, -0.24, 0.0, math.pi),
+        description="x, y, z (m) and yaw (rad) of the workspace frame in the base frame: "
+                    "the base stands 0.24 m in front of the table's y = 0 edge, centred")
+    camera_in_flange: tuple[float, float, float, float, float, float] = Field(
+        (0.0, 0.085, 0.03, -0.274636, 0.274636, 1.553293),
+        description="hand-eye: the camera's OpenCV optical frame in the flange frame, [x y z rx ry rz] "
+                    "(the D455 beside the tool, tilted 20 deg away from it so the cups stay out of view)")
+    tcp_length_m: float = Field(0.16, gt=0, description="flange to the cup tips along the tool axis")
+    home_q: tuple[float, float, float, float, float, float] = Field(
+        (1.1915, -1.9504, 1.9444, -1.5648, -1.5708, -0.3793),
+        description="joint angles of the start/park pose (rad): TCP over robot_time.home_xyz_m, tool down")
+    survey_height_m: float = Field(0.62, gt=0, description="camera height over the table centre for a capture")
+    fence_margin_m: float = Field(0.10, ge=0, description="TCP box: the workspace grown by this on each side")
+    fence_max_z_m: float = Field(0.80, gt=0, description="TCP box top above the table")
+
+
+class GripperConfig(_Section):
+    """OnRobot VGC-10 with two cups (channels A and B)."""
+
+    cup_spacing_m: float = Field(0.04, gt=0, description="centre distance between the two cups")
+    cup_radius_m: float = Field(0.01, gt=0)
+    vacuum_pct: float = Field(60.0, gt=0, le=80, description="target vacuum (% of full vacuum)")
+    confirm_pct: float = Field(40.0, gt=0, le=80, description="vacuum that confirms a grip")
+    confirm_timeout_s: float = Field(1.0, gt=0)
+    require_both_cups: bool = Field(True, description="grip only when both cups seal on the top face")
+    press_m: float = Field(0.002, ge=0, description="how far the cups are pressed into the top face")
+    shear_coefficient: float = Field(0.5, gt=0, description="lateral holding force / normal holding force")
+
+
+class CameraConfig(_Section):
+    """The wrist RGB-D camera (RealSense D455, colour-aligned depth)."""
+
+    width: int = Field(1280, gt=0)
+    height: int = Field(720, gt=0)
+    fx: float = Field(640.0, gt=0)
+    fy: float = Field(640.0, gt=0)
+    cx: float = 640.0
+    cy: float = 360.0
+    depth_scale_m: float = Field(0.0001, gt=0)
+    min_depth_m: float = Field(0.2, gt=0)
+    max_depth_m: float = Field(6.0, gt=0)
+
+
+class SimConfig(_Section):
+    """The PyBullet cell (ground truth the calibration must recover, physics, noise)."""
+
+    time_step_s: float = Field(1.0 / 240.0, gt=0)
+    camera_in_flange_true: tuple[float, float, float, float, float, float] = (0.0, 0.085, 0.03, -0.274636, 0.274636,
+                                                                              1.553293)
+    mass_pick_place_kg: float = Field(0.3, gt=0, description="default mass when a case gives none")
+    mass_push_kg: float = Field(1.5, gt=0)
+    friction_table: float = Field(0.4, ge=0)
+    depth_noise: bool = True
+    depth_baseline_m: float = Field(0.095, gt=0, description="D455 stereo baseline")
+    depth_subpixel_px: float = Field(0.08, ge=0, description="disparity noise (std, px)")
+    depth_edge_dropout: float = Field(0.3, ge=0, le=1, description="chance a pixel on a depth edge reads 0")
+    vacuum_rise_s: float = Field(0.2, gt=0, description="time constant of the vacuum build-up")
+    renderer: Literal["tiny", "egl"] = "tiny"
+
+
 class Config(_Section):
     seed: int = 0
     geometry: GeometryConfig = GeometryConfig()
@@ -130,6 +195,10 @@ class Config(_Section):
     push_path: PushPathConfig = PushPathConfig()
     hbfs: HBFSConfig = HBFSConfig()
     pmmr: PMMRConfig = PMMRConfig()
+    cell: CellConfig = CellConfig()
+    gripper: GripperConfig = GripperConfig()
+    camera: CameraConfig = CameraConfig()
+    sim: SimConfig = SimConfig()
 
 
 def _merge(base: dict, over: dict) -> dict:

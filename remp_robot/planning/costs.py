@@ -74,7 +74,7 @@ class RobotTimeModel:
     def __init__(self, scene: Scene, cfg: RobotTimeConfig):
         self.cfg = cfg
         self.heights = {o.id: o.height for o in scene.objects}
-        self.carry_z = max(self.heights.values()) + cfg.lift_clearance_m
+        self.travel_z = max(self.heights.values()) + cfg.lift_clearance_m
         self.home = np.array(cfg.home_xyz_m, dtype=float)
 
     def _move(self, a: np.ndarray, b: np.ndarray, rot: float = 0.0) -> float:
@@ -91,22 +91,23 @@ class RobotTimeModel:
         c = self.cfg
         h = self.heights[action.object_id]
         p0, p1 = action.path[0], action.path[-1]
-        above0 = np.array([p0[0], p0[1], self.carry_z])
-        above1 = np.array([p1[0], p1[1], self.carry_z])
+        above0 = np.array([p0[0], p0[1], self.travel_z])
+        above1 = np.array([p1[0], p1[1], self.travel_z])
         t = self._move(tcp_from, above0)
         grip_z = h
-        t += self._vertical(self.carry_z - grip_z) + c.vacuum_on_s
+        t += self._vertical(self.travel_z - grip_z) + c.vacuum_on_s
         if action.primitive is Primitive.PICK_PLACE:
-            t += self._vertical(self.carry_z - grip_z)
+            carry_z = self.travel_z + h  # the carried object's underside clears the tallest one
+            t += self._vertical(carry_z - grip_z)
             t += self._move(above0, above1, float(angle_diff(p0[2], p1[2])))
-            t += self._vertical(self.carry_z - grip_z)
+            t += self._vertical(carry_z - grip_z)
         else:
             length = path_length_xy(action.path)
             rot = path_rotation(action.path)
             lin = trapezoid_time(length, c.push_speed_m_s, c.push_accel_m_s2)
             # Each waypoint is a blended corner: one profile over the whole length.
             t += max(lin, rot / c.wrist_speed_rad_s)
-        t += c.vacuum_off_s + self._vertical(self.carry_z - grip_z)
+        t += c.vacuum_off_s + self._vertical(self.travel_z - grip_z)
         return t, above1
 
     def plan_time(self, actions: Sequence[Action]) -> float:

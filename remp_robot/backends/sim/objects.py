@@ -1,0 +1,107 @@
+"""Scene objects as PyBullet bodies: prisms extruded from their ``remp-scene/1`` polygons.
+
+A concave footprint becomes several convex prisms (one body: the first piece is the
+base, the others are rigidly attached links), never its convex hull: the planner's
+geometry and the simulated one are the same.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import pybullet as p
+from shapely.geometry import Polygon
+
+from remp_robot.geometry.decompose import convex_pieces
+from remp_robot.model.scene import ObjectSpec
+from remp_robot.model.transform import make_T, quat_xyzw_to_matrix
+
+_PALETTE = ("#e6194b", "#3cb44b", "#4363d8", "#f58231", "#911eb4", "#42d4f4", "#f032e6",
+            "#bfef45", "#fabed4", "#469990", "#dcbeff", "#9a6324", "#800000", "#aaffc3", "#000075")
+
+
+def hex_rgba(color: str | None, index: int) -> list[float]:
+    c = (color or _PALETTE[index % len(_PALETTE)]).lstrip("#")
+    return [int(c[i:i + 2], 16) / 255.0 for i in (0, 2, 4)] + [1.0]
+
+
+def _prism(vertices2d: np.ndarray, height: float) -> tuple[list[list[float]], list[int]]:
+    """Vertices (bottom ring then top ring) and triangle indices of a convex prism."""
+    k = len(vertices2d)
+    verts = [[float(x), float(y), 0.0] for x, y in vertices2d] + [[float(x), float(y), height] for x, y in vertices2d]
+    idx: list[int] = []
+    for i in range(1, k - 1):
+        idx += [0, i + 1, i]              # bottom, facing down
+        idx += [k, k + i, k + i + 1]      # top, facing up
+    for i in range(k):
+        j = (i + 1) % k
+        idx += [i, j, k + j, i, k + j, k + i]
+    return verts, idx
+
+
+@dataclass(frozen=True)
+class SimObject:
+    """A body in the sim and what it was made from."""
+
+    spec: ObjectSpec
+    body: int
+    mass_kg: float
+    pieces: int
+
+
+def create_object(client: int, spec: ObjectSpec, pose: np.ndarray, index: int, mass_kg: float,
+                  friction: float) -> SimObject:
+    """A prism body for ``spec`` standing on the table at SE(2) ``pose`` (world = workspace frame)."""
+    pieces = convex_pieces(spec.polygon)
+    areas = np.array([Polygon(pc).area for pc in pieces])
+    rgba = hex_rgba(spec.color, index)
+    col_ids, vis_ids, masses, coms = [], [], [], []
+    for pc, area in zip(pieces, areas):
+        verts, idx = _prism(pc, spec.height)
+        col_ids.append(p.createCollisionShape(p.GEOM_MESH, vertices=verts, physicsClientId=client))
+        vis_ids.append(p.createVisualShape(p.GEOM_MESH, vertices=verts, indices=idx, rgbaColor=rgba,
+                                           physicsClientId=client))
+        masses.append(mass_kg * area / areas.sum())
+        c = Polygon(pc).centroid
+        coms.append([c.x, c.y, spec.height / 2.0])
+    yaw = float(pose[2])
+    orn = p.getQuaternionFromEuler([0.0, 0.0, yaw])
+    n_links = len(pieces) - 1
+    body = p.createMultiBody(
+        baseMass=masses[0], baseCollisionShapeIndex=col_ids[0], baseVisualShapeIndex=vis_ids[0],
+        basePosition=[float(pose[0]), float(pose[1]), 0.0], baseOrientation=orn,
+        baseInertialFramePosition=coms[0],
+        linkMasses=masses[1:], linkCollisionShapeIndices=col_ids[1:], linkVisualShapeIndices=vis_ids[1:],
+        linkPositions=[[0, 0, 0]] * n_links, linkOrientations=[[0, 0, 0, 1]] * n_links,
+        linkInertialFramePositions=coms[1:], linkInertialFrameOrientations=[[0, 0, 0, 1]] * n_links,
+        linkParentIndices=[0] * n_links, linkJointTypes=[p.JOINT_FIXED] * n_links,
+        linkJointAxis=[[0, 0, 1]] * n_links, physicsClientId=client)
+    for link in range(-1, n_links):
+        p.changeDynamics(body, link, lateralFriction=friction, spinningFriction=0.0, rollingFriction=0.0,
+                         physicsClientId=client)
+    return SimObject(spec, body, mass_kg, len(pieces))
+
+
+def object_T(client: int, body: int) -> np.ndarray:
+    """World pose (4x4) of the object's own frame (its polygon's frame on the table).
+
+    PyBullet reports a base's centre of mass; the object frame is that times the
+    inverse of the base's local inertial frame."""
+    pos, orn = p.getBasePositionAndOrientation(body, physicsClientId=client)
+    info = p.getDynamicsInfo(body, -1, physicsClientId=client)
+    inv_pos, inv_orn = p.invertTransform(info[3], info[4])
+    pos, orn = p.multiplyTransforms(pos, orn, inv_pos, inv_orn)
+    return make_T(quat_xyzw_to_matrix(orn), pos)
+
+
+def object_pose(client: int, body: int) -> np.ndarray:
+    """SE(2) pose ``(x, y, theta)`` of a body's frame, and nothing else (z and tilt dropped)."""
+    T = object_T(client, body)
+    return np.array([T[0, 3], T[1, 3], math.atan2(T[1, 0], T[0, 0])])
+
+
+def object_tilt(client: int, body: int) -> float:
+    """Angle between the body's z axis and the vertical (rad): > 0 means it tipped."""
+    T = object_T(client, body)
+    return math.acos(max(-1.0, min(1.0, T[2, 2])))

@@ -1,0 +1,178 @@
+"""The UR5e's kinematics (Universal Robots' published DH parameters) and its URDF.
+
+No UR5e model ships with PyPI or pybullet_data, so the cell's URDF is written here from
+the DH table: joint ``i`` rotates about the z axis of DH frame ``i-1`` and the fixed
+part ``Tz(d_i) Tx(a_i) Rx(alpha_i)`` of each DH transform becomes the origin of the next
+joint, so the URDF's forward kinematics equal the DH model by construction (a test
+checks it against :func:`fk_dh`).  Collision shapes are capsules along each link's
+kinematic segment; the VGC-10 (a box and two cups) and the D455 camera hang off the
+flange.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from remp_robot.model.transform import make_T, matrix_to_rotvec, rot_x, rot_z
+
+# Universal Robots, "DH parameters for calculations of kinematics and dynamics" (UR5e).
+DH_A = (0.0, -0.425, -0.3922, 0.0, 0.0, 0.0)
+DH_D = (0.1625, 0.0, 0.0, 0.1333, 0.0997, 0.0996)
+DH_ALPHA = (math.pi / 2, 0.0, 0.0, math.pi / 2, -math.pi / 2, 0.0)
+LINK_MASS_KG = (3.761, 8.058, 2.846, 1.37, 1.3, 0.365)
+JOINT_LIMIT_RAD = 2.0 * math.pi  # every joint: +-360 deg
+JOINT_SPEED_RAD_S = math.pi  # 180 deg/s on every joint
+JOINT_TORQUE_NM = (150.0, 150.0, 150.0, 28.0, 28.0, 28.0)
+LINK_RADIUS_M = (0.06, 0.054, 0.04, 0.038, 0.038, 0.032)
+JOINT_NAMES = ("shoulder_pan", "shoulder_lift", "elbow", "wrist_1", "wrist_2", "wrist_3")
+
+
+def dh_transform(theta: float, d: float, a: float, alpha: float) -> np.ndarray:
+    """Standard DH: ``Rz(theta) Tz(d) Tx(a) Rx(alpha)``."""
+    T = make_T(rot_z(theta))
+    F = make_T(rot_x(alpha), [a, 0.0, d])
+    return T @ F
+
+
+def fk_dh(q) -> np.ndarray:
+    """Flange pose in the base frame (4x4) from the DH model, for joint angles ``q`` (6,)."""
+    T = np.eye(4)
+    for i in range(6):
+        T = T @ dh_transform(float(q[i]), DH_D[i], DH_A[i], DH_ALPHA[i])
+    return T
+
+
+@dataclass(frozen=True)
+class ToolGeometry:
+    """The VGC-10 with two cups, as mounted on the flange (metres).
+
+    The TCP is the midpoint between the two cup tips, ``tcp_length_m`` along the flange's
+    z axis; the cups sit ``cup_spacing_m`` apart along the flange's x axis.
+    """
+
+    tcp_length_m: float
+    cup_spacing_m: float
+    cup_radius_m: float
+    body_size_m: tuple[float, float, float] = (0.101, 0.101, 0.072)
+
+
+def _origin(xyz, rpy=(0.0, 0.0, 0.0)) -> str:
+    return (f'<origin xyz="{xyz[0]:.6f} {xyz[1]:.6f} {xyz[2]:.6f}" '
+            f'rpy="{rpy[0]:.6f} {rpy[1]:.6f} {rpy[2]:.6f}"/>')
+
+
+def _rpy_of(R: np.ndarray) -> tuple[float, float, float]:
+    """URDF roll-pitch-yaw (fixed axes x, y, z) of a rotation matrix."""
+    pitch = math.asin(max(-1.0, min(1.0, -R[2, 0])))
+    if abs(math.cos(pitch)) > 1e-9:
+        roll = math.atan2(R[2, 1], R[2, 2])
+        yaw = math.atan2(R[1, 0], R[0, 0])
+    else:
+        roll, yaw = math.atan2(-R[1, 2], R[1, 1]), 0.0
+    return roll, pitch, yaw
+
+
+def _inertial(mass: float, com, r: float = 0.05) -> str:
+    i = max(1e-4, 0.4 * mass * r * r)
+    return (f'<inertial>{_origin(com)}<mass value="{mass:.4f}"/>'
+            f'<inertia ixx="{i:.6f}" ixy="0" ixz="0" iyy="{i:.6f}" iyz="0" izz="{i:.6f}"/></inertial>')
+
+
+def _capsule_along(vec, radius: float) -> str:
+    """Visual + collision capsule from the link origin to ``vec``."""
+    vec = np.asarray(vec, dtype=float)
+    length = float(np.linalg.norm(vec))
+    if length < 1e-6:
+        return ""
+    z = vec / length
+    # Rotation taking +z onto the segment direction.
+    axis = np.cross([0.0, 0.0, 1.0], z)
+    s, c = float(np.linalg.norm(axis)), float(z[2])
+    if s < 1e-9:
+        R = np.eye(3) if c > 0 else rot_x(math.pi)
+    else:
+        k = axis / s
+        K = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
+        R = np.eye(3) + s * K + (1 - c) * K @ K
+    o = _origin(vec / 2.0, _rpy_of(R))
+    geom = f'<geometry><capsule radius="{radius:.4f}" length="{length:.4f}"/></geometry>'
+    return (f"<visual>{o}{geom}<material name=\"ur_grey\"/></visual>"
+            f"<collision>{o}{geom}</collision>")
+
+
+def urdf_text(tool: ToolGeometry, T_camera_in_flange: np.ndarray) -> str:
+    """The cell's arm + gripper + camera URDF.
+
+    Links: ``base_link``, ``shoulder_pan_link`` … ``wrist_3_link`` (DH frames),
+    ``flange``, ``vgc10`` (gripper body), ``cup_a``/``cup_b``, ``tcp`` and
+    ``camera_optical`` (OpenCV camera frame: z out of the lens).
+    """
+    parts = ['<?xml version="1.0"?>', '<robot name="ur5e_vgc10">',
+             '<material name="ur_grey"><color rgba="0.6 0.62 0.65 1"/></material>',
+             '<material name="tool_black"><color rgba="0.15 0.15 0.15 1"/></material>',
+             '<link name="base_link">' + _inertial(4.0, (0, 0, 0.03))
+             + '<visual><origin xyz="0 0 0.045"/><geometry><cylinder radius="0.075" length="0.09"/></geometry>'
+               '<material name="ur_grey"/></visual>'
+               '<collision><origin xyz="0 0 0.045"/><geometry><cylinder radius="0.075" length="0.09"/></geometry>'
+               '</collision></link>']
+    parent = "base_link"
+    for i in range(6):
+        name = f"{JOINT_NAMES[i]}_link"
+        seg = (DH_A[i], 0.0, DH_D[i])
+        com = (DH_A[i] / 2.0, 0.0, DH_D[i] / 2.0)
+        parts.append(f'<link name="{name}">{_inertial(LINK_MASS_KG[i], com)}{_capsule_along(seg, LINK_RADIUS_M[i])}</link>')
+        if i == 0:
+            origin = _origin((0.0, 0.0, 0.0))
+        else:
+            origin = _origin((DH_A[i - 1], 0.0, DH_D[i - 1]), (DH_ALPHA[i - 1], 0.0, 0.0))
+        parts.append(
+            f'<joint name="{JOINT_NAMES[i]}_joint" type="revolute"><parent link="{parent}"/><child link="{name}"/>'
+            f'{origin}<axis xyz="0 0 1"/>'
+            f'<limit lower="{-JOINT_LIMIT_RAD:.6f}" upper="{JOINT_LIMIT_RAD:.6f}" '
+            f'effort="{JOINT_TORQUE_NM[i]}" velocity="{JOINT_SPEED_RAD_S:.6f}"/>'
+            f'<dynamics damping="0.5"/></joint>')
+        parent = name
+    # Flange: the fixed part of the last DH transform.
+    parts.append('<link name="flange">' + _inertial(0.01, (0, 0, 0)) + "</link>")
+    parts.append(f'<joint name="flange_joint" type="fixed"><parent link="wrist_3_link"/><child link="flange"/>'
+                 f'{_origin((DH_A[5], 0.0, DH_D[5]), (DH_ALPHA[5], 0.0, 0.0))}</joint>')
+    bx, by, bz = tool.body_size_m
+    body = f'<geometry><box size="{bx:.4f} {by:.4f} {bz:.4f}"/></geometry>'
+    parts.append('<link name="vgc10">' + _inertial(0.814, (0, 0, bz / 2))
+                 + f'<visual>{_origin((0, 0, bz / 2))}{body}<material name="tool_black"/></visual>'
+                 + f'<collision>{_origin((0, 0, bz / 2))}{body}</collision></link>')
+    parts.append('<joint name="vgc10_joint" type="fixed"><parent link="flange"/><child link="vgc10"/>'
+                 f'{_origin((0, 0, 0))}</joint>')
+    cup_len = tool.tcp_length_m - bz
+    for side, sign in (("a", 1.0), ("b", -1.0)):
+        x = sign * tool.cup_spacing_m / 2.0
+        geom = f'<geometry><cylinder radius="{tool.cup_radius_m:.4f}" length="{cup_len:.4f}"/></geometry>'
+        parts.append(f'<link name="cup_{side}">' + _inertial(0.02, (0, 0, 0))
+                     + f'<visual>{_origin((0, 0, -cup_len / 2))}{geom}<material name="tool_black"/></visual>'
+                     + f'<collision>{_origin((0, 0, -cup_len / 2))}{geom}</collision></link>')
+        # cup_<side> frame: at the cup tip, z along the tool axis.
+        parts.append(f'<joint name="cup_{side}_joint" type="fixed"><parent link="flange"/><child link="cup_{side}"/>'
+                     f'{_origin((x, 0.0, tool.tcp_length_m))}</joint>')
+    parts.append('<link name="tcp">' + _inertial(0.001, (0, 0, 0)) + "</link>")
+    parts.append('<joint name="tcp_joint" type="fixed"><parent link="flange"/><child link="tcp"/>'
+                 f'{_origin((0, 0, tool.tcp_length_m))}</joint>')
+    T = np.asarray(T_camera_in_flange, dtype=float)
+    cam_box = '<geometry><box size="0.124 0.029 0.026"/></geometry>'  # D455 body
+    parts.append('<link name="camera_optical">' + _inertial(0.4, (0, 0, 0))
+                 + f'<visual>{_origin((0, 0, -0.013))}{cam_box}<material name="tool_black"/></visual></link>')
+    parts.append('<joint name="camera_joint" type="fixed"><parent link="flange"/><child link="camera_optical"/>'
+                 f'{_origin(T[:3, 3], _rpy_of(T[:3, :3]))}</joint>')
+    parts.append("</robot>")
+    return "\n".join(parts)
+
+
+def tool_down_rotation(yaw: float) -> np.ndarray:
+    """TCP orientation in the base frame with the tool z axis pointing down and the cup
+    axis (tool x) turned ``yaw`` about the vertical."""
+    return rot_z(yaw) @ rot_x(math.pi)
+
+
+def tool_down_rotvec(yaw: float) -> np.ndarray:
+    return matrix_to_rotvec(tool_down_rotation(yaw))

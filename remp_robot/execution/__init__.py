@@ -1,0 +1,1 @@
+"""Plan actions as robot and gripper commands, run on any backend."""

@@ -1,0 +1,67 @@
+"""Looking at the table: the survey pose and a frame with its camera pose filled in.
+
+The camera's pose in the workspace is the robot's flange pose times the hand-eye
+transform (``cell.camera_in_flange``), in the table frame (``cell.workspace_in_base``):
+calibration values, never the simulator's truth.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from remp_robot.backends.commands import CommandResult, MoveLinear
+from remp_robot.backends.interfaces import Camera, Robot
+from remp_robot.config import Config
+from remp_robot.model.frame import Frame
+from remp_robot.model.scene import Workspace
+from remp_robot.model.transform import T_to_pose6, invert, make_T, pose6_to_T, xyzyaw_to_T
+
+
+def tcp_in_flange(cfg: Config) -> np.ndarray:
+    return make_T(None, [0.0, 0.0, cfg.cell.tcp_length_m])
+
+
+def survey_tcp_pose(cfg: Config, workspace: Workspace) -> tuple[float, ...]:
+    """TCP pose (base frame, UR 6-vector) that puts the camera ``survey_height_m`` over
+    the table centre, looking straight down, image x along the workspace x axis."""
+    R_cam = np.array([[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0]])
+    T_cam_ws = make_T(R_cam, [workspace.width / 2, workspace.depth / 2, cfg.cell.survey_height_m])
+    T_flange_ws = T_cam_ws @ invert(pose6_to_T(cfg.cell.camera_in_flange))
+    T_tcp_base = xyzyaw_to_T(*cfg.cell.workspace_in_base) @ T_flange_ws @ tcp_in_flange(cfg)
+    return tuple(float(v) for v in T_to_pose6(T_tcp_base))
+
+
+def camera_in_workspace(cfg: Config, tcp_pose_in_base) -> np.ndarray:
+    T_flange_base = pose6_to_T(tcp_pose_in_base) @ invert(tcp_in_flange(cfg))
+    T_base_ws = invert(xyzyaw_to_T(*cfg.cell.workspace_in_base))
+    return T_base_ws @ T_flange_base @ pose6_to_T(cfg.cell.camera_in_flange)
+
+
+def go_to_survey(robot: Robot, cfg: Config, workspace: Workspace) -> CommandResult:
+    rt = cfg.robot_time
+    return robot.move_linear(MoveLinear((survey_tcp_pose(cfg, workspace),), rt.speed_m_s, rt.accel_m_s2))
+
+
+def grab_frame(camera: Camera, robot: Robot, cfg: Config) -> Frame:
+    """One camera grab with the arm's pose read at the same moment (the arm is still)."""
+    state = robot.state()
+    frame = camera.capture()
+    T = camera_in_workspace(cfg, state.tcp_pose_in_base)
+    return frame.with_pose(T, tcp_pose_in_base=[float(v) for v in state.tcp_pose_in_base],
+                           T_camera_in_flange=pose6_to_T(cfg.cell.camera_in_flange).tolist())
+
+
+def backproject(frame: Frame) -> np.ndarray:
+    """``(H, W, 3)`` workspace points of every pixel (NaN where no depth)."""
+    k = frame.intrinsics
+    z = frame.depth_m
+    u, v = np.meshgrid(np.arange(k.width, dtype=np.float32), np.arange(k.height, dtype=np.float32))
+    x = (u - k.cx) / k.fx * z
+    y = (v - k.cy) / k.fy * z
+    pts = np.stack([x, y, z], axis=-1)
+    T = frame.T_camera_in_workspace
+    return pts @ T[:3, :3].T.astype(np.float32) + T[:3, 3].astype(np.float32)
+
+
+_ = math
