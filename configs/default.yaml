@@ -79,6 +79,9 @@ pmmr:
   solution_visits: 200
   warm_start: hbfs
   warm_start_time_s: 15.0
+execution:
+  position_tolerance_m: 0.005
+  angle_tolerance_rad: 0.05235987755982989
 cell:
   workspace_in_base:
   - 0.39
@@ -140,3 +143,21 @@ sim:
   depth_edge_dropout: 0.3
   vacuum_rise_s: 0.2
   renderer: tiny
+perception:
+  resolution_m: 0.002
+  segmenter: depth
+  sam_checkpoint: null
+  sam_model: vit_b
+  sam_min_iou: 0.5
+  table_voxel_m: 0.005
+  table_ransac_m: 0.003
+  table_max_tilt_rad: 0.1
+  table_max_offset_m: 0.03
+  min_object_height_m: 0.01
+  min_object_area_m2: 0.0004
+  color_edge_threshold: 20.0
+  height_edge_threshold_m: 0.008
+  polygon_tolerance_m: 0.002
+  registration_step_rad: 0.05
+  match_max_cost: 1.0
+  match_ambiguity_ratio: 0.7

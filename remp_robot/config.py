@@ -186,6 +186,40 @@ class SimConfig(_Section):
     renderer: Literal["tiny", "egl"] = "tiny"
 
 
+class ExecutionConfig(_Section):
+    """When an executed rearrangement counts as done."""
+
+    position_tolerance_m: float = Field(0.005, gt=0, description="object centroid within this of its goal")
+    angle_tolerance_rad: float = Field(math.radians(3.0), gt=0, description="and turned within this")
+
+
+class PerceptionConfig(_Section):
+    """From one RGB-D frame to the objects on the table (remp_robot.perception)."""
+
+    resolution_m: float = Field(0.002, gt=0, le=0.02, description="top-down view: metres per pixel")
+    segmenter: Literal["depth", "sam"] = Field("depth", description="registered segmenter (see perception.segment)")
+    sam_checkpoint: str | None = Field(None, description="segment-anything checkpoint file (sam_vit_b_01ec64.pth); "
+                                       "None = random weights (tests and timing only)")
+    sam_model: Literal["vit_b", "vit_l", "vit_h"] = "vit_b"
+    sam_min_iou: float = Field(0.5, ge=0, le=1, description="a SAM mask agreeing less than this with its depth "
+                                                             "cluster is not used (the cluster is kept, with a warning)")
+    table_voxel_m: float = Field(0.005, gt=0, description="voxel size of the cloud for the table-plane RANSAC")
+    table_ransac_m: float = Field(0.003, gt=0, description="RANSAC inlier distance of the table plane")
+    table_max_tilt_rad: float = Field(0.1, gt=0, description="largest plausible correction of the table's tilt")
+    table_max_offset_m: float = Field(0.03, gt=0, description="largest plausible correction of the table's height")
+    min_object_height_m: float = Field(0.01, gt=0, description="cells higher than this above the table are objects")
+    min_object_area_m2: float = Field(4e-4, gt=0, description="smaller regions are dropped as noise")
+    color_edge_threshold: float = Field(20.0, gt=0, description="CIE Lab difference between neighbouring cells "
+                                                               "that splits touching objects")
+    height_edge_threshold_m: float = Field(0.008, gt=0, description="height step between neighbouring cells "
+                                                                    "that splits touching objects")
+    polygon_tolerance_m: float = Field(0.002, ge=0, description="Douglas-Peucker tolerance of the outlines")
+    registration_step_rad: float = Field(0.05, gt=0, le=0.5, description="coarse angle step of the registration")
+    match_max_cost: float = Field(1.0, gt=0, description="association: pairs costing more are not the same object")
+    match_ambiguity_ratio: float = Field(0.7, gt=0, lt=1, description="association: refuse when best / runner-up "
+                                                                      "cost is above this")
+
+
 class Config(_Section):
     seed: int = 0
     geometry: GeometryConfig = GeometryConfig()
@@ -195,10 +229,12 @@ class Config(_Section):
     push_path: PushPathConfig = PushPathConfig()
     hbfs: HBFSConfig = HBFSConfig()
     pmmr: PMMRConfig = PMMRConfig()
+    execution: ExecutionConfig = ExecutionConfig()
     cell: CellConfig = CellConfig()
     gripper: GripperConfig = GripperConfig()
     camera: CameraConfig = CameraConfig()
     sim: SimConfig = SimConfig()
+    perception: PerceptionConfig = PerceptionConfig()
 
 
 def _merge(base: dict, over: dict) -> dict:

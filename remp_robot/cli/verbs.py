@@ -3,3 +3,4 @@ from remp_robot.cli import check_cmd  # noqa: F401
 from remp_robot.cli import generate_cmd  # noqa: F401
 from remp_robot.cli import plan_cmd  # noqa: F401
 from remp_robot.cli import bench_cmd  # noqa: F401
+from remp_robot.cli import sim_cmd  # noqa: F401

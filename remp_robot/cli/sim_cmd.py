@@ -1,0 +1,75 @@
+"""``remp-robot sim SCENE (--plan PLAN | --planner P)``: execute in the PyBullet cell."""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import List, Optional
+
+import typer
+
+from remp_robot.cli.common import EXIT_FAILED, EXIT_OK, emit, fail_input, guard, setup_logging, stderr
+from remp_robot.cli.main import app
+from remp_robot.config import load_config
+from remp_robot.geometry.plan_check import check_plan
+from remp_robot.geometry.scene_rules import load_scene
+from remp_robot.model.io import read_plan, write_json
+from remp_robot.planning.api import Mode, PlanOptions, planner_names
+
+
+@app.command("sim")
+@guard
+def sim(
+    scene_path: Path = typer.Argument(..., metavar="SCENE", help="remp-scene/1 case"),
+    plan_path: Optional[Path] = typer.Option(None, "--plan", help="execute this remp-plan/1 file"),
+    planner: Optional[str] = typer.Option(None, "--planner", "-p", help="plan and execute: hbfs or pmmr"),
+    gui: bool = typer.Option(False, "--gui", help="open a PyBullet window (needs a display)"),
+    seed: Optional[int] = typer.Option(None, "--seed"),
+    workers: int = typer.Option(0, "--workers", "-j", min=0),
+    budget: Optional[float] = typer.Option(None, "--budget", min=0.001, help="planner seconds per decision"),
+    mode: Mode = typer.Option(Mode.RECEDING, "--mode"),
+    report: Optional[Path] = typer.Option(None, "--report", help="write the full run report (JSON) here"),
+    config: Optional[Path] = typer.Option(None, "--config"),
+    overrides: List[str] = typer.Option([], "--set", help="override a config key: section.key=value"),
+    as_json: bool = typer.Option(False, "--json", help="print one JSON object"),
+    verbose: int = typer.Option(0, "--verbose", "-v", count=True),
+):
+    """Execute a plan in the simulated cell, or plan and execute re-reading the true state."""
+    setup_logging(verbose)
+    from remp_robot.loop.truth import execute_plan, plan_and_execute
+
+    if (plan_path is None) == (planner is None):
+        fail_input("give exactly one of --plan PLAN or --planner hbfs|pmmr")
+    cfg = load_config(config, overrides)
+    scene = load_scene(scene_path)
+    quiet = as_json
+
+    def progress(done) -> None:
+        if quiet:
+            return
+        r = done.report
+        stderr.print(f"  action {r.index}: {r.object_id} {r.primitive:<10} {r.status.value:<10} "
+                     f"{r.robot_time_s:6.2f} s  error {done.final_error.position_m * 1e3:5.2f} mm "
+                     f"{math.degrees(done.final_error.angle_rad):5.2f} deg  {r.message}")
+
+    if plan_path is not None:
+        plan = read_plan(plan_path)
+        verdict = check_plan(scene, plan)
+        if not verdict.valid:
+            fail_input(f"{plan_path}: not a valid plan for {scene_path}: {verdict.errors[0]}")
+        run = execute_plan(scene, plan, cfg, gui=gui, progress=progress)
+    else:
+        if planner not in planner_names():
+            fail_input(f"unknown planner {planner!r} (valid: {', '.join(planner_names())})")
+        opts = PlanOptions(seed=cfg.seed if seed is None else seed, workers=workers, budget_s=budget, mode=mode)
+        run = plan_and_execute(scene, planner, cfg, opts, gui=gui, progress=progress)
+    doc = run.to_dict()
+    if report is not None:
+        write_json(report, doc)
+    payload = {k: v for k, v in doc.items() if k != "action_reports"}
+    worst = max(run.errors.values(), key=lambda e: e.position_m, default=None)
+    human = (f"{scene.name}: {'SUCCESS' if run.success else 'FAILED'}: {len(run.actions)} actions, "
+             f"robot time {run.robot_time_s:.1f} s (simulated)"
+             + (f", worst error {worst.position_m * 1e3:.2f} mm" if worst else "")
+             + (f"; {run.stopped}" if run.stopped else ""))
+    emit(payload, as_json, human)
+    raise typer.Exit(EXIT_OK if run.success else EXIT_FAILED)

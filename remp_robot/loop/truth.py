@@ -1,0 +1,193 @@
+"""Executing plans in the sim cell, with the simulator's true state (no perception).
+
+``execute_plan``: run a given plan's actions in order.  ``plan_and_execute``: plan from
+the true state, execute the first action, read the true state back and plan again,
+until every object is within the execution tolerance of its goal (the perception-free
+loop).  Robot time is simulated time.
+"""
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+from shapely.geometry import Polygon
+
+from remp_robot.backends.commands import Status
+from remp_robot.backends.sim.cell import SimCell
+from remp_robot.config import Config
+from remp_robot.execution.executor import ActionExecutor, ActionReport
+from remp_robot.geometry.collision import CollisionModel, Rules
+from remp_robot.geometry.plan_check import check_plan
+from remp_robot.geometry.pose_error import PoseError, goal_errors, pose_error
+from remp_robot.model.plan import Action, Plan
+from remp_robot.model.scene import Scene
+from remp_robot.planning.api import Mode, PlanOptions, plan_scene
+
+log = logging.getLogger(__name__)
+
+
+@dataclass
+class ExecutedAction:
+    report: ActionReport
+    action: Action
+    final_error: PoseError  # the object's pose after the action against the action's target
+    plan_time_s: float = 0.0
+
+    def to_dict(self) -> dict:
+        d = self.report.to_dict()
+        d.update(position_error_m=self.final_error.position_m, angle_error_rad=self.final_error.angle_rad,
+                 plan_time_s=self.plan_time_s, path=np.asarray(self.action.path).tolist())
+        return d
+
+
+@dataclass
+class SimRun:
+    scene: str
+    actions: list[ExecutedAction] = field(default_factory=list)
+    errors: dict[str, PoseError] = field(default_factory=dict)
+    robot_time_s: float = 0.0
+    plan_time_s: float = 0.0
+    at_goal: bool = False
+    stopped: str = ""
+    replans: int = 0
+
+    @property
+    def all_actions_ok(self) -> bool:
+        return all(a.report.ok for a in self.actions)
+
+    @property
+    def success(self) -> bool:
+        return self.at_goal and self.all_actions_ok
+
+    def to_dict(self) -> dict:
+        return {
+            "success": self.success,
+            "actions_executed": len(self.actions),
+            "robot_time_s": round(self.robot_time_s, 3),
+            "plan_time_s": round(self.plan_time_s, 3),
+            "at_goal": self.at_goal,
+            "stopped": self.stopped,
+            "replans": self.replans,
+            "objects": {oid: {"position_error_m": e.position_m, "angle_error_rad": e.angle_rad}
+                        for oid, e in self.errors.items()},
+            "action_reports": [a.to_dict() for a in self.actions],
+        }
+
+
+def _tolerance(cfg: Config) -> tuple[float, float]:
+    return cfg.execution.position_tolerance_m, cfg.execution.angle_tolerance_rad
+
+
+def _all_within(errors: dict[str, PoseError], cfg: Config) -> bool:
+    tol_m, tol_rad = _tolerance(cfg)
+    return all(e.within(tol_m, tol_rad) for e in errors.values())
+
+
+def snap_to_goal(scene: Scene, state: np.ndarray, errors: dict[str, PoseError], cfg: Config) -> np.ndarray:
+    """The state to plan from: objects within the execution tolerance of their goal are
+    put exactly on it, so the planner (whose at-goal test is IoU >= 0.99, sub-millimetre
+    for small objects) does not spend actions polishing what the robot cannot improve.
+    An object is left where it is if snapping it would touch another object."""
+    tol_m, tol_rad = _tolerance(cfg)
+    model = CollisionModel(scene, Rules.formats())
+    out = np.array(state, dtype=float, copy=True)
+    for i, o in enumerate(scene.objects):
+        if errors[o.id].within(tol_m, tol_rad):
+            trial = out.copy()
+            trial[i] = model.nearest_goal(i, out[i])
+            if not any(i in pair for pair in model.state_conflicts(trial)):
+                out = trial
+    return out
+
+
+def _run_one(cell: SimCell, executor: ActionExecutor, scene: Scene, action: Action, index: int) -> ExecutedAction:
+    report = executor.execute(action, index)
+    i = scene.index(action.object_id)
+    c = np.array(Polygon(scene.objects[i].polygon).centroid.coords[0])
+    pose = cell.world.state()[i]
+    return ExecutedAction(report, action, pose_error(c, pose, action.end))
+
+
+def execute_plan(scene: Scene, plan: Plan, cfg: Config, gui: bool = False,
+                 progress: Callable[[ExecutedAction], None] | None = None) -> SimRun:
+    """Execute ``plan`` from the scene's start; stop at the first failed action."""
+    run = SimRun(scene.name)
+    with SimCell(scene, cfg, gui=gui, seed=cfg.seed) as cell:
+        executor = ActionExecutor(cell.robot, cell.gripper, scene, cfg)
+        t0 = cell.world.time_s
+        for k, action in enumerate(plan.actions):
+            done = _run_one(cell, executor, scene, action, k)
+            run.actions.append(done)
+            if progress:
+                progress(done)
+            if not done.report.ok:
+                run.stopped = f"action {k} failed: {done.report.message}"
+                break
+        if run.all_actions_ok and cfg.robot_time.return_home and plan.actions:
+            executor.go_home()
+        run.robot_time_s = cell.world.time_s - t0
+        run.errors = goal_errors(scene, cell.world.state())
+    run.at_goal = _all_within(run.errors, cfg)
+    return run
+
+
+def plan_and_execute(scene: Scene, planner: str, cfg: Config, options: PlanOptions, gui: bool = False,
+                     progress: Callable[[ExecutedAction], None] | None = None) -> SimRun:
+    """Plan from the true state, execute, read the true state back; keep the rest of the
+    plan while it is still valid and reaches the goal from the state as it is, else plan
+    again from there, until every object is within tolerance of its goal."""
+    run = SimRun(scene.name)
+    max_actions = options.max_actions or getattr(cfg, planner).max_actions
+    pending: list[Action] = []
+    with SimCell(scene, cfg, gui=gui, seed=cfg.seed) as cell:
+        executor = ActionExecutor(cell.robot, cell.gripper, scene, cfg)
+        t0 = cell.world.time_s
+        replans = 0
+        for k in range(max_actions + 1):
+            state = cell.world.state()
+            run.errors = goal_errors(scene, state)
+            if _all_within(run.errors, cfg):
+                break
+            if k == max_actions:
+                run.stopped = f"not at goal after {max_actions} actions"
+                break
+            here = scene.with_start(snap_to_goal(scene, state, run.errors, cfg))
+            if pending:
+                verdict = check_plan(here, Plan(scene.name, planner, True, pending))
+                if not (verdict.valid and verdict.reached_goal):
+                    log.info("re-planning: the rest of the plan no longer fits the state (%s)",
+                             verdict.errors[0] if verdict.errors else "goal not reached")
+                    pending = []
+            dt = 0.0
+            if not pending:
+                tic = time.perf_counter()
+                opts = PlanOptions(seed=options.seed + replans, workers=options.workers, budget_s=options.budget_s,
+                                   mode=options.mode, max_actions=max_actions - k, time_limit_s=options.time_limit_s)
+                plan = plan_scene(here, planner, cfg, opts)
+                replans += 1
+                dt = time.perf_counter() - tic
+                run.plan_time_s += dt
+                pending = list(plan.actions)
+                if not pending:
+                    run.stopped = "the planner found no action from the observed state"
+                    break
+            done = _run_one(cell, executor, scene, pending.pop(0), k)
+            done.plan_time_s = dt
+            run.actions.append(done)
+            if progress:
+                progress(done)
+            if not done.report.ok:
+                pending = []
+                if done.report.status not in (Status.NO_GRIP, Status.GRIP_LOST):
+                    run.stopped = f"action {k} failed: {done.report.message}"
+                    break
+        if run.actions and cfg.robot_time.return_home:
+            executor.go_home()
+        run.robot_time_s = cell.world.time_s - t0
+        run.errors = goal_errors(scene, cell.world.state())
+        run.replans = replans
+    run.at_goal = _all_within(run.errors, cfg)
+    return run
