@@ -1,0 +1,452 @@
+"""The UR5e on ur_rtde: ``moveL`` / ``moveJ`` run asynchronously and watched every ~10 ms.
+
+Connecting (``connect``):
+
+1. A pre-flight handshake in Python, with socket timeouts: TCP to the RTDE port
+   (30004), one RTDE "request protocol version" packet, and its answer; then the
+   dashboard server (29999): its greeting and ``is in remote control``.  This is what
+   turns "nothing listens" (refused, within ms) and "something accepts but never
+   answers" into a clear :class:`BackendError` within ``timeout_s``.  It is needed
+   because ur_rtde's constructors have no timeout and, measured here, **hold the GIL
+   while they hang**: a worker thread with a join timeout cannot rescue the process
+   (the joining thread never runs again), so the guard must come before the call.
+2. ``RTDEReceiveInterface`` then ``RTDEControlInterface`` through a small factory
+   (:class:`URRtdeFactory`; tests pass fakes with the same method names), a
+   ``RuntimeError`` from either becoming a ``BackendError``.
+3. The tool: ``setTcp([0, 0, tcp_length_m, 0, 0, 0])`` and, if given, ``setPayload``.
+
+A move is sent with ``asynchronous=True``; the loop then polls, every ``poll_s``:
+the safety mode, protective/emergency stop flags and robot mode (RTDE receive), both
+connections, the ``watch`` callable (the gripper's grip check), the stop flag, the
+async-operation progress (end of move), and a time bound (twice the move's nominal
+duration plus ``move_timeout_margin_s``).  Whatever ends it early, the arm is sent
+``stopL``/``stopJ`` (when the control connection still lives) and the matching status
+comes back with a one-line message.  **The vacuum is never touched here**: an arm that
+stops holding an object keeps holding it.
+
+After a lost connection the control interface is not reused (a new ``connect()`` is
+needed, as the control script must be re-uploaded); ``state()`` reconnects the
+receive interface alone (read-only, pre-flighted, bounded by ``timeout_s``) so the
+caller can still see where the arm is.
+"""
+from __future__ import annotations
+
+import logging
+import math
+import socket
+import struct
+import threading
+import time
+from dataclasses import dataclass
+from typing import Any, Callable, Protocol
+
+import numpy as np
+
+from remp_robot.backends.commands import CommandResult, MoveJoints, MoveLinear, Status
+from remp_robot.backends.interfaces import BackendError, Robot, RobotState, Watch
+from remp_robot.errors import ConfigError
+from remp_robot.model.transform import matrix_to_rotvec, rotvec_to_matrix
+
+log = logging.getLogger(__name__)
+
+RTDE_PORT = 30004
+DASHBOARD_PORT = 29999
+RTDE_REQUEST_PROTOCOL_VERSION = 86  # 'V'
+RTDE_PROTOCOL_VERSION = 2
+
+# UR safety modes (RTDE safety_mode) and robot modes (robot_mode), from UR's RTDE guide.
+SAFETY_MODES = {1: "normal", 2: "reduced", 3: "protective_stop", 4: "recovery", 5: "safeguard_stop",
+                6: "system_emergency_stop", 7: "robot_emergency_stop", 8: "violation", 9: "fault",
+                10: "validate_joint_id", 11: "undefined", 12: "automatic_mode_safeguard_stop",
+                13: "system_three_position_enabling_stop"}
+ROBOT_MODES = {-1: "no_controller", 0: "disconnected", 1: "confirm_safety", 2: "booting", 3: "power_off",
+               4: "power_on", 5: "idle", 6: "backdrive", 7: "running", 8: "updating_firmware"}
+_PROTECTIVE = {3, 5, 12, 13}
+_EMERGENCY = {6, 7, 8, 9}
+ROBOT_MODE_RUNNING = 7
+
+
+@dataclass(frozen=True)
+class URConnection:
+    """How to reach and set up the arm (config keys ``ur.*``)."""
+
+    host: str
+    timeout_s: float = 5.0               # pre-flight handshake bound (each step)
+    frequency_hz: float = -1.0           # RTDE frequency; -1: the controller's default (500 Hz on e-Series)
+    tcp_length_m: float = 0.16           # flange to the cup tips along the tool z axis
+    payload_kg: float | None = None      # None: leave the payload set on the pendant
+    payload_cog_m: tuple[float, float, float] = (0.0, 0.0, 0.05)
+    poll_s: float = 0.01
+    stop_decel_m_s2: float = 2.0         # stopL deceleration
+    stop_decel_rad_s2: float = 3.0       # stopJ deceleration
+    move_timeout_margin_s: float = 5.0
+    preflight: bool = True               # False only for tests with fake driver interfaces
+    require_remote_control: bool = True  # refuse to connect in Local mode (dashboard query)
+
+    def __post_init__(self):
+        if not self.host:
+            raise ConfigError("ur: host must be set (the robot's IP address)")
+        for k in ("timeout_s", "poll_s", "stop_decel_m_s2", "stop_decel_rad_s2", "tcp_length_m"):
+            if not getattr(self, k) > 0:
+                raise ConfigError(f"ur: {k} must be positive, got {getattr(self, k)!r}")
+
+
+class RTDEFactory(Protocol):
+    """Makes the ur_rtde interfaces for a host (tests pass fakes of the same methods)."""
+
+    def receive(self, host: str) -> Any: ...
+
+    def control(self, host: str) -> Any: ...
+
+
+class URRtdeFactory:
+    """The real ur_rtde interfaces (imported on first use)."""
+
+    def __init__(self, frequency_hz: float = -1.0):
+        self.frequency_hz = frequency_hz
+
+    def receive(self, host: str):
+        import rtde_receive
+
+        return rtde_receive.RTDEReceiveInterface(host, self.frequency_hz)
+
+    def control(self, host: str):
+        import rtde_control
+
+        return rtde_control.RTDEControlInterface(host, self.frequency_hz)
+
+    def io(self, host: str):
+        import rtde_io
+
+        return rtde_io.RTDEIOInterface(host)
+
+
+# --- pre-flight ---------------------------------------------------------------------------
+def _open(host: str, port: int, timeout_s: float, what: str) -> socket.socket:
+    try:
+        return socket.create_connection((host, port), timeout=timeout_s)
+    except ConnectionRefusedError:
+        raise BackendError(f"robot at {host}: nothing listens on the {what} port {port} (connection refused): "
+                           f"is the controller booted, and is {host} its address?") from None
+    except socket.timeout:
+        raise BackendError(f"robot at {host} did not accept a connection on the {what} port {port} within "
+                           f"{timeout_s:g} s: check the cable, the address and this PC's subnet") from None
+    except OSError as e:
+        raise BackendError(f"robot at {host}: cannot reach the {what} port {port}: {e.strerror or e}") from None
+
+
+def _recv_exact(sock: socket.socket, n: int) -> bytes:
+    buf = b""
+    while len(buf) < n:
+        chunk = sock.recv(n - len(buf))
+        if not chunk:
+            raise ConnectionResetError("closed by the peer")
+        buf += chunk
+    return buf
+
+
+def probe_rtde(host: str, timeout_s: float, port: int = RTDE_PORT) -> None:
+    """One RTDE protocol-version request/answer, bounded by ``timeout_s`` per step."""
+    sock = _open(host, port, timeout_s, "RTDE")
+    try:
+        sock.settimeout(timeout_s)
+        sock.sendall(struct.pack(">HBH", 5, RTDE_REQUEST_PROTOCOL_VERSION, RTDE_PROTOCOL_VERSION))
+        size, kind = struct.unpack(">HB", _recv_exact(sock, 3))
+        body = _recv_exact(sock, max(0, size - 3))
+    except socket.timeout:
+        raise BackendError(f"robot at {host} did not answer the RTDE handshake within {timeout_s:g} s: is Remote "
+                           f"Control mode on and the controller fully booted? (port {port} accepts connections "
+                           f"but does not answer)") from None
+    except OSError as e:
+        raise BackendError(f"robot at {host}: the RTDE handshake on port {port} failed: {e}") from None
+    finally:
+        sock.close()
+    if kind != RTDE_REQUEST_PROTOCOL_VERSION or not body:
+        raise BackendError(f"robot at {host}: port {port} answered, but not as a UR RTDE server")
+    if body[0] == 0:
+        raise BackendError(f"robot at {host} refused RTDE protocol version {RTDE_PROTOCOL_VERSION}: "
+                           f"controller software too old (ur_rtde needs CB 3.4+ / e-Series)")
+
+
+def probe_dashboard(host: str, timeout_s: float, port: int = DASHBOARD_PORT) -> bool | None:
+    """Whether the arm is in Remote Control (True/False); None when the controller does
+    not know the query (CB3 / PolyScope < 5.6)."""
+    sock = _open(host, port, timeout_s, "dashboard")
+    try:
+        sock.settimeout(timeout_s)
+        f = sock.makefile("rwb")
+        greeting = f.readline()
+        if not greeting:
+            raise BackendError(f"robot at {host}: the dashboard server on port {port} closed without a greeting")
+        f.write(b"is in remote control\n")
+        f.flush()
+        answer = f.readline().decode(errors="replace").strip().lower()
+    except socket.timeout:
+        raise BackendError(f"robot at {host}: the dashboard server (port {port}) did not answer within "
+                           f"{timeout_s:g} s") from None
+    except OSError as e:
+        raise BackendError(f"robot at {host}: the dashboard server on port {port} failed: {e}") from None
+    finally:
+        sock.close()
+    if answer in ("true", "false"):
+        return answer == "true"
+    return None
+
+
+def _first_line(e: BaseException) -> str:
+    return (str(e).strip().splitlines() or [type(e).__name__])[0]
+
+
+class URRobot(Robot):
+    """A :class:`Robot` on a UR e-Series controller through ur_rtde."""
+
+    def __init__(self, conn: URConnection, factory: RTDEFactory | None = None):
+        self.conn = conn
+        self.factory = factory if factory is not None else URRtdeFactory(conn.frequency_hz)
+        self._rc = None          # RTDEControlInterface
+        self._rr = None          # RTDEReceiveInterface
+        self._control_lost = False
+        self._stop_requested = threading.Event()
+        self._moving = False
+        self._last_state: RobotState | None = None
+        self._t0 = time.monotonic()
+
+    @property
+    def where(self) -> str:
+        return f"robot at {self.conn.host}"
+
+    # --- connection --------------------------------------------------------------------
+    def connect(self) -> None:
+        if self._connected:
+            return
+        c = self.conn
+        if c.preflight:
+            probe_rtde(c.host, c.timeout_s)
+            if c.require_remote_control:
+                remote = probe_dashboard(c.host, c.timeout_s)
+                if remote is False:
+                    raise BackendError(f"{self.where} is in Local mode: switch it to Remote Control on the "
+                                       f"teach pendant (top right: Local -> Remote) and connect again")
+        self._rr = self._make("receive", self.factory.receive)
+        try:
+            self._rc = self._make("control", self.factory.control)
+            if not self._rc.setTcp([0.0, 0.0, c.tcp_length_m, 0.0, 0.0, 0.0]):
+                raise BackendError(f"{self.where}: setTcp was refused (is the control script running?)")
+            if c.payload_kg is not None and not self._rc.setPayload(c.payload_kg, list(c.payload_cog_m)):
+                raise BackendError(f"{self.where}: setPayload({c.payload_kg:g} kg) was refused")
+        except BaseException:
+            self._close_all()
+            raise
+        self._control_lost = False
+        self._connected = True
+
+    def _make(self, what: str, fn: Callable[[str], Any]):
+        try:
+            return fn(self.conn.host)
+        except RuntimeError as e:
+            raise BackendError(f"{self.where}: the RTDE {what} interface could not connect: {_first_line(e)}") from None
+
+    def _close_all(self) -> None:
+        for iface in (self._rc, self._rr):
+            if iface is not None:
+                try:
+                    iface.disconnect()
+                except Exception as e:  # closing a dead link must not hide the real error
+                    log.debug("disconnect: %s", e)
+        self._rc = self._rr = None
+
+    def disconnect(self) -> None:
+        if self._rc is not None and not self._control_lost:
+            try:
+                self._rc.stopScript()
+            except Exception as e:
+                log.debug("stopScript: %s", e)
+        self._close_all()
+        self._connected = False
+
+    # --- state -------------------------------------------------------------------------
+    def _reconnect_receive(self) -> bool:
+        """Read-only reconnect after a lost link: pre-flight, then ``reconnect()``."""
+        try:
+            if self.conn.preflight:
+                probe_rtde(self.conn.host, self.conn.timeout_s)
+            return bool(self._rr.reconnect()) and bool(self._rr.isConnected())
+        except (BackendError, RuntimeError) as e:
+            log.warning("%s: read-only reconnect failed: %s", self.where, _first_line(e))
+            return False
+
+    def _mode_name(self) -> str:
+        r = self._rr
+        sm = int(r.getSafetyMode())
+        if sm in _PROTECTIVE or r.isProtectiveStopped():
+            return "protective_stop"
+        if sm in _EMERGENCY or r.isEmergencyStopped():
+            return "emergency_stop"
+        rm = int(r.getRobotMode())
+        if rm == ROBOT_MODE_RUNNING:
+            return "running"
+        return ROBOT_MODES.get(rm, f"robot_mode_{rm}")
+
+    def state(self) -> RobotState:
+        self._require()
+        r = self._rr
+        try:
+            alive = bool(r.isConnected()) or self._reconnect_receive()
+            if alive:
+                qd = np.asarray(r.getActualQd(), float)
+                st = RobotState(q=np.asarray(r.getActualQ(), float),
+                                tcp_pose_in_base=np.asarray(r.getActualTCPPose(), float),
+                                time_s=float(r.getTimestamp()), mode=self._mode_name(),
+                                moving=bool(qd.size and np.abs(qd).max() > 1e-3))
+                self._last_state = st
+                return st
+        except RuntimeError as e:
+            log.warning("%s: reading the state failed: %s", self.where, _first_line(e))
+        last = self._last_state
+        if last is None:
+            raise BackendError(f"{self.where}: connection lost and the read-only reconnect failed: no state to report")
+        return RobotState(q=last.q, tcp_pose_in_base=last.tcp_pose_in_base, time_s=last.time_s, mode="disconnected")
+
+    # --- motion ------------------------------------------------------------------------
+    def stop(self) -> None:
+        """Stop now.  During a move the watching loop sends ``stopL`` within ``poll_s``
+        (ur_rtde's control interface is not called from two threads at once)."""
+        self._stop_requested.set()
+        if not self._moving and self._rc is not None and not self._control_lost:
+            try:
+                self._rc.stopL(self.conn.stop_decel_m_s2)
+            except RuntimeError as e:
+                log.warning("%s: stopL failed: %s", self.where, _first_line(e))
+
+    def _safety(self) -> tuple[Status, str] | None:
+        """A reason to end the move now, from the receive interface and both links."""
+        r, c = self._rr, self._rc
+        if not (r.isConnected() and c.isConnected()):
+            which = "control" if r.isConnected() else "receive"
+            return Status.CONNECTION_LOST, f"{self.where}: the RTDE {which} connection was lost during the move"
+        sm = int(r.getSafetyMode())
+        if r.isEmergencyStopped() or sm in _EMERGENCY:
+            return Status.EMERGENCY_STOP, (f"{self.where}: {SAFETY_MODES.get(sm, 'emergency stop').replace('_', ' ')}"
+                                           f" (safety mode {sm}): release the e-stop and restart the arm on the pendant")
+        if r.isProtectiveStopped() or sm in _PROTECTIVE:
+            return Status.PROTECTIVE_STOP, (f"{self.where}: {SAFETY_MODES.get(sm, 'protective stop').replace('_', ' ')}"
+                                            f" (safety mode {sm}): check for a collision, then unlock it on the pendant")
+        rm = int(r.getRobotMode())
+        if rm != ROBOT_MODE_RUNNING:
+            return Status.STOPPED, (f"{self.where}: robot mode is {ROBOT_MODES.get(rm, rm)} (not running): "
+                                    f"power the arm on and release the brakes")
+        return None
+
+    def _send_stop(self, joint: bool) -> None:
+        if self._control_lost:
+            return
+        try:
+            if joint:
+                self._rc.stopJ(self.conn.stop_decel_rad_s2)
+            else:
+                self._rc.stopL(self.conn.stop_decel_m_s2)
+        except Exception as e:  # ur_rtde may refuse a stop on a stopped arm; the arm is still
+            log.warning("%s: stop failed: %s", self.where, _first_line(e))
+
+    def _run(self, start: Callable[[], bool], nominal_s: float, watch: Watch | None, joint: bool,
+             what: str) -> CommandResult:
+        self._require()
+        if self._control_lost:
+            return CommandResult(Status.CONNECTION_LOST, 0.0,
+                                 f"{self.where}: the control connection was lost earlier: connect() again first")
+        t0 = time.monotonic()
+        try:
+            pre = self._safety()
+            if pre is not None:
+                return CommandResult(pre[0], 0.0, f"{pre[1]} (the {what} was not sent)")
+            before = int(self._rc.getAsyncOperationProgress())
+            self._stop_requested.clear()
+            self._moving = True
+            if not start():
+                why = self._safety()
+                if why is not None:
+                    return CommandResult(why[0], time.monotonic() - t0, why[1])
+                return CommandResult(Status.STOPPED, time.monotonic() - t0,
+                                     f"{self.where}: the controller refused the {what} (control script not running?)")
+            deadline = t0 + 2.0 * nominal_s + self.conn.move_timeout_margin_s
+            started = False
+            while True:
+                why = self._safety()
+                if why is not None:
+                    status, msg = why
+                    if status is Status.CONNECTION_LOST:
+                        self._control_lost = not self._rc.isConnected()
+                    self._send_stop(joint)
+                    return CommandResult(status, time.monotonic() - t0, f"{msg}; arm stopped, vacuum left as it was")
+                if watch is not None:
+                    try:
+                        w = watch()
+                    except BackendError as e:
+                        self._send_stop(joint)
+                        return CommandResult(Status.CONNECTION_LOST, time.monotonic() - t0,
+                                             f"{e}; arm stopped (the grip could not be checked)")
+                    if w is not None:
+                        self._send_stop(joint)
+                        return CommandResult(w, time.monotonic() - t0,
+                                             f"{self.where}: {what} stopped: {w.value.replace('_', ' ')}; "
+                                             f"arm stopped, vacuum left as it was")
+                if self._stop_requested.is_set():
+                    self._send_stop(joint)
+                    return CommandResult(Status.STOPPED, time.monotonic() - t0, f"{what} stopped on request")
+                progress = int(self._rc.getAsyncOperationProgress())
+                if progress >= 0:
+                    started = True
+                elif started or progress != before:
+                    return CommandResult(Status.OK, time.monotonic() - t0)
+                if time.monotonic() > deadline:
+                    self._send_stop(joint)
+                    return CommandResult(Status.TIMEOUT, time.monotonic() - t0,
+                                         f"{self.where}: the {what} did not finish within "
+                                         f"{deadline - t0:.1f} s (nominal {nominal_s:.1f} s); arm stopped")
+                time.sleep(self.conn.poll_s)
+        except RuntimeError as e:  # ur_rtde raises RuntimeError when a link dies mid-call
+            self._control_lost = self._rc is None or not _safe_bool(self._rc.isConnected)
+            return CommandResult(Status.CONNECTION_LOST, time.monotonic() - t0,
+                                 f"{self.where}: {_first_line(e)} during the {what}")
+        finally:
+            self._moving = False
+
+    def move_linear(self, cmd: MoveLinear, watch: Watch | None = None) -> CommandResult:
+        self._require()
+        n = len(cmd.poses)
+        path = [list(map(float, p)) + [cmd.speed_m_s, cmd.accel_m_s2, cmd.blend_m if i < n - 1 else 0.0]
+                for i, p in enumerate(cmd.poses)]
+        nominal = self._nominal_linear_s(cmd)
+        return self._run(lambda: bool(self._rc.moveL(path, True)), nominal, watch, joint=False, what="moveL")
+
+    def move_joints(self, cmd: MoveJoints) -> CommandResult:
+        self._require()
+        q = [float(v) for v in cmd.q]
+        try:
+            dq = float(np.abs(np.asarray(q) - np.asarray(self._rr.getActualQ(), float)).max())
+        except (RuntimeError, ValueError):
+            dq = 2.0 * math.pi
+        nominal = dq / cmd.speed_rad_s + cmd.speed_rad_s / cmd.accel_rad_s2
+        return self._run(lambda: bool(self._rc.moveJ(q, cmd.speed_rad_s, cmd.accel_rad_s2, True)), nominal, None,
+                         joint=True, what="moveJ")
+
+    def _nominal_linear_s(self, cmd: MoveLinear) -> float:
+        try:
+            start = list(self._rr.getActualTCPPose())
+        except RuntimeError:
+            start = list(cmd.poses[0])
+        poses = [np.asarray(start, float)] + [np.asarray(p, float) for p in cmd.poses]
+        t = 0.0
+        for a, b in zip(poses[:-1], poses[1:]):
+            lin = float(np.linalg.norm(b[:3] - a[:3]))
+            ang = float(np.linalg.norm(matrix_to_rotvec(rotvec_to_matrix(a[3:]).T @ rotvec_to_matrix(b[3:]))))
+            t += max(lin, ang) / cmd.speed_m_s
+        stops = 1 if cmd.blend_m > 0 else len(cmd.poses)
+        return t + stops * 2.0 * cmd.speed_m_s / cmd.accel_m_s2
+
+
+def _safe_bool(fn: Callable[[], Any]) -> bool:
+    try:
+        return bool(fn())
+    except RuntimeError:
+        return False
