@@ -42,7 +42,9 @@ class SimWorld:
         p.resetSimulation(physicsClientId=c)
         p.setGravity(0, 0, -9.81, physicsClientId=c)
         p.setTimeStep(self.dt, physicsClientId=c)
-        p.setPhysicsEngineParameter(numSolverIterations=80, physicsClientId=c)
+        # Four sub-steps: without them the suction constraint lets a dragged object lag
+        # ~2 deg behind the cups under table friction (measured), with them < 0.1 deg.
+        p.setPhysicsEngineParameter(numSolverIterations=80, numSubSteps=4, physicsClientId=c)
         self.T_workspace_in_base = xyzyaw_to_T(*cfg.cell.workspace_in_base)
         self.T_base_in_world = invert(self.T_workspace_in_base)
         self._make_table()
