@@ -160,4 +160,12 @@ perception:
   polygon_tolerance_m: 0.002
   registration_step_rad: 0.05
   match_max_cost: 1.0
-  match_ambiguity_ratio: 0.7
+  match_ambiguity_margin: 0.2
+loop:
+  planner: pmmr
+  budget_s: 3.0
+  workers: 0
+  max_actions: 20
+  push_rule: scene
+  push_min_area_m2: 0.02
+  push_min_height_m: 0.06

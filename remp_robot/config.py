@@ -197,7 +197,7 @@ class PerceptionConfig(_Section):
     """From one RGB-D frame to the objects on the table (remp_robot.perception)."""
 
     resolution_m: float = Field(0.002, gt=0, le=0.02, description="top-down view: metres per pixel")
-    segmenter: Literal["depth", "sam"] = Field("depth", description="registered segmenter (see perception.segment)")
+    segmenter: str = Field("depth", description="a registered segmenter: depth | sam (see perception.segment)")
     sam_checkpoint: str | None = Field(None, description="segment-anything checkpoint file (sam_vit_b_01ec64.pth); "
                                        "None = random weights (tests and timing only)")
     sam_model: Literal["vit_b", "vit_l", "vit_h"] = "vit_b"
@@ -216,8 +216,22 @@ class PerceptionConfig(_Section):
     polygon_tolerance_m: float = Field(0.002, ge=0, description="Douglas-Peucker tolerance of the outlines")
     registration_step_rad: float = Field(0.05, gt=0, le=0.5, description="coarse angle step of the registration")
     match_max_cost: float = Field(1.0, gt=0, description="association: pairs costing more are not the same object")
-    match_ambiguity_ratio: float = Field(0.7, gt=0, lt=1, description="association: refuse when best / runner-up "
-                                                                      "cost is above this")
+    match_ambiguity_margin: float = Field(0.2, ge=0, description="association: refuse when another pairing costs "
+                                                                  "less than this more than the chosen one")
+
+
+class LoopConfig(_Section):
+    """The percept-plan-act loop (``remp-robot run``)."""
+
+    planner: str = Field("pmmr", description="planner used at every decision")
+    budget_s: float | None = Field(3.0, gt=0, description="planner seconds per decision (None: its own default)")
+    workers: int = Field(0, ge=0, description="planner workers; 0 = every core")
+    max_actions: int = Field(20, ge=1, description="stop after this many actions")
+    push_rule: Literal["scene", "size", "height", "none", "all"] = Field(
+        "scene", description="which objects are pushed: as the case file says (sim), by footprint area, "
+                             "by height, none or all")
+    push_min_area_m2: float = Field(0.02, gt=0, description="push_rule=size: footprints at least this large")
+    push_min_height_m: float = Field(0.06, gt=0, description="push_rule=height: objects at least this tall")
 
 
 class Config(_Section):
@@ -235,6 +249,7 @@ class Config(_Section):
     camera: CameraConfig = CameraConfig()
     sim: SimConfig = SimConfig()
     perception: PerceptionConfig = PerceptionConfig()
+    loop: LoopConfig = LoopConfig()
 
 
 def _merge(base: dict, over: dict) -> dict:

@@ -4,3 +4,5 @@ from remp_robot.cli import generate_cmd  # noqa: F401
 from remp_robot.cli import plan_cmd  # noqa: F401
 from remp_robot.cli import bench_cmd  # noqa: F401
 from remp_robot.cli import sim_cmd  # noqa: F401
+from remp_robot.cli import loop_cmds  # noqa: F401
+from remp_robot.cli import perceive_cmd  # noqa: F401

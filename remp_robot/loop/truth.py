@@ -19,9 +19,9 @@ from remp_robot.backends.commands import Status
 from remp_robot.backends.sim.cell import SimCell
 from remp_robot.config import Config
 from remp_robot.execution.executor import ActionExecutor, ActionReport
-from remp_robot.geometry.collision import CollisionModel, Rules
 from remp_robot.geometry.plan_check import check_plan
 from remp_robot.geometry.pose_error import PoseError, goal_errors, pose_error
+from remp_robot.loop.common import all_within, snap_to_goal
 from remp_robot.model.plan import Action, Plan
 from remp_robot.model.scene import Scene
 from remp_robot.planning.api import Mode, PlanOptions, plan_scene
@@ -77,32 +77,6 @@ class SimRun:
         }
 
 
-def _tolerance(cfg: Config) -> tuple[float, float]:
-    return cfg.execution.position_tolerance_m, cfg.execution.angle_tolerance_rad
-
-
-def _all_within(errors: dict[str, PoseError], cfg: Config) -> bool:
-    tol_m, tol_rad = _tolerance(cfg)
-    return all(e.within(tol_m, tol_rad) for e in errors.values())
-
-
-def snap_to_goal(scene: Scene, state: np.ndarray, errors: dict[str, PoseError], cfg: Config) -> np.ndarray:
-    """The state to plan from: objects within the execution tolerance of their goal are
-    put exactly on it, so the planner (whose at-goal test is IoU >= 0.99, sub-millimetre
-    for small objects) does not spend actions polishing what the robot cannot improve.
-    An object is left where it is if snapping it would touch another object."""
-    tol_m, tol_rad = _tolerance(cfg)
-    model = CollisionModel(scene, Rules.formats())
-    out = np.array(state, dtype=float, copy=True)
-    for i, o in enumerate(scene.objects):
-        if errors[o.id].within(tol_m, tol_rad):
-            trial = out.copy()
-            trial[i] = model.nearest_goal(i, out[i])
-            if not any(i in pair for pair in model.state_conflicts(trial)):
-                out = trial
-    return out
-
-
 def _run_one(cell: SimCell, executor: ActionExecutor, scene: Scene, action: Action, index: int) -> ExecutedAction:
     report = executor.execute(action, index)
     i = scene.index(action.object_id)
@@ -130,7 +104,7 @@ def execute_plan(scene: Scene, plan: Plan, cfg: Config, gui: bool = False,
             executor.go_home()
         run.robot_time_s = cell.world.time_s - t0
         run.errors = goal_errors(scene, cell.world.state())
-    run.at_goal = _all_within(run.errors, cfg)
+    run.at_goal = all_within(run.errors, cfg)
     return run
 
 
@@ -149,7 +123,7 @@ def plan_and_execute(scene: Scene, planner: str, cfg: Config, options: PlanOptio
         for k in range(max_actions + 1):
             state = cell.world.state()
             run.errors = goal_errors(scene, state)
-            if _all_within(run.errors, cfg):
+            if all_within(run.errors, cfg):
                 break
             if k == max_actions:
                 run.stopped = f"not at goal after {max_actions} actions"
@@ -189,5 +163,5 @@ def plan_and_execute(scene: Scene, planner: str, cfg: Config, options: PlanOptio
         run.robot_time_s = cell.world.time_s - t0
         run.errors = goal_errors(scene, cell.world.state())
         run.replans = replans
-    run.at_goal = _all_within(run.errors, cfg)
+    run.at_goal = all_within(run.errors, cfg)
     return run

@@ -1,0 +1,183 @@
+"""``capture``, ``run`` and ``demo``: the goal photo and the percept-plan-act loop."""
+from __future__ import annotations
+
+import enum
+import math
+import tempfile
+from importlib import resources
+from pathlib import Path
+from typing import List, Optional
+
+import typer
+
+from remp_robot.cli.common import EXIT_FAILED, EXIT_OK, emit, fail_input, guard, setup_logging, stderr
+from remp_robot.cli.main import app
+from remp_robot.config import Config, load_config
+from remp_robot.geometry.scene_rules import load_scene
+
+
+class Backend(str, enum.Enum):
+    sim = "sim"
+    ur = "ur"
+
+
+class State(str, enum.Enum):
+    start = "start"
+    goal = "goal"
+
+
+def _sim_cell(scene_path: Optional[Path], cfg: Config, state: State = State.start, seed: int = 0):
+    from remp_robot.backends.sim.cell import SimCell
+
+    if scene_path is None:
+        fail_input("--backend sim needs --scene SCENE (the case that sets the simulated table)")
+    scene = load_scene(scene_path)
+    return scene, SimCell(scene, cfg, state=scene.goal_state if state is State.goal else None, seed=seed)
+
+
+def capture_goal(scene_path: Path, cfg: Config, state: State, out: Path, frame_dir: Optional[Path] = None) -> Path:
+    from remp_robot.execution.survey import go_to_survey, grab_frame
+    from remp_robot.model.frame import write_frame
+    from remp_robot.perception.goal_photo import write_goal_photo
+    from remp_robot.perception.pipeline import perceive
+
+    scene, cell = _sim_cell(scene_path, cfg, state, seed=cfg.seed + 1)
+    with cell:
+        res = go_to_survey(cell.robot, cfg, scene.workspace)
+        if not res.ok:
+            raise RuntimeError(f"survey pose not reached: {res.message}")
+        frame = grab_frame(cell.camera, cell.robot, cfg)
+    if frame_dir is not None:
+        write_frame(frame, frame_dir)
+    seen = perceive(frame, scene.workspace, cfg)
+    return write_goal_photo(seen.view, out, scene.workspace.width, scene.workspace.depth)
+
+
+@app.command("capture")
+@guard
+def capture(
+    backend: Backend = typer.Option(Backend.sim, "--backend"),
+    scene_path: Optional[Path] = typer.Option(None, "--scene", help="sim: the case that sets the table"),
+    state: State = typer.Option(State.start, "--state", help="sim: the case's start or goal"),
+    out: Path = typer.Option(..., "--out", help="goal photo PNG to write (height map beside it)"),
+    frame_dir: Optional[Path] = typer.Option(None, "--frame", help="also save the raw remp-frame/1 here"),
+    config: Optional[Path] = typer.Option(None, "--config"),
+    overrides: List[str] = typer.Option([], "--set"),
+    as_json: bool = typer.Option(False, "--json"),
+    verbose: int = typer.Option(0, "--verbose", "-v", count=True),
+):
+    """Write the top-down colour view of the table with its scale (a goal photo)."""
+    setup_logging(verbose)
+    if backend is Backend.ur:
+        fail_input("--backend ur: the lab cell's camera is not wired into the CLI yet (issue 6)")
+    cfg = load_config(config, overrides)
+    path = capture_goal(scene_path, cfg, state, out, frame_dir)
+    emit({"path": str(path)}, as_json, f"goal photo -> {path}")
+    raise typer.Exit(EXIT_OK)
+
+
+def _progress(quiet: bool):
+    def show(step) -> None:
+        if quiet:
+            return
+        n_ok = sum(e.within(0.005, math.radians(3)) for e in step.errors.values())
+        line = f"step {step.index}: {len(step.perceived.objects)} seen, {n_ok}/{len(step.errors)} at goal"
+        if step.plan is not None:
+            line += f", planned {step.plan.n_actions} actions in {step.timings_s.get('plan_s', 0):.1f} s"
+        if step.report is not None:
+            r = step.report
+            line += f", {r.object_id} {r.primitive} -> {r.status.value} ({r.robot_time_s:.1f} s)"
+        stderr.print(line)
+
+    return show
+
+
+def run_loop(goal: Path, scene_path: Optional[Path], cfg: Config, quiet: bool, seed: int):
+    from remp_robot.loop.percept import PerceptPlanActLoop
+    from remp_robot.perception.goal_photo import read_goal_photo
+    from remp_robot.model.scene import Workspace
+
+    view, width, depth = read_goal_photo(goal)
+    scene, cell = _sim_cell(scene_path, cfg, seed=seed)
+    if abs(scene.workspace.width - width) > 1e-6 or abs(scene.workspace.depth - depth) > 1e-6:
+        fail_input(f"{goal}: the goal photo covers {width} x {depth} m, the table {scene.workspace.width} x "
+                   f"{scene.workspace.depth} m")
+    with cell:
+        loop = PerceptPlanActLoop(cell.robot, cell.gripper, cell.camera, cfg, view, Workspace(width, depth),
+                                  declared=scene, seed=seed, name=scene.name, progress=_progress(quiet))
+        return loop.run()
+
+
+def _finish(result, as_json: bool) -> None:
+    payload = {**result.to_json(), "session": None}
+    worst = max((e.position_m for e in result.final_errors().values()), default=0.0)
+    human = (f"{'SUCCESS' if result.success else 'FAILED'}: {result.actions} actions, worst object error "
+             f"{worst * 1e3:.1f} mm" + (f"; {result.stopped}" if result.stopped else ""))
+    emit(payload, as_json, human)
+    raise typer.Exit(EXIT_OK if result.success else EXIT_FAILED)
+
+
+def _loop_cfg(config, overrides, planner, budget, segmenter, push_rule, workers) -> Config:
+    flags = list(overrides)
+    if planner:
+        flags.append(f"loop.planner={planner}")
+    if budget is not None:
+        flags.append(f"loop.budget_s={budget}")
+    if segmenter:
+        flags.append(f"perception.segmenter={segmenter}")
+    if push_rule:
+        flags.append(f"loop.push_rule={push_rule}")
+    if workers is not None:
+        flags.append(f"loop.workers={workers}")
+    return load_config(config, flags)
+
+
+@app.command("run")
+@guard
+def run(
+    goal: Path = typer.Option(..., "--goal", help="goal photo (from `capture`)"),
+    backend: Backend = typer.Option(Backend.sim, "--backend"),
+    scene_path: Optional[Path] = typer.Option(None, "--scene", help="sim: the case that sets the start"),
+    planner: Optional[str] = typer.Option(None, "--planner", help="pmmr (default) or hbfs"),
+    budget: Optional[float] = typer.Option(None, "--budget", min=0.001, help="planner seconds per decision"),
+    segmenter: Optional[str] = typer.Option(None, "--segmenter", help="depth (default) or sam"),
+    push_rule: Optional[str] = typer.Option(None, "--push-rule", help="scene, size, height, none or all"),
+    workers: Optional[int] = typer.Option(None, "--workers", "-j", min=0),
+    seed: Optional[int] = typer.Option(None, "--seed"),
+    config: Optional[Path] = typer.Option(None, "--config"),
+    overrides: List[str] = typer.Option([], "--set"),
+    as_json: bool = typer.Option(False, "--json"),
+    verbose: int = typer.Option(0, "--verbose", "-v", count=True),
+):
+    """The percept-plan-act loop: rearrange the table until it matches the goal photo."""
+    setup_logging(verbose)
+    if backend is Backend.ur:
+        fail_input("--backend ur: the lab cell backend is not wired into `run` yet (issue 6)")
+    cfg = _loop_cfg(config, overrides, planner, budget, segmenter, push_rule, workers)
+    result = run_loop(goal, scene_path, cfg, as_json, cfg.seed if seed is None else seed)
+    _finish(result, as_json)
+
+
+DEMO_CASE = "scene-demo.json"
+
+
+@app.command("demo")
+@guard
+def demo(
+    planner: Optional[str] = typer.Option(None, "--planner"),
+    budget: Optional[float] = typer.Option(None, "--budget", min=0.001),
+    config: Optional[Path] = typer.Option(None, "--config"),
+    overrides: List[str] = typer.Option([], "--set"),
+    as_json: bool = typer.Option(False, "--json"),
+    verbose: int = typer.Option(0, "--verbose", "-v", count=True),
+):
+    """The whole loop on a bundled case in the sim, headless: capture the goal, then run."""
+    setup_logging(verbose)
+    cfg = _loop_cfg(config, overrides, planner, budget, None, None, None)
+    case = resources.files("remp_robot") / "data" / DEMO_CASE
+    with resources.as_file(case) as scene_path, tempfile.TemporaryDirectory(prefix="remp-demo-") as tmp:
+        goal = capture_goal(Path(scene_path), cfg, State.goal, Path(tmp) / "goal.png")
+        if not as_json:
+            stderr.print(f"demo: case {DEMO_CASE}, goal photo captured from its goal state")
+        result = run_loop(goal, Path(scene_path), cfg, as_json, cfg.seed)
+    _finish(result, as_json)

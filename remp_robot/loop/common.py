@@ -1,0 +1,36 @@
+"""What both loops share: when the table counts as done, and the state to plan from."""
+from __future__ import annotations
+
+import numpy as np
+
+from remp_robot.config import Config
+from remp_robot.geometry.collision import CollisionModel, Rules
+from remp_robot.geometry.pose_error import PoseError
+from remp_robot.model.scene import Scene
+
+
+def _tolerance(cfg: Config) -> tuple[float, float]:
+    return cfg.execution.position_tolerance_m, cfg.execution.angle_tolerance_rad
+
+
+def all_within(errors: dict[str, PoseError], cfg: Config) -> bool:
+    """Every object within the execution tolerance of its goal."""
+    tol_m, tol_rad = _tolerance(cfg)
+    return all(e.within(tol_m, tol_rad) for e in errors.values())
+
+
+def snap_to_goal(scene: Scene, state: np.ndarray, errors: dict[str, PoseError], cfg: Config) -> np.ndarray:
+    """The state to plan from: objects within the execution tolerance of their goal are
+    put exactly on it, so the planner (whose at-goal test is IoU >= 0.99, sub-millimetre
+    for small objects) does not spend actions polishing what the robot cannot improve.
+    An object is left where it is if snapping it would touch another object."""
+    tol_m, tol_rad = _tolerance(cfg)
+    model = CollisionModel(scene, Rules.formats())
+    out = np.array(state, dtype=float, copy=True)
+    for i, o in enumerate(scene.objects):
+        if errors[o.id].within(tol_m, tol_rad):
+            trial = out.copy()
+            trial[i] = model.nearest_goal(i, out[i])
+            if not any(i in pair for pair in model.state_conflicts(trial)):
+                out = trial
+    return out

@@ -1,0 +1,212 @@
+"""Register a known footprint to a new observation: the pose of the known object frame.
+
+Given the polygon of an object in its own frame (from the case, or from a first view's
+:attr:`PerceivedObject.polygon_local`) and a mask of it in a new top-down view, find the
+SE(2) pose ``[x, y, theta]`` that places the polygon onto the mask:
+
+1. the polygon's rotational symmetries are found (:func:`rotational_symmetry`), so only
+   ``2 pi / order`` of angles need searching;
+2. coarse search: every ``registration_step_rad``, the polygon's centroid on the mask's
+   centroid, scored by the mean absolute signed distance (of the mask's boundary) at
+   points sampled along the polygon's edges -- all candidates at once (vectorised);
+3. refinement of the best few by a shrinking pattern search over (x, y, theta);
+4. the symmetric equivalent nearest ``prior`` (or nearest theta = 0) is returned, so a
+   symmetric object gets a stable theta; with a prior, near-ties (nearly symmetric
+   footprints) go to the candidate nearest it.
+"""
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+import shapely
+from shapely import affinity
+
+from remp_robot.perception.ortho import OrthoGrid
+from remp_robot.perception.polygons import PerceivedObject, area_centroid, ccw, mask_polygon
+
+log = logging.getLogger(__name__)
+
+TWO_PI = 2.0 * np.pi
+
+
+@dataclass(frozen=True)
+class Registration:
+    """pose: ``(3,)`` of the known object frame in the workspace (m, rad).
+    error_m: mean distance between the placed polygon's outline and the mask's outline.
+    iou: of the placed polygon with the mask's outline.  symmetry: rotational order
+    of the polygon (1 = none); poses ``2 pi / symmetry`` apart place the same footprint."""
+
+    pose: np.ndarray
+    error_m: float
+    iou: float
+    symmetry: int
+
+
+def wrap(a):
+    """Angle(s) to ``[-pi, pi)``."""
+    return (np.asarray(a) + np.pi) % TWO_PI - np.pi
+
+
+def rotational_symmetry(poly: np.ndarray, tol: float = 0.01, max_order: int = 12) -> int:
+    """Largest ``n <= max_order`` such that rotating ``poly`` ``(V, 2)`` by ``2 pi / n``
+    about its centroid changes at most ``tol`` of its area (symmetric difference)."""
+    P = shapely.Polygon(poly)
+    if not P.is_valid:
+        P = P.buffer(0)
+    c = area_centroid(np.asarray(poly, dtype=float))
+    a = P.area
+    for n in range(max_order, 1, -1):
+        Q = affinity.rotate(P, 360.0 / n, origin=(c[0], c[1]))
+        if P.symmetric_difference(Q).area <= tol * a:
+            return n
+    return 1
+
+
+def sample_outline(poly: np.ndarray, spacing: float) -> np.ndarray:
+    """Points ``(M, 2)`` every ``spacing`` along the closed outline of ``poly``."""
+    a, b = poly, np.roll(poly, -1, axis=0)
+    seg = np.linalg.norm(b - a, axis=1)
+    cum = np.concatenate([[0.0], np.cumsum(seg)])
+    s = np.arange(0.0, cum[-1], spacing) + 0.5 * spacing
+    i = np.clip(np.searchsorted(cum, s, side="right") - 1, 0, len(seg) - 1)
+    t = ((s - cum[i]) / np.maximum(seg[i], 1e-12))[:, None]
+    return a[i] + t * (b[i] - a[i])
+
+
+def signed_distance(mask: np.ndarray) -> np.ndarray:
+    """``(H, W)`` float32 signed distance in pixels to the mask's outline, zero on the
+    centres of its boundary cells, negative inside."""
+    m = mask.astype(np.uint8)
+    d_out = cv2.distanceTransform(1 - m, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
+    d_in = cv2.distanceTransform(m, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
+    return np.where(m > 0, 1.0 - d_in, d_out).astype(np.float32)
+
+
+def bilinear(img: np.ndarray, uv: np.ndarray) -> np.ndarray:
+    """Sample ``img`` ``(H, W)`` at continuous ``(..., 2)`` ``(u, v)`` (clamped to the image)."""
+    h, w = img.shape
+    u = np.clip(uv[..., 0], 0.0, w - 1.001)
+    v = np.clip(uv[..., 1], 0.0, h - 1.001)
+    u0, v0 = np.floor(u).astype(np.intp), np.floor(v).astype(np.intp)
+    fu, fv = u - u0, v - v0
+    i00 = img[v0, u0]
+    i01 = img[v0, u0 + 1]
+    i10 = img[v0 + 1, u0]
+    i11 = img[v0 + 1, u0 + 1]
+    return (i00 * (1 - fu) + i01 * fu) * (1 - fv) + (i10 * (1 - fu) + i11 * fu) * fv
+
+
+class _Scorer:
+    """Mean |signed distance| (pixels) of outline samples placed at many (cx, cy, theta)."""
+
+    def __init__(self, samples_c: np.ndarray, sdf: np.ndarray, origin_px: np.ndarray, res: float):
+        self.s = samples_c  # (M, 2) outline samples relative to the polygon centroid, metres
+        self.sdf = sdf
+        self.origin = origin_px  # (u, v) of the sdf's [0, 0] cell on the grid
+        self.res = res
+
+    def __call__(self, C: np.ndarray, th: np.ndarray) -> np.ndarray:
+        c, s = np.cos(th)[:, None], np.sin(th)[:, None]
+        x = self.s[None, :, 0] * c - self.s[None, :, 1] * s + C[:, 0:1]
+        y = self.s[None, :, 0] * s + self.s[None, :, 1] * c + C[:, 1:2]
+        uv = np.stack([x, y], axis=-1) / self.res - 0.5 - self.origin
+        return np.abs(bilinear(self.sdf, uv)).mean(axis=1)
+
+
+def _refine(score: _Scorer, C: np.ndarray, th: float, step_xy: float, step_th: float,
+            min_xy: float, min_th: float, max_iter: int = 60) -> tuple[np.ndarray, float, float]:
+    g = np.array([-1.0, 0.0, 1.0])
+    dx, dy, dt = (a.ravel() for a in np.meshgrid(g, g, g, indexing="ij"))
+    best = float(score(C[None], np.array([th]))[0])
+    for _ in range(max_iter):
+        Cs = C[None] + np.stack([dx * step_xy, dy * step_xy], axis=1)
+        ths = th + dt * step_th
+        sc = score(Cs, ths)
+        k = int(np.argmin(sc))
+        if sc[k] < best - 1e-9:
+            best, C, th = float(sc[k]), Cs[k], float(ths[k])
+        else:
+            step_xy *= 0.5
+            step_th *= 0.5
+            if step_xy < min_xy and step_th < min_th:
+                break
+    return C, th, best
+
+
+def register_mask(known_local: np.ndarray, mask: np.ndarray, grid: OrthoGrid, offset_px: tuple[int, int] = (0, 0),
+                  prior: np.ndarray | None = None, step_rad: float = 0.05, symmetry: int | None = None,
+                  top_k: int = 4, tie_px: float = 0.15) -> Registration:
+    """Register ``known_local`` ``(V, 2)`` (object frame, metres) to a bool ``mask`` whose
+    ``[0, 0]`` cell is grid cell ``offset_px`` = ``(col, row)``; see the module docstring.
+
+    ``prior``: ``(3,)`` pose; among symmetric equivalents the one nearest it is returned,
+    and among candidates scoring within ``tie_px`` of the best (a nearly symmetric
+    footprint) too.  Without a prior a nearly symmetric footprint may come out turned by
+    its near-symmetry.
+    """
+    poly = ccw(np.asarray(known_local, dtype=float))
+    res = grid.resolution_m
+    n_sym = rotational_symmetry(poly) if symmetry is None else int(symmetry)
+    c_t = area_centroid(poly)
+    samples = sample_outline(poly, 0.5 * res) - c_t
+    radius = float(np.linalg.norm(poly - c_t, axis=1).max())
+    pad = int(np.ceil(radius / res)) + 4
+    m = np.pad(mask.astype(bool), pad)
+    sdf = signed_distance(m)
+    origin = np.array([offset_px[0] - pad, offset_px[1] - pad], dtype=float)
+    score = _Scorer(samples, sdf, origin, res)
+    rows, cols = np.nonzero(m)
+    if len(rows) == 0:
+        raise ValueError("empty mask")
+    C0 = grid.to_workspace(np.array([cols.mean(), rows.mean()]) + origin)
+    period = TWO_PI / n_sym
+    ths = np.arange(0.0, period, step_rad)
+    sc = score(np.repeat(C0[None], len(ths), axis=0), ths)
+    # the best few local minima (circularly) of the coarse scores
+    is_min = (sc <= np.roll(sc, 1)) & (sc <= np.roll(sc, -1))
+    cand = np.flatnonzero(is_min) if is_min.any() else np.arange(len(ths))
+    cand = cand[np.argsort(sc[cand])][:top_k]
+    refined = [_refine(score, C0.copy(), float(ths[k]), res, step_rad, 0.01 * res, 1e-4) for k in cand]
+    best = min(refined, key=lambda r: r[2])
+    ref = 0.0 if prior is None else float(prior[2])
+    if prior is not None:
+        # a nearly symmetric footprint fits well at several angles: within ``tie_px`` of
+        # the best score, the candidate nearest the prior wins
+        close = [r for r in refined if r[2] <= best[2] + tie_px]
+        best = min(close, key=lambda r: abs((r[1] - ref + period / 2) % period - period / 2))
+    C, th, s = best
+    # the symmetric equivalent nearest the prior (or theta = 0)
+    if n_sym > 1:
+        th = ref + float((th - ref + period / 2) % period - period / 2)
+    th = float(wrap(th))
+    R = np.array([[np.cos(th), -np.sin(th)], [np.sin(th), np.cos(th)]])
+    t = C - R @ c_t
+    pose = np.array([t[0], t[1], th])
+    iou = _outline_iou(poly, pose, m, origin, grid)
+    return Registration(pose, float(s) * res, iou, n_sym)
+
+
+def _outline_iou(poly: np.ndarray, pose: np.ndarray, m: np.ndarray, origin: np.ndarray, grid: OrthoGrid) -> float:
+    """IoU of the placed polygon with the mask's outline (through its boundary cells' centres)."""
+    c, s = np.cos(pose[2]), np.sin(pose[2])
+    placed = shapely.Polygon(poly @ np.array([[c, s], [-s, c]]) + pose[:2])
+    outline = mask_polygon(m, grid, 0.0, (int(origin[0]), int(origin[1])))
+    if outline is None:
+        return 0.0
+    seen = shapely.Polygon(outline)
+    if not seen.is_valid:
+        seen = seen.buffer(0)
+    if not placed.is_valid:
+        placed = placed.buffer(0)
+    union = placed.union(seen).area
+    return float(placed.intersection(seen).area / union) if union > 0 else 0.0
+
+
+def register_object(known_local: np.ndarray, obj: PerceivedObject, grid: OrthoGrid,
+                    prior: np.ndarray | None = None, step_rad: float = 0.05,
+                    symmetry: int | None = None) -> Registration:
+    """:func:`register_mask` on a perceived object's mask."""
+    return register_mask(known_local, obj.mask, grid, (obj.bbox_px[0], obj.bbox_px[1]), prior, step_rad, symmetry)
