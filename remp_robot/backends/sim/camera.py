@@ -20,12 +20,13 @@ from remp_robot.model.frame import Frame, Intrinsics
 def projection_matrix(k: Intrinsics, near: float, far: float) -> list[float]:
     """OpenGL projection (column-major, as PyBullet takes it) of pinhole intrinsics.
 
-    Image rows run top to bottom as in OpenCV; the OpenGL clip y axis points up.
+    Image rows run top to bottom as in OpenCV; the OpenGL clip y axis points up.  OpenCV
+    puts pixel centres at integer coordinates, OpenGL at half-integers: hence the 0.5.
     """
     w, h = k.width, k.height
     P = np.array([
-        [2 * k.fx / w, 0.0, 1 - 2 * k.cx / w, 0.0],
-        [0.0, 2 * k.fy / h, 2 * k.cy / h - 1, 0.0],
+        [2 * k.fx / w, 0.0, 1 - 2 * (k.cx + 0.5) / w, 0.0],
+        [0.0, 2 * k.fy / h, 2 * (k.cy + 0.5) / h - 1, 0.0],
         [0.0, 0.0, -(far + near) / (far - near), -2 * far * near / (far - near)],
         [0.0, 0.0, -1.0, 0.0],
     ])
