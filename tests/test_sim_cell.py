@@ -16,12 +16,13 @@ from remp_robot.backends.sim.robot import SimRobot
 from remp_robot.backends.sim.ur5e import fk_dh
 from remp_robot.config import Config, with_overrides
 from remp_robot.execution.executor import ActionExecutor
-from remp_robot.execution.survey import backproject, go_to_survey, grab_frame
+from remp_robot.execution.survey import go_to_survey, grab_frame
 from remp_robot.geometry.footprint import place_vertices
 from remp_robot.geometry.pose_error import pose_error
 from remp_robot.model.plan import Action
 from remp_robot.model.scene import Primitive
 from remp_robot.model.transform import make_T, quat_xyzw_to_matrix
+from remp_robot.perception.cloud import frame_cloud
 
 L_SHAPE = np.array([[-0.06, -0.06], [0.06, -0.06], [0.06, -0.02], [-0.02, -0.02], [-0.02, 0.06], [-0.06, 0.06]])
 
@@ -145,22 +146,21 @@ def test_camera_backprojects_the_table_to_z0_within_2mm():
             assert go_to_survey(cell.robot, cfg, scene.workspace).ok
             frame = grab_frame(cell.camera, cell.robot, cfg)
         assert frame.color.shape == (cfg.camera.height, cfg.camera.width, 3)
-        pts = backproject(frame)
-        z = pts[..., 2]
-        xy_in = (pts[..., 0] > 0.01) & (pts[..., 0] < 0.77) & (pts[..., 1] > 0.01) & (pts[..., 1] < 0.51)
+        pts = frame_cloud(frame).points  # every pixel with a reading, in the workspace
+        z = pts[:, 2]
+        xy_in = (pts[:, 0] > 0.01) & (pts[:, 0] < 0.77) & (pts[:, 1] > 0.01) & (pts[:, 1] < 0.51)
         # Table pixels: inside the workspace, away from every object (their sides show too).
         near = shapely.union_all([shapely.Polygon(place_vertices(o.polygon, o.start)).buffer(0.01)
                                   for o in scene.objects])
-        ok = np.isfinite(z)
-        table = ok & xy_in
-        table[table] = ~shapely.contains_xy(near, pts[..., 0][table], pts[..., 1][table])
-        assert table.mean() > 0.3  # a good part of the image sees bare table
+        table = xy_in.copy()
+        table[table] = ~shapely.contains_xy(near, pts[:, 0][table], pts[:, 1][table])
+        assert table.sum() > 0.3 * frame.depth_raw.size  # a good part of the image sees bare table
         if noise:
             assert np.median(np.abs(z[table])) < 0.001 and np.percentile(np.abs(z[table]), 95) < 0.002
         else:
             assert np.abs(z[table]).max() < 0.002
         # The top faces of the objects read 5 cm high.
-        top = np.isfinite(z) & (z > 0.03)
+        top = z > 0.03
         assert abs(float(np.median(z[top])) - 0.05) < 0.002
 
 

@@ -12,6 +12,8 @@ from typing import Any
 
 import numpy as np
 
+from remp_robot.model.jsonable import jsonable
+
 
 class Status(str, enum.Enum):
     """How a command ended."""
@@ -33,18 +35,6 @@ class Status(str, enum.Enum):
         return self is Status.OK
 
 
-def _jsonable(v: Any) -> Any:
-    if isinstance(v, np.ndarray):
-        return v.tolist()
-    if isinstance(v, enum.Enum):
-        return v.value
-    if isinstance(v, (list, tuple)):
-        return [_jsonable(x) for x in v]
-    if isinstance(v, dict):
-        return {k: _jsonable(x) for k, x in v.items()}
-    return v
-
-
 @dataclass(frozen=True)
 class MoveJoints:
     """``moveJ``: joint-space move to ``q`` (rad) at ``speed_rad_s`` / ``accel_rad_s2``."""
@@ -55,7 +45,7 @@ class MoveJoints:
     kind: str = "move_joints"
 
     def to_dict(self) -> dict:
-        return _jsonable(asdict(self))
+        return jsonable(asdict(self))
 
 
 @dataclass(frozen=True)
@@ -83,7 +73,7 @@ class MoveLinear:
                 raise ValueError(f"a TCP pose is 6 finite numbers, got {p!r}")
 
     def to_dict(self) -> dict:
-        return _jsonable(asdict(self))
+        return jsonable(asdict(self))
 
 
 @dataclass(frozen=True)
@@ -96,7 +86,7 @@ class VacuumCommand:
     kind: str = "vacuum"
 
     def to_dict(self) -> dict:
-        return _jsonable(asdict(self))
+        return jsonable(asdict(self))
 
 
 Command = MoveJoints | MoveLinear | VacuumCommand
@@ -117,4 +107,4 @@ class CommandResult:
         return self.status.ok
 
     def to_dict(self) -> dict:
-        return _jsonable(asdict(self))
+        return jsonable(asdict(self))

@@ -2,7 +2,6 @@
 from __future__ import annotations
 
 import enum
-import math
 import tempfile
 from importlib import resources
 from pathlib import Path
@@ -76,11 +75,13 @@ def capture(
     raise typer.Exit(EXIT_OK)
 
 
-def _progress(quiet: bool):
+def _progress(quiet: bool, cfg: Config):
+    tol = (cfg.execution.position_tolerance_m, cfg.execution.angle_tolerance_rad)
+
     def show(step) -> None:
         if quiet:
             return
-        n_ok = sum(e.within(0.005, math.radians(3)) for e in step.errors.values())
+        n_ok = sum(e.within(*tol) for e in step.errors.values())
         line = f"step {step.index}: {len(step.perceived.objects)} seen, {n_ok}/{len(step.errors)} at goal"
         if step.plan is not None:
             line += f", planned {step.plan.n_actions} actions in {step.timings_s.get('plan_s', 0):.1f} s"
@@ -104,7 +105,7 @@ def run_loop(goal: Path, scene_path: Optional[Path], cfg: Config, quiet: bool, s
                    f"{scene.workspace.depth} m")
     with cell:
         loop = PerceptPlanActLoop(cell.robot, cell.gripper, cell.camera, cfg, view, Workspace(width, depth),
-                                  declared=scene, seed=seed, name=scene.name, progress=_progress(quiet))
+                                  declared=scene, seed=seed, name=scene.name, progress=_progress(quiet, cfg))
         return loop.run()
 
 

@@ -19,6 +19,7 @@ import numpy as np
 from remp_robot.backends.commands import CommandResult, MoveJoints, MoveLinear, Status, VacuumCommand
 from remp_robot.backends.interfaces import Gripper, Robot
 from remp_robot.config import Config
+from remp_robot.geometry.footprint import place_vertices
 from remp_robot.geometry.grasp import Grasp, choose_grasp
 from remp_robot.model.plan import Action
 from remp_robot.model.pose import angle_diff, wrap_angle
@@ -89,9 +90,7 @@ class ActionExecutor:
     def grasp_point(self, object_id: str, pose) -> tuple[np.ndarray, float]:
         """Workspace xy of the cups' centre and the cup-axis yaw for the object at ``pose``."""
         g = self._grasps[object_id]
-        c, s = math.cos(pose[2]), math.sin(pose[2])
-        xy = np.array([pose[0] + c * g.x - s * g.y, pose[1] + s * g.x + c * g.y])
-        return xy, float(pose[2] + g.phi)
+        return place_vertices(np.array([[g.x, g.y]]), pose)[0], float(pose[2] + g.phi)
 
     def _yaw_family(self, yaw0: float, turn: float) -> float:
         """The two cups are interchangeable: pick yaw0 or yaw0 + pi, whichever keeps the
@@ -164,7 +163,7 @@ class ActionExecutor:
         return grip_z
 
     def _pick_place(self, action: Action, report: ActionReport) -> None:
-        rt, g = self.cfg.robot_time, self.cfg.gripper
+        rt = self.cfg.robot_time
         p0, p1 = action.path[0], action.path[-1]
         turn = float(angle_diff(p0[2], p1[2]))
         xy0, yaw0 = self.grasp_point(action.object_id, p0)

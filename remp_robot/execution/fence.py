@@ -234,7 +234,7 @@ class SafeRobot(Robot):
         n = max(1, int(math.ceil(float(np.abs(q1 - q0).max()) / s.step_rad)))
         fr = np.linspace(0.0, 1.0, n + 1)
         Ts = np.stack([self.fk(q0 + f * (q1 - q0)) for f in fr])
-        labels = ([f"the joint move's end pose"] if n == 0 else
+        labels = (["the joint move's end pose"] if n == 0 else
                   [f"the joint move at {f * 100:.0f} %" if f < 1 else "the joint move's end pose" for f in fr])
         v = self.fence.first_violation(Ts, labels)
         return None if v is None else v.message()

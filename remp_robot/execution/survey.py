@@ -6,8 +6,6 @@ calibration values, never the simulator's truth.
 """
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from remp_robot.backends.commands import CommandResult, MoveLinear
@@ -50,18 +48,3 @@ def grab_frame(camera: Camera, robot: Robot, cfg: Config) -> Frame:
     T = camera_in_workspace(cfg, state.tcp_pose_in_base)
     return frame.with_pose(T, tcp_pose_in_base=[float(v) for v in state.tcp_pose_in_base],
                            T_camera_in_flange=pose6_to_T(cfg.cell.camera_in_flange).tolist())
-
-
-def backproject(frame: Frame) -> np.ndarray:
-    """``(H, W, 3)`` workspace points of every pixel (NaN where no depth)."""
-    k = frame.intrinsics
-    z = frame.depth_m
-    u, v = np.meshgrid(np.arange(k.width, dtype=np.float32), np.arange(k.height, dtype=np.float32))
-    x = (u - k.cx) / k.fx * z
-    y = (v - k.cy) / k.fy * z
-    pts = np.stack([x, y, z], axis=-1)
-    T = frame.T_camera_in_workspace
-    return pts @ T[:3, :3].T.astype(np.float32) + T[:3, 3].astype(np.float32)
-
-
-_ = math

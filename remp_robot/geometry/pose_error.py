@@ -1,12 +1,12 @@
 """How far objects are from where they should be, symmetric footprints included."""
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from remp_robot.geometry.collision import CollisionModel, Rules
+from remp_robot.geometry.footprint import place_vertices
 from remp_robot.model.pose import angle_diff
 from remp_robot.model.scene import Scene
 
@@ -24,8 +24,7 @@ class PoseError:
 
 
 def _centroid(c: np.ndarray, pose) -> np.ndarray:
-    s, k = math.sin(pose[2]), math.cos(pose[2])
-    return np.array([pose[0] + k * c[0] - s * c[1], pose[1] + s * c[0] + k * c[1]])
+    return place_vertices(np.asarray(c, dtype=float)[None], pose)[0]
 
 
 def goal_errors(scene: Scene, state: np.ndarray) -> dict[str, PoseError]:

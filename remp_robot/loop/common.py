@@ -4,9 +4,15 @@ from __future__ import annotations
 import numpy as np
 
 from remp_robot.config import Config
+import logging
+
 from remp_robot.geometry.collision import CollisionModel, Rules
+from remp_robot.geometry.plan_check import check_plan
 from remp_robot.geometry.pose_error import PoseError
+from remp_robot.model.plan import Action, Plan
 from remp_robot.model.scene import Scene
+
+log = logging.getLogger(__name__)
 
 
 def _tolerance(cfg: Config) -> tuple[float, float]:
@@ -34,3 +40,16 @@ def snap_to_goal(scene: Scene, state: np.ndarray, errors: dict[str, PoseError], 
             if not any(i in pair for pair in model.state_conflicts(trial)):
                 out = trial
     return out
+
+
+def still_fits(here: Scene, pending: list[Action]) -> list[Action]:
+    """``pending`` if the rest of a plan is still valid and reaches the goal from the
+    state ``here`` starts in, else ``[]`` (plan again)."""
+    if not pending:
+        return []
+    verdict = check_plan(here, Plan(here.name, "kept", True, pending))
+    if verdict.valid and verdict.reached_goal:
+        return pending
+    log.info("re-planning: the rest of the plan no longer fits the state (%s)",
+             verdict.errors[0] if verdict.errors else "goal not reached")
+    return []

@@ -27,10 +27,9 @@ from remp_robot.errors import InputError
 from remp_robot.execution.executor import ActionExecutor, ActionReport
 from remp_robot.execution.survey import go_to_survey, grab_frame
 from remp_robot.geometry.collision import CollisionModel, Rules
-from remp_robot.geometry.plan_check import check_plan
 from remp_robot.geometry.pose_error import PoseError, goal_errors
 from remp_robot.geometry.scene_rules import scene_rule_breaks
-from remp_robot.loop.common import all_within, snap_to_goal
+from remp_robot.loop.common import all_within, snap_to_goal, still_fits
 from remp_robot.model.frame import Frame
 from remp_robot.model.plan import Action, Plan
 from remp_robot.model.scene import ObjectSpec, Primitive, Scene, Workspace
@@ -211,11 +210,7 @@ class PerceptPlanActLoop:
                 self._emit(step)
                 break
             here = scene.with_start(plan_state)
-            if pending:
-                verdict = check_plan(here, Plan(scene.name, cfg.loop.planner, True, pending))
-                if not (verdict.valid and verdict.reached_goal):
-                    log.info("re-planning: the observed state drifted from the prediction")
-                    pending = []
+            pending = still_fits(here, pending)
             if not pending:
                 tic = time.perf_counter()
                 opts = PlanOptions(seed=self.seed + result.replans, workers=cfg.loop.workers,

@@ -19,12 +19,11 @@ from remp_robot.backends.commands import Status
 from remp_robot.backends.sim.cell import SimCell
 from remp_robot.config import Config
 from remp_robot.execution.executor import ActionExecutor, ActionReport
-from remp_robot.geometry.plan_check import check_plan
 from remp_robot.geometry.pose_error import PoseError, goal_errors, pose_error
-from remp_robot.loop.common import all_within, snap_to_goal
+from remp_robot.loop.common import all_within, snap_to_goal, still_fits
 from remp_robot.model.plan import Action, Plan
 from remp_robot.model.scene import Scene
-from remp_robot.planning.api import Mode, PlanOptions, plan_scene
+from remp_robot.planning.api import PlanOptions, plan_scene
 
 log = logging.getLogger(__name__)
 
@@ -129,12 +128,7 @@ def plan_and_execute(scene: Scene, planner: str, cfg: Config, options: PlanOptio
                 run.stopped = f"not at goal after {max_actions} actions"
                 break
             here = scene.with_start(snap_to_goal(scene, state, run.errors, cfg))
-            if pending:
-                verdict = check_plan(here, Plan(scene.name, planner, True, pending))
-                if not (verdict.valid and verdict.reached_goal):
-                    log.info("re-planning: the rest of the plan no longer fits the state (%s)",
-                             verdict.errors[0] if verdict.errors else "goal not reached")
-                    pending = []
+            pending = still_fits(here, pending)
             dt = 0.0
             if not pending:
                 tic = time.perf_counter()

@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 
 from remp_robot.errors import InputError
+from remp_robot.model.jsonable import jsonable
 
 FRAME_FORMAT = "remp-frame/1"
 
@@ -68,16 +69,6 @@ class Frame:
                        extra={**self.extra, **extra})
 
 
-def _jsonable(v: Any) -> Any:
-    if isinstance(v, np.ndarray):
-        return v.tolist()
-    if isinstance(v, dict):
-        return {k: _jsonable(x) for k, x in v.items()}
-    if isinstance(v, (list, tuple)):
-        return [_jsonable(x) for x in v]
-    return v
-
-
 def write_frame(frame: Frame, folder: str | Path) -> Path:
     """Write ``frame.json``, ``color.png`` and ``depth.png`` into ``folder`` (created)."""
     import cv2
@@ -96,10 +87,10 @@ def write_frame(frame: Frame, folder: str | Path) -> Path:
         "width": k.width, "height": k.height,
         "intrinsics": {"fx": k.fx, "fy": k.fy, "cx": k.cx, "cy": k.cy},
         "depth_scale_m": frame.depth_scale_m,
-        "T_camera_in_workspace": _jsonable(frame.T_camera_in_workspace),
+        "T_camera_in_workspace": jsonable(frame.T_camera_in_workspace),
         "timestamp": frame.timestamp,
         "camera": frame.camera,
-        **_jsonable(frame.extra),
+        **jsonable(frame.extra),
     }
     tmp = folder / "frame.json.tmp"
     tmp.write_text(json.dumps(doc, indent=1), encoding="utf-8")

@@ -87,7 +87,7 @@ class SimCamera(Camera):
             edge[1:, :] |= np.abs(np.diff(zz, axis=0)) > jump
             edge[:-1, :] |= np.abs(np.diff(zz, axis=0)) > jump
             valid &= ~(edge & (self.rng.random(z.shape) < s.depth_edge_dropout))
-        raw = np.where(valid, np.round(np.where(valid, z, 0.0) / c.depth_scale_m), 0.0)
+        raw = np.round(np.where(valid, z, 0.0) / c.depth_scale_m)
         return np.clip(raw, 0, 65535).astype(np.uint16)
 
     def capture(self) -> Frame:

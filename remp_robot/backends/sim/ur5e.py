@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from remp_robot.model.transform import make_T, matrix_to_rotvec, rot_x, rot_z
+from remp_robot.model.transform import make_T, rot_x, rot_z
 
 # Universal Robots, "DH parameters for calculations of kinematics and dynamics" (UR5e).
 DH_A = (0.0, -0.425, -0.3922, 0.0, 0.0, 0.0)
@@ -166,13 +166,3 @@ def urdf_text(tool: ToolGeometry, T_camera_in_flange: np.ndarray) -> str:
                  f'{_origin(T[:3, 3], _rpy_of(T[:3, :3]))}</joint>')
     parts.append("</robot>")
     return "\n".join(parts)
-
-
-def tool_down_rotation(yaw: float) -> np.ndarray:
-    """TCP orientation in the base frame with the tool z axis pointing down and the cup
-    axis (tool x) turned ``yaw`` about the vertical."""
-    return rot_z(yaw) @ rot_x(math.pi)
-
-
-def tool_down_rotvec(yaw: float) -> np.ndarray:
-    return matrix_to_rotvec(tool_down_rotation(yaw))
