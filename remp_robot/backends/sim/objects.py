@@ -17,6 +17,13 @@ from remp_robot.geometry.decompose import convex_pieces
 from remp_robot.model.scene import ObjectSpec
 from remp_robot.model.transform import make_T, quat_xyzw_to_matrix
 
+# Bullet inflates a convex hull by its collision margin.  The collision prisms are shrunk
+# by the margin (footprint inwards, top down, bottom up) so that with the margin they are
+# the object itself: a prism as given would be 2 mm wider and float 1 mm above the table,
+# and neighbours placed a fraction of a millimetre apart (valid by the formats' rules)
+# would press on each other.  (A near-zero margin instead makes Bullet's contacts on
+# multi-piece bodies unstable: they rest tilted.)
+COLLISION_MARGIN_M = 0.001
 _PALETTE = ("#e6194b", "#3cb44b", "#4363d8", "#f58231", "#911eb4", "#42d4f4", "#f032e6",
             "#bfef45", "#fabed4", "#469990", "#dcbeff", "#9a6324", "#800000", "#aaffc3", "#000075")
 
@@ -40,6 +47,14 @@ def _prism(vertices2d: np.ndarray, height: float) -> tuple[list[list[float]], li
     return verts, idx
 
 
+def _shrunk_prism(piece: np.ndarray, height: float, margin: float = COLLISION_MARGIN_M) -> list[list[float]]:
+    """Vertices of ``piece`` extruded to ``height`` and shrunk by ``margin`` on every face."""
+    inner = Polygon(piece).buffer(-margin, join_style="mitre")
+    ring = np.asarray(inner.exterior.coords)[:-1] if not inner.is_empty else np.asarray(piece)
+    lo, hi = margin, max(height - margin, 2 * margin)
+    return [[float(x), float(y), lo] for x, y in ring] + [[float(x), float(y), hi] for x, y in ring]
+
+
 @dataclass(frozen=True)
 class SimObject:
     """A body in the sim and what it was made from."""
@@ -59,7 +74,8 @@ def create_object(client: int, spec: ObjectSpec, pose: np.ndarray, index: int, m
     col_ids, vis_ids, masses, coms = [], [], [], []
     for pc, area in zip(pieces, areas):
         verts, idx = _prism(pc, spec.height)
-        col_ids.append(p.createCollisionShape(p.GEOM_MESH, vertices=verts, physicsClientId=client))
+        col_ids.append(p.createCollisionShape(p.GEOM_MESH, vertices=_shrunk_prism(pc, spec.height),
+                                              physicsClientId=client))
         vis_ids.append(p.createVisualShape(p.GEOM_MESH, vertices=verts, indices=idx, rgbaColor=rgba,
                                            physicsClientId=client))
         masses.append(mass_kg * area / areas.sum())
@@ -79,7 +95,7 @@ def create_object(client: int, spec: ObjectSpec, pose: np.ndarray, index: int, m
         linkJointAxis=[[0, 0, 1]] * n_links, physicsClientId=client)
     for link in range(-1, n_links):
         p.changeDynamics(body, link, lateralFriction=friction, spinningFriction=0.0, rollingFriction=0.0,
-                         physicsClientId=client)
+                         collisionMargin=COLLISION_MARGIN_M, physicsClientId=client)
     return SimObject(spec, body, mass_kg, len(pieces))
 
 
