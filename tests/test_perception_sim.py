@@ -9,6 +9,8 @@ import numpy as np
 import pytest
 import shapely
 
+from remp_robot.geometry.collision import symmetry_angles
+
 pytest.importorskip("open3d")
 pytest.importorskip("pybullet")
 
@@ -209,8 +211,9 @@ def test_association_survives_rotated_objects(case):
     for m in assoc.matches:
         i = true_s[m.start]
         assert true_r[m.goal] == i
-        # the start object's canonical frame, registered in the turned view, turned by phi
-        # (modulo the footprint's symmetry)
-        per = 2 * np.pi / m.registration.symmetry
+        # the start object's canonical frame, registered in the turned view, turned by phi,
+        # or by phi plus a rotation that maps the true footprint onto itself (a rectangle
+        # turned by pi is the same footprint, whatever the perceived outline's noise says)
         d = wrap(m.registration.pose[2] - ps_s.objects[m.start].pose[2] - (t_r[i][2] - t_s[i][2]))
-        assert abs((d + per / 2) % per - per / 2) < np.radians(2.0)
+        turns = np.array([0.0, *symmetry_angles(scene.objects[i].polygon)])
+        assert np.abs(wrap(d - turns)).min() < np.radians(2.0)

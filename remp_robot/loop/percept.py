@@ -37,6 +37,7 @@ from remp_robot.perception.association import associate
 from remp_robot.perception.ortho import OrthoView
 from remp_robot.perception.pipeline import PerceivedScene, perceive
 from remp_robot.perception.polygons import PerceivedObject, objects_from_labels
+from remp_robot.perception.registration import register_object
 from remp_robot.perception.segment import Segmenter, make_segmenter
 from remp_robot.planning.api import PlanOptions, plan_scene
 
@@ -169,13 +170,23 @@ class PerceptPlanActLoop:
         frame = grab_frame(self.camera, self.robot, self.cfg)
         return frame, perceive(frame, self.workspace, self.cfg, self.segmenter), time.perf_counter() - tic
 
-    def _observe(self, known: list[PerceivedObject], seen: PerceivedScene) -> np.ndarray:
-        """Poses of the known objects (in their first-seen frames) in a new view."""
+    def _observe(self, known: list[PerceivedObject], seen: PerceivedScene, expected: np.ndarray) -> np.ndarray:
+        """Poses of the known objects (in their first-seen frames) in a new view.
+
+        Each match is registered again with the pose the object is expected at as the
+        prior, so a nearly symmetric footprint keeps its orientation from step to step
+        instead of flipping to the equivalent the outline's noise favours."""
         try:
             assoc = associate(known, list(seen.objects), seen.view.grid, self.cfg.perception)
         except InputError as e:
             raise LoopError(f"lost track of the objects: {e}") from None
-        return np.array([assoc.goal_of(i).registration.pose for i in range(len(known))], dtype=float)
+        poses = []
+        for i, o in enumerate(known):
+            m = assoc.goal_of(i)
+            reg = register_object(o.polygon_local, seen.objects[m.goal], seen.view.grid, prior=expected[i],
+                                  step_rad=self.cfg.perception.registration_step_rad)
+            poses.append(reg.pose)
+        return np.array(poses, dtype=float)
 
     def run(self) -> LoopResult:
         cfg = self.cfg
@@ -192,7 +203,7 @@ class PerceptPlanActLoop:
         for k in range(cfg.loop.max_actions + 1):
             if k > 0:
                 frame, seen, t_look = self._look()
-                state = self._observe(known, seen)
+                state = self._observe(known, seen, expected)
             errors = goal_errors(scene, state)
             step = LoopStep(k, frame, seen, state, errors, {"look_s": t_look, **seen.timings_s})
             result.steps.append(step)
@@ -224,6 +235,8 @@ class PerceptPlanActLoop:
                     self._emit(step)
                     break
             step.action = pending.pop(0)
+            expected = state.copy()
+            expected[scene.index(step.action.object_id)] = step.action.end
             tic = time.perf_counter()
             step.report = executor.execute(step.action, k)
             step.timings_s["act_s"] = time.perf_counter() - tic
