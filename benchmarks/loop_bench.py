@@ -1,0 +1,81 @@
+"""The closed loop with perception on benchmark cases, in the sim cell (issue 5's benchmark).
+
+For every case: render the goal state, keep only its top-down view (the goal photo),
+start the sim at the case's start and run the percept-plan-act loop towards that view.
+Scored with the simulator's truth: completion (every object within the execution
+tolerance of its true goal), actions, final errors.  Every case is a row; a loop that
+refuses to start or raises is a row with the error.
+
+    .venv/bin/python benchmarks/loop_bench.py /work/shared/benchmarks/paper40 --planner hbfs --out docs/bench/loop
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import time
+import traceback
+from pathlib import Path
+
+import numpy as np
+
+from remp_robot.backends.sim.cell import SimCell
+from remp_robot.bench.runner import collect_cases
+from remp_robot.config import load_config
+from remp_robot.execution.survey import go_to_survey, grab_frame
+from remp_robot.geometry.pose_error import goal_errors
+from remp_robot.loop.common import all_within
+from remp_robot.loop.percept import PerceptPlanActLoop
+from remp_robot.perception.pipeline import perceive
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("cases", nargs="+")
+    ap.add_argument("--planner", default="hbfs")
+    ap.add_argument("--budget", type=float, default=None)
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--out", type=Path, required=True)
+    args = ap.parse_args()
+    flags = [f"loop.planner={args.planner}", f"loop.workers={args.workers}", f"seed={args.seed}"]
+    if args.budget is not None:
+        flags.append(f"loop.budget_s={args.budget}")
+    cfg = load_config(None, flags)
+    args.out.mkdir(parents=True, exist_ok=True)
+    rows_path = args.out / "rows.jsonl"
+    with open(rows_path, "w") as rows:
+        for case in collect_cases([Path(c) for c in args.cases]):
+            scene = case.scene
+            row = {"case": scene.name, "planner": args.planner, "seed": args.seed}
+            tic = time.perf_counter()
+            try:
+                with SimCell(scene, cfg, state=scene.goal_state, seed=args.seed + 1) as cell:
+                    go_to_survey(cell.robot, cfg, scene.workspace)
+                    goal_view = perceive(grab_frame(cell.camera, cell.robot, cfg), scene.workspace, cfg).view
+                with SimCell(scene, cfg, seed=args.seed) as cell:
+                    loop = PerceptPlanActLoop(cell.robot, cell.gripper, cell.camera, cfg, goal_view, scene.workspace,
+                                              declared=scene, seed=args.seed, name=scene.name)
+                    result = loop.run()
+                    truth = goal_errors(scene, cell.world.state())
+                errs = list(truth.values())
+                perceive_s = [s.timings_s.get("total", 0.0) for s in result.steps]
+                row.update(
+                    success=all_within(truth, cfg), loop_says_at_goal=result.at_goal, actions=result.actions,
+                    failed_actions=sum(1 for s in result.steps if s.report is not None and not s.report.ok),
+                    replans=result.replans, stopped=result.stopped,
+                    pos_err_mean_mm=round(1e3 * float(np.mean([e.position_m for e in errs])), 3),
+                    pos_err_max_mm=round(1e3 * float(np.max([e.position_m for e in errs])), 3),
+                    ang_err_max_deg=round(math.degrees(float(np.max([e.angle_rad for e in errs]))), 3),
+                    perceive_mean_s=round(float(np.mean(perceive_s)), 3), error="")
+            except Exception as e:  # a row, never a missing case
+                row.update(success=False, error=f"{type(e).__name__}: {e}".splitlines()[0][:300])
+                traceback.print_exc()
+            row["wall_s"] = round(time.perf_counter() - tic, 1)
+            rows.write(json.dumps(row) + "\n")
+            rows.flush()
+            print(json.dumps(row), flush=True)
+
+
+if __name__ == "__main__":
+    main()
