@@ -169,3 +169,35 @@ loop:
   push_rule: scene
   push_min_area_m2: 0.02
   push_min_height_m: 0.06
+ur:
+  host: null
+  timeout_s: 5.0
+  frequency_hz: -1.0
+  payload_kg: null
+  payload_cog_m:
+  - 0.0
+  - 0.0
+  - 0.05
+  poll_s: 0.01
+  stop_decel_m_s2: 2.0
+  stop_decel_rad_s2: 3.0
+  move_timeout_margin_s: 5.0
+  require_remote_control: true
+vgc10:
+  host: 192.168.1.1
+  port: 502
+  unit_id: 65
+  timeout_s: 0.3
+  hold_pct: null
+  release_pct: 5.0
+  release_timeout_s: 1.0
+realsense:
+  serial: null
+  fps: 30
+  visual_preset: high_accuracy
+  warmup_frames: 15
+  frame_timeout_s: 2.0
+fence:
+  min_z_m: -0.005
+  max_linear_speed_m_s: 0.5
+  max_joint_speed_rad_s: 1.5

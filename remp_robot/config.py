@@ -234,6 +234,52 @@ class LoopConfig(_Section):
     push_min_height_m: float = Field(0.06, gt=0, description="push_rule=height: objects at least this tall")
 
 
+class URConfig(_Section):
+    """The lab arm over RTDE (``remp_robot.backends.ur.URConnection``)."""
+
+    host: str | None = Field(None, description="the robot's IP address (or --robot-ip)")
+    timeout_s: float = Field(5.0, gt=0, description="bound of each connection handshake step")
+    frequency_hz: float = Field(-1.0, description="RTDE frequency; -1: the controller's default")
+    payload_kg: float | None = Field(None, gt=0, description="None: keep the payload set on the pendant")
+    payload_cog_m: tuple[float, float, float] = (0.0, 0.0, 0.05)
+    poll_s: float = Field(0.01, gt=0, description="safety/grip watch period during moves")
+    stop_decel_m_s2: float = Field(2.0, gt=0)
+    stop_decel_rad_s2: float = Field(3.0, gt=0)
+    move_timeout_margin_s: float = Field(5.0, gt=0)
+    require_remote_control: bool = True
+
+
+class VGC10Config(_Section):
+    """The OnRobot Compute Box over Modbus TCP (``VGC10Settings``); grip confirmation
+    levels come from the ``gripper`` section."""
+
+    host: str = "192.168.1.1"
+    port: int = Field(502, gt=0, lt=65536)
+    unit_id: int = Field(65, ge=0, le=255)
+    timeout_s: float = Field(0.3, gt=0, description="per Modbus request, no retries")
+    hold_pct: float | None = Field(None, gt=0, le=80, description="a held grip is lost below this (None: confirm_pct)")
+    release_pct: float = Field(5.0, gt=0)
+    release_timeout_s: float = Field(1.0, gt=0)
+
+
+class RealSenseConfig(_Section):
+    """The D455 (``RealSenseSettings``); resolution from the ``camera`` section."""
+
+    serial: str | None = Field(None, description="None: the only RealSense connected")
+    fps: int = Field(30, gt=0)
+    visual_preset: str | None = "high_accuracy"
+    warmup_frames: int = Field(15, ge=0)
+    frame_timeout_s: float = Field(2.0, gt=0)
+
+
+class FenceConfig(_Section):
+    """The software safety envelope of the lab cell (the box: cell.fence_margin_m / fence_max_z_m)."""
+
+    min_z_m: float = Field(-0.005, description="lowest TCP height over the table")
+    max_linear_speed_m_s: float = Field(0.5, gt=0)
+    max_joint_speed_rad_s: float = Field(1.5, gt=0)
+
+
 class Config(_Section):
     seed: int = 0
     geometry: GeometryConfig = GeometryConfig()
@@ -250,6 +296,10 @@ class Config(_Section):
     sim: SimConfig = SimConfig()
     perception: PerceptionConfig = PerceptionConfig()
     loop: LoopConfig = LoopConfig()
+    ur: URConfig = URConfig()
+    vgc10: VGC10Config = VGC10Config()
+    realsense: RealSenseConfig = RealSenseConfig()
+    fence: FenceConfig = FenceConfig()
 
 
 def _merge(base: dict, over: dict) -> dict:

@@ -78,3 +78,37 @@ def test_bad_goal_photos_are_clear_errors(tmp_path):
     assert res.exit_code == 2 and "remp-goal/1" in res.output
     res = _invoke(["run", "--goal", str(tmp_path / "none.png"), "--backend", "sim", "--scene", str(CASE)])
     assert res.exit_code == 2 and "no such goal photo" in res.output
+
+
+def test_dry_run_plans_and_lists_commands_without_moving(goal_photo):
+    from remp_robot.backends.sim.cell import SimCell
+    from remp_robot.execution.survey import go_to_survey
+    from remp_robot.loop.percept import PerceptPlanActLoop
+    from remp_robot.perception.goal_photo import read_goal_photo
+
+    scene = load_scene(CASE)
+    cfg = with_overrides(Config(), {"loop": {"planner": "hbfs", "workers": 1}})
+    view, w, d = read_goal_photo(goal_photo)
+    with SimCell(scene, cfg) as cell:
+        assert go_to_survey(cell.robot, cfg, scene.workspace).ok  # dry runs look from where the arm is
+        tcp0 = cell.robot.state().tcp_pose_in_base
+        before = cell.world.state()
+        result = PerceptPlanActLoop(cell.robot, cell.gripper, cell.camera, cfg, view, scene.workspace,
+                                    declared=scene, dry_run=True).run()
+        assert np.allclose(cell.world.state(), before, atol=1e-3)  # nothing moved
+        assert np.allclose(cell.robot.state().tcp_pose_in_base, tcp0, atol=1e-6)
+    kinds = [c["kind"] for c in result.dry_run_commands]
+    plan = result.steps[0].plan
+    assert plan is not None and plan.n_actions >= 4
+    assert kinds.count("vacuum") == 2 * plan.n_actions  # a grip and a release per action
+    assert "move_linear" in kinds and "dry run" in result.stopped
+
+
+def test_ur_backend_refusals_are_clear(goal_photo):
+    res = _invoke(["run", "--goal", str(goal_photo), "--backend", "ur", "--set", "ur.host=null"])
+    assert res.exit_code == 2 and "robot's address" in res.output
+    # Nothing listens on this loopback port range for RTDE: refused within the handshake bound.
+    res = _invoke(["run", "--goal", str(goal_photo), "--backend", "ur", "--robot-ip", "127.0.0.1",
+                   "--set", "ur.timeout_s=1.0", "--yes"])
+    assert res.exit_code == 2, res.output
+    assert "127.0.0.1" in res.output and "Traceback" not in res.output

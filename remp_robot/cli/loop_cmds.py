@@ -2,6 +2,8 @@
 from __future__ import annotations
 
 import enum
+import json
+import sys
 import tempfile
 from importlib import resources
 from pathlib import Path
@@ -93,24 +95,69 @@ def _progress(quiet: bool, cfg: Config):
     return show
 
 
-def run_loop(goal: Path, scene_path: Optional[Path], cfg: Config, quiet: bool, seed: int):
+def _confirm(cell, cfg: Config, goal: Path, yes: bool) -> None:
+    """Before the first motion of a real arm: a summary, and a yes from the operator."""
+    state = cell.robot.state()
+    f = cell.fence
+    rt = cfg.robot_time
+    stderr.print(f"About to run the loop on the arm at {cell.host} (mode {state.mode}).\n"
+                 f"  goal photo {goal}; planner {cfg.loop.planner}, at most {cfg.loop.max_actions} actions\n"
+                 f"  TCP fence (workspace frame) {f.lo} .. {f.hi} m; speeds travel {rt.speed_m_s} m/s, "
+                 f"drag {rt.push_speed_m_s} m/s (caps {cfg.fence.max_linear_speed_m_s} m/s)\n"
+                 f"  Ctrl-C stops the arm at once; the vacuum is kept on.")
+    if yes:
+        return
+    if not sys.stdin.isatty():
+        fail_input("refusing to move a real arm without confirmation: run in a terminal, or pass --yes")
+    if not typer.confirm("Start moving the arm?", default=False):
+        fail_input("not confirmed: nothing moved")
+
+
+def run_loop(goal: Path, backend: Backend, scene_path: Optional[Path], cfg: Config, quiet: bool, seed: int,
+             robot_ip: Optional[str] = None, dry_run: bool = False, yes: bool = False):
+    from remp_robot.backends.interfaces import BackendError
     from remp_robot.loop.percept import PerceptPlanActLoop
-    from remp_robot.perception.goal_photo import read_goal_photo
     from remp_robot.model.scene import Workspace
+    from remp_robot.perception.goal_photo import read_goal_photo
 
     view, width, depth = read_goal_photo(goal)
-    scene, cell = _sim_cell(scene_path, cfg, seed=seed)
-    if abs(scene.workspace.width - width) > 1e-6 or abs(scene.workspace.depth - depth) > 1e-6:
-        fail_input(f"{goal}: the goal photo covers {width} x {depth} m, the table {scene.workspace.width} x "
-                   f"{scene.workspace.depth} m")
-    with cell:
-        loop = PerceptPlanActLoop(cell.robot, cell.gripper, cell.camera, cfg, view, Workspace(width, depth),
-                                  declared=scene, seed=seed, name=scene.name, progress=_progress(quiet, cfg))
-        return loop.run()
+    workspace = Workspace(width, depth)
+    declared = load_scene(scene_path) if scene_path is not None else None
+    if backend is Backend.sim:
+        declared, cell = _sim_cell(scene_path, cfg, seed=seed)
+        if abs(declared.workspace.width - width) > 1e-6 or abs(declared.workspace.depth - depth) > 1e-6:
+            fail_input(f"{goal}: the goal photo covers {width} x {depth} m, the table {declared.workspace.width} x "
+                       f"{declared.workspace.depth} m")
+    else:
+        from remp_robot.backends.ur.cell import URCell
+
+        cell = URCell(cfg, workspace, robot_ip)
+    try:
+        cell.connect()
+    except BackendError as e:
+        fail_input(str(e))
+    try:
+        if backend is Backend.ur and not dry_run:
+            _confirm(cell, cfg, goal, yes)
+        loop = PerceptPlanActLoop(cell.robot, cell.gripper, cell.camera, cfg, view, workspace, declared=declared,
+                                  seed=seed, name=declared.name if declared else "run",
+                                  progress=_progress(quiet, cfg), dry_run=dry_run)
+        try:
+            return loop.run()
+        except KeyboardInterrupt:
+            cell.robot.stop()
+            stderr.print("stopped by Ctrl-C: the arm was stopped where it was; the vacuum was left as it was")
+            raise typer.Exit(EXIT_FAILED)
+    finally:
+        cell.disconnect()
 
 
-def _finish(result, as_json: bool) -> None:
+def _finish(result, as_json: bool, dry_run: bool = False) -> None:
     payload = {**result.to_json(), "session": None}
+    if dry_run:
+        payload["dry_run_commands"] = result.dry_run_commands
+        emit(payload, as_json, "\n".join(json.dumps(c) for c in result.dry_run_commands) + f"\n{result.stopped}")
+        raise typer.Exit(EXIT_OK if result.dry_run_commands else EXIT_FAILED)
     worst = max((e.position_m for e in result.final_errors().values()), default=0.0)
     human = (f"{'SUCCESS' if result.success else 'FAILED'}: {result.actions} actions, worst object error "
              f"{worst * 1e3:.1f} mm" + (f"; {result.stopped}" if result.stopped else ""))
@@ -145,6 +192,10 @@ def run(
     push_rule: Optional[str] = typer.Option(None, "--push-rule", help="scene, size, height, none or all"),
     workers: Optional[int] = typer.Option(None, "--workers", "-j", min=0),
     seed: Optional[int] = typer.Option(None, "--seed"),
+    robot_ip: Optional[str] = typer.Option(None, "--robot-ip", help="ur: the robot's address (else ur.host)"),
+    dry_run: bool = typer.Option(False, "--dry-run", help="look once from where the arm is, plan, and print every "
+                                                          "command without moving anything"),
+    yes: bool = typer.Option(False, "--yes", help="ur: start without the confirmation prompt"),
     config: Optional[Path] = typer.Option(None, "--config"),
     overrides: List[str] = typer.Option([], "--set"),
     as_json: bool = typer.Option(False, "--json"),
@@ -152,11 +203,10 @@ def run(
 ):
     """The percept-plan-act loop: rearrange the table until it matches the goal photo."""
     setup_logging(verbose)
-    if backend is Backend.ur:
-        fail_input("--backend ur: the lab cell backend is not wired into `run` yet (issue 6)")
     cfg = _loop_cfg(config, overrides, planner, budget, segmenter, push_rule, workers)
-    result = run_loop(goal, scene_path, cfg, as_json, cfg.seed if seed is None else seed)
-    _finish(result, as_json)
+    result = run_loop(goal, backend, scene_path, cfg, as_json, cfg.seed if seed is None else seed, robot_ip,
+                      dry_run, yes)
+    _finish(result, as_json, dry_run)
 
 
 DEMO_CASE = "scene-demo.json"
@@ -180,5 +230,5 @@ def demo(
         goal = capture_goal(Path(scene_path), cfg, State.goal, Path(tmp) / "goal.png")
         if not as_json:
             stderr.print(f"demo: case {DEMO_CASE}, goal photo captured from its goal state")
-        result = run_loop(goal, Path(scene_path), cfg, as_json, cfg.seed)
+        result = run_loop(goal, Backend.sim, Path(scene_path), cfg, as_json, cfg.seed)
     _finish(result, as_json)

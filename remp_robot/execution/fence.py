@@ -28,7 +28,8 @@ offending waypoint or sample, the box face it crosses and by how much; the wrapp
 robot receives nothing (``SafeRobot.refused`` keeps the refused commands).
 
 :class:`DryRunRobot` is the ``--dry-run`` robot: it records every command, returns
-``OK`` without moving, and reports the last commanded pose as its state.
+``OK`` without moving, and reports the last commanded pose as its state;
+:class:`DryRunGripper` does the same for the vacuum.
 """
 from __future__ import annotations
 
@@ -39,8 +40,8 @@ from typing import Callable
 
 import numpy as np
 
-from remp_robot.backends.commands import CommandResult, MoveJoints, MoveLinear, Status
-from remp_robot.backends.interfaces import Robot, RobotState, Watch
+from remp_robot.backends.commands import CommandResult, MoveJoints, MoveLinear, Status, VacuumCommand
+from remp_robot.backends.interfaces import Gripper, Robot, RobotState, Watch
 from remp_robot.errors import ConfigError
 from remp_robot.model.transform import (T_to_pose6, invert, make_T, matrix_to_rotvec, pose6_to_T,
                                         rotvec_to_matrix, xyzyaw_to_T)
@@ -303,3 +304,34 @@ class DryRunRobot(Robot):
         if self.fk is not None:
             self._tcp = T_to_pose6(self.fk(self._q))
         return CommandResult(Status.OK, 0.0, "dry run: not moved")
+
+
+@dataclass
+class DryRunGripper(Gripper):
+    """The ``--dry-run`` gripper: records vacuum commands, never touches the valves,
+    and reports every grip as confirmed (so a dry run shows a whole plan's commands)."""
+
+    commands: list = field(default_factory=list)
+
+    def __post_init__(self):
+        self._on = False
+
+    def connect(self) -> None:
+        self._connected = True
+
+    def disconnect(self) -> None:
+        self._connected = False
+
+    def command(self, cmd: VacuumCommand) -> CommandResult:
+        self._require()
+        self.commands.append(cmd)
+        self._on = cmd.on
+        return CommandResult(Status.OK, 0.0, "dry run: vacuum not switched")
+
+    def vacuum_pct(self) -> dict[str, float]:
+        self._require()
+        return {ch: 0.0 for ch in self.channels}
+
+    def holding(self) -> bool:
+        self._require()
+        return self._on

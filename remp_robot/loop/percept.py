@@ -25,6 +25,7 @@ from remp_robot.backends.interfaces import Camera, Gripper, Robot
 from remp_robot.config import Config
 from remp_robot.errors import InputError
 from remp_robot.execution.executor import ActionExecutor, ActionReport
+from remp_robot.execution.fence import DryRunGripper, DryRunRobot, ur5e_tcp_fk
 from remp_robot.execution.survey import go_to_survey, grab_frame
 from remp_robot.geometry.collision import CollisionModel, Rules
 from remp_robot.geometry.pose_error import PoseError, goal_errors
@@ -68,6 +69,7 @@ class LoopResult:
     at_goal: bool = False
     stopped: str = ""
     replans: int = 0
+    dry_run_commands: list[dict] = field(default_factory=list)
 
     @property
     def actions(self) -> int:
@@ -144,14 +146,22 @@ def scene_from_views(start: Sequence[PerceivedObject], goal: Sequence[PerceivedO
     return scene
 
 
+class _Stopped(Exception):
+    """The arm could not do what the loop needs (a survey move failed): stop cleanly."""
+
+
 class PerceptPlanActLoop:
     """Run the loop on one backend (robot, gripper, camera) towards ``goal_view``."""
 
     def __init__(self, robot: Robot, gripper: Gripper, camera: Camera, cfg: Config, goal_view: OrthoView,
                  workspace: Workspace, declared: Scene | None = None, seed: int = 0, name: str = "run",
                  progress: Callable[[LoopStep], None] | None = None,
-                 on_step: Callable[[LoopStep], None] | None = None):
+                 on_step: Callable[[LoopStep], None] | None = None, dry_run: bool = False):
+        """``dry_run``: look once from where the arm stands (no survey move), plan, and
+        run the whole plan on a recording robot and gripper (nothing moves); the
+        commands are in ``LoopResult.dry_run_commands``."""
         self.robot, self.gripper, self.camera = robot, gripper, camera
+        self.dry_run = dry_run
         self.cfg = cfg
         self.goal_view = goal_view
         self.workspace = workspace
@@ -164,9 +174,10 @@ class PerceptPlanActLoop:
 
     def _look(self) -> tuple[Frame, PerceivedScene, float]:
         tic = time.perf_counter()
-        res = go_to_survey(self.robot, self.cfg, self.workspace)
-        if not res.ok:
-            raise RuntimeError(f"cannot reach the survey pose: {res.message}")
+        if not self.dry_run:
+            res = go_to_survey(self.robot, self.cfg, self.workspace)
+            if not res.ok:
+                raise _Stopped(f"survey move: {res.status.value}: {res.message}")
         frame = grab_frame(self.camera, self.robot, self.cfg)
         return frame, perceive(frame, self.workspace, self.cfg, self.segmenter), time.perf_counter() - tic
 
@@ -189,7 +200,30 @@ class PerceptPlanActLoop:
         return np.array(poses, dtype=float)
 
     def run(self) -> LoopResult:
+        try:
+            return self._run()
+        except _Stopped as e:
+            result = self._partial or LoopResult(None)
+            result.stopped = str(e)
+            return result
+
+    def _dry_run(self, result: LoopResult, scene: Scene, plan: Plan) -> LoopResult:
+        """Every command of ``plan``, in order, as the executor would send them."""
+        state = self.robot.state()
+        robot = DryRunRobot(tuple(state.q), tuple(state.tcp_pose_in_base), fk=ur5e_tcp_fk(self.cfg.cell.tcp_length_m))
+        gripper = DryRunGripper()
+        robot.connect()
+        gripper.connect()
+        executor = ActionExecutor(robot, gripper, scene, self.cfg)
+        for k, action in enumerate(plan.actions):
+            report = executor.execute(action, k)
+            result.dry_run_commands.extend(cmd for cmd, _ in report.commands)
+        result.stopped = f"dry run: {plan.n_actions} planned actions shown as commands, nothing moved"
+        return result
+
+    def _run(self) -> LoopResult:
         cfg = self.cfg
+        self._partial = None
         frame, seen, t_look = self._look()
         goal = goal_objects(self.goal_view, self.segmenter, cfg)
         scene = scene_from_views(list(seen.objects), goal, self.goal_view, self.workspace, cfg, self.declared,
@@ -197,7 +231,8 @@ class PerceptPlanActLoop:
         known = list(seen.objects)
         executor = ActionExecutor(self.robot, self.gripper, scene, cfg)
         result = LoopResult(scene)
-        state = scene.start_state
+        self._partial = result
+        state = expected = scene.start_state
         pending: list[Action] = []
         model = CollisionModel(scene, Rules.formats())
         for k in range(cfg.loop.max_actions + 1):
@@ -234,6 +269,9 @@ class PerceptPlanActLoop:
                     result.stopped = "the planner found no action from the observed state"
                     self._emit(step)
                     break
+                if self.dry_run:
+                    self._emit(step)
+                    return self._dry_run(result, scene, step.plan)
             step.action = pending.pop(0)
             expected = state.copy()
             expected[scene.index(step.action.object_id)] = step.action.end
@@ -246,8 +284,10 @@ class PerceptPlanActLoop:
                 if step.report.status not in (Status.NO_GRIP, Status.GRIP_LOST):
                     result.stopped = f"action {k} failed: {step.report.message}"
                     break
-        if result.steps and result.actions:
-            executor.go_home()
+        if result.actions:
+            home = executor.go_home()
+            if not home.ok:
+                result.stopped = result.stopped or f"return home: {home.status.value}: {home.message}"
         return result
 
     def _emit(self, step: LoopStep) -> None:
