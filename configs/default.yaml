@@ -104,6 +104,14 @@ cell:
   - -1.5708
   - -0.3793
   survey_height_m: 0.62
+  survey_q:
+  - 1.3723
+  - -1.4715
+  - 0.9581
+  - -0.9855
+  - -1.228
+  - -1.7817
+  survey_joint_speed_rad_s: 1.0
   fence_margin_m: 0.1
   fence_max_z_m: 0.8
 gripper:

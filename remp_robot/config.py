@@ -138,6 +138,12 @@ class CellConfig(_Section):
         (1.1915, -1.9504, 1.9444, -1.5648, -1.5708, -0.3793),
         description="joint angles of the start/park pose (rad): TCP over robot_time.home_xyz_m, tool down")
     survey_height_m: float = Field(0.62, gt=0, description="camera height over the table centre for a capture")
+    survey_q: tuple[float, float, float, float, float, float] | None = Field(
+        (1.3723, -1.4715, 0.9581, -0.9855, -1.228, -1.7817),
+        description="joints of the survey pose, reached by moveJ so the arm takes the same posture every time "
+                    "(IK from other poses can fold the arm into the camera's view); None: moveL to the pose that "
+                    "puts the camera survey_height_m over the table centre (these joints, for the default cell)")
+    survey_joint_speed_rad_s: float = Field(1.0, gt=0)
     fence_margin_m: float = Field(0.10, ge=0, description="TCP box: the workspace grown by this on each side")
     fence_max_z_m: float = Field(0.80, gt=0, description="TCP box top above the table")
 

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from remp_robot.backends.commands import CommandResult, MoveLinear
+from remp_robot.backends.commands import CommandResult, MoveJoints, MoveLinear
 from remp_robot.backends.interfaces import Camera, Robot
 from remp_robot.config import Config
 from remp_robot.model.frame import Frame
@@ -37,6 +37,10 @@ def camera_in_workspace(cfg: Config, tcp_pose_in_base) -> np.ndarray:
 
 
 def go_to_survey(robot: Robot, cfg: Config, workspace: Workspace) -> CommandResult:
+    """To the survey pose: a joint move to ``cell.survey_q`` (one posture, every time),
+    or without one a straight move to :func:`survey_tcp_pose`."""
+    if cfg.cell.survey_q is not None:
+        return robot.move_joints(MoveJoints(tuple(cfg.cell.survey_q), cfg.cell.survey_joint_speed_rad_s))
     rt = cfg.robot_time
     return robot.move_linear(MoveLinear((survey_tcp_pose(cfg, workspace),), rt.speed_m_s, rt.accel_m_s2))
 
