@@ -6,3 +6,4 @@ from remp_robot.cli import bench_cmd  # noqa: F401
 from remp_robot.cli import sim_cmd  # noqa: F401
 from remp_robot.cli import loop_cmds  # noqa: F401
 from remp_robot.cli import perceive_cmd  # noqa: F401
+from remp_robot.cli import calibrate_cmd  # noqa: F401
