@@ -231,3 +231,12 @@ def test_a_folder_without_the_board_fails_with_exit_1(sim_run, tmp_path):
     out = json.loads(res.stdout)
     assert out["residual"] is None and "0 views show the board" in out["error"]
     assert not (tmp_path / "h.yaml").exists()
+
+
+def test_hand_eye_on_the_lab_backend_refuses_cleanly_without_a_robot():
+    res = _invoke(["calibrate", "hand-eye", "--backend", "ur", "--robot-ip", "127.0.0.1", "--yes",
+                   "--set", "ur.timeout_s=1.0"])
+    assert res.exit_code == 2, res.output
+    assert "127.0.0.1" in res.output and "Traceback" not in res.output
+    res = _invoke(["calibrate", "hand-eye", "--backend", "ur", "--board-at", "oops"])
+    assert res.exit_code == 2 and "--board-at" in res.output

@@ -17,7 +17,7 @@ import numpy as np
 
 from remp_robot.errors import InputError
 from remp_robot.model.frame import Frame
-from remp_robot.model.transform import make_T, rotvec_to_matrix
+from remp_robot.model.transform import make_T, rot_z, rotvec_to_matrix
 
 MIN_CORNERS = 6
 
@@ -165,3 +165,27 @@ class BoardDetector:
         if T[2, 3] <= 0:
             return BoardPose(None, n, rms, reason="the board pose found lies behind the camera")
         return BoardPose(T, n, rms)
+
+
+# --- where a board lies on the table (pure geometry; the sim puts one there too) ---------
+BOARD_THICKNESS_M = 0.002
+def board_on_table(x: float, y: float, yaw: float, thickness_m: float = BOARD_THICKNESS_M) -> np.ndarray:
+    """``T_board_in_workspace`` of a board lying face up with its board-frame origin at
+    ``(x, y)`` on the table and its x axis at ``yaw``; its z axis points into the table."""
+    R = rot_z(yaw) @ np.diag([1.0, -1.0, -1.0])
+    return make_T(R, [x, y, thickness_m])
+
+
+def centred_board_pose(spec: BoardSpec, cx: float, cy: float, yaw: float = 0.0,
+                       thickness_m: float = BOARD_THICKNESS_M) -> np.ndarray:
+    """``T_board_in_workspace`` of a face-up board whose pattern is centred on ``(cx, cy)``."""
+    w, h = spec.size_m
+    T = board_on_table(0.0, 0.0, yaw, thickness_m)
+    centre_in_board = np.array([w / 2, h / 2, 0.0])
+    T[:3, 3] = np.array([cx, cy, thickness_m]) - T[:3, :3] @ centre_in_board
+    return T
+
+
+def default_board_pose(spec: BoardSpec, workspace) -> np.ndarray:
+    """Where the sim puts the board: centred on the table, turned by 0 rad."""
+    return centred_board_pose(spec, workspace.width / 2, workspace.depth / 2, 0.0)

@@ -14,28 +14,10 @@ from pathlib import Path
 import numpy as np
 import pybullet as p
 
-from remp_robot.calibration.board import BoardImage, BoardSpec, board_image
-from remp_robot.model.transform import make_T, rot_z
+from remp_robot.calibration.board import (BOARD_THICKNESS_M, BoardImage, BoardSpec, board_image, board_on_table,
+                                         centred_board_pose, default_board_pose)
 
-BOARD_THICKNESS_M = 0.002
 GRID = (8, 6)
-
-
-def board_on_table(x: float, y: float, yaw: float, thickness_m: float = BOARD_THICKNESS_M) -> np.ndarray:
-    """``T_board_in_workspace`` of a board lying face up with its board-frame origin at
-    ``(x, y)`` on the table and its x axis at ``yaw``; its z axis points into the table."""
-    R = rot_z(yaw) @ np.diag([1.0, -1.0, -1.0])
-    return make_T(R, [x, y, thickness_m])
-
-
-def centred_board_pose(spec: BoardSpec, cx: float, cy: float, yaw: float = 0.0,
-                       thickness_m: float = BOARD_THICKNESS_M) -> np.ndarray:
-    """``T_board_in_workspace`` of a face-up board whose pattern is centred on ``(cx, cy)``."""
-    w, h = spec.size_m
-    T = board_on_table(0.0, 0.0, yaw, thickness_m)
-    centre_in_board = np.array([w / 2, h / 2, 0.0])
-    T[:3, 3] = np.array([cx, cy, thickness_m]) - T[:3, :3] @ centre_in_board
-    return T
 
 
 @dataclass
@@ -88,11 +70,6 @@ def add_board(world, spec: BoardSpec, T_board_in_workspace: np.ndarray, px_per_s
         tex = p.loadTexture(str(png), physicsClientId=c)
     p.changeVisualShape(body, -1, textureUniqueId=tex, rgbaColor=[1, 1, 1, 1], physicsClientId=c)
     return SimBoard(body, T, spec)
-
-
-def default_board_pose(spec: BoardSpec, workspace) -> np.ndarray:
-    """Where the sim puts the board: centred on the table, turned by 0 rad."""
-    return centred_board_pose(spec, workspace.width / 2, workspace.depth / 2, 0.0)
 
 
 __all__ = ["BOARD_THICKNESS_M", "SimBoard", "add_board", "board_on_table", "centred_board_pose",

@@ -82,6 +82,39 @@ _board_opts = dict(
 )
 
 
+def _collect_on_cell(cfg, n_poses: int, spec, board_at: Optional[str], robot_ip: Optional[str], yes: bool, seed: int,
+                     progress):
+    """Hand-eye views on the lab cell: the board lies on the table where ``board_at``
+    says (centred by default); the generated poses look at it from there."""
+    from remp_robot.calibration.hand_eye import HandEyeData, collect
+    from remp_robot.calibration.poses import calibration_poses
+    from remp_robot.calibration.board import centred_board_pose, default_board_pose
+    from remp_robot.cli.cell import confirm_motion, open_ur_cell
+    from remp_robot.model.scene import Workspace
+
+    workspace = Workspace(0.78, 0.52)
+    if board_at is None:
+        T_board = default_board_pose(spec, workspace)
+    else:
+        try:
+            x, y, yaw = (float(v) for v in board_at.split(","))
+        except ValueError:
+            fail_input(f"--board-at {board_at!r}: expected X,Y,YAW (metres, radians)")
+        T_board = centred_board_pose(spec, x, y, yaw)
+    poses = calibration_poses(cfg, spec, T_board, n_poses, seed=seed)
+    cell = open_ur_cell(cfg, workspace, robot_ip)
+    try:
+        confirm_motion(cell, cfg, f"visit {len(poses)} calibration poses over the board", yes)
+        try:
+            views, skipped = collect(cell.robot, cell.camera, cfg, [p for p, _ in poses], progress)
+        except KeyboardInterrupt:
+            cell.robot.stop()
+            fail_input("stopped by Ctrl-C: the arm was stopped where it was")
+    finally:
+        cell.disconnect()
+    return HandEyeData(spec, cfg.cell.tcp_length_m, views, "ur", None), skipped
+
+
 @calibrate_app.command("hand-eye")
 @guard
 def hand_eye_cmd(
@@ -95,6 +128,10 @@ def hand_eye_cmd(
     marker_m: float = _board_opts["marker_m"],
     dictionary: str = _board_opts["dictionary"],
     seed: Optional[int] = typer.Option(None, "--seed", help="pose generation (default: config seed)"),
+    robot_ip: Optional[str] = typer.Option(None, "--robot-ip", help="ur: the robot's address (else ur.host)"),
+    board_at: Optional[str] = typer.Option(None, "--board-at", help="ur: X,Y,YAW of the board's centre on the "
+                                                                     "table (workspace frame; default: centred)"),
+    yes: bool = typer.Option(False, "--yes", help="ur: start without the confirmation prompt"),
     config: Optional[Path] = typer.Option(None, "--config"),
     overrides: List[str] = typer.Option([], "--set"),
     as_json: bool = typer.Option(False, "--json"),
@@ -120,7 +157,11 @@ def hand_eye_cmd(
             fail_input(f"{from_dir}: the calibration data folder holds no views")
         source = f"data {from_dir}"
     elif backend is Backend.ur:
-        _no_ur("hand-eye")
+        data, skipped = _collect_on_cell(cfg, n_poses, _board_spec(squares, square_m, marker_m, dictionary), board_at,
+                                         robot_ip, yes, cfg.seed if seed is None else seed, _progress(as_json))
+        if save_dir is not None:
+            save_data(data, save_dir)
+        source = f"lab cell, {len(data.views)} views"
     else:
         from remp_robot.calibration.sim_run import collect_in_sim
 

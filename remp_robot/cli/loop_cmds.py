@@ -3,7 +3,6 @@ from __future__ import annotations
 
 import enum
 import json
-import sys
 import tempfile
 from importlib import resources
 from pathlib import Path
@@ -95,27 +94,9 @@ def _progress(quiet: bool, cfg: Config):
     return show
 
 
-def _confirm(cell, cfg: Config, goal: Path, yes: bool) -> None:
-    """Before the first motion of a real arm: a summary, and a yes from the operator."""
-    state = cell.robot.state()
-    f = cell.fence
-    rt = cfg.robot_time
-    stderr.print(f"About to run the loop on the arm at {cell.host} (mode {state.mode}).\n"
-                 f"  goal photo {goal}; planner {cfg.loop.planner}, at most {cfg.loop.max_actions} actions\n"
-                 f"  TCP fence (workspace frame) {f.lo} .. {f.hi} m; speeds travel {rt.speed_m_s} m/s, "
-                 f"drag {rt.push_speed_m_s} m/s (caps {cfg.fence.max_linear_speed_m_s} m/s)\n"
-                 f"  Ctrl-C stops the arm at once; the vacuum is kept on.")
-    if yes:
-        return
-    if not sys.stdin.isatty():
-        fail_input("refusing to move a real arm without confirmation: run in a terminal, or pass --yes")
-    if not typer.confirm("Start moving the arm?", default=False):
-        fail_input("not confirmed: nothing moved")
-
-
 def run_loop(goal: Path, backend: Backend, scene_path: Optional[Path], cfg: Config, quiet: bool, seed: int,
              robot_ip: Optional[str] = None, dry_run: bool = False, yes: bool = False):
-    from remp_robot.backends.interfaces import BackendError
+    from remp_robot.cli.cell import confirm_motion, open_ur_cell
     from remp_robot.loop.percept import PerceptPlanActLoop
     from remp_robot.model.scene import Workspace
     from remp_robot.perception.goal_photo import read_goal_photo
@@ -128,17 +109,13 @@ def run_loop(goal: Path, backend: Backend, scene_path: Optional[Path], cfg: Conf
         if abs(declared.workspace.width - width) > 1e-6 or abs(declared.workspace.depth - depth) > 1e-6:
             fail_input(f"{goal}: the goal photo covers {width} x {depth} m, the table {declared.workspace.width} x "
                        f"{declared.workspace.depth} m")
-    else:
-        from remp_robot.backends.ur.cell import URCell
-
-        cell = URCell(cfg, workspace, robot_ip)
-    try:
         cell.connect()
-    except BackendError as e:
-        fail_input(str(e))
+    else:
+        cell = open_ur_cell(cfg, workspace, robot_ip)
     try:
         if backend is Backend.ur and not dry_run:
-            _confirm(cell, cfg, goal, yes)
+            confirm_motion(cell, cfg, f"run the loop towards {goal} (planner {cfg.loop.planner}, at most "
+                                      f"{cfg.loop.max_actions} actions)", yes)
         loop = PerceptPlanActLoop(cell.robot, cell.gripper, cell.camera, cfg, view, workspace, declared=declared,
                                   seed=seed, name=declared.name if declared else "run",
                                   progress=_progress(quiet, cfg), dry_run=dry_run)
