@@ -2,7 +2,7 @@
 
 For every case: render the goal state, keep only its top-down view (the goal photo),
 start the sim at the case's start and run the percept-plan-act loop towards that view.
-Scored with the simulator's truth: completion (every object within the execution
+Scored with the simulator's truth (``trace``: the actions, ``*`` where the loop planned again): completion (every object within the execution
 tolerance of its true goal), actions, final errors.  Every case is a row; a loop that
 refuses to start or raises is a row with the error.
 
@@ -67,7 +67,9 @@ def main() -> None:
                     pos_err_mean_mm=round(1e3 * float(np.mean([e.position_m for e in errs])), 3),
                     pos_err_max_mm=round(1e3 * float(np.max([e.position_m for e in errs])), 3),
                     ang_err_max_deg=round(math.degrees(float(np.max([e.angle_rad for e in errs]))), 3),
-                    perceive_mean_s=round(float(np.mean(perceive_s)), 3), error="")
+                    perceive_mean_s=round(float(np.mean(perceive_s)), 3), error="",
+                    trace=" ".join(f"{s.report.object_id}:{s.report.primitive[0]}{'' if s.report.ok else '!' + s.report.status.value}"
+                                   + ("*" if s.plan is not None else "") for s in result.steps if s.report is not None))
             except Exception as e:  # a row, never a missing case
                 row.update(success=False, error=f"{type(e).__name__}: {e}".splitlines()[0][:300])
                 traceback.print_exc()
