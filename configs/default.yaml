@@ -177,6 +177,8 @@ loop:
   push_rule: scene
   push_min_area_m2: 0.02
   push_min_height_m: 0.06
+  record_dir: recordings
+  record_color: png
 ur:
   host: null
   timeout_s: 5.0

@@ -238,6 +238,8 @@ class LoopConfig(_Section):
                              "by height, none or all")
     push_min_area_m2: float = Field(0.02, gt=0, description="push_rule=size: footprints at least this large")
     push_min_height_m: float = Field(0.06, gt=0, description="push_rule=height: objects at least this tall")
+    record_dir: str = Field("recordings", description="where `run` records sessions (<dir>/<time>-<name>/)")
+    record_color: Literal["png", "jpeg"] = Field("png", description="colour frames in sessions: png is lossless")
 
 
 class URConfig(_Section):

@@ -41,14 +41,18 @@ def test_goal_photo_keeps_its_scale(goal_photo):
     assert np.nanmax(view.height) == pytest.approx(0.05, abs=0.003)
 
 
-def test_the_loop_solves_a_four_object_case_in_sim(goal_photo):
+def test_the_loop_solves_a_four_object_case_in_sim_and_records_it(goal_photo, tmp_path):
+    from remp_robot.session.reader import read_session
+
     res = _invoke(["run", "--goal", str(goal_photo), "--backend", "sim", "--scene", str(CASE),
-                   "--planner", "hbfs", "--workers", "1", "--json"])
+                   "--planner", "hbfs", "--workers", "1", "--json", "--record", str(tmp_path / "s")])
     assert res.exit_code == 0, res.output
     out = json.loads(res.stdout)
     assert out["success"] is True
     assert 4 <= out["actions"] <= 12
-    assert out["session"] is None
+    assert out["session"] == str(tmp_path / "s")
+    session = read_session(tmp_path / "s")
+    assert len(session.steps) == out["steps"]
     assert len(out["objects"]) == 4
     for e in out["objects"].values():
         assert e["position_error_m"] <= 0.005 and e["angle_error_rad"] <= np.radians(3)
@@ -64,7 +68,7 @@ def test_a_goal_with_a_missing_object_is_refused_before_any_motion(tmp_path, goa
     path = tmp_path / "bigger.json"
     write_json(path, scene_to_dict(bigger))
     res = _invoke(["run", "--goal", str(goal_photo), "--backend", "sim", "--scene", str(path), "--planner", "hbfs",
-                   "--workers", "1"])
+                   "--workers", "1", "--no-record"])
     assert res.exit_code == 2, res.output
     assert "Traceback" not in res.output
 
@@ -74,9 +78,10 @@ def test_bad_goal_photos_are_clear_errors(tmp_path):
 
     plain = tmp_path / "plain.png"
     cv2.imwrite(str(plain), np.zeros((10, 10, 3), np.uint8))
-    res = _invoke(["run", "--goal", str(plain), "--backend", "sim", "--scene", str(CASE)])
+    res = _invoke(["run", "--goal", str(plain), "--backend", "sim", "--scene", str(CASE), "--no-record"])
     assert res.exit_code == 2 and "remp-goal/1" in res.output
-    res = _invoke(["run", "--goal", str(tmp_path / "none.png"), "--backend", "sim", "--scene", str(CASE)])
+    res = _invoke(["run", "--goal", str(tmp_path / "none.png"), "--backend", "sim", "--scene", str(CASE),
+                   "--no-record"])
     assert res.exit_code == 2 and "no such goal photo" in res.output
 
 
@@ -105,10 +110,10 @@ def test_dry_run_plans_and_lists_commands_without_moving(goal_photo):
 
 
 def test_ur_backend_refusals_are_clear(goal_photo):
-    res = _invoke(["run", "--goal", str(goal_photo), "--backend", "ur", "--set", "ur.host=null"])
+    res = _invoke(["run", "--goal", str(goal_photo), "--backend", "ur", "--set", "ur.host=null", "--no-record"])
     assert res.exit_code == 2 and "robot's address" in res.output
     # Nothing listens on this loopback port range for RTDE: refused within the handshake bound.
     res = _invoke(["run", "--goal", str(goal_photo), "--backend", "ur", "--robot-ip", "127.0.0.1",
-                   "--set", "ur.timeout_s=1.0", "--yes"])
+                   "--set", "ur.timeout_s=1.0", "--yes", "--no-record"])
     assert res.exit_code == 2, res.output
     assert "127.0.0.1" in res.output and "Traceback" not in res.output

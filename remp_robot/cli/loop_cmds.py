@@ -95,7 +95,10 @@ def _progress(quiet: bool, cfg: Config):
 
 
 def run_loop(goal: Path, backend: Backend, scene_path: Optional[Path], cfg: Config, quiet: bool, seed: int,
-             robot_ip: Optional[str] = None, dry_run: bool = False, yes: bool = False):
+             robot_ip: Optional[str] = None, dry_run: bool = False, yes: bool = False,
+             record: Optional[Path] = None, no_record: bool = False):
+    """Run the loop; returns ``(result, session folder or None)``.  Records a session
+    unless ``no_record`` (to ``record``, else a new folder under ``loop.record_dir``)."""
     from remp_robot.cli.cell import confirm_motion, open_ur_cell
     from remp_robot.loop.percept import PerceptPlanActLoop
     from remp_robot.model.scene import Workspace
@@ -116,28 +119,48 @@ def run_loop(goal: Path, backend: Backend, scene_path: Optional[Path], cfg: Conf
         if backend is Backend.ur and not dry_run:
             confirm_motion(cell, cfg, f"run the loop towards {goal} (planner {cfg.loop.planner}, at most "
                                       f"{cfg.loop.max_actions} actions)", yes)
+        name = declared.name if declared else "run"
+        recorder = None
+        if not no_record:
+            from remp_robot.session.recorder import SessionRecorder, session_dir
+
+            recorder = SessionRecorder(record or session_dir(cfg.loop.record_dir, name), cfg, name=name,
+                                       goal_view=view, goal_photo=goal, workspace=workspace, declared=declared,
+                                       seed=seed, color_format=cfg.loop.record_color,
+                                       meta={"backend": backend.value, "dry_run": dry_run})
         loop = PerceptPlanActLoop(cell.robot, cell.gripper, cell.camera, cfg, view, workspace, declared=declared,
-                                  seed=seed, name=declared.name if declared else "run",
-                                  progress=_progress(quiet, cfg), dry_run=dry_run)
+                                  seed=seed, name=name, progress=_progress(quiet, cfg), dry_run=dry_run,
+                                  on_step=recorder.on_step if recorder else None)
         try:
-            return loop.run()
-        except KeyboardInterrupt:
+            result = loop.run()
+        except KeyboardInterrupt as e:
             cell.robot.stop()
-            stderr.print("stopped by Ctrl-C: the arm was stopped where it was; the vacuum was left as it was")
+            if recorder:
+                recorder.close(error=e)
+            stderr.print("stopped by Ctrl-C: the arm was stopped where it was; the vacuum was left as it was"
+                         + (f"; session {recorder.dir}" if recorder else ""))
             raise typer.Exit(EXIT_FAILED)
+        except BaseException as e:
+            if recorder:
+                recorder.close(error=e)
+            raise
+        if recorder:
+            recorder.close(result)
+        return result, (recorder.dir if recorder else None)
     finally:
         cell.disconnect()
 
 
-def _finish(result, as_json: bool, dry_run: bool = False) -> None:
-    payload = {**result.to_json(), "session": None}
+def _finish(result, session: Optional[Path], as_json: bool, dry_run: bool = False) -> None:
+    payload = {**result.to_json(), "session": str(session) if session else None}
     if dry_run:
         payload["dry_run_commands"] = result.dry_run_commands
         emit(payload, as_json, "\n".join(json.dumps(c) for c in result.dry_run_commands) + f"\n{result.stopped}")
         raise typer.Exit(EXIT_OK if result.dry_run_commands else EXIT_FAILED)
     worst = max((e.position_m for e in result.final_errors().values()), default=0.0)
     human = (f"{'SUCCESS' if result.success else 'FAILED'}: {result.actions} actions, worst object error "
-             f"{worst * 1e3:.1f} mm" + (f"; {result.stopped}" if result.stopped else ""))
+             f"{worst * 1e3:.1f} mm" + (f"; {result.stopped}" if result.stopped else "")
+             + (f"\nsession: {session}" if session else ""))
     emit(payload, as_json, human)
     raise typer.Exit(EXIT_OK if result.success else EXIT_FAILED)
 
@@ -173,6 +196,9 @@ def run(
     dry_run: bool = typer.Option(False, "--dry-run", help="look once from where the arm is, plan, and print every "
                                                           "command without moving anything"),
     yes: bool = typer.Option(False, "--yes", help="ur: start without the confirmation prompt"),
+    record: Optional[Path] = typer.Option(None, "--record", help="record the session into this folder "
+                                                                "(default: a new folder under loop.record_dir)"),
+    no_record: bool = typer.Option(False, "--no-record", help="do not record a session"),
     config: Optional[Path] = typer.Option(None, "--config"),
     overrides: List[str] = typer.Option([], "--set"),
     as_json: bool = typer.Option(False, "--json"),
@@ -180,10 +206,12 @@ def run(
 ):
     """The percept-plan-act loop: rearrange the table until it matches the goal photo."""
     setup_logging(verbose)
+    if record is not None and no_record:
+        fail_input("--record DIR and --no-record: choose one")
     cfg = _loop_cfg(config, overrides, planner, budget, segmenter, push_rule, workers)
-    result = run_loop(goal, backend, scene_path, cfg, as_json, cfg.seed if seed is None else seed, robot_ip,
-                      dry_run, yes)
-    _finish(result, as_json, dry_run)
+    result, session = run_loop(goal, backend, scene_path, cfg, as_json, cfg.seed if seed is None else seed,
+                               robot_ip, dry_run, yes, record, no_record)
+    _finish(result, session, as_json, dry_run)
 
 
 DEMO_CASE = "scene-demo.json"
@@ -194,6 +222,7 @@ DEMO_CASE = "scene-demo.json"
 def demo(
     planner: Optional[str] = typer.Option(None, "--planner"),
     budget: Optional[float] = typer.Option(None, "--budget", min=0.001),
+    no_record: bool = typer.Option(False, "--no-record", help="do not record a session"),
     config: Optional[Path] = typer.Option(None, "--config"),
     overrides: List[str] = typer.Option([], "--set"),
     as_json: bool = typer.Option(False, "--json"),
@@ -207,5 +236,5 @@ def demo(
         goal = capture_goal(Path(scene_path), cfg, State.goal, Path(tmp) / "goal.png")
         if not as_json:
             stderr.print(f"demo: case {DEMO_CASE}, goal photo captured from its goal state")
-        result = run_loop(goal, Backend.sim, Path(scene_path), cfg, as_json, cfg.seed)
-    _finish(result, as_json)
+        result, session = run_loop(goal, Backend.sim, Path(scene_path), cfg, as_json, cfg.seed, no_record=no_record)
+    _finish(result, session, as_json)

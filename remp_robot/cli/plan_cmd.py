@@ -34,6 +34,7 @@ def plan(
     no_warm_start: bool = typer.Option(False, "--no-warm-start", help="PMMR as in the paper, without the HBFS seed"),
     config: Optional[Path] = typer.Option(None, "--config", help="YAML config overriding the defaults"),
     overrides: List[str] = typer.Option([], "--set", help="override a config key: section.key=value"),
+    draw: Optional[Path] = typer.Option(None, "--draw", help="also draw the case and the plan to this PNG"),
     as_json: bool = typer.Option(False, "--json", help="print one JSON object"),
     verbose: int = typer.Option(0, "--verbose", "-v", count=True),
 ):
@@ -60,6 +61,10 @@ def plan(
         raise RuntimeError(f"planner {planner} produced an invalid plan: {verdict.errors[0]}")
     if out is not None:
         write_json(out, doc)
+    if draw is not None:
+        from remp_robot.session.draw import plan_figure
+
+        plan_figure(scene, result, draw)
     payload = {
         "solved": result.solved,
         "actions": result.n_actions,
@@ -68,6 +73,7 @@ def plan(
         "planner": planner,
         "scene": scene.name,
         "plan": str(out) if out else None,
+        "drawing": str(draw) if draw else None,
         "status": result.extra.get("status"),
     }
     human = (f"{scene.name}: {'solved' if result.solved else 'NOT solved'} with {result.n_actions} actions "

@@ -7,3 +7,4 @@ from remp_robot.cli import sim_cmd  # noqa: F401
 from remp_robot.cli import loop_cmds  # noqa: F401
 from remp_robot.cli import perceive_cmd  # noqa: F401
 from remp_robot.cli import calibrate_cmd  # noqa: F401
+from remp_robot.cli import session_cmds  # noqa: F401

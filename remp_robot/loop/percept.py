@@ -60,6 +60,7 @@ class LoopStep:
     plan: Plan | None = None
     action: Action | None = None
     report: ActionReport | None = None
+    scene: Scene | None = None  # the case the loop solves (perceived start and goal)
 
 
 @dataclass
@@ -240,7 +241,7 @@ class PerceptPlanActLoop:
                 frame, seen, t_look = self._look()
                 state = self._observe(known, seen, expected)
             errors = goal_errors(scene, state)
-            step = LoopStep(k, frame, seen, state, errors, {"look_s": t_look, **seen.timings_s})
+            step = LoopStep(k, frame, seen, state, errors, {"look_s": t_look, **seen.timings_s}, scene=scene)
             result.steps.append(step)
             if all_within(errors, cfg):
                 result.at_goal = True

@@ -1,0 +1,95 @@
+"""``replay``, ``report`` and ``sessions``: recorded sessions offline (issue 7).
+
+``replay SESSION``: perception and planning again on the recorded frames, what differs
+(exit 1 when anything does).  ``report SESSION --out DIR``: HTML + PNGs.  ``sessions
+[DIR]``: the recordings under DIR (default ``recordings``).  A missing, corrupt or
+cut-off-before-the-first-record session is bad input (exit 2, one line).
+"""
+from __future__ import annotations
+
+from pathlib import Path
+from typing import List, Optional
+
+import typer
+
+from remp_robot.cli.common import EXIT_FAILED, EXIT_OK, emit, guard, setup_logging, stderr
+from remp_robot.cli.main import app
+
+
+@app.command("replay")
+@guard
+def replay(
+    session: Path = typer.Argument(..., metavar="SESSION", help="a session folder (or its session.mcap)"),
+    config: Optional[Path] = typer.Option(None, "--config", help="YAML keys to change from the recorded config"),
+    overrides: List[str] = typer.Option([], "--set", help="section.key=value on top of the recorded config"),
+    no_plan: bool = typer.Option(False, "--no-plan", help="perception only; do not plan again"),
+    tol_m: float = typer.Option(0.002, "--tol-m", min=0.0, help="pose differences up to this are equal (m)"),
+    tol_rad: float = typer.Option(0.02, "--tol-rad", min=0.0, help="angle differences up to this are equal (rad)"),
+    as_json: bool = typer.Option(False, "--json"),
+    verbose: int = typer.Option(0, "--verbose", "-v", count=True),
+):
+    """Re-run perception and planning on a recorded session; report what differs."""
+    from remp_robot.session.reader import read_session
+    from remp_robot.session.replay import replay_config, replay_session
+
+    setup_logging(verbose)
+    s = read_session(session)
+    cfg = replay_config(s, config, overrides)
+
+    def show(row: dict) -> None:
+        if not as_json:
+            stderr.print(f"step {row['step']}: {row.get('objects', ['?', '?'])[1]} objects, perception "
+                         f"{row.get('perceive_s', 0):.2f} s" + (f", planned in {row['plan_s']:.1f} s"
+                                                               if "plan_s" in row else ""))
+
+    result = replay_session(s, cfg, plan=not no_plan, tol_m=tol_m, tol_rad=tol_rad, progress=show)
+    if result.ok:
+        human = f"replayed {result.steps} steps: no differences beyond {tol_m * 1e3:g} mm / {tol_rad:g} rad"
+    else:
+        human = (f"replayed {result.steps} steps: {len(result.differences)} differences\n  "
+                 + "\n  ".join(f"step {d.step}: {d.kind}: {d.message}" for d in result.differences))
+    if result.config_changes:
+        human += "\nconfig changes: " + ", ".join(f"{k} {a} -> {b}" for k, (a, b) in result.config_changes.items())
+    if s.truncated:
+        human += f"\nnote: the session file is truncated ({s.note or 'no footer'})"
+    emit(result.to_json(), as_json, human)
+    raise typer.Exit(EXIT_OK if result.ok else EXIT_FAILED)
+
+
+@app.command("report")
+@guard
+def report(
+    session: Path = typer.Argument(..., metavar="SESSION", help="a session folder (or its session.mcap)"),
+    out: Path = typer.Option(..., "--out", help="folder for index.html and its PNGs"),
+    as_json: bool = typer.Option(False, "--json"),
+    verbose: int = typer.Option(0, "--verbose", "-v", count=True),
+):
+    """Write an HTML page (and PNGs) of a session: views, masks, plans, timeline."""
+    from remp_robot.session.reader import read_session
+    from remp_robot.session.report import write_report
+
+    setup_logging(verbose)
+    s = read_session(session)
+    path = write_report(s, out)
+    emit({"path": str(path), "steps": len(s.steps), "outcome": s.outcome}, as_json, f"report -> {path}")
+    raise typer.Exit(EXIT_OK)
+
+
+@app.command("sessions")
+@guard
+def sessions(
+    root: Path = typer.Argument(Path("recordings"), metavar="[DIR]", help="where the recordings are"),
+    as_json: bool = typer.Option(False, "--json"),
+):
+    """List the recorded sessions under DIR with outcome, steps and duration."""
+    from remp_robot.session.reader import list_sessions
+
+    found = list_sessions(root)
+    lines = [f"{'started':25} {'outcome':12} {'steps':>5} {'actions':>7} {'duration':>9}  path"]
+    for s in found:
+        dur = "" if s.duration_s is None else f"{s.duration_s:.1f} s"
+        lines.append(f"{str(s.started or ''):25} {s.outcome:12} {s.steps:5d} {s.actions:7d} {dur:>9}  {s.path}")
+    if not found:
+        lines = [f"no sessions under {root}"]
+    emit({"sessions": [s.to_json() for s in found], "root": str(root)}, as_json, "\n".join(lines))
+    raise typer.Exit(EXIT_OK)

@@ -1,0 +1,468 @@
+"""Read a session back: steps with their frames, perception, plans and commands.
+
+The reader walks the MCAP records itself (the file has no chunks, see the recorder), so
+a file cut off anywhere — a run killed mid-step, a disk that filled up — reads up to its
+last whole record; only steps whose ``/remp/step`` message was written count.  A file
+with nothing usable (missing, not MCAP, no session start record) raises
+:class:`~remp_robot.session.SessionFormatError`, an :class:`InputError`.
+"""
+from __future__ import annotations
+
+import base64
+import io
+import json
+import logging
+import struct
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Iterator
+
+import numpy as np
+
+from remp_robot.config import Config
+from remp_robot.errors import InputError
+from remp_robot.session import INDEX_NAME, MCAP_NAME, SESSION_FORMAT, SessionFormatError
+
+log = logging.getLogger(__name__)
+
+MAGIC = b"\x89MCAP0\r\n"
+OP_HEADER, OP_FOOTER, OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK = 0x01, 0x02, 0x03, 0x04, 0x05, 0x06
+OP_ATTACHMENT, OP_DATA_END = 0x09, 0x0F
+
+
+def mcap_path(session: str | Path) -> Path:
+    """The MCAP file of a session folder (or the file itself)."""
+    p = Path(session)
+    return p / MCAP_NAME if p.is_dir() else p
+
+
+def decode_image(data: bytes, *, unchanged: bool = False) -> np.ndarray:
+    """PNG/JPEG bytes to RGB uint8 ``(H, W, 3)``, or with ``unchanged`` the stored array
+    (a 16-bit depth or label image)."""
+    import cv2
+
+    img = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED if unchanged else cv2.IMREAD_COLOR)
+    if img is None:
+        raise ValueError("not a decodable image")
+    return img if unchanged else cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
+
+
+@dataclass
+class RecordedStep:
+    """One complete step of a session.  Images are decoded when first asked for."""
+
+    index: int
+    object_ids: list[str]
+    state: np.ndarray
+    errors: dict[str, dict]
+    timings_s: dict[str, float]
+    step_msg: dict
+    perception: dict | None = None
+    plan_msg: dict | None = None
+    action: dict | None = None
+    commands: list[dict] = field(default_factory=list)
+    frame_info: dict | None = None
+    images: dict[str, tuple[str, bytes]] = field(default_factory=dict)  # topic -> (format, bytes)
+    log_time_ns: int = 0
+    _cache: dict = field(default_factory=dict, repr=False)
+
+    @property
+    def plan_doc(self) -> dict | None:
+        return self.plan_msg["plan"] if self.plan_msg else None
+
+    @property
+    def plan(self):
+        """The :class:`~remp_robot.model.plan.Plan` made at this step, or None."""
+        if self.plan_msg is None:
+            return None
+        if "plan" not in self._cache:
+            from remp_robot.model.io import plan_from_dict
+
+            self._cache["plan"] = plan_from_dict(self.plan_msg["plan"], f"step {self.index} plan")
+        return self._cache["plan"]
+
+    @property
+    def perceived_poses(self) -> np.ndarray:
+        """``(m, 3)`` canonical poses of the objects perceived at this step (label order)."""
+        objs = (self.perception or {}).get("objects", [])
+        return np.array([o["pose"] for o in objs], dtype=float).reshape(-1, 3)
+
+    @property
+    def frame(self):
+        """The camera frame as a :class:`~remp_robot.model.frame.Frame`."""
+        if "frame" not in self._cache:
+            self._cache["frame"] = self._decode_frame()
+        return self._cache["frame"]
+
+    def _decode_frame(self):
+        from remp_robot.model.frame import Frame, Intrinsics
+
+        if self.frame_info is None or "/camera/color" not in self.images or "/camera/depth" not in self.images:
+            raise SessionFormatError(f"step {self.index}: the frame was not recorded")
+        info = self.frame_info
+        try:
+            color = decode_image(self.images["/camera/color"][1])
+            depth = decode_image(self.images["/camera/depth"][1], unchanged=True)
+        except ValueError as e:
+            raise SessionFormatError(f"step {self.index}: camera image: {e}") from None
+        if depth.dtype != np.uint16 or depth.ndim != 2:
+            raise SessionFormatError(f"step {self.index}: the depth image is not 16-bit single-channel")
+        ki = info["intrinsics"]
+        k = Intrinsics(int(ki["width"]), int(ki["height"]), float(ki["fx"]), float(ki["fy"]), float(ki["cx"]),
+                       float(ki["cy"]))
+        T = info.get("T_camera_in_workspace")
+        return Frame(color=color, depth_raw=depth, depth_scale_m=float(info["depth_scale_m"]), intrinsics=k,
+                     timestamp=float(info.get("timestamp") or 0.0), camera=str(info.get("camera", "")),
+                     T_camera_in_workspace=None if T is None else np.asarray(T, dtype=float),
+                     extra=dict(info.get("extra") or {}))
+
+    @property
+    def ortho_color(self) -> np.ndarray | None:
+        """The top-down colour view the loop perceived on (RGB, rows x cols)."""
+        if "/perception/ortho" not in self.images:
+            return None
+        return decode_image(self.images["/perception/ortho"][1])
+
+    @property
+    def labels(self) -> np.ndarray | None:
+        """The segmenter's labels over the ortho grid (0 = no object)."""
+        if "/perception/labels" not in self.images:
+            return None
+        return decode_image(self.images["/perception/labels"][1], unchanged=True).astype(np.int32)
+
+
+@dataclass
+class Session:
+    """A session read back.  ``truncated``: the file ends without the MCAP footer (the run
+    was killed, or the file was cut); ``partial_step``: the index of a step whose messages
+    were cut off (not in :attr:`steps`)."""
+
+    path: Path
+    start: dict
+    attachments: dict[str, bytes]
+    steps: list[RecordedStep]
+    summary: dict | None
+    scenes: list[dict]
+    truncated: bool
+    partial_step: int | None = None
+    note: str = ""
+    index: dict | None = None
+
+    @property
+    def name(self) -> str:
+        return str(self.start.get("name", ""))
+
+    @property
+    def outcome(self) -> str:
+        """``success`` / ``failed`` / ``stopped`` / ``error`` / ``aborted`` from the summary,
+        else ``interrupted`` (no summary: the run never closed its session)."""
+        return str(self.summary.get("outcome")) if self.summary else "interrupted"
+
+    @property
+    def duration_s(self) -> float | None:
+        if self.summary and "duration_s" in self.summary:
+            return float(self.summary["duration_s"])
+        if self.steps:
+            return float(self.steps[-1].step_msg.get("wall_s") or 0.0) or None
+        return None
+
+    @property
+    def actions(self) -> int:
+        return sum(1 for s in self.steps if s.action is not None and s.action.get("status") is not None)
+
+    @property
+    def config(self) -> Config:
+        """The run's config (the ``config.yaml`` attachment, else the start message's copy)."""
+        import yaml
+
+        data = None
+        if "config.yaml" in self.attachments:
+            try:
+                data = yaml.safe_load(self.attachments["config.yaml"].decode("utf-8"))
+            except (UnicodeDecodeError, yaml.YAMLError):
+                data = None
+        if not isinstance(data, dict):
+            data = self.start.get("config") or {}
+        try:
+            return Config.model_validate(data)
+        except Exception as e:  # noqa: BLE001 - a config from another version
+            raise SessionFormatError(f"{self.path}: the recorded config does not load here: "
+                                     f"{str(e).splitlines()[0]}") from None
+
+    @property
+    def scene(self):
+        """The case the loop solved (the last ``/remp/scene``), or None."""
+        from remp_robot.model.io import scene_from_dict
+
+        if not self.scenes:
+            return None
+        return scene_from_dict(self.scenes[-1]["scene"], f"{self.path} scene")
+
+    @property
+    def declared(self):
+        """The case file the run was given (``--scene``), or None."""
+        from remp_robot.model.io import scene_from_dict
+
+        data = self.attachments.get("declared_scene.json")
+        if data is None:
+            return None
+        return scene_from_dict(json.loads(data), f"{self.path} declared_scene.json")
+
+    @property
+    def workspace(self):
+        from remp_robot.model.scene import Workspace
+
+        ws = self.start.get("workspace")
+        if ws:
+            return Workspace(float(ws["width"]), float(ws["depth"]))
+        sc = self.scene or self.declared
+        return sc.workspace if sc is not None else None
+
+    def goal_view(self):
+        """The goal photo as an :class:`OrthoView` (None if it was not recorded)."""
+        from remp_robot.perception.goal_photo import read_goal_photo
+
+        if "goal.png" not in self.attachments:
+            return None
+        with tempfile.TemporaryDirectory(prefix="remp-goal-") as tmp:
+            (Path(tmp) / "goal.png").write_bytes(self.attachments["goal.png"])
+            if "goal.height.png" in self.attachments:
+                (Path(tmp) / "goal.height.png").write_bytes(self.attachments["goal.height.png"])
+            view, _, _ = read_goal_photo(Path(tmp) / "goal.png")
+        return view
+
+    def to_json(self) -> dict:
+        return {"path": str(self.path), "name": self.name, "started": self.start.get("started"),
+                "outcome": self.outcome, "steps": len(self.steps), "actions": self.actions,
+                "duration_s": self.duration_s, "truncated": self.truncated, "partial_step": self.partial_step}
+
+
+class _Truncated(Exception):
+    pass
+
+
+def _records(data: bytes) -> Iterator[tuple[int, bytes]]:
+    """(opcode, body) of every whole record after the magic; stops quietly at a cut-off
+    record (raises :class:`_Truncated` then, after yielding what came before)."""
+    pos, n = len(MAGIC), len(data)
+    while pos < n:
+        if pos + 9 > n:
+            raise _Truncated(f"a record header is cut off at byte {pos}")
+        op = data[pos]
+        (length,) = struct.unpack_from("<Q", data, pos + 1)
+        end = pos + 9 + length
+        if end > n:
+            raise _Truncated(f"record 0x{op:02x} at byte {pos} is cut off ({n - pos - 9} of {length} bytes)")
+        yield op, data[pos + 9:end]
+        pos = end
+        if op == OP_FOOTER:
+            return
+    raise _Truncated("the file ends without a footer")
+
+
+def _stream(body: bytes):
+    from mcap.data_stream import ReadDataStream
+
+    return ReadDataStream(io.BytesIO(body))
+
+
+def _messages(data: bytes, notes: list[str], done: dict) -> Iterator[tuple[str, Any, int]]:
+    """``(kind, value, log_time)``: ("message", (topic, payload dict)), ("attachment", (name, bytes)).
+    Appends a note and stops at a cut-off or unreadable record."""
+    from mcap.records import Attachment, Channel, Chunk, Message, Schema
+    from mcap.stream_reader import breakup_chunk
+
+    channels: dict[int, str] = {}
+
+    def handle(rec):
+        if isinstance(rec, Channel):
+            channels[rec.id] = rec.topic
+        elif isinstance(rec, Message):
+            topic = channels.get(rec.channel_id)
+            if topic is None:
+                raise ValueError(f"message on unknown channel {rec.channel_id}")
+            return "message", (topic, json.loads(rec.data)), rec.log_time
+        return None
+
+    try:
+        for op, body in _records(data):
+            try:
+                if op == OP_CHANNEL:
+                    handle(Channel.read(_stream(body)))
+                elif op == OP_SCHEMA:
+                    Schema.read(_stream(body))
+                elif op == OP_MESSAGE:
+                    out = handle(Message.read(_stream(body), len(body)))
+                    if out:
+                        yield out
+                elif op == OP_ATTACHMENT:
+                    a = Attachment.read(_stream(body))
+                    yield "attachment", (a.name, bytes(a.data)), a.log_time
+                elif op == OP_CHUNK:
+                    for rec in breakup_chunk(Chunk.read(_stream(body))):
+                        out = handle(rec)
+                        if out:
+                            yield out
+                elif op in (OP_DATA_END, OP_FOOTER):
+                    done["finished"] = True
+                    return
+            except (struct.error, ValueError, UnicodeDecodeError, KeyError, IndexError, TypeError,
+                    RecursionError, MemoryError, EOFError, OverflowError) as e:
+                notes.append(f"unreadable record 0x{op:02x}: {type(e).__name__}: {e}")
+                return
+            except Exception as e:  # mcap's own errors (EndOfFile, unsupported compression)
+                notes.append(f"unreadable record 0x{op:02x}: {type(e).__name__}: {e}")
+                return
+    except _Truncated as e:
+        notes.append(str(e))
+
+
+def read_session(session: str | Path) -> Session:
+    """Read a session folder (or its ``session.mcap``)."""
+    path = mcap_path(session)
+    try:
+        data = path.read_bytes()
+    except FileNotFoundError:
+        raise SessionFormatError(f"{session}: no session here (no {MCAP_NAME})") from None
+    except OSError as e:
+        raise SessionFormatError(f"{path}: cannot read: {e}") from None
+    if not data.startswith(MAGIC):
+        raise SessionFormatError(f"{path}: not an MCAP file (no MCAP magic at the start)")
+    notes: list[str] = []
+    start: dict | None = None
+    attachments: dict[str, bytes] = {}
+    summary: dict | None = None
+    scenes: list[dict] = []
+    pending: dict[str, Any] = {"images": {}, "commands": []}
+    steps: list[RecordedStep] = []
+    done = {"finished": False}
+    for kind, value, t in _messages(data, notes, done):
+        if kind == "attachment":
+            attachments[value[0]] = value[1]
+            continue
+        topic, msg = value
+        if not isinstance(msg, dict):
+            notes.append(f"{topic}: a message is not a JSON object")
+            break
+        if topic == "/remp/session":
+            start = msg
+        elif topic in ("/camera/color", "/camera/depth", "/perception/ortho", "/perception/labels"):
+            try:
+                pending["images"][topic] = (str(msg.get("format", "")), base64.b64decode(msg["data"]))
+            except (KeyError, ValueError, TypeError) as e:
+                notes.append(f"{topic}: bad image message: {e}")
+                break
+        elif topic == "/camera/info":
+            pending["frame_info"] = msg
+        elif topic == "/remp/perception":
+            pending["perception"] = msg
+        elif topic == "/remp/plan":
+            pending["plan_msg"] = msg
+        elif topic == "/remp/action":
+            pending["action"] = msg
+        elif topic == "/remp/command":
+            pending["commands"].append(msg)
+        elif topic == "/remp/scene":
+            scenes.append(msg)
+        elif topic == "/remp/summary":
+            summary = msg
+        elif topic == "/remp/step":
+            try:
+                steps.append(RecordedStep(
+                    index=int(msg["step"]), object_ids=list(msg.get("object_ids") or []),
+                    state=np.array(msg["state"], dtype=float).reshape(-1, 3), errors=dict(msg.get("errors") or {}),
+                    timings_s=dict(msg.get("timings_s") or {}), step_msg=msg, perception=pending.get("perception"),
+                    plan_msg=pending.get("plan_msg"), action=pending.get("action"), commands=pending["commands"],
+                    frame_info=pending.get("frame_info"), images=pending["images"], log_time_ns=t))
+            except (KeyError, ValueError, TypeError) as e:
+                notes.append(f"/remp/step: bad step message: {e}")
+                break
+            pending = {"images": {}, "commands": []}
+    if start is None or start.get("format") != SESSION_FORMAT:
+        why = f" ({notes[0]})" if notes else ""
+        raise SessionFormatError(f"{path}: not a readable {SESSION_FORMAT} recording: no session start record{why}")
+    partial = None
+    if pending.get("frame_info") is not None or pending["images"]:
+        partial = int((pending.get("frame_info") or {}).get("step", len(steps)))
+    truncated = not done["finished"]
+    if notes:
+        log.info("%s: %s", path, "; ".join(notes))
+    index = None
+    idx_path = path.parent / INDEX_NAME
+    if idx_path.exists():
+        try:
+            index = json.loads(idx_path.read_text(encoding="utf-8"))
+        except (OSError, ValueError):
+            index = None
+    return Session(path, start, attachments, steps, summary, scenes, truncated, partial, "; ".join(notes), index)
+
+
+@dataclass
+class SessionListing:
+    path: Path
+    name: str
+    started: str | None
+    outcome: str
+    steps: int
+    actions: int
+    duration_s: float | None
+    error: str = ""
+
+    def to_json(self) -> dict:
+        return {"path": str(self.path), "name": self.name, "started": self.started, "outcome": self.outcome,
+                "steps": self.steps, "actions": self.actions, "duration_s": self.duration_s,
+                **({"error": self.error} if self.error else {})}
+
+
+def _pid_alive(pid: Any, host: Any) -> bool:
+    import os
+    import socket
+
+    if not isinstance(pid, int) or host != socket.gethostname():
+        return True  # cannot tell: trust the index
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def list_sessions(root: str | Path) -> list[SessionListing]:
+    """Every session folder under ``root`` (itself, its children, their children), oldest
+    first: from ``session.json`` when there is one, else by reading the MCAP file.  A
+    ``running`` index whose process is gone reads as ``interrupted``."""
+    root = Path(root)
+    if not root.is_dir():
+        raise InputError(f"{root}: no such folder")
+    found: list[Path] = []
+    for d in [root, *sorted(p for p in root.iterdir() if p.is_dir())]:
+        if (d / MCAP_NAME).exists() or (d / INDEX_NAME).exists():
+            found.append(d)
+        elif d != root:
+            found.extend(sorted(p for p in d.iterdir() if p.is_dir() and (p / MCAP_NAME).exists()))
+    out = []
+    for d in found:
+        idx = None
+        if (d / INDEX_NAME).exists():
+            try:
+                idx = json.loads((d / INDEX_NAME).read_text(encoding="utf-8"))
+            except (OSError, ValueError):
+                idx = None
+        if isinstance(idx, dict) and idx.get("format") == SESSION_FORMAT:
+            outcome = str(idx.get("outcome", "?"))
+            if outcome == "running" and not _pid_alive(idx.get("pid"), idx.get("host")):
+                outcome = "interrupted"
+            out.append(SessionListing(d, str(idx.get("name", d.name)), idx.get("started"), outcome,
+                                      int(idx.get("steps", 0)), int(idx.get("actions", 0)), idx.get("duration_s")))
+            continue
+        try:
+            s = read_session(d)
+            out.append(SessionListing(d, s.name, s.start.get("started"), s.outcome, len(s.steps), s.actions,
+                                      s.duration_s))
+        except InputError as e:
+            out.append(SessionListing(d, d.name, None, "unreadable", 0, 0, None, str(e)))
+    out.sort(key=lambda s: (s.started or "", str(s.path)))
+    return out

@@ -1,0 +1,463 @@
+"""Record a loop run to ``<dir>/session.mcap`` step by step, crash-safe.
+
+Use::
+
+    rec = SessionRecorder(session_dir("recordings", scene.name), cfg, name=scene.name,
+                          goal_view=view, workspace=workspace, declared=declared, seed=seed)
+    loop = PerceptPlanActLoop(..., on_step=rec.on_step)
+    try:
+        result = loop.run()
+    except BaseException as e:
+        rec.close(error=e)
+        raise
+    rec.close(result)
+
+The MCAP file is written without chunks: every record goes to the file as it is made,
+and after each step the file is flushed (and fsynced), so a run killed at any moment
+(SIGKILL, power cut once fsynced) leaves a file that :func:`~remp_robot.session.reader.read_session`
+reads up to the last complete step.  A step is complete once its ``/remp/step`` message
+(written last) is on disk.  ``session.json`` beside it is rewritten atomically after
+each step (name, started, steps, outcome ``running`` until :meth:`close`), so listing
+sessions needs no MCAP parsing.  The layout is in ``docs/sessions.md``.
+"""
+from __future__ import annotations
+
+import base64
+import json
+import logging
+import math
+import os
+import platform
+import re
+import socket
+import sys
+import tempfile
+import time
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from remp_robot import __version__
+from remp_robot.config import Config
+from remp_robot.model.jsonable import jsonable
+from remp_robot.session import INDEX_NAME, MCAP_NAME, SESSION_FORMAT
+from remp_robot.session.schemas import TOPICS, schema_bytes
+
+log = logging.getLogger(__name__)
+
+
+def session_dir(root: str | Path, name: str, when: datetime | None = None) -> Path:
+    """``<root>/<YYYYmmdd-HHMMSS>-<name>``: the default folder of a new session (a
+    ``-2``, ``-3`` ... suffix when it exists already)."""
+    when = when or datetime.now()
+    slug = re.sub(r"[^A-Za-z0-9._-]+", "-", name).strip("-.") or "run"
+    base = Path(root) / f"{when:%Y%m%d-%H%M%S}-{slug}"
+    path, k = base, 1
+    while path.exists():
+        k += 1
+        path = base.with_name(f"{base.name}-{k}")
+    return path
+
+
+def _stamp(ns: int) -> dict:
+    return {"sec": ns // 1_000_000_000, "nsec": ns % 1_000_000_000}
+
+
+def _quaternion(R: np.ndarray) -> dict:
+    """x, y, z, w of a rotation matrix (Shepperd's method)."""
+    m = np.asarray(R, dtype=float)
+    tr = m[0, 0] + m[1, 1] + m[2, 2]
+    if tr > 0:
+        s = 2.0 * math.sqrt(tr + 1.0)
+        w, x, y, z = 0.25 * s, (m[2, 1] - m[1, 2]) / s, (m[0, 2] - m[2, 0]) / s, (m[1, 0] - m[0, 1]) / s
+    elif m[0, 0] > m[1, 1] and m[0, 0] > m[2, 2]:
+        s = 2.0 * math.sqrt(1.0 + m[0, 0] - m[1, 1] - m[2, 2])
+        w, x, y, z = (m[2, 1] - m[1, 2]) / s, 0.25 * s, (m[0, 1] + m[1, 0]) / s, (m[0, 2] + m[2, 0]) / s
+    elif m[1, 1] > m[2, 2]:
+        s = 2.0 * math.sqrt(1.0 + m[1, 1] - m[0, 0] - m[2, 2])
+        w, x, y, z = (m[0, 2] - m[2, 0]) / s, (m[0, 1] + m[1, 0]) / s, 0.25 * s, (m[1, 2] + m[2, 1]) / s
+    else:
+        s = 2.0 * math.sqrt(1.0 + m[2, 2] - m[0, 0] - m[1, 1])
+        w, x, y, z = (m[1, 0] - m[0, 1]) / s, (m[0, 2] + m[2, 0]) / s, (m[1, 2] + m[2, 1]) / s, 0.25 * s
+    return {"x": x, "y": y, "z": z, "w": w}
+
+
+def encode_image(img: np.ndarray, fmt: str = "png", jpeg_quality: int = 90) -> bytes:
+    """``img``: RGB uint8 ``(H, W, 3)``, or one channel uint8/uint16 ``(H, W)`` (PNG only)."""
+    import cv2
+
+    a = np.ascontiguousarray(img)
+    if a.ndim == 3:
+        a = cv2.cvtColor(a, cv2.COLOR_RGB2BGR)
+    if fmt == "jpeg":
+        ok, buf = cv2.imencode(".jpg", a, [cv2.IMWRITE_JPEG_QUALITY, int(jpeg_quality)])
+    elif fmt == "png":
+        ok, buf = cv2.imencode(".png", a, [cv2.IMWRITE_PNG_COMPRESSION, 6])
+    else:
+        raise ValueError(f"image format must be png or jpeg, got {fmt!r}")
+    if not ok:
+        raise ValueError(f"cannot encode a {a.shape} {a.dtype} image as {fmt}")
+    return buf.tobytes()
+
+
+def _goal_photo_files(goal_view, goal_photo: Path | None, workspace) -> dict[str, bytes]:
+    """The goal photo and its height map, as bytes (written from the view if no file is given)."""
+    from remp_robot.perception.goal_photo import height_path, write_goal_photo
+
+    if goal_photo is not None:
+        goal_photo = Path(goal_photo)
+        files = {"goal.png": goal_photo.read_bytes()}
+        if height_path(goal_photo).exists():
+            files["goal.height.png"] = height_path(goal_photo).read_bytes()
+        return files
+    if goal_view is None or workspace is None:
+        return {}
+    with tempfile.TemporaryDirectory(prefix="remp-goal-") as tmp:
+        p = write_goal_photo(goal_view, Path(tmp) / "goal.png", workspace.width, workspace.depth)
+        return {"goal.png": p.read_bytes(), "goal.height.png": height_path(p).read_bytes()}
+
+
+def _versions() -> dict:
+    from importlib import metadata
+
+    out = {"remp-robot": __version__, "python": sys.version.split()[0], "platform": platform.platform()}
+    for pkg in ("numpy", "opencv-python-headless", "pybullet", "ompl", "open3d", "mcap", "shapely", "torch",
+                "segment-anything"):
+        try:
+            out[pkg] = metadata.version(pkg)
+        except metadata.PackageNotFoundError:
+            pass
+    return out
+
+
+def _round(v: Any, nd: int = 6):
+    return np.round(np.asarray(v, dtype=float), nd).tolist()
+
+
+class SessionRecorder:
+    """Writes one session folder: ``session.mcap`` and ``session.json``.
+
+    directory: the session folder (created; see :func:`session_dir` for the default name).
+    cfg: the run's config (attached as ``config.yaml``).
+    goal_view / goal_photo: the goal (attached as ``goal.png`` + ``goal.height.png``).
+      The case the loop solves is written from the first step's ``scene``.
+    declared: the case file given with ``--scene`` (attached as ``declared_scene.json``).
+    seed: the loop's seed (plans are recorded with the seed they were made with).
+    color_format: ``png`` (lossless: replay sees exactly what the loop saw) or ``jpeg``.
+    calibration_dir: its ``*.yaml`` files are attached as ``calibration/<name>``.
+    meta: free JSON-able notes (backend, command line ...), kept in the start message.
+    strict: a recording error is raised from :meth:`on_step` (else logged, the run goes on
+      and :attr:`failed` says why the recording stopped).
+    """
+
+    def __init__(self, directory: str | Path, cfg: Config, *, name: str = "run", goal_view=None,
+                 goal_photo: str | Path | None = None, workspace=None, declared=None, seed: int = 0,
+                 color_format: str = "png", jpeg_quality: int = 90, calibration_dir: str | Path | None = "calibration",
+                 meta: dict | None = None, fsync: bool = True, strict: bool = False):
+        from mcap.writer import CompressionType, Writer
+
+        if color_format not in ("png", "jpeg"):
+            raise ValueError(f"color_format must be png or jpeg, got {color_format!r}")
+        self.dir = Path(directory)
+        self.dir.mkdir(parents=True, exist_ok=True)
+        self.path = self.dir / MCAP_NAME
+        self.index_path = self.dir / INDEX_NAME
+        self.cfg, self.name, self.seed = cfg, name, int(seed)
+        self.goal_view, self.workspace, self.declared = goal_view, workspace, declared
+        self.color_format, self.jpeg_quality = color_format, int(jpeg_quality)
+        self.fsync, self.strict = fsync, strict
+        self.failed: str | None = None
+        self.closed = False
+        self.steps = 0
+        self.actions = 0
+        self.plans = 0
+        self.scene = None
+        self._t0 = time.time()
+        self._started = datetime.now(timezone.utc).astimezone().isoformat(timespec="seconds")
+        self._file = open(self.path, "wb")
+        self._writer = Writer(self._file, use_chunking=False, compression=CompressionType.NONE,
+                              enable_data_crcs=False)
+        self._writer.start(profile="", library=f"remp-robot {__version__}")
+        self._schemas: dict[str, int] = {}
+        self._channels: dict[str, int] = {}
+        self._seq: dict[str, int] = {}
+        self._attach_start(goal_photo, calibration_dir)
+        ws = {"width": workspace.width, "depth": workspace.depth} if workspace is not None else None
+        self._publish("/remp/session", {
+            "format": SESSION_FORMAT, "name": name, "started": self._started, "version": __version__,
+            "seed": self.seed, "config": cfg.model_dump(mode="json"), "workspace": ws,
+            "color_format": color_format, "meta": jsonable(meta or {})})
+        self._sync()
+        self._write_index("running")
+
+    # -- writing -----------------------------------------------------------------------
+
+    def _channel(self, topic: str) -> int:
+        if topic not in self._channels:
+            schema = TOPICS[topic]
+            if schema not in self._schemas:
+                self._schemas[schema] = self._writer.register_schema(schema, "jsonschema", schema_bytes(schema))
+            self._channels[topic] = self._writer.register_channel(topic, "json", self._schemas[schema])
+        return self._channels[topic]
+
+    def _publish(self, topic: str, payload: dict, t_ns: int | None = None) -> None:
+        t_ns = time.time_ns() if t_ns is None else t_ns
+        ch = self._channel(topic)
+        seq = self._seq.get(topic, 0)
+        self._seq[topic] = seq + 1
+        data = json.dumps(_clean(payload), separators=(",", ":"), allow_nan=False).encode()
+        self._writer.add_message(ch, log_time=t_ns, data=data, publish_time=t_ns, sequence=seq)
+
+    def _image(self, topic: str, frame_id: str, png_or_jpeg: bytes, fmt: str, t_ns: int) -> None:
+        self._publish(topic, {"timestamp": _stamp(t_ns), "frame_id": frame_id, "format": fmt,
+                              "data": base64.b64encode(png_or_jpeg).decode("ascii")}, t_ns)
+
+    def _sync(self) -> None:
+        self._file.flush()
+        if self.fsync:
+            os.fsync(self._file.fileno())
+
+    def _attach(self, name: str, media_type: str, data: bytes) -> None:
+        t = time.time_ns()
+        self._writer.add_attachment(create_time=t, log_time=t, name=name, media_type=media_type, data=data)
+
+    def _attach_start(self, goal_photo, calibration_dir) -> None:
+        self._attach("config.yaml", "application/yaml",
+                     yaml.safe_dump(self.cfg.model_dump(mode="json"), sort_keys=False).encode())
+        self._attach("version.json", "application/json", json.dumps(_versions(), indent=1).encode())
+        if calibration_dir is not None and Path(calibration_dir).is_dir():
+            for f in sorted(Path(calibration_dir).glob("*.yaml")):
+                self._attach(f"calibration/{f.name}", "application/yaml", f.read_bytes())
+        if self.declared is not None:
+            from remp_robot.model.io import scene_to_dict
+
+            self._attach("declared_scene.json", "application/json",
+                         json.dumps(scene_to_dict(self.declared), indent=1).encode())
+        for fname, data in _goal_photo_files(self.goal_view, goal_photo, self.workspace).items():
+            self._attach(fname, "image/png", data)
+
+    def _write_index(self, outcome: str, extra: dict | None = None) -> None:
+        doc = {"format": SESSION_FORMAT, "name": self.name, "started": self._started,
+               "started_unix": round(self._t0, 3), "updated_unix": round(time.time(), 3),
+               "duration_s": round(time.time() - self._t0, 3), "steps": self.steps, "actions": self.actions,
+               "plans": self.plans, "outcome": outcome, "mcap": MCAP_NAME, "version": __version__,
+               "pid": os.getpid(), "host": socket.gethostname(), **(extra or {})}
+        if self.failed:
+            doc["recording_error"] = self.failed
+        tmp = self.index_path.with_name(self.index_path.name + ".tmp")
+        with open(tmp, "w", encoding="utf-8") as f:
+            json.dump(doc, f, indent=1, default=_json_default)
+            f.flush()
+            if self.fsync:
+                os.fsync(f.fileno())
+        os.replace(tmp, self.index_path)
+
+    # -- the loop's callback ---------------------------------------------------------------
+
+    def set_scene(self, scene, step: int | None = None, final: bool = False) -> None:
+        """Record the case the loop solves (called at step 0 by itself when it can)."""
+        from remp_robot.model.io import scene_to_dict
+
+        self.scene = scene
+        self._publish("/remp/scene", {"step": step, "final": final, "scene": scene_to_dict(scene)})
+
+    def on_step(self, step) -> None:
+        """The loop's ``on_step``: write everything about a completed :class:`LoopStep`."""
+        if self.closed or self.failed:
+            return
+        try:
+            self._record(step)
+        except Exception as e:  # the run matters more than its recording
+            self.failed = f"step {getattr(step, 'index', '?')}: {type(e).__name__}: {e}"
+            log.error("session recording stopped: %s", self.failed, exc_info=True)
+            if self.strict:
+                raise
+
+    def _scene_at_start(self, step) -> None:
+        if self.scene is None and getattr(step, "scene", None) is not None:
+            self.set_scene(step.scene, step=int(step.index))
+
+    def _record(self, step) -> None:
+        k = int(step.index)
+        if k == 0:
+            self._scene_at_start(step)
+        t = time.time_ns()
+        self._record_frame(k, step.frame, t)
+        self._record_perception(k, step.perceived, t)
+        if step.plan is not None:
+            from remp_robot.model.io import plan_to_dict
+
+            self._publish("/remp/plan", {"step": k, "seed": self.seed + self.plans, "planner": step.plan.planner,
+                                         "plan_s": step.timings_s.get("plan_s"), "plan": plan_to_dict(step.plan)}, t)
+            self.plans += 1
+        if step.report is not None:
+            r = step.report
+            for seq, (cmd, res) in enumerate(r.commands):
+                self._publish("/remp/command", {"step": k, "action_index": r.index, "seq": seq, "command": cmd,
+                                                "result": res}, t)
+            a = step.action
+            self._publish("/remp/action", {
+                "step": k, "object": r.object_id, "primitive": r.primitive,
+                "path": _round(a.path) if a is not None else None, "status": r.status.value, "message": r.message,
+                "robot_time_s": r.robot_time_s, "act_s": step.timings_s.get("act_s"), "commands": len(r.commands)}, t)
+            self.actions += 1
+        elif step.action is not None:
+            a = step.action
+            self._publish("/remp/action", {"step": k, "object": a.object_id, "primitive": a.primitive.value,
+                                           "path": _round(a.path), "status": None}, t)
+        ids = [o.id for o in self.scene.objects] if self.scene is not None else sorted(step.errors)
+        errors = {oid: {"position_m": e.position_m, "angle_rad": e.angle_rad} for oid, e in step.errors.items()}
+        tol = (self.cfg.execution.position_tolerance_m, self.cfg.execution.angle_tolerance_rad)
+        self._publish("/remp/step", {
+            "step": k, "object_ids": ids, "state": _round(step.state), "errors": errors,
+            "at_goal": [bool(step.errors[i].within(*tol)) if i in step.errors else False for i in ids],
+            "timings_s": {kk: float(v) for kk, v in step.timings_s.items()},
+            "tcp_pose_in_base": step.frame.extra.get("tcp_pose_in_base"), "frame_timestamp": step.frame.timestamp,
+            "planned": step.plan is not None, "acted": step.report is not None,
+            "wall_s": round(time.time() - self._t0, 4)}, t)
+        self.steps += 1
+        self._sync()
+        self._write_index("running")
+
+    def _record_frame(self, k: int, frame, t: int) -> None:
+        self._image("/camera/color", "camera", encode_image(frame.color, self.color_format, self.jpeg_quality),
+                    self.color_format, t)
+        self._image("/camera/depth", "camera", encode_image(frame.depth_raw.astype(np.uint16), "png"), "png", t)
+        ki = frame.intrinsics
+        K = [ki.fx, 0.0, ki.cx, 0.0, ki.fy, ki.cy, 0.0, 0.0, 1.0]
+        self._publish("/camera/calibration", {
+            "timestamp": _stamp(t), "frame_id": "camera", "width": ki.width, "height": ki.height,
+            "distortion_model": "plumb_bob", "D": [0.0] * 5, "K": K, "R": [1.0, 0, 0, 0, 1.0, 0, 0, 0, 1.0],
+            "P": [ki.fx, 0.0, ki.cx, 0.0, 0.0, ki.fy, ki.cy, 0.0, 0.0, 0.0, 1.0, 0.0]}, t)
+        T = np.asarray(frame.T_camera_in_workspace if frame.T_camera_in_workspace is not None else np.eye(4), float)
+        self._publish("/tf", {"timestamp": _stamp(t), "parent_frame_id": "workspace", "child_frame_id": "camera",
+                              "translation": {"x": T[0, 3], "y": T[1, 3], "z": T[2, 3]},
+                              "rotation": _quaternion(T[:3, :3])}, t)
+        self._publish("/camera/info", {
+            "step": k, "depth_scale_m": frame.depth_scale_m, "camera": frame.camera, "timestamp": frame.timestamp,
+            "intrinsics": {"width": ki.width, "height": ki.height, "fx": ki.fx, "fy": ki.fy, "cx": ki.cx, "cy": ki.cy},
+            "T_camera_in_workspace": T.tolist() if frame.T_camera_in_workspace is not None else None,
+            "color_format": self.color_format, "extra": jsonable(frame.extra)}, t)
+
+    def _record_perception(self, k: int, seen, t: int) -> None:
+        view = seen.view
+        g = view.grid
+        self._image("/perception/ortho", "ortho", encode_image(view.color, "png"), "png", t)
+        labels = np.asarray(seen.segmentation.labels)
+        lab = labels.astype(np.uint8 if labels.max(initial=0) < 256 else np.uint16)
+        self._image("/perception/labels", "ortho", encode_image(lab, "png"), "png", t)
+        objs, points, texts = [], [], []
+        for i, o in enumerate(seen.objects):
+            objs.append({"polygon": _round(o.polygon), "polygon_local": _round(o.polygon_local),
+                         "pose": _round(o.pose), "height_m": round(float(o.height_m), 6), "color": o.color,
+                         "area_m2": round(float(o.area_m2), 8), "bbox_px": list(o.bbox_px), "label": int(o.label)})
+            uv = g.to_image(np.asarray(o.polygon)) + 0.5  # Foxglove: (0, 0) is the top-left pixel's corner
+            rgb = [int(o.color[j:j + 2], 16) / 255.0 for j in (1, 3, 5)]
+            points.append({"timestamp": _stamp(t), "type": 2, "points": [{"x": u, "y": v} for u, v in uv.tolist()],
+                           "outline_color": {"r": 1.0, "g": 1.0, "b": 1.0, "a": 1.0}, "outline_colors": [],
+                           "fill_color": {"r": rgb[0], "g": rgb[1], "b": rgb[2], "a": 0.35}, "thickness": 1.5})
+            c = g.to_image(np.asarray(o.pose[:2])) + 0.5
+            texts.append({"timestamp": _stamp(t), "position": {"x": float(c[0]), "y": float(c[1])},
+                          "text": f"#{i} {o.height_m * 1e3:.0f} mm", "font_size": 10.0,
+                          "text_color": {"r": 1.0, "g": 1.0, "b": 1.0, "a": 1.0},
+                          "background_color": {"r": 0.0, "g": 0.0, "b": 0.0, "a": 0.6}})
+        self._publish("/perception/annotations", {"circles": [], "points": points, "texts": texts}, t)
+        tb = seen.table
+        self._publish("/remp/perception", {
+            "step": k, "segmenter": seen.segmentation.segmenter, "objects": objs,
+            "grid": {"resolution_m": g.resolution_m, "rows": g.rows, "cols": g.cols},
+            "table": {"normal": _round(tb.normal), "offset_m": float(tb.offset_m), "tilt_rad": float(tb.tilt_rad),
+                      "inliers": int(tb.inliers)},
+            "timings_s": {kk: float(v) for kk, v in seen.timings_s.items()},
+            "segmentation_info": jsonable(seen.segmentation.info)}, t)
+
+    # -- the end ----------------------------------------------------------------------------
+
+    def close(self, result=None, *, outcome: str | None = None, error: BaseException | str | None = None) -> Path:
+        """Write the summary (``/remp/summary``), finish the MCAP file and the index.
+
+        outcome: default from ``result`` (a :class:`LoopResult`): ``success``, ``stopped``
+        (the loop stopped early and says why) or ``failed``; ``error`` when ``error`` is
+        given (an exception or a message); ``aborted`` with neither.  Returns the folder.
+        """
+        if self.closed:
+            return self.dir
+        self.closed = True
+        if outcome is None:
+            if error is not None:
+                outcome = "error"
+            elif result is None:
+                outcome = "aborted"
+            elif result.success:
+                outcome = "success"
+            elif result.stopped:
+                outcome = "stopped"
+            else:
+                outcome = "failed"
+        err = None if error is None else (f"{type(error).__name__}: {error}" if isinstance(error, BaseException)
+                                          else str(error))
+        summary: dict[str, Any] = {"outcome": outcome, "steps": self.steps, "actions": self.actions,
+                                   "duration_s": round(time.time() - self._t0, 3)}
+        if result is not None:
+            summary.update(success=bool(result.success), stopped=result.stopped, replans=result.replans,
+                           objects={oid: {"position_m": e.position_m, "angle_rad": e.angle_rad}
+                                    for oid, e in result.final_errors().items()})
+            if getattr(result, "dry_run_commands", None):
+                summary["dry_run_commands"] = result.dry_run_commands
+        else:
+            summary["success"] = None
+        if err:
+            summary["error"] = err
+        if self.failed:
+            summary["recording_error"] = self.failed
+        try:
+            if result is not None and result.scene is not None and not self.failed:
+                self.set_scene(result.scene, final=True)
+            self._publish("/remp/summary", summary)
+            self._writer.finish()
+            self._sync()
+        except Exception as e:  # noqa: BLE001
+            log.error("session: cannot finish %s: %s", self.path, e)
+            self.failed = self.failed or f"finish: {type(e).__name__}: {e}"
+        finally:
+            self._file.close()
+        self._write_index(outcome, {"success": summary.get("success"), "stopped": summary.get("stopped", ""),
+                                    "error": err})
+        return self.dir
+
+    def __enter__(self) -> "SessionRecorder":
+        return self
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        if not self.closed:
+            self.close(error=exc if exc is not None else None, outcome=None if exc is not None else "aborted")
+
+
+def _clean(v: Any) -> Any:
+    """Plain JSON: arrays as lists, NaN and infinities as null (JSON has neither)."""
+    if isinstance(v, float):
+        return v if math.isfinite(v) else None
+    if isinstance(v, (str, int, bool)) or v is None:
+        return v
+    if isinstance(v, dict):
+        return {str(k): _clean(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [_clean(x) for x in v]
+    if isinstance(v, (np.ndarray, np.generic)):
+        return _clean(v.tolist())
+    if isinstance(v, Path):
+        return str(v)
+    return _clean(jsonable(v)) if not isinstance(jsonable(v), type(v)) else str(v)
+
+
+def _json_default(o: Any):
+    if isinstance(o, np.generic):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, Path):
+        return str(o)
+    raise TypeError(f"not JSON-able: {type(o).__name__}")
