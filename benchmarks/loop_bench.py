@@ -68,7 +68,7 @@ def main() -> None:
                     pos_err_max_mm=round(1e3 * float(np.max([e.position_m for e in errs])), 3),
                     ang_err_max_deg=round(math.degrees(float(np.max([e.angle_rad for e in errs]))), 3),
                     perceive_mean_s=round(float(np.mean(perceive_s)), 3), error="",
-                    trace=" ".join(f"{s.report.object_id}:{s.report.primitive[0]}{'' if s.report.ok else '!' + s.report.status.value}"
+                    trace=" ".join(f"{s.report.object_id}:{'push' if s.report.primitive == 'push' else 'pick'}{'' if s.report.ok else '!' + s.report.status.value}"
                                    + ("*" if s.plan is not None else "") for s in result.steps if s.report is not None))
             except Exception as e:  # a row, never a missing case
                 row.update(success=False, error=f"{type(e).__name__}: {e}".splitlines()[0][:300])

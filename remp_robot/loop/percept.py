@@ -257,7 +257,7 @@ class PerceptPlanActLoop:
                 self._emit(step)
                 break
             here = scene.with_start(plan_state)
-            pending = still_fits(here, pending)
+            pending = still_fits(here, pending, cfg)
             if not pending:
                 tic = time.perf_counter()
                 opts = PlanOptions(seed=self.seed + result.replans, workers=cfg.loop.workers,

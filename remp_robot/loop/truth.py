@@ -128,7 +128,7 @@ def plan_and_execute(scene: Scene, planner: str, cfg: Config, options: PlanOptio
                 run.stopped = f"not at goal after {max_actions} actions"
                 break
             here = scene.with_start(snap_to_goal(scene, state, run.errors, cfg))
-            pending = still_fits(here, pending)
+            pending = still_fits(here, pending, cfg)
             dt = 0.0
             if not pending:
                 tic = time.perf_counter()
