@@ -2,7 +2,8 @@
 
 For every case: render the goal state, keep only its top-down view (the goal photo),
 start the sim at the case's start and run the percept-plan-act loop towards that view.
-Scored with the simulator's truth (``trace``: the actions, ``*`` where the loop planned again): completion (every object within the execution
+Scored with the simulator's truth (``trace``: the actions, ``*`` where the loop planned again;
+``at_goal_iou``: the formats' at-goal rule, IoU >= 0.99, on the true footprints): completion (every object within the execution
 tolerance of its true goal), actions, final errors.  Every case is a row; a loop that
 refuses to start or raises is a row with the error.
 
@@ -23,6 +24,7 @@ from remp_robot.backends.sim.cell import SimCell
 from remp_robot.bench.runner import collect_cases
 from remp_robot.config import load_config
 from remp_robot.execution.survey import go_to_survey, grab_frame
+from remp_robot.geometry.collision import CollisionModel, Rules
 from remp_robot.geometry.pose_error import goal_errors
 from remp_robot.loop.common import all_within
 from remp_robot.loop.percept import PerceptPlanActLoop
@@ -57,11 +59,13 @@ def main() -> None:
                     loop = PerceptPlanActLoop(cell.robot, cell.gripper, cell.camera, cfg, goal_view, scene.workspace,
                                               declared=scene, seed=args.seed, name=scene.name)
                     result = loop.run()
-                    truth = goal_errors(scene, cell.world.state())
+                    final = cell.world.state()
+                    truth = goal_errors(scene, final)
                 errs = list(truth.values())
                 perceive_s = [s.timings_s.get("total", 0.0) for s in result.steps]
                 row.update(
                     success=all_within(truth, cfg), loop_says_at_goal=result.at_goal, actions=result.actions,
+                    at_goal_iou=bool(CollisionModel(scene, Rules.formats()).at_goal_mask(final).all()),
                     failed_actions=sum(1 for s in result.steps if s.report is not None and not s.report.ok),
                     replans=result.replans, stopped=result.stopped,
                     pos_err_mean_mm=round(1e3 * float(np.mean([e.position_m for e in errs])), 3),
