@@ -336,9 +336,11 @@ def _parse_set(item: str) -> dict:
     return d
 
 
-def load_config(path: str | Path | None = None, overrides: list[str] | tuple[str, ...] = ()) -> Config:
-    """Defaults, then the YAML file at ``path``, then ``section.key=value`` overrides."""
-    data: dict = {}
+def load_config(path: str | Path | None = None, overrides: list[str] | tuple[str, ...] = (),
+                base: Config | None = None) -> Config:
+    """Defaults (or ``base``, e.g. a recorded session's config), then the YAML file at
+    ``path``, then ``section.key=value`` overrides."""
+    data: dict = base.model_dump(mode="json") if base is not None else {}
     if path is not None:
         try:
             loaded = yaml.safe_load(Path(path).read_text(encoding="utf-8"))
@@ -348,7 +350,7 @@ def load_config(path: str | Path | None = None, overrides: list[str] | tuple[str
             raise ConfigError(f"{path}: not valid YAML: {str(e).splitlines()[0]}") from None
         if loaded is not None and not isinstance(loaded, dict):
             raise ConfigError(f"{path}: a config is a YAML mapping of sections")
-        data = loaded or {}
+        data = _merge(data, loaded or {})
     for item in overrides:
         data = _merge(data, _parse_set(item))
     try:

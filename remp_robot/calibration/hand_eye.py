@@ -37,6 +37,7 @@ from remp_robot.config import Config
 from remp_robot.errors import InputError
 from remp_robot.execution.survey import grab_frame
 from remp_robot.model.frame import Frame, FrameFormatError, read_frame, write_frame
+from remp_robot.model.io import read_json
 from remp_robot.model.transform import T_to_pose6, invert, make_T, pose6_to_T, rotation_angle_between
 
 log = logging.getLogger(__name__)
@@ -114,12 +115,9 @@ def load_data(folder: str | Path) -> HandEyeData:
     if not folder.is_dir():
         raise InputError(f"{folder}: no such calibration data folder")
     meta = folder / DATA_FILE
-    try:
-        doc = json.loads(meta.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise InputError(f"{folder}: not a calibration data folder (no {DATA_FILE})") from None
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
-        raise InputError(f"{meta}: cannot read: {str(e).splitlines()[0]}") from None
+    if not meta.is_file():
+        raise InputError(f"{folder}: not a calibration data folder (no {DATA_FILE})")
+    doc = read_json(meta, InputError)
     if not isinstance(doc, dict) or doc.get("format") != DATA_FORMAT:
         raise InputError(f"{meta}: format must be {DATA_FORMAT!r}")
     board = BoardSpec.from_dict(doc.get("board") or {})

@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 
 from remp_robot.errors import InputError
+from remp_robot.model.io import read_json
 from remp_robot.model.jsonable import jsonable
 
 FRAME_FORMAT = "remp-frame/1"
@@ -111,12 +112,9 @@ def read_frame(folder: str | Path) -> Frame:
 
     folder = Path(folder)
     meta = folder / "frame.json"
-    try:
-        doc = json.loads(meta.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise FrameFormatError(f"{folder}: not a remp-frame/1 folder (no frame.json)") from None
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
-        raise FrameFormatError(f"{meta}: cannot read: {e}") from None
+    if not meta.is_file():
+        raise FrameFormatError(f"{folder}: not a remp-frame/1 folder (no frame.json)")
+    doc = read_json(meta, FrameFormatError)
     if not isinstance(doc, dict) or doc.get("format") != FRAME_FORMAT:
         raise FrameFormatError(f"{meta}: format must be {FRAME_FORMAT!r}")
     w, h = doc.get("width"), doc.get("height")

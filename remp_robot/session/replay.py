@@ -88,26 +88,9 @@ def config_changes(recorded: Config, replay: Config) -> dict[str, list]:
 
 def replay_config(session: Session, config_path=None, overrides: list[str] | tuple[str, ...] = ()) -> Config:
     """The recorded config, then a YAML file's keys, then ``section.key=value`` overrides."""
-    from pathlib import Path
+    from remp_robot.config import load_config
 
-    import yaml
-
-    from remp_robot.config import ConfigError, _parse_set, with_overrides
-
-    cfg = session.config
-    if config_path is not None:
-        try:
-            data = yaml.safe_load(Path(config_path).read_text(encoding="utf-8"))
-        except OSError as e:
-            raise ConfigError(f"{config_path}: cannot read config: {e}") from None
-        except yaml.YAMLError as e:
-            raise ConfigError(f"{config_path}: not valid YAML: {str(e).splitlines()[0]}") from None
-        if data is not None and not isinstance(data, dict):
-            raise ConfigError(f"{config_path}: a config is a YAML mapping of sections")
-        cfg = with_overrides(cfg, data or {})
-    for item in overrides:
-        cfg = with_overrides(cfg, _parse_set(item))
-    return cfg
+    return load_config(config_path, overrides, base=session.config)
 
 
 def _match(a: np.ndarray, b: np.ndarray) -> list[tuple[int, int]]:
