@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from conftest import DATA
+from tests.conftest import DATA
 from remp_robot.cli.main import _register, app
 from remp_robot.config import Config, with_overrides
 from remp_robot.geometry.scene_rules import load_scene

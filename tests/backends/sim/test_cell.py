@@ -8,7 +8,7 @@ import pybullet as p
 import pytest
 import shapely
 
-from conftest import make_scene, obj, rect
+from tests.conftest import make_scene, obj, rect
 from remp_robot.backends.commands import MoveLinear, Status, VacuumCommand
 from remp_robot.backends.interfaces import NotConnectedError
 from remp_robot.backends.sim.cell import SimCell

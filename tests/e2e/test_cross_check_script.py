@@ -7,8 +7,8 @@ import subprocess
 import sys
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-DATA = Path(__file__).parent / "data"
+ROOT = Path(__file__).resolve().parents[2]
+from tests.conftest import DATA
 SCRIPT = ROOT / "benchmarks" / "cross_check.py"
 
 STUB = """import json, sys

@@ -26,7 +26,7 @@ from remp_robot.geometry.plan_check import PlanVerdict, check_plan
 from remp_robot.geometry.scene_rules import load_scene
 from remp_robot.model.io import read_plan
 
-DATA = Path(__file__).parent / "data"
+from tests.conftest import DATA
 SCENES = {name: json.loads((DATA / name).read_text()) for name in
           ("scene-5.1.json", "paper40-4.1.json", "paper40-r.4.1.json")}
 SCENE_51 = SCENES["scene-5.1.json"]

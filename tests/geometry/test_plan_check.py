@@ -24,7 +24,7 @@ from remp_robot.model.io import plan_from_dict
 from remp_robot.model.plan import Action, Plan
 from remp_robot.model.scene import Primitive
 
-DATA = Path(__file__).parent / "data"
+from tests.conftest import DATA
 
 
 def square(h: float, cx: float = 0.0, cy: float = 0.0) -> list:

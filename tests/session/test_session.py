@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from conftest import DATA
+from tests.conftest import DATA
 from remp_robot.cli import session_cmds  # noqa: F401  (registers replay, report, sessions)
 from remp_robot.cli.main import app
 from remp_robot.config import load_config
@@ -22,7 +22,7 @@ from remp_robot.model.io import plan_to_dict
 from remp_robot.session import SessionFormatError
 from remp_robot.session.reader import list_sessions, read_session
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 SAMPLE = ROOT / "recordings" / "sample-4.1"
 CASE = DATA / "paper40-4.1.json"
 SMALL = ["camera.width=848", "camera.height=480", "camera.fx=424", "camera.fy=424", "camera.cx=424",

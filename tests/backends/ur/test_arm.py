@@ -14,7 +14,7 @@ from remp_robot.backends.commands import MoveJoints, MoveLinear, Status, VacuumC
 from remp_robot.backends.interfaces import BackendError, NotConnectedError
 from remp_robot.backends.ur.arm import URConnection, URRobot
 from remp_robot.backends.ur.vgc10 import VGC10Gripper, VGC10Settings
-from test_ur_support import FakeController, FakeFactory, RTDEPeer, VGC10Server, loopback_ip
+from tests.backends.ur.test_support import FakeController, FakeFactory, RTDEPeer, VGC10Server, loopback_ip
 
 PUSH = MoveLinear(((0.45, -0.1, 0.05, 0.0, 3.14159, 0.0), (0.50, -0.05, 0.05, 0.0, 3.14159, 0.0)),
                   speed_m_s=0.05, accel_m_s2=0.5, blend_m=0.005, hold_object=True)

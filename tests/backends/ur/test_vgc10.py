@@ -11,7 +11,7 @@ from remp_robot.backends.interfaces import BackendError, NotConnectedError
 from remp_robot.backends.ur.vgc10 import (MODE_GRIP, MODE_IDLE, MODE_RELEASE, URToolVacuum, URToolVacuumSettings,
                                           VGC10Gripper, VGC10Settings, control_word)
 from remp_robot.errors import ConfigError
-from test_ur_support import VGC10Server, free_port
+from tests.backends.ur.test_support import VGC10Server, free_port
 
 
 @pytest.fixture

@@ -6,7 +6,7 @@ import json
 import numpy as np
 from typer.testing import CliRunner
 
-from conftest import DATA, make_scene, obj, rect
+from tests.conftest import DATA, make_scene, obj, rect
 from remp_robot.cli.main import _register, app
 from remp_robot.model.io import plan_to_dict, scene_to_dict, write_json
 from remp_robot.model.plan import Action, Plan

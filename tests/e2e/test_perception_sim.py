@@ -26,7 +26,7 @@ from remp_robot.perception import (BadFrameError, MissingObjectError, associate,
 from remp_robot.perception.polygons import area_centroid, signed_area  # noqa: E402
 from remp_robot.perception.registration import wrap  # noqa: E402
 
-DATA = Path(__file__).parent / "data"
+from tests.conftest import DATA
 
 
 def _render(scene, cfg, state):

@@ -29,7 +29,7 @@ from remp_robot.model.io import (
 )
 from remp_robot.model.scene import Primitive
 
-DATA = Path(__file__).parent / "data"
+from tests.conftest import DATA
 SCENE_FILES = ["scene-5.1.json", "paper40-4.1.json", "paper40-8.5.json", "paper40-r.4.1.json", "paper40-r.8.3.json"]
 
 
