@@ -37,6 +37,7 @@ from remp_robot.config import Config
 from remp_robot.errors import InputError
 from remp_robot.execution.survey import grab_frame
 from remp_robot.model.frame import Frame, FrameFormatError, read_frame, write_frame
+from remp_robot.model.files import atomic_write
 from remp_robot.model.io import read_json
 from remp_robot.model.transform import T_to_pose6, invert, make_T, pose6_to_T, rotation_angle_between
 
@@ -283,12 +284,7 @@ def fragment_yaml(section: str, key: str, values: Sequence[float], comments: Seq
 
 
 def write_fragment(path: str | Path, text: str) -> Path:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(text, encoding="utf-8")
-    tmp.replace(path)
-    return path
+    return atomic_write(path, text)
 
 
 def hand_eye_yaml(result: HandEyeResult, source: str, notes: Sequence[str] = ()) -> str:

@@ -8,8 +8,9 @@ from pathlib import Path
 import typer
 from rich.progress import Progress, TextColumn
 
-from remp_robot.cli.common import EXIT_FAILED, EXIT_OK, emit, fail_input, setup_logging, stderr
+from remp_robot.cli.common import EXIT_FAILED, EXIT_OK, emit, fail_input, guard, setup_logging, stderr
 from remp_robot.cli.main import app
+from remp_robot.model.files import ensure_dir
 
 _RANGE = re.compile(r"^\s*(\d+)\s*(?:\.\.\s*(\d+)\s*)?$")
 MAX_OBJECTS = 16
@@ -30,6 +31,7 @@ def parse_range(text: str) -> range:
 
 
 @app.command("generate")
+@guard
 def generate(
     objects: str = typer.Option(..., "--objects", metavar="A..B", help="object counts, e.g. 4..8"),
     per_size: int = typer.Option(5, "--per-size", metavar="K", help="cases per object count"),
@@ -70,6 +72,7 @@ def generate(
         fail_input(f"--per-size {per_size}: must be at least 1")
     if out.exists() and not out.is_dir():
         fail_input(f"--out {out}: exists and is not a folder")
+    ensure_dir(out)
     written: list[str] = []
     witnesses: list[str] = []
     error = None

@@ -11,6 +11,7 @@ from remp_robot.cli.main import app
 from remp_robot.config import load_config
 from remp_robot.geometry.plan_check import check_plan
 from remp_robot.geometry.scene_rules import load_scene
+from remp_robot.model.files import ensure_file_target
 from remp_robot.model.io import plan_from_dict, plan_to_dict, write_json
 from remp_robot.planning.api import Mode, PlanOptions, plan_scene, planner_names
 
@@ -52,6 +53,9 @@ def plan(
         flags.append("pmmr.warm_start=none")
     cfg = load_config(config, flags)
     scene = load_scene(scene_path)
+    for target in (out, draw):  # refuse an unwritable output before planning, not after
+        if target is not None:
+            ensure_file_target(target)
     opts = PlanOptions(seed=cfg.seed if seed is None else seed, workers=workers, budget_s=budget, mode=mode,
                        max_actions=max_actions, time_limit_s=time_limit)
     result = plan_scene(scene, planner, cfg, opts)

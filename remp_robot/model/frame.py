@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 
 from remp_robot.errors import InputError
+from remp_robot.model.files import atomic_write
 from remp_robot.model.io import read_json
 from remp_robot.model.jsonable import jsonable
 
@@ -93,9 +94,7 @@ def write_frame(frame: Frame, folder: str | Path) -> Path:
         "camera": frame.camera,
         **jsonable(frame.extra),
     }
-    tmp = folder / "frame.json.tmp"
-    tmp.write_text(json.dumps(doc, indent=1), encoding="utf-8")
-    tmp.replace(folder / "frame.json")
+    atomic_write(folder / "frame.json", json.dumps(doc, indent=1))
     return folder
 
 

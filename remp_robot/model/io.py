@@ -192,11 +192,9 @@ def read_scene_structure(path: str | Path) -> Scene:
 
 def write_json(path: str | Path, doc: dict) -> None:
     """Write a document atomically (temp file + rename), so a crash never leaves half a file."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(doc, indent=1) + "\n", encoding="utf-8")
-    tmp.replace(path)
+    from remp_robot.model.files import atomic_write
+
+    atomic_write(path, json.dumps(doc, indent=1) + "\n")
 
 
 def plan_from_dict(d: Any, source: str = "<plan>") -> Plan:

@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from remp_robot.errors import InputError
+from remp_robot.model.files import atomic_path, atomic_write
 from remp_robot.perception.ortho import OrthoGrid, OrthoView
 
 GOAL_FORMAT = "remp-goal/1"
@@ -46,17 +47,17 @@ def write_goal_photo(view: OrthoView, path: str | Path, width_m: float, depth_m:
     from PIL import Image, PngImagePlugin
 
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     info = PngImagePlugin.PngInfo()
     for k, v in {"format": GOAL_FORMAT, "resolution_m": view.grid.resolution_m, "workspace_width_m": width_m,
                  "workspace_depth_m": depth_m, "height_scale_m": HEIGHT_SCALE_M, "frame": FRAME_NOTE}.items():
         info.add_text(f"remp:{k}", str(v))
-    tmp = path.with_name(path.name + ".tmp")
-    Image.fromarray(np.ascontiguousarray(view.color)).save(tmp, format="PNG", pnginfo=info)
     h = np.where(view.valid & np.isfinite(view.height), np.clip(view.height, 0, None) / HEIGHT_SCALE_M + 1, 0)
-    if not cv2.imwrite(str(height_path(path)), np.clip(np.round(h), 0, 65535).astype(np.uint16)):
-        raise OSError(f"{height_path(path)}: cannot write")
-    tmp.replace(path)
+    ok, height_png = cv2.imencode(".png", np.clip(np.round(h), 0, 65535).astype(np.uint16))
+    if not ok:
+        raise RuntimeError("OpenCV could not encode the height map as PNG")
+    atomic_write(height_path(path), height_png.tobytes())
+    with atomic_path(path) as tmp:
+        Image.fromarray(np.ascontiguousarray(view.color)).save(tmp, format="PNG", pnginfo=info)
     return path
 
 

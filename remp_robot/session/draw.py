@@ -19,6 +19,7 @@ import numpy as np  # noqa: E402
 from matplotlib.patches import FancyArrowPatch, Polygon as MplPolygon, Rectangle  # noqa: E402
 
 from remp_robot.geometry.footprint import place_vertices  # noqa: E402
+from remp_robot.model.files import atomic_path  # noqa: E402
 
 PUSH_COLOR = "#d62728"
 PICK_COLOR = "#1f77b4"
@@ -163,9 +164,11 @@ def legend(ax, loc: str = "upper right") -> None:
 
 def save(fig, path: str | Path, dpi: int = 110) -> Path:
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=dpi, bbox_inches="tight")
-    plt.close(fig)
+    try:
+        with atomic_path(path) as tmp:
+            fig.savefig(tmp, dpi=dpi, bbox_inches="tight", format=path.suffix.lstrip(".") or "png")
+    finally:
+        plt.close(fig)
     return path
 
 

@@ -42,6 +42,7 @@ import yaml
 
 from remp_robot import __version__
 from remp_robot.config import Config
+from remp_robot.model.files import atomic_path
 from remp_robot.model.jsonable import jsonable
 from remp_robot.session import INDEX_NAME, MCAP_NAME, SESSION_FORMAT
 from remp_robot.session.schemas import TOPICS, schema_bytes
@@ -247,13 +248,11 @@ class SessionRecorder:
                "pid": os.getpid(), "host": socket.gethostname(), **(extra or {})}
         if self.failed:
             doc["recording_error"] = self.failed
-        tmp = self.index_path.with_name(self.index_path.name + ".tmp")
-        with open(tmp, "w", encoding="utf-8") as f:
+        with atomic_path(self.index_path) as tmp, open(tmp, "w", encoding="utf-8") as f:
             json.dump(doc, f, indent=1, default=_json_default)
             f.flush()
             if self.fsync:
                 os.fsync(f.fileno())
-        os.replace(tmp, self.index_path)
 
     # -- the loop's callback ---------------------------------------------------------------
 

@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
+from remp_robot.model.files import atomic_write, ensure_dir
 from remp_robot.session import draw
 from remp_robot.session.reader import RecordedStep, Session
 
@@ -137,8 +138,7 @@ def _commands_table(st: RecordedStep) -> str:
 
 def write_report(session: Session, out: str | Path) -> Path:
     """Write ``<out>/index.html`` and its PNGs; returns the HTML's path."""
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+    out = ensure_dir(out)
     scene = session.scene
     cfg = session.config
     tol_m, tol_rad = cfg.execution.position_tolerance_m, cfg.execution.angle_tolerance_rad
@@ -205,8 +205,4 @@ def write_report(session: Session, out: str | Path) -> Path:
             f"<tr><td>{html.escape(k)}</td><td>{v['position_m'] * 1e3:.2f} mm</td>"
             f"<td>{math.degrees(v['angle_rad']):.2f}°</td></tr>" for k, v in s["objects"].items()) + "</table>")
     parts.append("</body></html>")
-    path = out / "index.html"
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text("\n".join(parts), encoding="utf-8")
-    tmp.replace(path)
-    return path
+    return atomic_write(out / "index.html", "\n".join(parts))
