@@ -22,6 +22,7 @@ import numpy as np
 
 from remp_robot.calibration.hand_eye import fragment_yaml
 from remp_robot.errors import InputError
+from remp_robot.model.pose import wrap_angle
 from remp_robot.model.transform import make_T, rotation_angle_between
 
 MIN_POINT_SPREAD_M = 0.02
@@ -114,7 +115,7 @@ def board_in_base_per_view(data, T_camera_in_flange: np.ndarray) -> tuple[list[n
 def table_error(measured: Sequence[float], true: Sequence[float]) -> tuple[float, float]:
     """Position (m) and yaw (rad, wrapped) difference of two ``workspace_in_base`` values."""
     m, t = np.asarray(measured, dtype=float), np.asarray(true, dtype=float)
-    dyaw = (m[3] - t[3] + math.pi) % (2 * math.pi) - math.pi
+    dyaw = wrap_angle(m[3] - t[3])
     return float(np.linalg.norm(m[:3] - t[:3])), abs(float(dyaw))
 
 

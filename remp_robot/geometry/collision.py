@@ -23,7 +23,7 @@ import shapely
 from shapely import affinity
 
 from remp_robot.geometry.footprint import iou, place_polygons, place_vertices
-from remp_robot.model.pose import interpolate_path
+from remp_robot.model.pose import interpolate_path, wrap_angle
 from remp_robot.model.scene import Scene
 
 OVERLAP_TOL_M2 = 1e-7  # formats.md: an intersection of 0.1 mm² still counts as touching
@@ -323,7 +323,7 @@ class CollisionModel:
     def nearest_goal(self, i: int, pose) -> np.ndarray:
         """The equivalent goal pose needing the least rotation from ``pose``."""
         opts = self.goal_options(i)
-        turn = np.abs(np.remainder(opts[:, 2] - float(pose[2]) + math.pi, 2 * math.pi) - math.pi)
+        turn = np.abs(wrap_angle(opts[:, 2] - float(pose[2])))
         best = opts[int(np.argmin(turn))].copy()
         best[2] = float(pose[2]) + math.remainder(best[2] - float(pose[2]), 2 * math.pi)
         return best

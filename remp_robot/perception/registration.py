@@ -24,6 +24,7 @@ import numpy as np
 import shapely
 from shapely import affinity
 
+from remp_robot.model.pose import wrap_angle
 from remp_robot.perception.ortho import OrthoGrid
 from remp_robot.perception.polygons import PerceivedObject, area_centroid, ccw, mask_polygon
 
@@ -43,11 +44,6 @@ class Registration:
     error_m: float
     iou: float
     symmetry: int
-
-
-def wrap(a):
-    """Angle(s) to ``[-pi, pi)``."""
-    return (np.asarray(a) + np.pi) % TWO_PI - np.pi
 
 
 def rotational_symmetry(poly: np.ndarray, tol: float = 0.01, max_order: int = 12) -> int:
@@ -181,7 +177,7 @@ def register_mask(known_local: np.ndarray, mask: np.ndarray, grid: OrthoGrid, of
     # the symmetric equivalent nearest the prior (or theta = 0)
     if n_sym > 1:
         th = ref + float((th - ref + period / 2) % period - period / 2)
-    th = float(wrap(th))
+    th = float(wrap_angle(th))
     R = np.array([[np.cos(th), -np.sin(th)], [np.sin(th), np.cos(th)]])
     t = C - R @ c_t
     pose = np.array([t[0], t[1], th])

@@ -44,6 +44,7 @@ from remp_robot import __version__
 from remp_robot.config import Config
 from remp_robot.model.files import atomic_path
 from remp_robot.model.jsonable import jsonable
+from remp_robot.model.transform import matrix_to_quat_xyzw
 from remp_robot.session import INDEX_NAME, MCAP_NAME, SESSION_FORMAT
 from remp_robot.session.schemas import TOPICS, schema_bytes
 
@@ -68,21 +69,8 @@ def _stamp(ns: int) -> dict:
 
 
 def _quaternion(R: np.ndarray) -> dict:
-    """x, y, z, w of a rotation matrix (Shepperd's method)."""
-    m = np.asarray(R, dtype=float)
-    tr = m[0, 0] + m[1, 1] + m[2, 2]
-    if tr > 0:
-        s = 2.0 * math.sqrt(tr + 1.0)
-        w, x, y, z = 0.25 * s, (m[2, 1] - m[1, 2]) / s, (m[0, 2] - m[2, 0]) / s, (m[1, 0] - m[0, 1]) / s
-    elif m[0, 0] > m[1, 1] and m[0, 0] > m[2, 2]:
-        s = 2.0 * math.sqrt(1.0 + m[0, 0] - m[1, 1] - m[2, 2])
-        w, x, y, z = (m[2, 1] - m[1, 2]) / s, 0.25 * s, (m[0, 1] + m[1, 0]) / s, (m[0, 2] + m[2, 0]) / s
-    elif m[1, 1] > m[2, 2]:
-        s = 2.0 * math.sqrt(1.0 + m[1, 1] - m[0, 0] - m[2, 2])
-        w, x, y, z = (m[0, 2] - m[2, 0]) / s, (m[0, 1] + m[1, 0]) / s, 0.25 * s, (m[1, 2] + m[2, 1]) / s
-    else:
-        s = 2.0 * math.sqrt(1.0 + m[2, 2] - m[0, 0] - m[1, 1])
-        w, x, y, z = (m[1, 0] - m[0, 1]) / s, (m[0, 2] + m[2, 0]) / s, (m[1, 2] + m[2, 1]) / s, 0.25 * s
+    """The foxglove ``Quaternion`` of a rotation matrix."""
+    x, y, z, w = (float(v) for v in matrix_to_quat_xyzw(R))
     return {"x": x, "y": y, "z": z, "w": w}
 
 

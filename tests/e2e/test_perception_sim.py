@@ -24,7 +24,7 @@ from remp_robot.model.scene import Scene  # noqa: E402
 from remp_robot.perception import (BadFrameError, MissingObjectError, associate, make_segmenter,  # noqa: E402
                                    perceive, register_object)
 from remp_robot.perception.polygons import area_centroid, signed_area  # noqa: E402
-from remp_robot.perception.registration import wrap  # noqa: E402
+from remp_robot.model.pose import wrap_angle as wrap  # noqa: E402
 
 from tests.conftest import DATA
 

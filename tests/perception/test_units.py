@@ -12,7 +12,7 @@ from remp_robot.perception import (AmbiguousMatchError, ExtraObjectError, Missin
 from remp_robot.perception.association import hungarian
 from remp_robot.perception.ortho import OrthoGrid, make_ortho
 from remp_robot.perception.polygons import make_object, objects_from_labels, signed_area
-from remp_robot.perception.registration import wrap
+from remp_robot.model.pose import wrap_angle as wrap
 from remp_robot.perception.seg_depth import depth_labels
 from remp_robot.perception.segment import Segmentation
 
