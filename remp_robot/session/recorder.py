@@ -46,7 +46,7 @@ from remp_robot.model.files import atomic_path
 from remp_robot.model.jsonable import jsonable
 from remp_robot.model.transform import matrix_to_quat_xyzw
 from remp_robot.session import INDEX_NAME, MCAP_NAME, SESSION_FORMAT
-from remp_robot.session.schemas import TOPICS, schema_bytes
+from remp_robot.session.schemas import TOPICS, schema_bytes, validate_message
 
 log = logging.getLogger(__name__)
 
@@ -197,7 +197,9 @@ class SessionRecorder:
         ch = self._channel(topic)
         seq = self._seq.get(topic, 0)
         self._seq[topic] = seq + 1
-        data = json.dumps(_clean(payload), separators=(",", ":"), allow_nan=False).encode()
+        payload = _clean(payload)
+        validate_message(topic, payload)  # the schema stored in the file is the one the data follows
+        data = json.dumps(payload, separators=(",", ":"), allow_nan=False).encode()
         self._writer.add_message(ch, log_time=t_ns, data=data, publish_time=t_ns, sequence=seq)
 
     def _image(self, topic: str, frame_id: str, png_or_jpeg: bytes, fmt: str, t_ns: int) -> None:

@@ -3,11 +3,15 @@
 Images, calibration, transforms and image annotations use Foxglove's well-known schemas
 (``foxglove.*``, JSON message encoding, binary fields base64) so Foxglove Studio shows
 them in its Image and 3D panels without plugins; the rest are ``remp.*`` schemas of this
-project (plain JSON objects, described in ``docs/sessions.md``).
+project (plain JSON objects, described in ``docs/sessions.md``): pydantic models that give
+both the JSON schema stored in the file and the check of every message written.
 """
 from __future__ import annotations
 
 import json
+from typing import Annotated, Any
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 _TIME = {"type": "object", "title": "time",
          "properties": {"sec": {"type": "integer", "minimum": 0},
@@ -56,71 +60,150 @@ FOXGLOVE: dict[str, dict] = {
                                "background_color": _COLOR}}}}},
 }
 
-_POSE = {"type": "array", "items": {"type": "number"}, "minItems": 3, "maxItems": 3,
-         "description": "[x, y, theta] in the workspace frame (m, rad)"}
-_ERR = {"type": "object", "additionalProperties": {
-    "type": "object", "properties": {"position_m": {"type": "number"}, "angle_rad": {"type": "number"}}}}
+class _Message(BaseModel):
+    """A ``remp.*`` message: unknown keys are errors, so the schema cannot drift from
+    what the recorder writes (every message is validated before it is written)."""
+
+    model_config = ConfigDict(extra="forbid")
 
 
-def _obj(title: str, description: str, props: dict, required: list[str]) -> dict:
-    return {"title": title, "description": description, "type": "object", "properties": props,
-            "required": required}
+Pose2 = Annotated[list[float], Field(min_length=3, max_length=3,
+                                     description="[x, y, theta] in the workspace frame (m, rad)")]
 
 
-REMP: dict[str, dict] = {
-    "remp.SessionStart": _obj("remp.SessionStart", "The first message: what was run, with which software",
-                              {"format": {"type": "string"}, "name": {"type": "string"},
-                               "started": {"type": "string"}, "version": {"type": "string"},
-                               "seed": {"type": "integer"}, "config": {"type": "object"},
-                               "workspace": {"type": "object"}, "meta": {"type": "object"}},
-                              ["format", "name", "started"]),
-    "remp.FrameInfo": _obj("remp.FrameInfo", "What a remp-frame/1 holds besides its images",
-                           {"step": {"type": "integer"}, "depth_scale_m": {"type": "number"},
-                            "camera": {"type": "string"}, "timestamp": {"type": "number"},
-                            "intrinsics": {"type": "object"}, "T_camera_in_workspace": {"type": "array"},
-                            "color_format": {"type": "string"}, "extra": {"type": "object"}},
-                           ["step", "depth_scale_m", "intrinsics", "T_camera_in_workspace"]),
-    "remp.Perception": _obj("remp.Perception", "The objects perceived in one frame (workspace frame)",
-                            {"step": {"type": "integer"}, "segmenter": {"type": "string"},
-                             "grid": {"type": "object"}, "table": {"type": "object"},
-                             "timings_s": {"type": "object"},
-                             "objects": {"type": "array", "items": {"type": "object", "properties": {
-                                 "polygon": {"type": "array"}, "polygon_local": {"type": "array"},
-                                 "pose": _POSE, "height_m": {"type": "number"}, "color": {"type": "string"},
-                                 "area_m2": {"type": "number"}, "bbox_px": {"type": "array"},
-                                 "label": {"type": "integer"}}}}},
-                            ["step", "objects"]),
-    "remp.Scene": _obj("remp.Scene", "The case the loop solves (remp-scene/1 in `scene`)",
-                       {"step": {"type": "integer"}, "final": {"type": "boolean"}, "scene": {"type": "object"}},
-                       ["scene"]),
-    "remp.Plan": _obj("remp.Plan", "A plan made at a step (remp-plan/1 in `plan`)",
-                      {"step": {"type": "integer"}, "seed": {"type": "integer"}, "planner": {"type": "string"},
-                       "plan_s": {"type": "number"}, "plan": {"type": "object"}},
-                      ["step", "plan"]),
-    "remp.Command": _obj("remp.Command", "One robot or gripper command and what came back, in order",
-                         {"step": {"type": "integer"}, "action_index": {"type": "integer"},
-                          "seq": {"type": "integer"}, "command": {"type": "object"}, "result": {"type": "object"}},
-                         ["step", "seq", "command", "result"]),
-    "remp.Action": _obj("remp.Action", "The action executed at a step and how it went (commands in remp.Command)",
-                        {"step": {"type": "integer"}, "object": {"type": "string"},
-                         "primitive": {"type": "string"}, "path": {"type": "array"},
-                         "status": {"type": "string"}, "message": {"type": "string"},
-                         "robot_time_s": {"type": "number"}, "act_s": {"type": "number"}},
-                        ["step", "object", "primitive"]),
-    "remp.Step": _obj("remp.Step", "Written last for each step: the step is complete once this is on disk",
-                      {"step": {"type": "integer"}, "object_ids": {"type": "array", "items": {"type": "string"}},
-                       "state": {"type": "array", "items": _POSE}, "errors": _ERR,
-                       "at_goal": {"type": "array", "items": {"type": "boolean"}},
-                       "timings_s": {"type": "object"}, "tcp_pose_in_base": {"type": "array"},
-                       "planned": {"type": "boolean"}, "acted": {"type": "boolean"}},
-                      ["step", "state", "errors", "timings_s"]),
-    "remp.Summary": _obj("remp.Summary", "The last message: how the run ended",
-                         {"outcome": {"type": "string"}, "success": {"type": ["boolean", "null"]},
-                          "actions": {"type": "integer"}, "steps": {"type": "integer"},
-                          "stopped": {"type": "string"}, "replans": {"type": "integer"},
-                          "duration_s": {"type": "number"}, "objects": _ERR, "error": {"type": "string"}},
-                         ["outcome", "steps"]),
+class ObjectError(_Message):
+    position_m: float
+    angle_rad: float
+
+
+class SessionStart(_Message):
+    """The first message: what was run, with which software."""
+
+    format: str
+    name: str
+    started: str
+    version: str | None = None
+    seed: int | None = None
+    config: dict[str, Any] | None = None
+    workspace: dict[str, float] | None = None
+    color_format: str | None = None
+    meta: dict[str, Any] | None = None
+
+
+class FrameInfo(_Message):
+    """What a remp-frame/1 holds besides its images."""
+
+    step: int
+    depth_scale_m: float
+    intrinsics: dict[str, float]
+    T_camera_in_workspace: list[list[float]]
+    camera: str | None = None
+    timestamp: float | None = None
+    color_format: str | None = None
+    extra: dict[str, Any] | None = None
+
+
+class PerceivedObjectMsg(_Message):
+    polygon: list[list[float]]
+    polygon_local: list[list[float]] | None = None
+    pose: Pose2
+    height_m: float
+    color: str | None = None
+    area_m2: float | None = None
+    bbox_px: list[int] | None = None
+    label: int | None = None
+
+
+class Perception(_Message):
+    """The objects perceived in one frame (workspace frame)."""
+
+    step: int
+    objects: list[PerceivedObjectMsg]
+    segmenter: str | None = None
+    grid: dict[str, float] | None = None
+    table: dict[str, Any] | None = None
+    timings_s: dict[str, float] | None = None
+    segmentation_info: dict[str, Any] | None = None
+
+
+class SceneMsg(_Message):
+    """The case the loop solves (remp-scene/1 in ``scene``)."""
+
+    scene: dict[str, Any]
+    step: int | None = None
+    final: bool | None = None
+
+
+class PlanMsg(_Message):
+    """A plan made at a step (remp-plan/1 in ``plan``), with the seed the loop planned with."""
+
+    step: int
+    plan: dict[str, Any]
+    seed: int | None = None
+    planner: str | None = None
+    plan_s: float | None = None
+
+
+class Command(_Message):
+    """One robot or gripper command and what came back, in order."""
+
+    step: int
+    seq: int
+    command: dict[str, Any]
+    result: dict[str, Any]
+    action_index: int | None = None
+
+
+class Action(_Message):
+    """The action executed at a step and how it went (its commands also in remp.Command)."""
+
+    step: int
+    object: str
+    primitive: str
+    path: list[list[float]] | None = None
+    status: str | None = None
+    message: str | None = None
+    robot_time_s: float | None = None
+    act_s: float | None = None
+    commands: int | None = Field(None, ge=0, description="how many remp.Command messages the action sent")
+
+
+class Step(_Message):
+    """Written last for each step: the step is complete once this is on disk."""
+
+    step: int
+    state: list[Pose2]
+    errors: dict[str, ObjectError]
+    timings_s: dict[str, float]
+    object_ids: list[str] | None = None
+    at_goal: list[bool] | None = None
+    tcp_pose_in_base: list[float] | None = None
+    planned: bool | None = None
+    acted: bool | None = None
+    frame_timestamp: float | None = None
+    wall_s: float | None = None
+
+
+class Summary(_Message):
+    """The last message: how the run ended."""
+
+    outcome: str
+    steps: int
+    success: bool | None = None
+    actions: int | None = None
+    stopped: str | None = None
+    replans: int | None = None
+    duration_s: float | None = None
+    objects: dict[str, ObjectError] | None = None
+    error: str | None = None
+
+
+MODELS: dict[str, type[_Message]] = {
+    "remp.SessionStart": SessionStart, "remp.FrameInfo": FrameInfo, "remp.Perception": Perception,
+    "remp.Scene": SceneMsg, "remp.Plan": PlanMsg, "remp.Command": Command, "remp.Action": Action,
+    "remp.Step": Step, "remp.Summary": Summary,
 }
+REMP: dict[str, dict] = {name: {**model.model_json_schema(), "title": name} for name, model in MODELS.items()}
 
 SCHEMAS = {**FOXGLOVE, **REMP}
 
@@ -147,3 +230,19 @@ TOPICS: dict[str, str] = {
 
 def schema_bytes(name: str) -> bytes:
     return json.dumps(SCHEMAS[name], separators=(",", ":")).encode()
+
+
+class MessageSchemaError(ValueError):
+    """A message does not match its channel's schema (a bug in the writer, not user input)."""
+
+
+def validate_message(topic: str, payload: dict) -> None:
+    """Check a ``remp.*`` message against its model; Foxglove messages are not checked."""
+    model = MODELS.get(TOPICS[topic])
+    if model is None:
+        return
+    try:
+        model.model_validate(payload)
+    except ValidationError as e:
+        err = e.errors()[0]
+        raise MessageSchemaError(f"{topic}: {'.'.join(map(str, err['loc']))}: {err['msg']}") from None
