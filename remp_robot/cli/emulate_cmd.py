@@ -1,0 +1,137 @@
+"""``emulate serve|fault|state``: the emulated lab cell (see ``remp_robot.emulator``)."""
+from __future__ import annotations
+
+import ctypes
+import enum
+import signal
+import sys
+import threading
+from pathlib import Path
+from typing import List, Optional
+
+import typer
+
+from remp_robot.cli.common import EXIT_FAILED, EXIT_OK, emit, fail_input, guard, setup_logging, stderr
+from remp_robot.cli.main import app
+
+emulate = typer.Typer(help="An emulated UR5e + VGC-10 + D455 cell on a loopback address (for the lab path).",
+                      no_args_is_help=True)
+app.add_typer(emulate, name="emulate")
+
+
+class State(str, enum.Enum):
+    start = "start"
+    goal = "goal"
+
+
+class Fault(str, enum.Enum):
+    pstop = "pstop"
+    estop = "estop"
+    release = "release"
+    drop = "drop"
+    silent = "silent"
+    vacuum_leak = "vacuum-leak"
+    camera_stop = "camera-stop"
+    restart = "restart"
+
+
+def _die_with_parent() -> None:
+    """Linux: SIGTERM this process when its parent dies (no orphaned emulator)."""
+    if not sys.platform.startswith("linux"):
+        return
+    try:
+        libc = ctypes.CDLL("libc.so.6", use_errno=True)
+        libc.prctl(1, signal.SIGTERM, 0, 0, 0)   # PR_SET_PDEATHSIG
+    except OSError:
+        pass
+
+
+@emulate.command("serve")
+@guard
+def serve(
+    host: str = typer.Option(..., "--host", help="a loopback address other than 127.0.0.1, e.g. 127.0.0.5"),
+    scene_path: Path = typer.Option(..., "--scene", help="the case that sets the emulated table"),
+    state: State = typer.Option(State.start, "--state", help="objects at the case's start or goal"),
+    config_out: Optional[Path] = typer.Option(None, "--config-out", help="write the config fragment for "
+                                              "`run --backend ur --config FILE` here once every port listens"),
+    rate: int = typer.Option(500, "--rate", help="controller / RTDE rate: 500 (e-Series) or 125"),
+    version: str = typer.Option("5.15.0", "--version", help="the controller software version reported"),
+    unlock_delay: float = typer.Option(5.0, "--unlock-delay", min=0.0,
+                                       help="seconds before a protective stop may be unlocked (5 on a UR)"),
+    modbus_port: int = typer.Option(5020, "--modbus-port", min=1, max=65535),
+    frames_port: int = typer.Option(50010, "--frames-port", min=1, max=65535),
+    seed: int = typer.Option(0, "--seed"),
+    config: Optional[Path] = typer.Option(None, "--config"),
+    overrides: List[str] = typer.Option([], "--set"),
+    verbose: int = typer.Option(0, "--verbose", "-v", count=True),
+):
+    """Serve the emulated cell until SIGINT or SIGTERM (or until the parent process dies)."""
+    _die_with_parent()
+    setup_logging(verbose)
+    from remp_robot.config import load_config
+    from remp_robot.emulator.cell import EmulatedCell, EmulatorOptions, check_loopback, write_config
+    from remp_robot.emulator.rtde_wire import parse_version
+    from remp_robot.geometry.scene_rules import load_scene
+
+    check_loopback(host)
+    if rate not in (125, 500):
+        fail_input(f"--rate {rate}: 500 or 125")
+    try:
+        ver = parse_version(version)
+    except ValueError as e:
+        fail_input(str(e))
+    cfg = load_config(config, overrides)
+    scene = load_scene(scene_path)
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
+        signal.signal(sig, lambda *_: stop.set())
+    cell = EmulatedCell(scene, cfg, scene.goal_state if state is State.goal else scene.start_state,
+                        EmulatorOptions(host, float(rate), ver, unlock_delay, modbus_port, frames_port, seed=seed))
+    try:
+        cell.start()
+        if config_out is not None:
+            write_config(config_out, cell.config_fragment())
+        stderr.print(f"emulating UR5e {version} + VGC-10 + D455 on {host} ({rate} Hz; case {scene.name}, "
+                     f"{state.value}); Ctrl-C stops")
+        while not stop.wait(0.5):
+            pass
+    finally:
+        cell.close()
+    raise typer.Exit(EXIT_OK)
+
+
+@emulate.command("fault")
+@guard
+def fault(
+    kind: Fault = typer.Argument(..., help="pstop, estop, release, drop, silent, vacuum-leak, camera-stop, restart"),
+    host: str = typer.Option(..., "--host"),
+    seconds: Optional[float] = typer.Option(None, "--seconds", min=0.0,
+                                            help="drop/silent/restart/camera-stop: how long"),
+    as_json: bool = typer.Option(False, "--json"),
+):
+    """Inject a fault into a running emulator."""
+    from remp_robot.emulator.cell import ask
+
+    ans = ask(host, {"op": "fault", "kind": kind.value, "seconds": seconds})
+    emit(ans, as_json, ans.get("message", ""))
+    raise typer.Exit(EXIT_OK if ans.get("ok") else EXIT_FAILED)
+
+
+@emulate.command("state")
+@guard
+def state_cmd(
+    host: str = typer.Option(..., "--host"),
+    as_json: bool = typer.Option(False, "--json"),
+):
+    """The emulated world's truth: objects against the case's goal, safety and program state."""
+    from remp_robot.emulator.cell import ask
+
+    ans = ask(host, {"op": "state"})
+    if not ans.get("ok"):
+        fail_input(ans.get("message", "the emulator refused"))
+    st = ans["state"]
+    worst = max((o["position_error_m"] for o in st["objects"].values()), default=0.0)
+    emit(st, as_json, f"{'SUCCESS' if st['success'] else 'not at goal'}: worst object {worst * 1e3:.1f} mm; "
+                      f"safety {st['safety_mode']}, robot {st['robot_mode']}, program "
+                      f"{'running' if st['program_running'] else 'stopped'}")
+    raise typer.Exit(EXIT_OK)
