@@ -14,4 +14,7 @@ if [ ! -x .venv/bin/python ]; then
 fi
 .venv/bin/python -m pip install -q --upgrade pip
 .venv/bin/python -m pip install -q -e ".[dev]"
+# Ray (pinned in pyproject.toml) brings the `ray` command for cluster sweeps: `ray start --head` on
+# the head, `ray start --address HEAD:6379` on each worker node (the same ./setup.sh there).
+.venv/bin/ray --version >/dev/null
 echo "installed: $(.venv/bin/remp-robot --version 2>/dev/null || echo remp-robot)" >&2

@@ -40,9 +40,9 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", type=Path, required=True)
     args = ap.parse_args()
-    flags = [f"loop.planner={args.planner}", f"loop.workers={args.workers}", f"seed={args.seed}"]
+    flags = [f"loop.planner={args.planner}", f"planning.workers={args.workers}", f"seed={args.seed}"]
     if args.budget is not None:
-        flags.append(f"loop.budget_s={args.budget}")
+        flags.append(f"planning.budget_s={args.budget}")
     cfg = load_config(None, flags)
     args.out.mkdir(parents=True, exist_ok=True)
     rows_path = args.out / "rows.jsonl"

@@ -10,7 +10,7 @@ which is
 
     .venv/bin/python -m remp_robot.session.simrun tests/data/paper40-4.1.json recordings/sample-4.1 --jpeg \
         --set camera.width=848 --set camera.height=480 --set camera.fx=424 --set camera.fy=424 \
-        --set camera.cx=424 --set camera.cy=240 --set loop.planner=hbfs --set loop.workers=1
+        --set camera.cx=424 --set camera.cy=240 --set loop.planner=hbfs --set planning.workers=1
 """
 from __future__ import annotations
 
@@ -21,7 +21,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 SAMPLE_SETTINGS = ["camera.width=848", "camera.height=480", "camera.fx=424", "camera.fy=424", "camera.cx=424",
-                   "camera.cy=240", "loop.planner=hbfs", "loop.workers=1"]
+                   "camera.cy=240", "loop.planner=hbfs", "planning.workers=1"]
 
 
 def main() -> int:

@@ -48,18 +48,17 @@ push_path:
   execute_time_s: 0.25
   simplify_time_s: 0.3
   try_straight_first: true
-hbfs:
+planning:
   workers: 0
-  decision_budget_s: 5.0
+  budget_s: 3.0
   max_actions: 20
+  time_limit_s: 300.0
+hbfs:
   blocker_step_m: 0.02
   blocker_step_rad: 0.17453292519943295
   blocker_samples: 24
   random_samples: 32
 pmmr:
-  workers: 0
-  budget_s: 5.0
-  max_actions: 20
   c: 1.5
   top_k: 100
   r_o: 0.7
@@ -171,9 +170,6 @@ perception:
   match_ambiguity_margin: 0.2
 loop:
   planner: pmmr
-  budget_s: 3.0
-  workers: 0
-  max_actions: 20
   push_rule: scene
   push_min_area_m2: 0.02
   push_min_height_m: 0.06

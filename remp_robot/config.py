@@ -6,14 +6,17 @@ command line overrides single keys on top of that.  Unknown keys are errors.
 """
 from __future__ import annotations
 
+import logging
 import math
 from pathlib import Path
 from typing import Any, Literal
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from remp_robot.errors import ConfigError
+
+log = logging.getLogger(__name__)
 
 
 class _Section(BaseModel):
@@ -83,10 +86,22 @@ class PushPathConfig(_Section):
     try_straight_first: bool = True
 
 
+class PlanningConfig(_Section):
+    """How a planning run is run, for every planner and verb (plan, sim, run, bench).
+
+    The per-planner sections (``hbfs``, ``pmmr``) hold only algorithm parameters.
+    Options given on the command line (``--workers``, ``--budget``, ``--max-actions``,
+    ``--time-limit``) take precedence; a run is never unbounded (``time_limit_s``).
+    """
+
+    workers: int = Field(0, ge=0, description="planner worker processes; 0 = every core, 1 = in-process")
+    budget_s: float = Field(3.0, gt=0, description="seconds per decision: PMMR's search (PMMR-X), "
+                                                   "HBFS's bound on one decision")
+    max_actions: int = Field(20, ge=1, description="a plan stops (unsolved) after this many actions")
+    time_limit_s: float = Field(300.0, gt=0, description="bound on one whole planning run (s)")
+
+
 class HBFSConfig(_Section):
-    workers: int = Field(0, ge=0, description="parallel searches; 0 = every core")
-    decision_budget_s: float = Field(5.0, gt=0, description="hard bound for one decision")
-    max_actions: int = Field(20, ge=1)
     blocker_step_m: float = Field(0.02, gt=0)
     blocker_step_rad: float = Field(math.radians(10.0), gt=0)
     blocker_samples: int = Field(24, ge=0, description="sampled poses when no step toward the goal is free")
@@ -229,10 +244,7 @@ class PerceptionConfig(_Section):
 class LoopConfig(_Section):
     """The percept-plan-act loop (``remp-robot run``)."""
 
-    planner: str = Field("pmmr", description="planner used at every decision")
-    budget_s: float | None = Field(3.0, gt=0, description="planner seconds per decision (None: its own default)")
-    workers: int = Field(0, ge=0, description="planner workers; 0 = every core")
-    max_actions: int = Field(20, ge=1, description="stop after this many actions")
+    planner: str = Field("pmmr", description="planner used at every decision (run settings: `planning`)")
     push_rule: Literal["scene", "size", "height", "none", "all"] = Field(
         "scene", description="which objects are pushed: as the case file says (sim), by footprint area, "
                              "by height, none or all")
@@ -295,6 +307,7 @@ class Config(_Section):
     robot_time: RobotTimeConfig = RobotTimeConfig()
     sampling: SamplingConfig = SamplingConfig()
     push_path: PushPathConfig = PushPathConfig()
+    planning: PlanningConfig = PlanningConfig()
     hbfs: HBFSConfig = HBFSConfig()
     pmmr: PMMRConfig = PMMRConfig()
     execution: ExecutionConfig = ExecutionConfig()
@@ -308,6 +321,43 @@ class Config(_Section):
     vgc10: VGC10Config = VGC10Config()
     realsense: RealSenseConfig = RealSenseConfig()
     fence: FenceConfig = FenceConfig()
+
+    @model_validator(mode="before")
+    @classmethod
+    def _move_legacy_keys(cls, data: Any) -> Any:
+        """Configs written before the ``planning`` section (recorded sessions, old YAML,
+        ``--set pmmr.budget_s=3``) put its keys in ``hbfs``, ``pmmr`` or ``loop``: move them
+        there (a legacy key overrides ``planning``'s value; a warning says so)."""
+        if not isinstance(data, dict):
+            return data
+        data = dict(data)
+        planning = dict(data.get("planning") or {})
+        moved = []
+        for section, keys in LEGACY_PLANNING_KEYS.items():
+            sec = data.get(section)
+            if not isinstance(sec, dict) or not any(k in sec for k in keys):
+                continue
+            sec = dict(sec)
+            for old, new in keys.items():
+                if old in sec:
+                    value = sec.pop(old)
+                    if value is not None:
+                        planning[new] = value
+                    moved.append(f"{section}.{old}")
+            data[section] = sec
+        if moved:
+            log.warning("config keys %s are now in the planning section (planning.workers, budget_s, "
+                        "max_actions); they were moved there", ", ".join(moved))
+            data["planning"] = planning
+        return data
+
+
+# Keys that moved into ``planning`` (old section -> {old key: new key}), oldest first.
+LEGACY_PLANNING_KEYS = {
+    "hbfs": {"workers": "workers", "decision_budget_s": "budget_s", "max_actions": "max_actions"},
+    "pmmr": {"workers": "workers", "budget_s": "budget_s", "max_actions": "max_actions"},
+    "loop": {"workers": "workers", "budget_s": "budget_s", "max_actions": "max_actions"},
+}
 
 
 def _merge(base: dict, over: dict) -> dict:

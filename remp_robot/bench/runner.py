@@ -1,58 +1,50 @@
 """Benchmark runs: every (case, planner, trial) planned in its own process, hard-bounded.
 
-Each run forks a child that calls :func:`remp_robot.planning.api.plan_scene` and sends
-the plan back through a pipe.  The child starts its own process group, so that when
-it overruns its wall-clock bound the whole group (the planner's worker processes
-included) is killed.  A run always yields a :class:`RunRow`, whatever happened:
+Each run is one planner call in a child process of its own, killed whole (the planner's
+workers included) at its wall-clock bound; see :mod:`remp_robot.bench.isolation`.  Runs
+go one after another here (:func:`run_bench`), or as Ray tasks on a cluster
+(:mod:`remp_robot.bench.ray_pool`).  A run always yields a :class:`RunRow`, whatever
+happened:
 
 * ``solved``: the plan is valid and reaches the goal (per the project's checker);
 * ``unsolved``: the plan is valid but does not reach the goal;
 * ``invalid``: the plan breaks a rule of ``remp-plan/1``, or claims to be solved but
   does not reach the goal; it counts as failed and is logged as an error;
 * ``timeout``: the child was killed at the hard bound;
-* ``crashed``: the planner raised, or the child died without answering.
+* ``crashed``: the planner raised, the child died without answering, the run left a
+  process behind in its process group or session after it ended, or (Ray) the worker
+  or node running it was lost.
 
-The child is *forked* (not spawned) so that planners registered at run time (tests,
-plug-ins) exist in it, and no scene or config has to be pickled.  Plans are checked in
-the parent with :func:`remp_robot.geometry.plan_check.check_plan` on the plan as it is
-written to disk (after rounding).
+Plans are checked where the bench runs, with
+:func:`remp_robot.geometry.plan_check.check_plan` on the plan as it is written to disk
+(after rounding).  Rows go to ``runs.csv`` as runs finish (:class:`RowSink`), so a
+stopped benchmark keeps every finished row, and ``resume`` skips rows already there.
 """
 from __future__ import annotations
 
-import csv
-import enum
 import logging
-import math
-import multiprocessing as mp
-import os
 import re
-import signal
-import sys
-import time
-import traceback
 from collections.abc import Callable, Iterable, Sequence
-from dataclasses import asdict, dataclass, fields
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
+from remp_robot.bench.isolation import ChildResult, call_forked
+from remp_robot.bench.rows import RowSink, RunRow, Status, check_settings, read_runs
 from remp_robot.config import Config
 from remp_robot.errors import InputError, PlanFormatError, SceneFormatError
 from remp_robot.geometry.plan_check import check_plan
 from remp_robot.geometry.scene_rules import validated
-from remp_robot.model.io import SCENE_FORMAT, plan_from_dict, plan_to_dict, read_json, scene_from_dict, write_json
+from remp_robot.model.io import SCENE_FORMAT, plan_from_dict, read_json, scene_from_dict, write_json
 from remp_robot.model.scene import Scene
-from remp_robot.planning.api import PlanOptions, plan_scene
+from remp_robot.planning.api import PlanOptions
 from remp_robot.planning.costs import RobotTimeModel
 from remp_robot.planning.lower_bound import action_lower_bound
 
+__all__ = ["BenchCase", "BenchOptions", "Job", "RunRow", "Status", "collect_cases", "jobs", "judge",
+           "natural_key", "read_runs", "run_bench", "run_one", "settings"]
+
 log = logging.getLogger(__name__)
-
-
-class Status(str, enum.Enum):
-    SOLVED = "solved"
-    UNSOLVED = "unsolved"
-    INVALID = "invalid"
-    TIMEOUT = "timeout"
-    CRASHED = "crashed"
 
 
 @dataclass(frozen=True)
@@ -90,36 +82,9 @@ class BenchOptions:
             return 1.25 * float(self.time_limit_s) + 10.0
         return self.DEFAULT_HARD_LIMIT_S
 
-    def plan_options(self, seed: int) -> PlanOptions:
-        return PlanOptions(seed=seed, workers=self.workers, budget_s=self.budget_s, time_limit_s=self.time_limit_s)
-
-
-@dataclass
-class RunRow:
-    """One line of ``runs.csv``.  Numbers that do not apply are ``None`` (empty in CSV)."""
-
-    case: str
-    planner: str
-    trial: int
-    seed: int
-    status: str
-    solved: bool
-    valid: bool | None  # None when no plan came back
-    actions: int | None
-    push_actions: int | None
-    lower_bound: int
-    actions_over_bound: float | None
-    plan_time_s: float  # the planner's own figure; the wall time up to the kill or crash otherwise
-    wall_s: float  # measured around the run by the bench
-    robot_time_s: float | None  # the project's robot-time model on the returned plan
-    planner_robot_time_s: float | None  # what the plan itself says
-    n_objects: int
-    plan_path: str
-    error: str
-
-    @staticmethod
-    def field_names() -> list[str]:
-        return [f.name for f in fields(RunRow)]
+    def plan_options(self, seed: int, workers: int | None = None) -> PlanOptions:
+        return PlanOptions(seed=seed, workers=self.workers if workers is None else workers, budget_s=self.budget_s,
+                           time_limit_s=self.time_limit_s)
 
 
 # ----------------------------------------------------------------------- cases
@@ -161,109 +126,82 @@ def natural_key(text: str) -> tuple:
     return tuple((0, int(t), "") if t.isdigit() else (1, 0, t) for t in re.split(r"(\d+)", text) if t)
 
 
-# ----------------------------------------------------------------------- one run
-def _child(conn, scene: Scene, planner: str, cfg: Config, options: PlanOptions) -> None:
-    try:
-        os.setsid()  # own process group: a kill on overrun takes the planner's workers too
-    except OSError:
-        pass
-    # Whatever the planner prints goes to stderr: the bench's stdout may be one JSON
-    # object.  The plain streams also sidestep any wrapper the parent had installed
-    # (a progress display), whose locks a forked child must not touch.
-    try:
-        os.dup2(2, 1)
-    except OSError:
-        pass
-    sys.stdout = sys.stderr = sys.__stderr__
-    t0 = time.perf_counter()
-    try:
-        plan = plan_scene(scene, planner, cfg, options)
-        conn.send(("ok", plan_to_dict(plan), time.perf_counter() - t0))
-    except BaseException as e:  # noqa: BLE001 - every failure becomes a row
-        conn.send(("error", f"{type(e).__name__}: {e}", traceback.format_exc(), time.perf_counter() - t0))
-    finally:
-        conn.close()
-
-
-def _kill_group(proc) -> None:
-    """SIGKILL the child's process group (its own and its workers), then the child itself."""
-    try:
-        os.killpg(proc.pid, signal.SIGKILL)
-    except (ProcessLookupError, PermissionError):
-        pass  # the group is gone, or the child died before it made one
-    if proc.is_alive():
-        proc.kill()
-
-
 @dataclass(frozen=True)
-class _ChildResult:
-    message: tuple | None  # what the child sent, None when it sent nothing
-    wall_s: float
-    exitcode: int | None
-    timed_out: bool
+class Job:
+    """One run to do: trial ``t`` of a case with a planner, seeded ``options.seed + t``."""
+
+    case: BenchCase
+    planner: str
+    trial: int
+    seed: int
+
+    @property
+    def key(self) -> tuple[str, str, int]:
+        return (self.case.name, self.planner, self.seed)
 
 
-def _call_planner(scene: Scene, planner: str, cfg: Config, options: PlanOptions,
-                  kill_after_s: float) -> _ChildResult:
-    """Run the planner in a forked child, killed after ``kill_after_s`` of wall-clock time."""
-    ctx = mp.get_context("fork")
-    recv, send = ctx.Pipe(duplex=False)
-    proc = ctx.Process(target=_child, args=(send, scene, planner, cfg, options), daemon=False)
-    t0 = time.monotonic()
-    proc.start()
-    send.close()
-    msg, timed_out = None, False
-    try:
-        while True:
-            left = t0 + kill_after_s - time.monotonic()
-            if left <= 0:
-                timed_out = True
-                break
-            if recv.poll(min(left, 0.25)):
-                try:
-                    msg = recv.recv()
-                except (EOFError, OSError):
-                    msg = None  # the child died without answering
-                break
-            if not proc.is_alive() and not recv.poll(0):
-                break
-    finally:
-        wall = time.monotonic() - t0
-        if msg is not None:
-            proc.join(timeout=2.0)  # let it exit on its own
-        _kill_group(proc)  # the overrunning run, or stray workers of a finished one
-        proc.join(timeout=5.0)
-        recv.close()
-    return _ChildResult(msg, wall, proc.exitcode, timed_out)
+def jobs(cases: Sequence[BenchCase], options: BenchOptions,
+         done: set[tuple[str, str, int]] = frozenset()) -> list[Job]:
+    """Every case × trial × planner (planners interleaved per case), less the ``done`` keys."""
+    out = []
+    for case in cases:
+        for trial in range(options.trials):
+            for planner in options.planners:
+                job = Job(case, planner, trial, options.seed + trial)
+                if job.key not in done:
+                    out.append(job)
+    return out
 
 
+def settings(options: BenchOptions, cfg: Config) -> dict[str, Any]:
+    """What decides a row's meaning (``bench.json``); planners, trials and cases may grow on resume."""
+    return {"budget_s": options.budget_s, "time_limit_s": options.time_limit_s,
+            "kill_after_s": options.kill_after_s, "workers": options.workers,
+            "config": cfg.model_dump(mode="json")}
+
+
+# ----------------------------------------------------------------------- one run
 def _plan_file(out_dir: Path, planner: str, case: str, seed: int) -> Path:
     safe = re.sub(r"[^A-Za-z0-9_.+-]", "_", planner)
     return out_dir / "plans" / safe / f"{case}.s{seed}.json"
 
 
-def run_one(case: BenchCase, planner: str, trial: int, seed: int, cfg: Config, options: BenchOptions,
-            out_dir: Path) -> RunRow:
-    """Plan one case once and judge the result (see the module docstring)."""
-    scene = case.scene
-    row = RunRow(case.name, planner, trial, seed, Status.CRASHED.value, False, None, None, None,
-                 case.lower_bound, None, 0.0, 0.0, None, None, scene.n, "", "")
-    res = _call_planner(scene, planner, cfg, options.plan_options(seed), options.kill_after_s)
+def empty_row(job: Job, error: str = "", wall_s: float = 0.0) -> RunRow:
+    """A ``crashed`` row with nothing measured but the wall time (the start of every row)."""
+    return RunRow(job.case.name, job.planner, job.trial, job.seed, Status.CRASHED.value, False, None, None, None,
+                  job.case.lower_bound, None, round(wall_s, 4), round(wall_s, 4), None, None, job.case.scene.n,
+                  "", error)
+
+
+def judge(job: Job, res: ChildResult, cfg: Config, options: BenchOptions, out_dir: str | Path) -> RunRow:
+    """The row of one finished run: its plan written to ``out_dir/plans/`` and checked."""
+    row = _judge(job, res, cfg, options, Path(out_dir))
+    if res.left_behind and row.status != Status.TIMEOUT.value:
+        note = f"left {res.left_behind} behind after it ended"
+        if row.status in (Status.SOLVED.value, Status.UNSOLVED.value):
+            row.status, row.solved = Status.CRASHED.value, False
+        row.error = note + (f"; {row.error}" if row.error else "")
+        log.error("%s on %s (seed %d) %s", job.planner, job.case.name, job.seed, note)
+    return row
+
+
+def _judge(job: Job, res: ChildResult, cfg: Config, options: BenchOptions, out_dir: Path) -> RunRow:
+    case, planner, seed, scene = job.case, job.planner, job.seed, job.case.scene
+    row = empty_row(job, wall_s=res.wall_s)
     msg = res.message
-    row.wall_s = round(res.wall_s, 4)
-    row.plan_time_s = row.wall_s
+    where = f" on {res.host}" if res.host else ""
     if msg is None:
         if res.timed_out:
             row.status = Status.TIMEOUT.value
             row.error = f"killed after {options.kill_after_s:g} s"
             log.warning("%s on %s (seed %d) timed out", planner, case.name, seed)
         else:
-            row.error = f"planner process died (exit code {res.exitcode})"
+            row.error = f"planner process died (exit code {res.exitcode}){where}"
             log.warning("%s on %s (seed %d): %s", planner, case.name, seed, row.error)
         return row
     if msg[0] == "error":
         row.error = msg[1].splitlines()[0] if msg[1] else "error"
-        log.error("%s on %s (seed %d) crashed: %s\n%s", planner, case.name, seed, msg[1], msg[2])
+        log.error("%s on %s (seed %d) crashed%s: %s\n%s", planner, case.name, seed, where, msg[1], msg[2])
         return row
     _, doc, child_wall = msg
     path = _plan_file(out_dir, planner, case.name, seed)
@@ -301,58 +239,33 @@ def run_one(case: BenchCase, planner: str, trial: int, seed: int, cfg: Config, o
     return row
 
 
+def run_one(case: BenchCase, planner: str, trial: int, seed: int, cfg: Config, options: BenchOptions,
+            out_dir: Path) -> RunRow:
+    """Plan one case once, in a forked child, and judge the result."""
+    job = Job(case, planner, trial, seed)
+    return judge(job, call_forked(case.scene, planner, cfg, options.plan_options(seed), options.kill_after_s),
+                 cfg, options, out_dir)
+
+
 # ----------------------------------------------------------------------- many runs
 def run_bench(cases: Sequence[BenchCase], options: BenchOptions, cfg: Config, out_dir: str | Path,
               on_start: Callable[[BenchCase, str, int], None] | None = None,
-              on_row: Callable[[RunRow], None] | None = None) -> list[RunRow]:
-    """Every case × trial × planner (planners interleaved per case), rows to ``runs.csv``.
+              on_row: Callable[[RunRow], None] | None = None, resume: bool = False) -> list[RunRow]:
+    """Every case × trial × planner, one after another; rows to ``runs.csv`` as they finish.
 
-    The CSV is written row by row, so an interrupted benchmark keeps what it did.
+    ``resume``: keep the folder's rows and skip their (case, planner, seed).  Returns the
+    rows of the folder: those kept, then the new ones.
     """
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    rows: list[RunRow] = []
-    with open(out / "runs.csv", "w", newline="", encoding="utf-8") as fh:
-        writer = csv.DictWriter(fh, fieldnames=RunRow.field_names())
-        writer.writeheader()
-        for case in cases:
-            for trial in range(options.trials):
-                seed = options.seed + trial
-                for planner in options.planners:
-                    if on_start is not None:
-                        on_start(case, planner, trial)
-                    row = run_one(case, planner, trial, seed, cfg, options, out)
-                    rows.append(row)
-                    writer.writerow(_csv_dict(row))
-                    fh.flush()
-                    if on_row is not None:
-                        on_row(row)
-    return rows
-
-
-def _csv_dict(row: RunRow) -> dict:
-    return {k: ("" if v is None else v) for k, v in asdict(row).items()}
-
-
-def read_runs(path: str | Path) -> list[RunRow]:
-    """Rows back from a ``runs.csv`` (to redo tables or plots without re-running)."""
-    types = {f.name: f.type for f in fields(RunRow)}
-    rows = []
-    with open(path, newline="", encoding="utf-8") as fh:
-        for d in csv.DictReader(fh):
-            vals = {}
-            for k, t in types.items():
-                raw = d.get(k, "")
-                t = str(t)
-                if raw == "" and "None" in t:
-                    vals[k] = None
-                elif t.startswith("bool"):
-                    vals[k] = raw == "True"
-                elif t.startswith("int"):
-                    vals[k] = int(raw)
-                elif t.startswith("float"):
-                    vals[k] = float(raw) if raw != "" else math.nan
-                else:
-                    vals[k] = raw
-            rows.append(RunRow(**vals))
+    check_settings(out, settings(options, cfg), resume)
+    with RowSink(out, resume) as sink:
+        rows = list(sink.previous)
+        for job in jobs(cases, options, sink.done):
+            if on_start is not None:
+                on_start(job.case, job.planner, job.trial)
+            row = run_one(job.case, job.planner, job.trial, job.seed, cfg, options, out)
+            sink.write(row)
+            rows.append(row)
+            if on_row is not None:
+                on_row(row)
     return rows

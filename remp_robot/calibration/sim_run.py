@@ -17,11 +17,10 @@ from remp_robot.calibration.sim_board import add_board, default_board_pose
 from remp_robot.config import Config
 from remp_robot.model.scene import Scene, Workspace
 
-DEFAULT_WORKSPACE = Workspace(0.78, 0.52)
 
-
-def empty_scene(workspace: Workspace = DEFAULT_WORKSPACE) -> Scene:
-    return Scene("calibration", workspace, ())
+def empty_scene(cfg: Config = Config()) -> Scene:
+    """The cell's table (``cell.workspace_size_m``) with nothing on it."""
+    return Scene("calibration", Workspace(*cfg.cell.workspace_size_m), ())
 
 
 def collect_in_sim(cfg: Config, n_poses: int, spec: BoardSpec = BoardSpec(), scene: Scene | None = None,
@@ -31,12 +30,12 @@ def collect_in_sim(cfg: Config, n_poses: int, spec: BoardSpec = BoardSpec(), sce
 
     Returns the data (with the sim's truth attached for evaluation), the skipped poses
     and the board's pose in the workspace."""
-    from remp_robot.backends.sim.cell import SimCell
+    from remp_robot.backends.cell import make_cell
 
-    scene = scene or empty_scene()
+    scene = scene or empty_scene(cfg)
     T_board = default_board_pose(spec, scene.workspace) if T_board_in_workspace is None else T_board_in_workspace
     poses = calibration_poses(cfg, spec, T_board, n_poses, seed=seed)
-    with SimCell(scene, cfg, seed=seed) as cell:
+    with make_cell("sim", cfg, scene=scene, seed=seed) as cell:
         add_board(cell.world, spec, T_board)
         views, skipped = collect(cell.robot, cell.camera, cfg, [p for p, _ in poses], progress)
     truth = {"camera_in_flange_true": [float(v) for v in cfg.sim.camera_in_flange_true],

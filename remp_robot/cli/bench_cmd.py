@@ -34,9 +34,12 @@ def bench(
     cases: list[Path] = typer.Argument(..., metavar="CASES...", help="remp-scene/1 files or folders of them"),
     planners: list[str] = typer.Option(..., "--planner", metavar="P", help="planner name; repeat for several"),
     trials: int = typer.Option(5, "--trials", metavar="T", help="runs per case and planner (seeds S..S+T-1)"),
-    out: Path = typer.Option(..., "--out", metavar="DIR", help="folder for runs.csv, summary.md, fig4.png, plans/"),
+    out: Optional[Path] = typer.Option(None, "--out", metavar="DIR",
+                                       help="folder for runs.csv, summary.md, fig4.png, plans/"),
     seed: int = typer.Option(0, "--seed", metavar="S", help="seed of the first trial"),
-    workers: int = typer.Option(0, "--workers", metavar="K", help="planner worker processes (0 = every core)"),
+    workers: int = typer.Option(0, "--workers", metavar="K",
+                                help="planner worker processes (0 = every core); with --ray-address each "
+                                     "run's num_cpus (default 1 there)"),
     budget: Optional[float] = typer.Option(None, "--budget", metavar="S", help="per-decision time budget (s)"),
     time_limit: Optional[float] = typer.Option(None, "--time-limit", metavar="S",
                                                help="the planner's bound for a whole run (s)"),
@@ -45,6 +48,15 @@ def bench(
                                                     "1.25 × time limit + 10, or 900"),
     config: Optional[Path] = typer.Option(None, "--config", metavar="YAML", help="config file"),
     overrides: list[str] = typer.Option([], "--set", metavar="KEY=VALUE", help="config override, repeatable"),
+    ray_address: Optional[str] = typer.Option(None, "--ray-address", metavar="HOST:PORT|auto",
+                                              help="run every run as a task on this Ray cluster (auto: "
+                                                   "RAY_ADDRESS or the cluster on this machine)"),
+    ray_runtime_env: Optional[str] = typer.Option(None, "--ray-runtime-env", metavar="JSON|FILE",
+                                                  help="Ray runtime_env for the tasks (JSON text, or a "
+                                                       "JSON/YAML file)"),
+    resume: Optional[Path] = typer.Option(None, "--resume", metavar="DIR",
+                                          help="go on with the benchmark in DIR: keep its rows, skip "
+                                               "their (case, planner, seed)"),
     as_json: bool = typer.Option(False, "--json", help="print one JSON object"),
     verbose: int = typer.Option(0, "--verbose", "-v", count=True, help="more logging on stderr"),
 ):
@@ -60,13 +72,22 @@ def bench(
     or not); 1 when some run returned an invalid plan or crashed; 2 on bad input.
     """
     from remp_robot.bench.plot import plot_fig4
-    from remp_robot.bench.runner import BenchOptions, Status, collect_cases, run_bench
+    from remp_robot.bench.runner import BenchOptions, Status, collect_cases
     from remp_robot.bench.table import (
         TABLE_ONE_HEADER, per_case, per_case_compact, summarize, summary_markdown, table_one_rows,
     )
     from remp_robot.config import load_config
 
     setup_logging(verbose)
+    if out is None and resume is None:
+        fail_input("missing --out DIR (or --resume DIR)")
+    if out is not None and resume is not None and out.resolve() != resume.resolve():
+        fail_input(f"--out {out} and --resume {resume}: give one folder")
+    out = out if out is not None else resume
+    if resume is not None and not (resume / "runs.csv").is_file():
+        fail_input(f"--resume {resume}: no runs.csv there")
+    if ray_address is not None and workers == 0:
+        workers = 1
     if trials < 1:
         fail_input(f"--trials {trials}: must be at least 1")
     for name, value in (("--budget", budget), ("--time-limit", time_limit), ("--hard-limit", hard_limit)):
@@ -87,20 +108,22 @@ def bench(
     except InputError as e:
         fail_input(str(e))
     options = BenchOptions(tuple(planners), trials, seed, workers, budget, time_limit, hard_limit)
+    try:
+        runtime_env = _runtime_env(ray_runtime_env)
+        rows = _run(bench_cases, options, cfg, out, ray_address, runtime_env, resume is not None)
+    except InputError as e:
+        fail_input(str(e))
+    except KeyboardInterrupt:
+        stderr.print(f"stopped: the finished runs are in {out / 'runs.csv'}; go on with --resume {out}")
+        raise typer.Exit(130)
+    except RuntimeError as e:  # BenchStalled
+        stderr.print(f"[bold red]STOPPED[/] {e}; the finished runs are in {out / 'runs.csv'}")
+        raise typer.Exit(EXIT_FAILED)
 
-    total = len(bench_cases) * trials * len(planners)
-    with Progress(TextColumn("[bold]bench"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
-                  TextColumn("{task.fields[now]}"), console=stderr, transient=True,
-                  redirect_stdout=False, redirect_stderr=False) as bar:
-        task = bar.add_task("bench", total=total, now="")
-        rows = run_bench(
-            bench_cases, options, cfg, out,
-            on_start=lambda c, p, t: bar.update(task, now=f"{c.name} · {p} · trial {t + 1}/{trials}"),
-            on_row=lambda r: bar.update(task, advance=1),
-        )
-
-    (out / "summary.md").write_text(summary_markdown(rows, f"Benchmark: {len(bench_cases)} cases × "
-                                                           f"{trials} trials"), encoding="utf-8")
+    if not rows:
+        fail_input(f"{out}: no run to do and no row there")
+    (out / "summary.md").write_text(summary_markdown(rows, f"Benchmark: {len({r.case for r in rows})} cases, "
+                                                           f"{len(rows)} runs"), encoding="utf-8")
     fig = plot_fig4(rows, out / "fig4.png")
     summaries = summarize(rows)
     invalid = [r for r in rows if r.status == Status.INVALID.value]
@@ -131,7 +154,7 @@ def bench(
         for row in table_one_rows(summaries):
             t1.add_row(*row)
         console.print(t1)
-        head, body = per_case_compact(per_case(rows), planners)
+        head, body = per_case_compact(per_case(rows), list(dict.fromkeys(r.planner for r in rows)))
         t2 = Table(title="Per case: solved/trials, actions, robot time, plan time", box=box.SIMPLE_HEAD,
                    show_edge=False, pad_edge=False, collapse_padding=True)
         for h in head:
@@ -142,3 +165,47 @@ def bench(
         console.print("u/t/c/i: unsolved/timeout/crashed/invalid runs; robot time and actions over solved runs")
         console.print(f"wrote {out / 'runs.csv'}, {out / 'summary.md'}, {fig}")
     raise typer.Exit(EXIT_FAILED if invalid or crashed else EXIT_OK)
+
+
+def _runtime_env(text: str | None) -> dict | None:
+    """``--ray-runtime-env``: JSON text, or a JSON/YAML file holding one mapping."""
+    if text is None:
+        return None
+    import json
+
+    import yaml
+
+    path = Path(text)
+    try:
+        doc = yaml.safe_load(path.read_text(encoding="utf-8")) if path.is_file() else json.loads(text)
+    except (OSError, ValueError, yaml.YAMLError) as e:
+        raise InputError(f"--ray-runtime-env: neither a JSON mapping nor a readable file ({e})".splitlines()[0])
+    if not isinstance(doc, dict):
+        raise InputError("--ray-runtime-env: must be a mapping (e.g. {\"env_vars\": {...}})")
+    return doc
+
+
+def _run(cases, options, cfg, out: Path, ray_address: str | None, runtime_env: dict | None, resume: bool):
+    """The runs, locally one after another or as Ray tasks, under a progress bar on stderr."""
+    from remp_robot.bench.runner import jobs, read_runs, run_bench
+
+    total = len(jobs(cases, options))
+    done = len(jobs(cases, options)) - len(jobs(cases, options, {r.key for r in read_runs(out / "runs.csv")})) \
+        if resume else 0
+    with Progress(TextColumn("[bold]bench"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
+                  TextColumn("{task.fields[now]}"), console=stderr, transient=True,
+                  redirect_stdout=False, redirect_stderr=False) as bar:
+        task = bar.add_task("bench", total=total, completed=done, now="")
+
+        def on_row(r) -> None:
+            bar.update(task, advance=1, now=f"{r.case} · {r.planner} · seed {r.seed}: {r.status}")
+
+        if ray_address is None:
+            return run_bench(cases, options, cfg, out, resume=resume, on_row=on_row,
+                             on_start=lambda c, p, t: bar.update(task, now=f"{c.name} · {p} · trial "
+                                                                        f"{t + 1}/{options.trials}"))
+        from remp_robot.bench.ray_pool import run_bench_ray
+
+        return run_bench_ray(cases, options, cfg, out, ray_address, runtime_env, on_row=on_row, resume=resume,
+                             on_connected=lambda n: bar.update(task, completed=total - n,
+                                                               now=f"{n} runs on Ray at {ray_address}"))

@@ -89,10 +89,10 @@ def _collect_on_cell(cfg, n_poses: int, spec, board_at: Optional[str], robot_ip:
     from remp_robot.calibration.hand_eye import HandEyeData, collect
     from remp_robot.calibration.poses import calibration_poses
     from remp_robot.calibration.board import centred_board_pose, default_board_pose
-    from remp_robot.cli.cell import confirm_motion, open_ur_cell
-    from remp_robot.model.scene import Workspace
+    from remp_robot.backends.cell import Table
+    from remp_robot.cli.cell import confirm_motion, open_cell
 
-    workspace = Workspace(0.78, 0.52)
+    workspace = Table.from_config(cfg).workspace
     if board_at is None:
         T_board = default_board_pose(spec, workspace)
     else:
@@ -102,7 +102,7 @@ def _collect_on_cell(cfg, n_poses: int, spec, board_at: Optional[str], robot_ip:
             fail_input(f"--board-at {board_at!r}: expected X,Y,YAW (metres, radians)")
         T_board = centred_board_pose(spec, x, y, yaw)
     poses = calibration_poses(cfg, spec, T_board, n_poses, seed=seed)
-    cell = open_ur_cell(cfg, workspace, robot_ip)
+    cell = open_cell("ur", cfg, host=robot_ip)
     try:
         confirm_motion(cell, cfg, f"visit {len(poses)} calibration poses over the board", yes)
         try:
@@ -233,7 +233,7 @@ def table_cmd(
     From three taught points (--point, three times), or from views of the board lying at
     a known place (--board-at), through the configured hand-eye (cell.camera_in_flange)."""
     from remp_robot.calibration.hand_eye import load_data, save_data, write_fragment
-    from remp_robot.calibration.sim_board import board_on_table
+    from remp_robot.calibration.board import board_on_table
     from remp_robot.calibration.table import (board_in_base_per_view, table_error, table_yaml, workspace_from_board,
                                               workspace_from_points)
     from remp_robot.config import load_config

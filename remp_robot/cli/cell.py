@@ -1,4 +1,4 @@
-"""Opening the lab cell from a verb: connection errors as one line, and the operator's
+"""Opening a cell from a verb: connection errors as one line, and the operator's
 confirmation before the first motion of a real arm."""
 from __future__ import annotations
 
@@ -8,16 +8,15 @@ import typer
 
 from remp_robot.cli.common import fail_input, stderr
 from remp_robot.config import Config
-from remp_robot.model.scene import Workspace
 
 
-def open_ur_cell(cfg: Config, workspace: Workspace, robot_ip: str | None):
-    """A connected :class:`~remp_robot.backends.ur.cell.URCell`; exit 2 with the driver's
-    message when a part cannot be reached."""
+def open_cell(backend: str, cfg: Config, *, dry_run: bool = False, **options):
+    """A connected cell from the registry; exit 2 with the driver's message when a part
+    cannot be reached (the parts opened before it are closed)."""
+    from remp_robot.backends.cell import make_cell
     from remp_robot.backends.interfaces import BackendError
-    from remp_robot.backends.ur.cell import URCell
 
-    cell = URCell(cfg, workspace, robot_ip)
+    cell = make_cell(backend, cfg, dry_run=dry_run, **options)
     try:
         return cell.connect()
     except BackendError as e:
@@ -27,10 +26,9 @@ def open_ur_cell(cfg: Config, workspace: Workspace, robot_ip: str | None):
 def confirm_motion(cell, cfg: Config, what: str, yes: bool) -> None:
     """A summary of what is about to move, and a yes from the operator (or ``--yes``)."""
     state = cell.robot.state()
-    f, rt = cell.fence, cfg.robot_time
-    stderr.print(f"About to {what} with the arm at {cell.host} (mode {state.mode}).\n"
-                 f"  TCP fence (workspace frame) {f.lo} .. {f.hi} m; speeds travel {rt.speed_m_s} m/s, "
-                 f"drag {rt.push_speed_m_s} m/s (caps {cfg.fence.max_linear_speed_m_s} m/s)\n"
+    rt = cfg.robot_time
+    stderr.print(f"About to {what} with {cell.describe()} (mode {state.mode}).\n"
+                 f"  {cell.fence.describe()}; speeds travel {rt.speed_m_s} m/s, drag {rt.push_speed_m_s} m/s\n"
                  f"  Ctrl-C stops the arm at once; the vacuum is kept on.")
     if yes:
         return

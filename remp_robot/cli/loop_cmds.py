@@ -118,7 +118,7 @@ def run_loop(goal: Path, backend: Backend, scene_path: Optional[Path], cfg: Conf
     try:
         if backend is Backend.ur and not dry_run:
             confirm_motion(cell, cfg, f"run the loop towards {goal} (planner {cfg.loop.planner}, at most "
-                                      f"{cfg.loop.max_actions} actions)", yes)
+                                      f"{cfg.planning.max_actions} actions)", yes)
         name = declared.name if declared else "run"
         recorder = None
         if not no_record:
@@ -170,13 +170,13 @@ def _loop_cfg(config, overrides, planner, budget, segmenter, push_rule, workers)
     if planner:
         flags.append(f"loop.planner={planner}")
     if budget is not None:
-        flags.append(f"loop.budget_s={budget}")
+        flags.append(f"planning.budget_s={budget}")
     if segmenter:
         flags.append(f"perception.segmenter={segmenter}")
     if push_rule:
         flags.append(f"loop.push_rule={push_rule}")
     if workers is not None:
-        flags.append(f"loop.workers={workers}")
+        flags.append(f"planning.workers={workers}")
     return load_config(config, flags)
 
 

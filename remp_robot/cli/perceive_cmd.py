@@ -16,7 +16,7 @@ def perceive_cmd(
     frame_dir: Path = typer.Argument(..., metavar="FRAME_DIR", help="remp-frame/1 folder"),
     segmenter: Optional[str] = typer.Option(None, "--segmenter", help="depth | sam (default: perception.segmenter)"),
     workspace: Optional[Tuple[float, float]] = typer.Option(None, "--workspace", metavar="W D",
-                                                            help="workspace width and depth, metres (default 0.78 0.52)"),
+                                                            help="workspace width and depth, metres (default: cell.workspace_size_m)"),
     as_json: bool = typer.Option(False, "--json", help="print one JSON object"),
     config: Optional[Path] = typer.Option(None, "--config", help="YAML config overriding the defaults"),
     set_: List[str] = typer.Option([], "--set", help="override one key: section.key=value"),
@@ -30,7 +30,7 @@ def perceive_cmd(
         cfg = load_config(config, set_)
         if segmenter is not None:
             cfg = with_overrides(cfg, {"perception": {"segmenter": segmenter}})
-        w, d = workspace if workspace is not None else (0.78, 0.52)
+        w, d = workspace if workspace is not None else cfg.cell.workspace_size_m
         if not (w > 0 and d > 0):
             raise InputError(f"--workspace {w} {d}: width and depth must be positive")
         frame = read_frame(frame_dir)

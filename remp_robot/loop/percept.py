@@ -236,7 +236,7 @@ class PerceptPlanActLoop:
         state = expected = scene.start_state
         pending: list[Action] = []
         model = CollisionModel(scene, Rules.formats())
-        for k in range(cfg.loop.max_actions + 1):
+        for k in range(cfg.planning.max_actions + 1):
             if k > 0:
                 frame, seen, t_look = self._look()
                 state = self._observe(known, seen, expected)
@@ -247,8 +247,8 @@ class PerceptPlanActLoop:
                 result.at_goal = True
                 self._emit(step)
                 break
-            if k == cfg.loop.max_actions:
-                result.stopped = f"not at goal after {cfg.loop.max_actions} actions"
+            if k == cfg.planning.max_actions:
+                result.stopped = f"not at goal after {cfg.planning.max_actions} actions"
                 self._emit(step)
                 break
             plan_state = snap_to_goal(scene, state, errors, cfg)
@@ -260,8 +260,7 @@ class PerceptPlanActLoop:
             pending = still_fits(here, pending, cfg)
             if not pending:
                 tic = time.perf_counter()
-                opts = PlanOptions(seed=self.seed + result.replans, workers=cfg.loop.workers,
-                                   budget_s=cfg.loop.budget_s, max_actions=cfg.loop.max_actions - k)
+                opts = PlanOptions(seed=self.seed + result.replans, max_actions=cfg.planning.max_actions - k)
                 step.plan = plan_scene(here, cfg.loop.planner, cfg, opts)
                 step.timings_s["plan_s"] = time.perf_counter() - tic
                 result.replans += 1

@@ -113,7 +113,7 @@ def plan_and_execute(scene: Scene, planner: str, cfg: Config, options: PlanOptio
     plan while it is still valid and reaches the goal from the state as it is, else plan
     again from there, until every object is within tolerance of its goal."""
     run = SimRun(scene.name)
-    max_actions = options.max_actions or getattr(cfg, planner).max_actions
+    max_actions = cfg.planning.max_actions if options.max_actions is None else options.max_actions
     pending: list[Action] = []
     with SimCell(scene, cfg, gui=gui, seed=cfg.seed) as cell:
         executor = ActionExecutor(cell.robot, cell.gripper, scene, cfg)

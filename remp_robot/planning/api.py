@@ -11,6 +11,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 from remp_robot.config import Config
+from remp_robot.errors import InputError
 from remp_robot.model.plan import Plan
 from remp_robot.model.scene import Scene
 
@@ -24,16 +25,47 @@ class Mode(str, enum.Enum):
 
 @dataclass(frozen=True)
 class PlanOptions:
-    seed: int = 0
-    workers: int = 0  # 0 = every core
-    budget_s: float | None = None  # per decision; None = the planner's config value
-    mode: Mode = Mode.RECEDING
-    max_actions: int | None = None  # None = the planner's config value
-    time_limit_s: float | None = None  # hard bound for the whole plan (benchmarks)
+    """What a caller asks of one planning run.  ``None`` means "not given": the
+    ``planning`` section of the config decides (see :func:`run_settings`)."""
 
-    @property
-    def n_workers(self) -> int:
-        return self.workers if self.workers > 0 else (os.cpu_count() or 1)
+    seed: int = 0
+    workers: int | None = None  # 0 = every core, 1 = in-process
+    budget_s: float | None = None  # per decision
+    mode: Mode = Mode.RECEDING
+    max_actions: int | None = None
+    time_limit_s: float | None = None  # bound on the whole run
+
+
+@dataclass(frozen=True)
+class RunSettings:
+    """:class:`PlanOptions` resolved against the config: every value set and valid."""
+
+    seed: int
+    workers: int  # >= 1 processes (1: in-process)
+    budget_s: float
+    mode: Mode
+    max_actions: int
+    time_limit_s: float
+
+
+def run_settings(opts: PlanOptions, cfg: Config) -> RunSettings:
+    """Fill the options not given from ``cfg.planning``; raises :class:`InputError` on a
+    value no run can use (a budget or time limit of 0 or less, negative workers)."""
+    pc = cfg.planning
+    workers = pc.workers if opts.workers is None else opts.workers
+    budget = pc.budget_s if opts.budget_s is None else opts.budget_s
+    max_actions = pc.max_actions if opts.max_actions is None else opts.max_actions
+    limit = pc.time_limit_s if opts.time_limit_s is None else opts.time_limit_s
+    if workers < 0:
+        raise InputError(f"workers {workers}: must be 0 (every core) or more")
+    if not budget > 0:
+        raise InputError(f"budget {budget} s: must be more than 0")
+    if max_actions < 1:
+        raise InputError(f"max actions {max_actions}: must be 1 or more")
+    if not limit > 0:
+        raise InputError(f"time limit {limit} s: must be more than 0")
+    n = workers if workers > 0 else (os.cpu_count() or 1)
+    return RunSettings(int(opts.seed), int(n), float(budget), Mode(opts.mode), int(max_actions), float(limit))
 
 
 PlannerFn = Callable[[Scene, Config, PlanOptions], Plan]

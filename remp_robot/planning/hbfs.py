@@ -37,11 +37,11 @@ from remp_robot.geometry.footprint import place_polygons
 from remp_robot.model.plan import Action, Plan
 from remp_robot.model.pose import interpolate_segment
 from remp_robot.model.scene import Scene
-from remp_robot.planning.api import PlanOptions, register
+from remp_robot.planning.api import PlanOptions, RunSettings, register, run_settings
 from remp_robot.planning.context import PlanningContext, draw_seed
 from remp_robot.planning.costs import straight_move_costs
 from remp_robot.planning.refine import refine_pushes
-from remp_robot.planning.parallel import DecisionPool
+from remp_robot.planning.parallel import JobPool, decide_all
 
 log = logging.getLogger(__name__)
 
@@ -222,67 +222,69 @@ def _state_key(state: np.ndarray) -> tuple:
     return tuple(q.astype(np.int64).ravel().tolist())
 
 
-def run_hbfs(scene: Scene, cfg: Config, opts: PlanOptions, refine: bool = True) -> Plan:
+def run_hbfs(scene: Scene, cfg: Config, opts: PlanOptions, refine: bool = True,
+             pool: JobPool | None = None) -> Plan:
     """Plan ``scene`` with receding-horizon parallel HBFS.
 
     ``refine``: re-plan the curved pushes of a solved plan for execution (off when the
-    plan only seeds another planner)."""
+    plan only seeds another planner).  ``pool``: workers to use (e.g. PMMR's, for its
+    warm start); by default the run starts and ends its own."""
+    if pool is None:
+        run = run_settings(opts, cfg)
+        with JobPool(scene, cfg, run.workers) as own:
+            return _run_hbfs(scene, cfg, run, refine, own)
+    return _run_hbfs(scene, cfg, run_settings(opts, cfg), refine, pool)
+
+
+def _run_hbfs(scene: Scene, cfg: Config, run: RunSettings, refine: bool, pool: JobPool) -> Plan:
     t0 = time.monotonic()
-    max_actions = opts.max_actions or cfg.hbfs.max_actions
-    budget = opts.budget_s or cfg.hbfs.decision_budget_s
-    ctx = PlanningContext(scene, cfg)
+    hard = t0 + run.time_limit_s
+    ctx = pool.ctx or PlanningContext(scene, cfg)
     state = scene.start_state
     actions: list[Action] = []
     visited = {_state_key(state)}
     status = "max_actions"
-    root_seq = np.random.SeedSequence(opts.seed)
-    workers = opts.workers or cfg.hbfs.workers or opts.n_workers
-    with DecisionPool(decide, scene, cfg, workers) as pool:
-        for step in range(max_actions):
-            if ctx.model.at_goal_mask(state).all():
-                break
-            if opts.time_limit_s is not None and time.monotonic() - t0 >= opts.time_limit_s:
-                status = "time_limit"
-                break
-            deadline = time.monotonic() + budget
-            if opts.time_limit_s is not None:
-                deadline = min(deadline, t0 + opts.time_limit_s)
-            chosen = None
-            for random_only in (False, True):
-                if random_only:  # a fresh (bounded) budget for the fallback
-                    deadline = time.monotonic() + budget
-                    if opts.time_limit_s is not None:
-                        deadline = min(deadline, t0 + opts.time_limit_s)
-                seeds = root_seq.spawn(1)[0].spawn(workers)
-                answers = pool.decide(state, seeds, deadline, random_only=random_only)
-                ranked = sorted((c for ans in answers for c in ans), key=lambda c: c.key)
-                for c in ranked:
-                    nxt = state.copy()
-                    nxt[scene.index(c.action.object_id)] = c.action.end
-                    if _state_key(nxt) not in visited:
-                        chosen, state = c, nxt
-                        break
-                if chosen is not None:
+    root_seq = np.random.SeedSequence(run.seed)
+    workers = pool.workers
+    for step in range(run.max_actions):
+        if ctx.model.at_goal_mask(state).all():
+            break
+        if time.monotonic() >= hard:
+            status = "time_limit"
+            break
+        chosen = None
+        for random_only in (False, True):
+            # a fresh (bounded) budget for the fallback
+            deadline = min(time.monotonic() + run.budget_s, hard)
+            seeds = root_seq.spawn(1)[0].spawn(workers)
+            answers = decide_all(pool, decide, state, seeds, deadline, random_only=random_only)
+            ranked = sorted((c for ans in answers for c in ans), key=lambda c: c.key)
+            for c in ranked:
+                nxt = state.copy()
+                nxt[scene.index(c.action.object_id)] = c.action.end
+                if _state_key(nxt) not in visited:
+                    chosen, state = c, nxt
                     break
-            if chosen is None:
-                status = "stuck"
-                log.info("hbfs: no new action at step %d", step)
+            if chosen is not None:
                 break
-            visited.add(_state_key(state))
-            actions.append(chosen.action)
-            log.debug("hbfs step %d: tier %d %s %s", step, chosen.tier, chosen.action.object_id,
-                      chosen.action.primitive.value)
+        if chosen is None:
+            status = "time_limit" if time.monotonic() >= hard else "stuck"
+            log.info("hbfs: no new action at step %d", step)
+            break
+        visited.add(_state_key(state))
+        actions.append(chosen.action)
+        log.debug("hbfs step %d: tier %d %s %s", step, chosen.tier, chosen.action.object_id,
+                  chosen.action.primitive.value)
     solved = bool(ctx.model.at_goal_mask(state).all())
     if solved and refine:
-        limit = None if opts.time_limit_s is None else t0 + opts.time_limit_s
-        actions = refine_pushes(ctx, scene, actions, opts.seed, deadline=limit)
+        actions = refine_pushes(ctx, scene, actions, run.seed, deadline=hard)
     if solved:
         status = "solved"
     return Plan(
         scene=scene.name, planner="hbfs", solved=solved, actions=actions,
         plan_time_s=time.monotonic() - t0,
         robot_time_s=ctx.robot_time.plan_time(actions),
-        extra={"status": status, "seed": opts.seed, "workers": workers},
+        extra={"status": status, "seed": run.seed, "workers": workers},
     )
 
 

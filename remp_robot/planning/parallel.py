@@ -1,7 +1,7 @@
 """Worker processes for the planners, each with its own :class:`PlanningContext`.
 
-OMPL objects cannot cross processes, so every worker builds the context once (fork
-start method, initializer) and runs jobs ``fn(ctx, *args)``.
+OMPL objects cannot cross processes, so every worker builds the context once and runs
+jobs ``fn(ctx, *args)`` sent to it over its own pipe.
 
 * :class:`JobPool`: asynchronous jobs returning futures (PMMR's simulations).
 * :class:`DecisionPool`: one decision function run once per seed, all in parallel
@@ -10,14 +10,44 @@ start method, initializer) and runs jobs ``fn(ctx, *args)``.
 
 With one worker everything runs in-process (no pool), which keeps ``--workers 1``
 runs reproducible for a seed.
+
+Hygiene (no worker outlives the process that started it, whatever ends that process):
+
+* Workers are started eagerly in ``__enter__`` by the calling thread, and each has its
+  own duplex pipe; nothing is shared between workers (no common call queue, no feeder
+  threads), so a worker's pipe reaches end-of-file as soon as the parent is gone.
+  Forked workers close the parent-side pipe ends of their siblings they inherited.
+* Workers are forked only while the process runs no other Python thread (native
+  BLAS threads register their own fork handlers); otherwise they are started as fresh
+  interpreters (``python -c ...``, only their pipe passed), which is safe whatever
+  threads run.  Either way they are direct children of the planner's process.
+* Every worker asks the kernel for SIGKILL when its parent dies
+  (``prctl(PR_SET_PDEATHSIG)`` through ctypes) and also watches its parent's pid
+  from a thread, as a fallback where prctl is not available.
+* Workers ignore SIGINT (Ctrl-C reaches the whole process group; the parent decides).
+* ``__exit__`` ends every worker within a bound: idle ones are told to stop, busy ones
+  (a result nobody waits for any more) are killed, and each is joined with a timeout.
+
+There are no threads in the parent: results are read from the pipes while the caller
+waits on them (:meth:`JobPool.wait`, ``Future.result`` through :meth:`JobPool.result`).
 """
 from __future__ import annotations
 
+import ctypes
+import itertools
 import logging
 import multiprocessing as mp
+import multiprocessing.connection as mpc
+import os
+import signal
+import socket
+import subprocess
+import sys
+import threading
 import time
-from collections.abc import Callable
-from concurrent.futures import Future, ProcessPoolExecutor, TimeoutError as FutureTimeout
+from collections import deque
+from collections.abc import Callable, Iterable
+from concurrent.futures import Future
 
 import numpy as np
 
@@ -27,17 +57,158 @@ from remp_robot.planning.context import PlanningContext
 
 log = logging.getLogger(__name__)
 
-_worker_ctx: PlanningContext | None = None  # one per worker process, set by the initializer
+PR_SET_PDEATHSIG = 1
+PARENT_POLL_S = 0.2  # the parent-pid watch's period
+STOP_JOIN_S = 1.0  # how long an idle worker may take to stop before it is killed
+KILL_JOIN_S = 2.0
 
 
-def _init_worker(scene: Scene, cfg: Config) -> None:
-    global _worker_ctx
-    _worker_ctx = PlanningContext(scene, cfg)
+class WorkerError(RuntimeError):
+    """A job raised in a worker (the message names the original error)."""
 
 
-def _call(fn: Callable, args: tuple):
-    assert _worker_ctx is not None
-    return fn(_worker_ctx, *args)
+# ---------------------------------------------------------------------- worker side
+def _die_with_parent(parent_pid: int) -> None:
+    """SIGKILL this process when its parent dies: prctl, plus a pid watch as fallback."""
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(PR_SET_PDEATHSIG, int(signal.SIGKILL), 0, 0, 0)
+    except (OSError, AttributeError):  # not Linux: the watch below still holds
+        pass
+    if os.getppid() != parent_pid:  # the parent died before prctl took effect
+        os._exit(0)
+
+    def watch() -> None:
+        while True:
+            time.sleep(PARENT_POLL_S)
+            if os.getppid() != parent_pid:
+                os._exit(0)
+
+    threading.Thread(target=watch, name="parent-watch", daemon=True).start()
+
+
+def _serve(conn, scene: Scene, cfg: Config, parent_pid: int) -> None:
+    """A worker: build the context, then run ``(job_id, fn, args)`` until told to stop."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    try:  # a worker writes nothing to the caller's stdout (it may be one JSON object)
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, 1)
+        os.close(devnull)
+    except OSError:
+        pass
+    _die_with_parent(parent_pid)
+    ctx = PlanningContext(scene, cfg)
+    while True:
+        try:
+            msg = conn.recv()
+        except (EOFError, OSError):
+            break  # the parent is gone or closed the pipe
+        if msg is None:
+            break
+        job_id, fn, args = msg
+        try:
+            out = ("ok", fn(ctx, *args))
+        except Exception as e:  # noqa: BLE001 - reported to the caller, never lost
+            out = ("error", f"{type(e).__name__}: {e}")
+        try:
+            conn.send((job_id, out))
+        except (BrokenPipeError, OSError):
+            break
+    conn.close()
+
+
+def _forked_main(conn, scene: Scene, cfg: Config, parent_pid: int, close_fds: tuple[int, ...]) -> None:
+    for fd in close_fds:  # siblings' parent-side pipe ends inherited through fork
+        try:
+            os.close(fd)
+        except OSError:
+            pass
+    _serve(conn, scene, cfg, parent_pid)
+
+
+def spawned_main(fd: int) -> None:
+    """Entry of a worker started as a fresh interpreter: its set-up comes over the pipe."""
+    conn = mpc.Connection(fd)
+    try:
+        scene, cfg, parent_pid = conn.recv()
+    except (EOFError, OSError):
+        return
+    _serve(conn, scene, cfg, parent_pid)
+
+
+def _can_fork() -> bool:
+    """Forking is safe while no other Python thread runs (see the module docstring)."""
+    return threading.active_count() == 1 and "fork" in mp.get_all_start_methods()
+
+
+# ---------------------------------------------------------------------- parent side
+class _Worker:
+    """One worker process (forked ``mp.Process`` or spawned ``Popen``) and its pipe end."""
+
+    def __init__(self, proc, conn):
+        self.proc = proc
+        self.conn = conn
+        self.job: int | None = None  # the job it is running
+
+    @property
+    def pid(self) -> int:
+        return self.proc.pid
+
+    def alive(self) -> bool:
+        return self.proc.poll() is None if isinstance(self.proc, subprocess.Popen) else self.proc.is_alive()
+
+    def kill(self) -> None:
+        try:
+            self.proc.kill()
+        except (ProcessLookupError, OSError):
+            pass
+
+    def join(self, timeout: float) -> None:
+        if isinstance(self.proc, subprocess.Popen):
+            try:
+                self.proc.wait(timeout=max(0.0, timeout))
+            except subprocess.TimeoutExpired:
+                pass
+        else:
+            self.proc.join(timeout=max(0.0, timeout))
+
+    @property
+    def exitcode(self):
+        return self.proc.returncode if isinstance(self.proc, subprocess.Popen) else self.proc.exitcode
+
+    def release(self) -> None:
+        self.conn.close()
+        if not isinstance(self.proc, subprocess.Popen):
+            try:
+                self.proc.close()
+            except ValueError:  # still running after SIGKILL and the join bound: very unlikely
+                log.error("planner worker %s survived SIGKILL", self.pid)
+
+
+def _fork_worker(scene: Scene, cfg: Config, inherited: list[int]) -> _Worker:
+    mpctx = mp.get_context("fork")
+    parent_end, child_end = mpctx.Pipe(duplex=True)
+    close = tuple(inherited) + (parent_end.fileno(),)
+    proc = mpctx.Process(target=_forked_main, name="remp-planner-worker", daemon=True,
+                         args=(child_end, scene, cfg, os.getpid(), close))
+    proc.start()
+    child_end.close()
+    return _Worker(proc, parent_end)
+
+
+def _spawn_worker(scene: Scene, cfg: Config) -> _Worker:
+    a, b = socket.socketpair()
+    try:
+        fd = b.fileno()
+        code = f"from remp_robot.planning.parallel import spawned_main; spawned_main({fd})"
+        proc = subprocess.Popen([sys.executable, "-c", code], pass_fds=(fd,), stdin=subprocess.DEVNULL,
+                                stdout=subprocess.DEVNULL, close_fds=True)
+    finally:
+        b.close()
+    conn = mpc.Connection(a.detach())
+    conn.send((scene, cfg, os.getpid()))
+    return _Worker(proc, conn)
 
 
 class JobPool:
@@ -45,6 +216,7 @@ class JobPool:
 
     ``submit`` returns a :class:`concurrent.futures.Future`; with one worker the job
     runs at once in-process and the future is already done (reproducible order).
+    Results arrive while the caller waits: use :meth:`wait` / :meth:`result`.
     """
 
     def __init__(self, scene: Scene, cfg: Config, workers: int):
@@ -52,32 +224,157 @@ class JobPool:
         self.cfg = cfg
         self.workers = max(1, int(workers))
         self.ctx: PlanningContext | None = None
-        self._pool: ProcessPoolExecutor | None = None
+        self._procs: list[_Worker] = []
+        self._queue: deque = deque()  # (job_id, fn, args) waiting for a free worker
+        self._futures: dict[int, Future] = {}
+        self._ids = itertools.count()
+        self.start_method: str | None = None  # fork or spawn
 
+    # ------------------------------------------------------------------ life cycle
     def __enter__(self) -> "JobPool":
         if self.workers == 1:
             self.ctx = PlanningContext(self.scene, self.cfg)
-        else:
-            self._pool = ProcessPoolExecutor(
-                max_workers=self.workers, mp_context=mp.get_context("fork"),
-                initializer=_init_worker, initargs=(self.scene, self.cfg),
-            )
+            return self
+        self.start_method = "fork" if _can_fork() else "spawn"
+        try:
+            for _ in range(self.workers):
+                if self.start_method == "fork":
+                    self._procs.append(_fork_worker(self.scene, self.cfg, [w.conn.fileno() for w in self._procs]))
+                else:
+                    self._procs.append(_spawn_worker(self.scene, self.cfg))
+        except BaseException:
+            self.close()
+            raise
+        log.debug("planner pool: %d workers (%s)", self.workers, self.start_method)
         return self
 
     def __exit__(self, *exc) -> None:
-        if self._pool is not None:
-            self._pool.shutdown(wait=False, cancel_futures=True)
-            self._pool = None
+        self.close()
 
+    def close(self) -> None:
+        """End every worker within a bound (see the module docstring)."""
+        procs, self._procs = self._procs, []
+        for w in procs:
+            if w.job is None:
+                try:
+                    w.conn.send(None)
+                except (BrokenPipeError, OSError):
+                    pass
+            else:
+                w.kill()  # busy with a result nobody waits for
+        deadline = time.monotonic() + STOP_JOIN_S
+        for w in procs:
+            w.join(deadline - time.monotonic())
+        for w in procs:
+            if w.alive():
+                log.debug("planner worker %s did not stop; killing it", w.pid)
+                w.kill()
+                w.join(KILL_JOIN_S)
+            w.release()
+        for fut in self._futures.values():
+            fut.cancel()
+        self._futures.clear()
+        self._queue.clear()
+
+    # ------------------------------------------------------------------ jobs
     def submit(self, fn: Callable, *args) -> Future:
-        if self._pool is not None:
-            return self._pool.submit(_call, fn, args)
         fut: Future = Future()
-        try:
-            fut.set_result(fn(self.ctx, *args))
-        except Exception as e:  # surfaced by fut.result(), as from a worker
-            fut.set_exception(e)
+        if not self._procs:
+            if self.ctx is None:
+                raise RuntimeError("JobPool used outside its `with` block")
+            try:
+                fut.set_result(fn(self.ctx, *args))
+            except Exception as e:  # surfaced by fut.result(), as from a worker
+                fut.set_exception(e)
+            return fut
+        job_id = next(self._ids)
+        self._futures[job_id] = fut
+        self._queue.append((job_id, fn, args))
+        self._dispatch()
         return fut
+
+    def _dispatch(self) -> None:
+        for w in self._procs:
+            if not self._queue:
+                return
+            if w.job is None:
+                job_id, fn, args = self._queue.popleft()
+                if self._futures.get(job_id) is None or self._futures[job_id].cancelled():
+                    self._futures.pop(job_id, None)
+                    continue
+                try:
+                    w.conn.send((job_id, fn, args))
+                    w.job = job_id
+                except (BrokenPipeError, OSError) as e:
+                    self._fail(job_id, WorkerError(f"planner worker {w.pid} is gone ({e})"))
+
+    def _fail(self, job_id: int, err: BaseException) -> None:
+        fut = self._futures.pop(job_id, None)
+        if fut is not None and not fut.done():
+            fut.set_exception(err)
+
+    def pump(self, timeout: float) -> None:
+        """Read the results that arrive within ``timeout`` seconds (at least one wait)."""
+        busy = [w for w in self._procs if w.job is not None]
+        if not busy:
+            return
+        ready = mpc.wait([w.conn for w in busy], timeout=max(0.0, timeout))
+        for w in busy:
+            if w.conn not in ready:
+                continue
+            job_id = w.job
+            try:
+                got_id, (kind, value) = w.conn.recv()
+            except (EOFError, OSError) as e:
+                w.job = None
+                self._procs.remove(w)  # a dead worker takes no more jobs
+                w.join(0.1)
+                self._fail(job_id, WorkerError(f"planner worker {w.pid} died "
+                                               f"(exit code {w.exitcode}): {type(e).__name__}"))
+                w.release()
+                continue
+            w.job = None
+            fut = self._futures.pop(got_id, None)
+            if fut is None or fut.cancelled():
+                continue
+            if kind == "ok":
+                fut.set_result(value)
+            else:
+                fut.set_exception(WorkerError(value))
+        if not self._procs:
+            for job_id, *_ in list(self._queue):
+                self._fail(job_id, WorkerError("every planner worker died"))
+            self._queue.clear()
+        self._dispatch()
+
+    def wait(self, futures: Iterable[Future], timeout: float) -> set[Future]:
+        """Wait up to ``timeout`` seconds for at least one of ``futures``; returns the done ones."""
+        futures = list(futures)
+        deadline = time.monotonic() + max(0.0, timeout)
+        while True:
+            done = {f for f in futures if f.done()}
+            left = deadline - time.monotonic()
+            if done or left <= 0 or not futures:
+                return done
+            self.pump(left)
+
+    def result(self, fut: Future, timeout: float):
+        """``fut.result()`` within ``timeout`` seconds (``TimeoutError`` after it)."""
+        if not self.wait([fut], timeout):
+            raise TimeoutError("no result within the bound")
+        return fut.result()
+
+    def cancel(self, fut: Future) -> None:
+        """Forget ``fut``: a queued job never runs, a running one's result is dropped."""
+        fut.cancel()
+        for job_id, f in list(self._futures.items()):
+            if f is fut:
+                self._futures.pop(job_id)
+                break
+
+    @property
+    def pids(self) -> list[int]:
+        return [w.pid for w in self._procs]
 
 
 def _decide(ctx: PlanningContext, fn: Callable, state: np.ndarray, seed: np.random.SeedSequence,
@@ -85,6 +382,28 @@ def _decide(ctx: PlanningContext, fn: Callable, state: np.ndarray, seed: np.rand
     # Deadlines cross processes as wall-clock times (monotonic clocks are per process).
     deadline = time.monotonic() + (deadline_wall - time.time())
     return fn(ctx, state, np.random.default_rng(seed), deadline, **kwargs)
+
+
+def decide_all(pool: JobPool, fn: Callable, state: np.ndarray, seeds: list[np.random.SeedSequence],
+               deadline: float, **kwargs) -> list:
+    """``fn(ctx, state, rng, deadline, **kwargs)`` once per worker, each with its own seed.
+
+    One answer per worker; a worker that fails or overruns the deadline by more than
+    a second gives ``[]``."""
+    wall = time.time() + (deadline - time.monotonic())
+    futures = [pool.submit(_decide, fn, state, s, wall, kwargs) for s in seeds[: pool.workers]]
+    out = []
+    for f in futures:
+        try:
+            out.append(pool.result(f, max(0.0, deadline - time.monotonic()) + 1.0))
+        except TimeoutError:
+            log.warning("a search worker overran its deadline; its answer is dropped")
+            pool.cancel(f)
+            out.append([])
+        except Exception as e:  # a crashed worker or a raised error
+            log.error("a search worker failed (%s: %s); its answer is dropped", type(e).__name__, e)
+            out.append([])
+    return out
 
 
 class DecisionPool(JobPool):
@@ -96,18 +415,5 @@ class DecisionPool(JobPool):
 
     def decide(self, state: np.ndarray, seeds: list[np.random.SeedSequence], deadline: float,
                **kwargs) -> list:
-        wall = time.time() + (deadline - time.monotonic())
-        futures = [self.submit(_decide, self.fn, state, s, wall, kwargs) for s in seeds[: self.workers]]
-        out = []
-        for f in futures:
-            try:
-                out.append(f.result(timeout=max(0.0, deadline - time.monotonic()) + 1.0))
-            except FutureTimeout:
-                log.warning("a search worker overran its deadline; its answer is dropped")
-                f.cancel()
-                out.append([])
-            except Exception as e:  # a crashed worker (e.g. BrokenProcessPool) or a raised error
-                log.error("a search worker failed (%s: %s); its answer is dropped", type(e).__name__, e,
-                          exc_info=e)
-                out.append([])
-        return out
+        return decide_all(self, self.fn, state, seeds, deadline, **kwargs)
+

@@ -273,8 +273,8 @@ def replay_session(session: Session, cfg: Config | None = None, *, plan: bool = 
                 diffs.append(Difference(k, "plan", "the replayed state has overlapping objects: no plan"))
             else:
                 seed = st.plan_msg.get("seed")
-                opts = PlanOptions(seed=int(seed) if isinstance(seed, int) else cfg.seed, workers=cfg.loop.workers,
-                                   budget_s=cfg.loop.budget_s, max_actions=cfg.loop.max_actions - k)
+                opts = PlanOptions(seed=int(seed) if isinstance(seed, int) else cfg.seed,
+                                   max_actions=cfg.planning.max_actions - k)
                 tic = time.perf_counter()
                 try:
                     new_plan = plan_scene(scene.with_start(plan_state), cfg.loop.planner, cfg, opts)

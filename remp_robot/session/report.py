@@ -156,7 +156,7 @@ def write_report(session: Session, out: str | Path) -> Path:
                               + (f" (a step was cut off: {session.partial_step})" if session.partial_step is not None
                                  else "")),
           ("duration", _fmt_s(session.duration_s)),
-          ("planner", f"{html.escape(cfg.loop.planner)}, budget {cfg.loop.budget_s} s, {cfg.loop.workers} workers"),
+          ("planner", f"{html.escape(cfg.loop.planner)}, budget {cfg.planning.budget_s} s, {cfg.planning.workers} workers"),
           ("perception", f"{html.escape(cfg.perception.segmenter)} segmenter, {cfg.perception.resolution_m * 1e3:g} "
                          f"mm/px; camera {cfg.camera.width}×{cfg.camera.height}"),
           ("tolerance", f"{tol_m * 1e3:g} mm, {math.degrees(tol_rad):g}°"),

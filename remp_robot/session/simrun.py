@@ -22,7 +22,7 @@ def record_sim_run(case: str | Path, out_dir: str | Path, cfg: Config, *, seed: 
                    fsync: bool = True, strict: bool = True):
     """Run the loop on ``case`` in the sim and record it to ``out_dir``; returns
     ``(LoopResult, SessionRecorder)``."""
-    from remp_robot.backends.sim.cell import SimCell
+    from remp_robot.backends.cell import make_cell
     from remp_robot.execution.survey import go_to_survey, grab_frame
     from remp_robot.geometry.scene_rules import load_scene
     from remp_robot.loop.percept import PerceptPlanActLoop
@@ -30,7 +30,7 @@ def record_sim_run(case: str | Path, out_dir: str | Path, cfg: Config, *, seed: 
 
     seed = cfg.seed if seed is None else seed
     scene = load_scene(case)
-    with SimCell(scene, cfg, state=scene.goal_state, seed=cfg.seed + 1) as cell:  # as `capture` does
+    with make_cell("sim", cfg, scene=scene, state=scene.goal_state, seed=cfg.seed + 1) as cell:  # as `capture` does
         res = go_to_survey(cell.robot, cfg, scene.workspace)
         if not res.ok:
             raise RuntimeError(f"survey pose not reached: {res.message}")
@@ -40,7 +40,7 @@ def record_sim_run(case: str | Path, out_dir: str | Path, cfg: Config, *, seed: 
                           calibration_dir=calibration_dir, fsync=fsync, strict=strict,
                           meta={"backend": "sim", "case": str(case)})
     try:
-        with SimCell(scene, cfg, seed=seed) as cell:
+        with make_cell("sim", cfg, scene=scene, seed=seed) as cell:
             loop = PerceptPlanActLoop(cell.robot, cell.gripper, cell.camera, cfg, goal_view, scene.workspace,
                                       declared=scene, seed=seed, name=scene.name, on_step=rec.on_step)
             result = loop.run()

@@ -1,4 +1,4 @@
-"""The safety fence (SafeRobot) and the dry-run robot."""
+"""The safety fence (SafeRobot) around any robot, and the dry-run robot."""
 from __future__ import annotations
 
 import math
@@ -7,20 +7,22 @@ import numpy as np
 import pytest
 
 from remp_robot.backends.commands import MoveJoints, MoveLinear, Status
-from remp_robot.config import Config
+from remp_robot.backends.dryrun import DryRunRobot
+from remp_robot.backends.safety import Fence, SafeRobot
+from remp_robot.config import Config, FenceConfig, with_overrides
 from remp_robot.errors import ConfigError
-from remp_robot.execution.fence import DryRunRobot, FenceSettings, SafeRobot, ur5e_tcp_fk
+from remp_robot.model.robot import UR5E
 from remp_robot.model.transform import T_to_pose6, make_T, rot_z
 
 DOWN = (0.0, math.pi, 0.0)  # tool pointing down (rotation vector)
 EYE = tuple(tuple(r) for r in np.eye(4))
 
 
-def box(**kw) -> FenceSettings:
-    return FenceSettings(EYE, (-0.2, -0.05, -0.1), (0.2, 0.05, 0.1), **kw)
+def box(tool_points_in_tcp=((0.0, 0.0, 0.0),), **limits) -> Fence:
+    return Fence(EYE, (-0.2, -0.05, -0.1), (0.2, 0.05, 0.1), FenceConfig(**limits), tool_points_in_tcp)
 
 
-def guarded(settings: FenceSettings, start=(0.0, 0.0, 0.0, 0.0, 0.0, 0.0), fk=None):
+def guarded(settings: Fence, start=(0.0, 0.0, 0.0, 0.0, 0.0, 0.0), fk=None):
     inner = DryRunRobot(tcp_pose0=start)
     inner.connect()
     return SafeRobot(inner, settings, fk=fk), inner
@@ -77,8 +79,8 @@ def test_a_start_outside_the_box_may_come_back_in():
 def test_workspace_box_and_joint_moves_through_the_ur5e_model():
     cfg = Config()
     cell = cfg.cell
-    s = FenceSettings.from_workspace(0.78, 0.52, cell.workspace_in_base, cell.fence_margin_m, cell.fence_max_z_m)
-    fk = ur5e_tcp_fk(cell.tcp_length_m)
+    s = Fence.around_table(cfg)
+    fk = UR5E.with_tool(cell.tcp_length_m).fk_tcp
     home = np.array(cell.home_q)
     robot, inner = guarded(s, start=tuple(T_to_pose6(fk(home))), fk=fk)
     inner._q = home.copy()
@@ -93,13 +95,21 @@ def test_workspace_box_and_joint_moves_through_the_ur5e_model():
     assert robot.move_linear(far).status is Status.FENCE
 
 
-def test_fence_settings_validate():
+def test_the_cell_fence_is_the_configured_table_grown_by_the_margin():
+    cfg = with_overrides(Config(), {"cell": {"workspace_size_m": [1.0, 0.6], "fence_margin_m": 0.05,
+                                             "fence_max_z_m": 0.3}})
+    f = Fence.around_table(cfg)
+    assert f.lo.tolist() == [-0.05, -0.05, cfg.fence.min_z_m] and f.hi.tolist() == [1.05, 0.65, 0.3]
+    assert np.allclose(f.T_box_in_base[:3, 3], cfg.cell.workspace_in_base[:3])
+
+
+def test_fence_boxes_validate():
     with pytest.raises(ConfigError, match="lo < hi"):
-        FenceSettings(EYE, (0, 0, 0), (1, 0, 1))
+        Fence(EYE, (0, 0, 0), (1, 0, 1))
 
 
 def test_dry_run_records_and_reports_the_last_commanded_pose():
-    fk = ur5e_tcp_fk(0.16)
+    fk = UR5E.with_tool(0.16).fk_tcp
     robot = DryRunRobot(fk=fk)
     with robot:
         a = MoveLinear(((0.4, -0.1, 0.2) + DOWN,))

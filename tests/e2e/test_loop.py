@@ -117,3 +117,19 @@ def test_ur_backend_refusals_are_clear(goal_photo):
                    "--set", "ur.timeout_s=1.0", "--yes", "--no-record"])
     assert res.exit_code == 2, res.output
     assert "127.0.0.1" in res.output and "Traceback" not in res.output
+
+
+def test_a_low_fence_refuses_the_sim_survey_before_anything_moves(goal_photo):
+    res = _invoke(["run", "--goal", str(goal_photo), "--backend", "sim", "--scene", str(CASE),
+                   "--set", "cell.fence_max_z_m=0.2", "--no-record", "--json"])
+    assert res.exit_code == 1, res.output
+    out = json.loads(res.stdout)
+    assert out["actions"] == 0 and out["steps"] == 0
+    assert "survey move: fence: refused by the safety fence" in out["stopped"] and "z max face" in out["stopped"]
+
+
+def test_a_goal_photo_for_another_table_is_refused(goal_photo):
+    res = _invoke(["run", "--goal", str(goal_photo), "--backend", "sim", "--scene", str(CASE),
+                   "--set", "cell.workspace_size_m=[1.0,0.6]", "--no-record"])
+    assert res.exit_code == 2, res.output
+    assert "is for a 0.78 x 0.52 m table, the cell's is 1 x 0.6 m (cell.workspace_size_m)" in res.output

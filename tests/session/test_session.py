@@ -26,7 +26,7 @@ ROOT = Path(__file__).resolve().parents[2]
 SAMPLE = ROOT / "recordings" / "sample-4.1"
 CASE = DATA / "paper40-4.1.json"
 SMALL = ["camera.width=848", "camera.height=480", "camera.fx=424", "camera.fy=424", "camera.cx=424",
-         "camera.cy=240", "loop.planner=hbfs", "loop.workers=1"]
+         "camera.cy=240", "loop.planner=hbfs", "planning.workers=1"]
 
 
 def _invoke(args):

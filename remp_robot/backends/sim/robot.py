@@ -17,7 +17,7 @@ import pybullet as p
 from remp_robot.backends.commands import CommandResult, MoveJoints, MoveLinear, Status
 from remp_robot.backends.interfaces import Robot, RobotState, Watch
 from remp_robot.backends.sim.trajectory import CartesianPath, joint_profile
-from remp_robot.backends.sim.ur5e import JOINT_SPEED_RAD_S
+from remp_robot.model.robot import UR5E
 from remp_robot.backends.sim.world import SimWorld
 from remp_robot.model.transform import T_to_pose6, make_T, matrix_to_quat_xyzw, pose6_to_T
 
@@ -126,7 +126,7 @@ class SimRobot(Robot):
             if isinstance(target, str):
                 return CommandResult(Status.UNREACHABLE, w.time_s - t0, target)
             qd = (target - q_prev) / w.dt
-            if np.abs(qd).max() > 1.5 * JOINT_SPEED_RAD_S:
+            if np.abs(qd).max() > 1.5 * UR5E.joint_speed_rad_s:
                 return CommandResult(Status.UNREACHABLE, w.time_s - t0,
                                      f"joint speed {np.abs(qd).max():.2f} rad/s needed (a singularity on the path)")
             self._q_cmd, self._qd_cmd = target, (qd if k <= n else np.zeros(6))
@@ -156,7 +156,7 @@ class SimRobot(Robot):
         self._require()
         q0 = self._q()
         q1 = np.asarray(cmd.q, dtype=float)
-        prof, dq = joint_profile(q0, q1, min(cmd.speed_rad_s, JOINT_SPEED_RAD_S), cmd.accel_rad_s2)
+        prof, dq = joint_profile(q0, q1, min(cmd.speed_rad_s, UR5E.joint_speed_rad_s), cmd.accel_rad_s2)
         L = max(prof.length, 1e-12)
         return self._run(lambda t: q0 + dq * (prof.s(t) / L), prof.duration, None)
 

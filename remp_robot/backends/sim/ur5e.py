@@ -1,10 +1,9 @@
-"""The UR5e's kinematics (Universal Robots' published DH parameters) and its URDF.
+"""The UR5e's URDF, written from the robot model's DH table (:data:`remp_robot.model.robot.UR5E`).
 
-No UR5e model ships with PyPI or pybullet_data, so the cell's URDF is written here from
-the DH table: joint ``i`` rotates about the z axis of DH frame ``i-1`` and the fixed
-part ``Tz(d_i) Tx(a_i) Rx(alpha_i)`` of each DH transform becomes the origin of the next
-joint, so the URDF's forward kinematics equal the DH model by construction (a test
-checks it against :func:`fk_dh`).  Collision shapes are capsules along each link's
+No UR5e model ships with PyPI or pybullet_data, so the cell's URDF is written here: joint
+``i`` rotates about the z axis of DH frame ``i-1`` and the fixed part
+``Tz(d_i) Tx(a_i) Rx(alpha_i)`` of each DH transform becomes the origin of the next joint, so the URDF's forward kinematics equal the DH model by construction (a test
+checks it against ``UR5E.fk_flange``).  Collision shapes are capsules along each link's
 kinematic segment; the VGC-10 (a box and two cups) and the D455 camera hang off the
 flange.
 """
@@ -15,33 +14,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from remp_robot.model.transform import make_T, rot_x, rot_z
+from remp_robot.model.robot import UR5E
+from remp_robot.model.transform import rot_x
 
-# Universal Robots, "DH parameters for calculations of kinematics and dynamics" (UR5e).
-DH_A = (0.0, -0.425, -0.3922, 0.0, 0.0, 0.0)
-DH_D = (0.1625, 0.0, 0.0, 0.1333, 0.0997, 0.0996)
-DH_ALPHA = (math.pi / 2, 0.0, 0.0, math.pi / 2, -math.pi / 2, 0.0)
+DH_A, DH_D, DH_ALPHA = UR5E.dh_a, UR5E.dh_d, UR5E.dh_alpha
+JOINT_LIMIT_RAD, JOINT_SPEED_RAD_S = UR5E.joint_limit_rad, UR5E.joint_speed_rad_s
 LINK_MASS_KG = (3.761, 8.058, 2.846, 1.37, 1.3, 0.365)
-JOINT_LIMIT_RAD = 2.0 * math.pi  # every joint: +-360 deg
-JOINT_SPEED_RAD_S = math.pi  # 180 deg/s on every joint
 JOINT_TORQUE_NM = (150.0, 150.0, 150.0, 28.0, 28.0, 28.0)
 LINK_RADIUS_M = (0.06, 0.054, 0.04, 0.038, 0.038, 0.032)
 JOINT_NAMES = ("shoulder_pan", "shoulder_lift", "elbow", "wrist_1", "wrist_2", "wrist_3")
-
-
-def dh_transform(theta: float, d: float, a: float, alpha: float) -> np.ndarray:
-    """Standard DH: ``Rz(theta) Tz(d) Tx(a) Rx(alpha)``."""
-    T = make_T(rot_z(theta))
-    F = make_T(rot_x(alpha), [a, 0.0, d])
-    return T @ F
-
-
-def fk_dh(q) -> np.ndarray:
-    """Flange pose in the base frame (4x4) from the DH model, for joint angles ``q`` (6,)."""
-    T = np.eye(4)
-    for i in range(6):
-        T = T @ dh_transform(float(q[i]), DH_D[i], DH_A[i], DH_ALPHA[i])
-    return T
 
 
 @dataclass(frozen=True)

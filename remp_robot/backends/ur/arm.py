@@ -37,13 +37,13 @@ import socket
 import struct
 import threading
 import time
-from dataclasses import dataclass
 from typing import Any, Callable, Protocol
 
 import numpy as np
 
 from remp_robot.backends.commands import CommandResult, MoveJoints, MoveLinear, Status
 from remp_robot.backends.interfaces import BackendError, Robot, RobotState, Watch
+from remp_robot.config import URConfig
 from remp_robot.errors import ConfigError
 from remp_robot.model.transform import matrix_to_rotvec, rotvec_to_matrix
 
@@ -64,31 +64,6 @@ ROBOT_MODES = {-1: "no_controller", 0: "disconnected", 1: "confirm_safety", 2: "
 _PROTECTIVE = {3, 5, 12, 13}
 _EMERGENCY = {6, 7, 8, 9}
 ROBOT_MODE_RUNNING = 7
-
-
-@dataclass(frozen=True)
-class URConnection:
-    """How to reach and set up the arm (config keys ``ur.*``)."""
-
-    host: str
-    timeout_s: float = 5.0               # pre-flight handshake bound (each step)
-    frequency_hz: float = -1.0           # RTDE frequency; -1: the controller's default (500 Hz on e-Series)
-    tcp_length_m: float = 0.16           # flange to the cup tips along the tool z axis
-    payload_kg: float | None = None      # None: leave the payload set on the pendant
-    payload_cog_m: tuple[float, float, float] = (0.0, 0.0, 0.05)
-    poll_s: float = 0.01
-    stop_decel_m_s2: float = 2.0         # stopL deceleration
-    stop_decel_rad_s2: float = 3.0       # stopJ deceleration
-    move_timeout_margin_s: float = 5.0
-    preflight: bool = True               # False only for tests with fake driver interfaces
-    require_remote_control: bool = True  # refuse to connect in Local mode (dashboard query)
-
-    def __post_init__(self):
-        if not self.host:
-            raise ConfigError("ur: host must be set (the robot's IP address)")
-        for k in ("timeout_s", "poll_s", "stop_decel_m_s2", "stop_decel_rad_s2", "tcp_length_m"):
-            if not getattr(self, k) > 0:
-                raise ConfigError(f"ur: {k} must be positive, got {getattr(self, k)!r}")
 
 
 class RTDEFactory(Protocol):
@@ -200,9 +175,18 @@ def _first_line(e: BaseException) -> str:
 class URRobot(Robot):
     """A :class:`Robot` on a UR e-Series controller through ur_rtde."""
 
-    def __init__(self, conn: URConnection, factory: RTDEFactory | None = None):
-        self.conn = conn
-        self.factory = factory if factory is not None else URRtdeFactory(conn.frequency_hz)
+    def __init__(self, settings: URConfig, *, tcp_length_m: float, factory: RTDEFactory | None = None,
+                 preflight: bool = True):
+        """``settings``: the config's ``ur`` section; ``tcp_length_m``: ``cell.tcp_length_m``;
+        ``preflight=False`` only for tests whose fake ``factory`` has no sockets behind it."""
+        if not settings.host:
+            raise ConfigError("--backend ur needs the robot's address: --robot-ip IP or ur.host in the config")
+        if not tcp_length_m > 0:
+            raise ConfigError(f"cell.tcp_length_m must be positive, got {tcp_length_m!r}")
+        self.settings = settings
+        self.tcp_length_m = float(tcp_length_m)
+        self.preflight = preflight
+        self.factory = factory if factory is not None else URRtdeFactory(settings.frequency_hz)
         self._rc = None          # RTDEControlInterface
         self._rr = None          # RTDEReceiveInterface
         self._control_lost = False
@@ -213,14 +197,14 @@ class URRobot(Robot):
 
     @property
     def where(self) -> str:
-        return f"robot at {self.conn.host}"
+        return f"robot at {self.settings.host}"
 
     # --- connection --------------------------------------------------------------------
     def connect(self) -> None:
         if self._connected:
             return
-        c = self.conn
-        if c.preflight:
+        c = self.settings
+        if self.preflight:
             probe_rtde(c.host, c.timeout_s)
             if c.require_remote_control:
                 remote = probe_dashboard(c.host, c.timeout_s)
@@ -230,7 +214,7 @@ class URRobot(Robot):
         self._rr = self._make("receive", self.factory.receive)
         try:
             self._rc = self._make("control", self.factory.control)
-            if not self._rc.setTcp([0.0, 0.0, c.tcp_length_m, 0.0, 0.0, 0.0]):
+            if not self._rc.setTcp([0.0, 0.0, self.tcp_length_m, 0.0, 0.0, 0.0]):
                 raise BackendError(f"{self.where}: setTcp was refused (is the control script running?)")
             if c.payload_kg is not None and not self._rc.setPayload(c.payload_kg, list(c.payload_cog_m)):
                 raise BackendError(f"{self.where}: setPayload({c.payload_kg:g} kg) was refused")
@@ -242,7 +226,7 @@ class URRobot(Robot):
 
     def _make(self, what: str, fn: Callable[[str], Any]):
         try:
-            return fn(self.conn.host)
+            return fn(self.settings.host)
         except RuntimeError as e:
             raise BackendError(f"{self.where}: the RTDE {what} interface could not connect: {_first_line(e)}") from None
 
@@ -268,8 +252,8 @@ class URRobot(Robot):
     def _reconnect_receive(self) -> bool:
         """Read-only reconnect after a lost link: pre-flight, then ``reconnect()``."""
         try:
-            if self.conn.preflight:
-                probe_rtde(self.conn.host, self.conn.timeout_s)
+            if self.preflight:
+                probe_rtde(self.settings.host, self.settings.timeout_s)
             return bool(self._rr.reconnect()) and bool(self._rr.isConnected())
         except (BackendError, RuntimeError) as e:
             log.warning("%s: read-only reconnect failed: %s", self.where, _first_line(e))
@@ -314,7 +298,7 @@ class URRobot(Robot):
         self._stop_requested.set()
         if not self._moving and self._rc is not None and not self._control_lost:
             try:
-                self._rc.stopL(self.conn.stop_decel_m_s2)
+                self._rc.stopL(self.settings.stop_decel_m_s2)
             except RuntimeError as e:
                 log.warning("%s: stopL failed: %s", self.where, _first_line(e))
 
@@ -342,9 +326,9 @@ class URRobot(Robot):
             return
         try:
             if joint:
-                self._rc.stopJ(self.conn.stop_decel_rad_s2)
+                self._rc.stopJ(self.settings.stop_decel_rad_s2)
             else:
-                self._rc.stopL(self.conn.stop_decel_m_s2)
+                self._rc.stopL(self.settings.stop_decel_m_s2)
         except Exception as e:  # ur_rtde may refuse a stop on a stopped arm; the arm is still
             log.warning("%s: stop failed: %s", self.where, _first_line(e))
 
@@ -368,7 +352,7 @@ class URRobot(Robot):
                     return CommandResult(why[0], time.monotonic() - t0, why[1])
                 return CommandResult(Status.STOPPED, time.monotonic() - t0,
                                      f"{self.where}: the controller refused the {what} (control script not running?)")
-            deadline = t0 + 2.0 * nominal_s + self.conn.move_timeout_margin_s
+            deadline = t0 + 2.0 * nominal_s + self.settings.move_timeout_margin_s
             started = False
             while True:
                 why = self._safety()
@@ -403,7 +387,7 @@ class URRobot(Robot):
                     return CommandResult(Status.TIMEOUT, time.monotonic() - t0,
                                          f"{self.where}: the {what} did not finish within "
                                          f"{deadline - t0:.1f} s (nominal {nominal_s:.1f} s); arm stopped")
-                time.sleep(self.conn.poll_s)
+                time.sleep(self.settings.poll_s)
         except RuntimeError as e:  # ur_rtde raises RuntimeError when a link dies mid-call
             self._control_lost = self._rc is None or not _safe_bool(self._rc.isConnected)
             return CommandResult(Status.CONNECTION_LOST, time.monotonic() - t0,

@@ -22,42 +22,15 @@ from __future__ import annotations
 
 import logging
 import time
-from dataclasses import dataclass
 from typing import Any, Callable
 
 import numpy as np
 
 from remp_robot.backends.interfaces import BackendError, Camera
-from remp_robot.errors import ConfigError
+from remp_robot.config import CameraConfig, RealSenseConfig
 from remp_robot.model.frame import Frame, Intrinsics
 
 log = logging.getLogger(__name__)
-
-VISUAL_PRESETS = ("custom", "default", "hand", "high_accuracy", "high_density", "medium_density")
-
-
-@dataclass(frozen=True)
-class RealSenseSettings:
-    """Config keys ``camera.realsense.*``."""
-
-    serial: str | None = None          # None: the only (first) RealSense found
-    width: int = 1280
-    height: int = 720
-    fps: int = 30
-    visual_preset: str | None = "high_accuracy"   # None: leave the device's preset
-    warmup_frames: int = 15
-    frame_timeout_s: float = 2.0
-    name: str = "d455"
-
-    def __post_init__(self):
-        if self.width <= 0 or self.height <= 0 or self.fps <= 0:
-            raise ConfigError(f"realsense: width, height and fps must be positive, got "
-                              f"{self.width}x{self.height}@{self.fps}")
-        if self.visual_preset is not None and self.visual_preset not in VISUAL_PRESETS:
-            raise ConfigError(f"realsense: visual_preset {self.visual_preset!r} is not one of {', '.join(VISUAL_PRESETS)}")
-        if self.frame_timeout_s <= 0 or self.warmup_frames < 0:
-            raise ConfigError("realsense: frame_timeout_s must be positive and warmup_frames >= 0")
-
 
 def frameset_to_frame(frames: Any, align: Any, depth_scale_m: float, camera: str) -> Frame:
     """An ``rs.composite_frame`` (depth + colour) to a :class:`Frame`, depth aligned to colour.
@@ -86,8 +59,8 @@ def frameset_to_frame(frames: Any, align: Any, depth_scale_m: float, camera: str
 class _PipelineSource:
     """The real stream: an ``rs.pipeline`` on one device."""
 
-    def __init__(self, rs, serial: str, s: RealSenseSettings):
-        self.rs, self.serial, self.s = rs, serial, s
+    def __init__(self, rs, serial: str, s: RealSenseConfig, width: int, height: int):
+        self.rs, self.serial, self.s, self.width, self.height = rs, serial, s, width, height
         self.pipe = None
 
     def start(self) -> float:
@@ -95,8 +68,8 @@ class _PipelineSource:
         self.pipe = rs.pipeline()
         cfg = rs.config()
         cfg.enable_device(self.serial)
-        cfg.enable_stream(rs.stream.depth, s.width, s.height, rs.format.z16, s.fps)
-        cfg.enable_stream(rs.stream.color, s.width, s.height, rs.format.rgb8, s.fps)
+        cfg.enable_stream(rs.stream.depth, self.width, self.height, rs.format.z16, s.fps)
+        cfg.enable_stream(rs.stream.color, self.width, self.height, rs.format.rgb8, s.fps)
         profile = self.pipe.start(cfg)
         sensor = profile.get_device().first_depth_sensor()
         if s.visual_preset is not None and sensor.supports(rs.option.visual_preset):
@@ -113,13 +86,15 @@ class _PipelineSource:
 
 
 class RealSenseCamera(Camera):
-    """A :class:`Camera` on a RealSense (D455).  ``source_factory(rs, serial, settings)``
-    may replace the pipeline (tests); it needs ``start() -> depth scale``,
+    """A :class:`Camera` on a RealSense (D455): ``settings`` is the config's ``realsense``
+    section, the resolution comes from ``camera``.  ``source_factory(rs, serial, settings,
+    width, height)`` may replace the pipeline (tests); it needs ``start() -> depth scale``,
     ``wait(timeout_ms) -> frameset`` and ``stop()``."""
 
-    def __init__(self, settings: RealSenseSettings = RealSenseSettings(),
+    def __init__(self, settings: RealSenseConfig = RealSenseConfig(), camera: CameraConfig = CameraConfig(),
                  source_factory: Callable[..., Any] | None = None, context_factory: Callable[[], Any] | None = None):
         self.settings = settings
+        self.width, self.height = camera.width, camera.height
         self._source_factory = source_factory
         self._context_factory = context_factory
         self._source = None
@@ -142,7 +117,7 @@ class RealSenseCamera(Camera):
             if s.serial is None or serial == s.serial:
                 if usb.startswith("2"):
                     log.warning("RealSense %s is on USB %s: %dx%d@%d may not be available", serial, usb,
-                                s.width, s.height, s.fps)
+                                self.width, self.height, s.fps)
                 return serial
         raise BackendError(f"RealSense {s.serial} not found; connected: "
                            + ", ".join(f"{sn} (USB {u})" for sn, u in found))
@@ -157,11 +132,11 @@ class RealSenseCamera(Camera):
             raise BackendError("pyrealsense2 is not installed: pip install pyrealsense2") from None
         self.serial = self._find_device(rs)
         factory = self._source_factory or _PipelineSource
-        source = factory(rs, self.serial, s)
+        source = factory(rs, self.serial, s, self.width, self.height)
         try:
             self.depth_scale_m = source.start()
         except RuntimeError as e:
-            raise BackendError(f"RealSense {self.serial}: cannot start depth + colour at {s.width}x{s.height}@{s.fps}: "
+            raise BackendError(f"RealSense {self.serial}: cannot start depth + colour at {self.width}x{self.height}@{s.fps}: "
                                f"{str(e).strip()}") from None
         self._source = source
         self._align = rs.align(rs.stream.color)

@@ -23,7 +23,7 @@ address hex      register                     access value
 The actual vacuum is in per mille, not in % like the set point ("extra accuracy is
 desirable on the actual vacuum", the guide says); ``vacuum_scale_pct`` (0.1) converts.
 Every address, the unit id and the scale are settings (:class:`VGC10Registers`,
-:class:`VGC10Settings`), in case a Compute Box firmware maps the tool elsewhere.
+:class:`~remp_robot.config.VGC10Config`), in case a Compute Box firmware maps the tool elsewhere.
 
 These are protocol addresses (the number sent on the wire).  pymodbus's old
 ``ModbusSequentialDataBlock`` stores register ``n`` at block address ``n + 1``; the
@@ -49,7 +49,7 @@ from typing import Any, Callable
 
 from remp_robot.backends.commands import CommandResult, Status, VacuumCommand
 from remp_robot.backends.interfaces import BackendError, Gripper
-from remp_robot.errors import ConfigError
+from remp_robot.config import GripperConfig, VGC10Config
 
 log = logging.getLogger(__name__)
 
@@ -67,46 +67,6 @@ def control_word(mode: int, vacuum_pct: float) -> int:
     return ((mode & 0xFF) << 8) | (int(round(vacuum_pct)) & 0xFF if mode == MODE_GRIP else 0)
 
 
-@dataclass(frozen=True)
-class VGC10Registers:
-    command_a: int = 0
-    command_b: int = 1
-    current_limit: int = 2
-    vacuum_a: int = 258
-    vacuum_b: int = 259
-
-
-@dataclass(frozen=True)
-class VGC10Settings:
-    host: str = "192.168.1.1"
-    port: int = 502
-    unit_id: int = 65
-    timeout_s: float = 0.3            # per Modbus request and the TCP connect (no retries: a grip watch must not stall a move)
-    confirm_pct: float = 40.0         # vacuum that confirms a grip
-    hold_pct: float | None = None     # below this a held grip is lost (None: confirm_pct)
-    confirm_timeout_s: float = 1.0
-    release_pct: float = 5.0          # a release is done once every channel is below this
-    release_timeout_s: float = 1.0
-    poll_s: float = 0.02
-    vacuum_scale_pct: float = 0.1     # register units (1/1000 relative vacuum) -> %
-    registers: VGC10Registers = field(default_factory=VGC10Registers)
-
-    def __post_init__(self):
-        if not self.host:
-            raise ConfigError("vgc10: host must be set (the Compute Box's address, default 192.168.1.1)")
-        if not (0 < self.port < 65536) or not (0 <= self.unit_id <= 255):
-            raise ConfigError(f"vgc10: port {self.port} / unit id {self.unit_id} out of range")
-        if not (0 < self.confirm_pct <= MAX_VACUUM_PCT):
-            raise ConfigError(f"vgc10: confirm_pct must be in (0, {MAX_VACUUM_PCT:g}]")
-        for k in ("timeout_s", "confirm_timeout_s", "release_timeout_s", "poll_s", "vacuum_scale_pct"):
-            if not getattr(self, k) > 0:
-                raise ConfigError(f"vgc10: {k} must be positive")
-
-    @property
-    def hold_level_pct(self) -> float:
-        return self.confirm_pct if self.hold_pct is None else self.hold_pct
-
-
 class VGC10Gripper(Gripper):
     """A :class:`Gripper` on a VGC10 behind an OnRobot Compute Box (Modbus TCP).
 
@@ -115,8 +75,13 @@ class VGC10Gripper(Gripper):
 
     channels = ("A", "B")
 
-    def __init__(self, settings: VGC10Settings = VGC10Settings(), client_factory: Callable[..., Any] | None = None):
+    def __init__(self, settings: VGC10Config = VGC10Config(), gripper: GripperConfig = GripperConfig(),
+                 client_factory: Callable[..., Any] | None = None):
+        """``settings``: the config's ``vgc10`` section; ``gripper``: its ``gripper`` section
+        (the vacuum that confirms a grip and how long to wait for it)."""
         self.settings = settings
+        self.confirm_pct, self.confirm_timeout_s = gripper.confirm_pct, gripper.confirm_timeout_s
+        self.hold_level_pct = gripper.confirm_pct if settings.hold_pct is None else settings.hold_pct
         self._client_factory = client_factory
         self._client = None
         self._gripping: set[str] = set()
@@ -214,7 +179,7 @@ class VGC10Gripper(Gripper):
         if not self._gripping:
             return False
         vac = self._read_vacuum()
-        return all(vac[ch] >= self.settings.hold_level_pct for ch in self._gripping)
+        return all(vac[ch] >= self.hold_level_pct for ch in self._gripping)
 
     def command(self, cmd: VacuumCommand) -> CommandResult:
         self._require()
@@ -238,14 +203,14 @@ class VGC10Gripper(Gripper):
         word = control_word(MODE_GRIP, pct)
         for ch in cmd.channels:
             self._write(self._cmd_reg[ch], word)
-        vac = self._wait(lambda v: all(v[ch] >= s.confirm_pct for ch in cmd.channels), s.confirm_timeout_s)
+        vac = self._wait(lambda v: all(v[ch] >= self.confirm_pct for ch in cmd.channels), self.confirm_timeout_s)
         details = {"vacuum_pct": vac, "target_pct_sent": int(round(pct)), "control_word": word}
-        open_ = [ch for ch in cmd.channels if vac[ch] < s.confirm_pct]
+        open_ = [ch for ch in cmd.channels if vac[ch] < self.confirm_pct]
         if open_:
             self._gripping.clear()
             return CommandResult(Status.NO_GRIP, time.monotonic() - t0,
-                                 f"no grip: vacuum {self._fmt(vac, cmd.channels)} after {s.confirm_timeout_s:g} s "
-                                 f"(needs {s.confirm_pct:g} %): cup(s) {', '.join(open_)} do not seal", details)
+                                 f"no grip: vacuum {self._fmt(vac, cmd.channels)} after {self.confirm_timeout_s:g} s "
+                                 f"(needs {self.confirm_pct:g} %): cup(s) {', '.join(open_)} do not seal", details)
         self._gripping = set(cmd.channels)
         return CommandResult(Status.OK, time.monotonic() - t0, details=details)
 

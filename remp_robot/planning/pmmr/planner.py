@@ -21,7 +21,7 @@ import numpy as np
 from remp_robot.config import Config
 from remp_robot.model.plan import Action, Plan
 from remp_robot.model.scene import Scene
-from remp_robot.planning.api import Mode, PlanOptions, register
+from remp_robot.planning.api import Mode, PlanOptions, RunSettings, register, run_settings
 from remp_robot.planning.context import PlanningContext
 from remp_robot.planning.parallel import JobPool
 from remp_robot.planning.pmmr.search import Search
@@ -32,26 +32,24 @@ log = logging.getLogger(__name__)
 
 def run_pmmr(scene: Scene, cfg: Config, opts: PlanOptions) -> Plan:
     t0 = time.monotonic()
-    pc = cfg.pmmr
-    budget = opts.budget_s or pc.budget_s
-    max_actions = opts.max_actions or pc.max_actions
-    workers = opts.workers or pc.workers or opts.n_workers
-    hard = None if opts.time_limit_s is None else t0 + opts.time_limit_s
-    rng = np.random.default_rng(np.random.SeedSequence([opts.seed, 0x504D4D52]))
+    run = run_settings(opts, cfg)
+    budget, max_actions, workers = run.budget_s, run.max_actions, run.workers
+    hard = t0 + run.time_limit_s
+    rng = np.random.default_rng(np.random.SeedSequence([run.seed, 0x504D4D52]))
     actions: list[Action] = []
     status = "max_actions"
     decisions = []
-    with JobPool(scene, cfg, workers) as pool:
+    with JobPool(scene, cfg, workers) as pool:  # one pool: the warm start's HBFS uses it too
         ctx = pool.ctx or PlanningContext(scene, cfg)
         search = Search(ctx, pool, rng, scene.start_state)
         search.max_solution = max_actions
-        warm = _warm_start(scene, cfg, opts, workers, hard)
+        warm = _warm_start(scene, cfg, run, pool, hard)
         if warm is not None:
             search.inject(warm.actions)
         while not search.root.terminal:
             if len(actions) >= max_actions:
                 break
-            if hard is not None and time.monotonic() >= hard:
+            if time.monotonic() >= hard:
                 status = "time_limit"
                 break
             search.max_solution = max_actions - len(actions)
@@ -59,14 +57,14 @@ def run_pmmr(scene: Scene, cfg: Config, opts: PlanOptions) -> Plan:
             decisions.append({"simulations": stats.simulations, "stop": stats.stop,
                               "root_visits": search.root.visits})
             best = search.best
-            if best is not None and (opts.mode is Mode.ONCE or len(best.actions) <= search.lower_bound):
+            if best is not None and (run.mode is Mode.ONCE or len(best.actions) <= search.lower_bound):
                 actions.extend(best.actions)
                 break
             # With a complete solution in hand, follow it (searching on only improves it);
             # without one, commit the root child with the best top-k mean.
             child = search.solution_child() if best is not None else search.best_child()
             if child is None:
-                status = "no_action"
+                status = "time_limit" if time.monotonic() >= hard else "no_action"
                 log.info("pmmr: no valid action from the current state")
                 break
             actions.append(child.action)
@@ -77,29 +75,28 @@ def run_pmmr(scene: Scene, cfg: Config, opts: PlanOptions) -> Plan:
         solved = bool(ctx.model.at_goal_mask(state).all()) and len(actions) <= max_actions
         if solved:
             status = "solved"
-            actions = refine_pushes(ctx, scene, actions, opts.seed, deadline=hard)
+            actions = refine_pushes(ctx, scene, actions, run.seed, deadline=hard)
         robot_time = ctx.robot_time.plan_time(actions)
     return Plan(
         scene=scene.name, planner="pmmr", solved=solved, actions=actions,
         plan_time_s=time.monotonic() - t0, robot_time_s=robot_time,
-        extra={"status": status, "seed": opts.seed, "workers": workers, "mode": opts.mode.value,
+        extra={"status": status, "seed": run.seed, "workers": workers, "mode": run.mode.value,
                "budget_s": budget, "decisions": decisions},
     )
 
 
-def _warm_start(scene: Scene, cfg: Config, opts: PlanOptions, workers: int, hard: float | None) -> Plan | None:
+def _warm_start(scene: Scene, cfg: Config, run: RunSettings, pool: JobPool, hard: float) -> Plan | None:
     """An HBFS solution to start the tree from (``pmmr.warm_start``), or ``None``."""
     if cfg.pmmr.warm_start != "hbfs":
         return None
     from remp_robot.planning.hbfs import run_hbfs
 
-    limit = cfg.pmmr.warm_start_time_s
-    if hard is not None:
-        limit = min(limit, max(0.0, hard - time.monotonic()))
+    limit = min(cfg.pmmr.warm_start_time_s, hard - time.monotonic())
     if limit <= 0:
         return None
-    plan = run_hbfs(scene, cfg, PlanOptions(seed=opts.seed, workers=workers, time_limit_s=limit,
-                                            max_actions=opts.max_actions or cfg.pmmr.max_actions), refine=False)
+    plan = run_hbfs(scene, cfg, PlanOptions(seed=run.seed, workers=run.workers, budget_s=run.budget_s,
+                                            time_limit_s=limit, max_actions=run.max_actions),
+                    refine=False, pool=pool)
     log.info("pmmr: warm start from hbfs: %s, %d actions", "solved" if plan.solved else "unsolved", plan.n_actions)
     return plan if plan.solved else None
 

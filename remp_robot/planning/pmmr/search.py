@@ -16,7 +16,6 @@ from __future__ import annotations
 import logging
 import math
 import time
-from concurrent.futures import FIRST_COMPLETED, wait
 from dataclasses import dataclass
 
 import numpy as np
@@ -235,8 +234,7 @@ class Search:
                 break
             if not in_flight:
                 continue
-            done, _ = wait(list(in_flight), timeout=max(0.0, deadline - time.monotonic()),
-                           return_when=FIRST_COMPLETED)
+            done = self.pool.wait(list(in_flight), timeout=max(0.0, deadline - time.monotonic()))
             for fut in done:
                 path, node = in_flight.pop(fut)
                 node.pending -= 1
@@ -251,7 +249,7 @@ class Search:
             if self.best is not best_at_start and first_solution_visits is None:
                 first_solution_visits = self.root.visits
         for fut, (path, node) in in_flight.items():  # abandoned: their results are ignored
-            fut.cancel()
+            self.pool.cancel(fut)
             node.pending -= 1
             release(path)
         return stats

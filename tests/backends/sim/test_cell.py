@@ -13,7 +13,7 @@ from remp_robot.backends.commands import MoveLinear, Status, VacuumCommand
 from remp_robot.backends.interfaces import NotConnectedError
 from remp_robot.backends.sim.cell import SimCell
 from remp_robot.backends.sim.robot import SimRobot
-from remp_robot.backends.sim.ur5e import fk_dh
+from remp_robot.model.robot import UR5E
 from remp_robot.config import Config, with_overrides
 from remp_robot.execution.executor import ActionExecutor
 from remp_robot.execution.survey import go_to_survey, grab_frame
@@ -46,7 +46,7 @@ def test_urdf_forward_kinematics_match_the_dh_model():
             ls = p.getLinkState(w.robot, w.links["flange"], computeForwardKinematics=True, physicsClientId=w.client)
             T_world = make_T(quat_xyzw_to_matrix(ls[5]), ls[4])
             T_base = w.T_workspace_in_base @ T_world
-            assert np.abs(T_base - fk_dh(q)).max() < 1e-5
+            assert np.abs(T_base - UR5E.fk_flange(q)).max() < 1e-5
 
 
 def test_pick_place_and_push_end_within_5mm_and_3deg():

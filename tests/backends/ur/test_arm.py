@@ -12,22 +12,35 @@ import pytest
 
 from remp_robot.backends.commands import MoveJoints, MoveLinear, Status, VacuumCommand
 from remp_robot.backends.interfaces import BackendError, NotConnectedError
-from remp_robot.backends.ur.arm import URConnection, URRobot
-from remp_robot.backends.ur.vgc10 import VGC10Gripper, VGC10Settings
+from remp_robot.backends.ur.arm import URRobot
+from remp_robot.backends.ur.vgc10 import VGC10Gripper
+from remp_robot.config import GripperConfig, URConfig, VGC10Config
+from remp_robot.errors import ConfigError
 from tests.backends.ur.test_support import FakeController, FakeFactory, RTDEPeer, VGC10Server, loopback_ip
 
 PUSH = MoveLinear(((0.45, -0.1, 0.05, 0.0, 3.14159, 0.0), (0.50, -0.05, 0.05, 0.0, 3.14159, 0.0)),
                   speed_m_s=0.05, accel_m_s2=0.5, blend_m=0.005, hold_object=True)
 
 
+def ur(host: str, tcp_length_m: float = 0.16, **kw) -> URRobot:
+    """The arm from its config section, as the cell makes it (plus test-only driver options)."""
+    opts = {k: kw.pop(k) for k in ("factory", "preflight") if k in kw}
+    return URRobot(URConfig(host=host, **kw), tcp_length_m=tcp_length_m, **opts)
+
+
 def fake_robot(ctrl: FakeController, **kw) -> URRobot:
-    return URRobot(URConnection("10.0.0.2", preflight=False, **kw), factory=FakeFactory(ctrl))
+    return ur("10.0.0.2", preflight=False, factory=FakeFactory(ctrl), **kw)
+
+
+def test_the_arm_needs_an_address():
+    with pytest.raises(ConfigError, match="robot's address"):
+        URRobot(URConfig(), tcp_length_m=0.16)
 
 
 # --- connecting -------------------------------------------------------------------------------
 def test_connection_refused_is_a_quick_backend_error():
     ip = loopback_ip()  # nothing listens on it
-    robot = URRobot(URConnection(ip, timeout_s=0.5))
+    robot = ur(ip, timeout_s=0.5)
     t0 = time.monotonic()
     with pytest.raises(BackendError, match=r"nothing listens on the RTDE port 30004 \(connection refused\)") as e:
         robot.connect()
@@ -38,7 +51,7 @@ def test_connection_refused_is_a_quick_backend_error():
 
 def test_real_ur_rtde_refusal_becomes_a_backend_error():
     """Without the pre-flight, the real ur_rtde constructor's RuntimeError is wrapped."""
-    robot = URRobot(URConnection(loopback_ip(), timeout_s=0.5, preflight=False))
+    robot = ur(loopback_ip(), timeout_s=0.5, preflight=False)
     with pytest.raises(BackendError, match="the RTDE receive interface could not connect: .*Could not connect"):
         robot.connect()
 
@@ -54,10 +67,11 @@ def test_connection_hang_is_a_backend_error_after_the_timeout():
         code = textwrap.dedent(f"""
             import time
             from remp_robot.backends.interfaces import BackendError
-            from remp_robot.backends.ur.arm import URConnection, URRobot
+            from remp_robot.backends.ur.arm import URRobot
+            from remp_robot.config import URConfig
             t0 = time.monotonic()
             try:
-                URRobot(URConnection({ip!r}, timeout_s=0.5)).connect()
+                URRobot(URConfig(host={ip!r}, timeout_s=0.5), tcp_length_m=0.16).connect()
             except BackendError as e:
                 print("ERR", round(time.monotonic() - t0, 2), e)
             else:
@@ -78,7 +92,7 @@ def test_silent_dashboard_is_a_backend_error():
     ip = loopback_ip()
     with RTDEPeer(ip, remote=None):
         with pytest.raises(BackendError, match=r"dashboard server \(port 29999\) did not answer within 0.5 s"):
-            URRobot(URConnection(ip, timeout_s=0.5)).connect()
+            ur(ip, timeout_s=0.5).connect()
 
 
 def test_local_mode_is_refused_before_the_driver_is_called():
@@ -86,7 +100,7 @@ def test_local_mode_is_refused_before_the_driver_is_called():
     factory = FakeFactory(FakeController())
     with RTDEPeer(ip, remote="false"):
         with pytest.raises(BackendError, match="is in Local mode: switch it to Remote Control"):
-            URRobot(URConnection(ip, timeout_s=0.5), factory=factory).connect()
+            ur(ip, timeout_s=0.5, factory=factory).connect()
     assert factory.made == []
 
 
@@ -94,7 +108,7 @@ def test_preflight_passes_then_the_driver_connects_and_sets_the_tool():
     ip = loopback_ip()
     ctrl = FakeController()
     with RTDEPeer(ip, remote="true"):
-        robot = URRobot(URConnection(ip, timeout_s=0.5, tcp_length_m=0.17, payload_kg=0.8), factory=FakeFactory(ctrl))
+        robot = ur(ip, timeout_s=0.5, tcp_length_m=0.17, payload_kg=0.8, factory=FakeFactory(ctrl))
         robot.connect()
     assert robot.is_connected
     assert ("setTcp", [0.0, 0.0, 0.17, 0.0, 0.0, 0.0]) in ctrl.calls
@@ -102,7 +116,7 @@ def test_preflight_passes_then_the_driver_connects_and_sets_the_tool():
 
 
 def test_unconnected_use_raises():
-    robot = URRobot(URConnection("10.0.0.2"))
+    robot = ur("10.0.0.2")
     with pytest.raises(NotConnectedError, match="URRobot is not connected"):
         robot.state()
     with pytest.raises(NotConnectedError):
@@ -137,7 +151,7 @@ def test_move_joints_ends_ok():
 @pytest.fixture
 def vgc10():
     with VGC10Server() as srv:
-        g = VGC10Gripper(VGC10Settings(host="127.0.0.1", port=srv.port, confirm_timeout_s=1.0))
+        g = VGC10Gripper(VGC10Config(host="127.0.0.1", port=srv.port), GripperConfig(confirm_timeout_s=1.0))
         g.connect()
         yield srv, g
         g.disconnect()

@@ -11,7 +11,8 @@ import pytest
 rs = pytest.importorskip("pyrealsense2")
 
 from remp_robot.backends.interfaces import BackendError  # noqa: E402
-from remp_robot.backends.ur.realsense import RealSenseCamera, RealSenseSettings  # noqa: E402
+from remp_robot.backends.ur.realsense import RealSenseCamera  # noqa: E402
+from remp_robot.config import CameraConfig, RealSenseConfig, load_config  # noqa: E402
 from remp_robot.errors import ConfigError  # noqa: E402
 
 W, H = 64, 48
@@ -20,7 +21,7 @@ W, H = 64, 48
 def test_missing_camera_is_a_clear_error_within_seconds():
     if len(rs.context().query_devices()):
         pytest.skip("a RealSense is plugged in here")
-    cam = RealSenseCamera(RealSenseSettings())
+    cam = RealSenseCamera(RealSenseConfig(), CameraConfig())
     t0 = time.monotonic()
     with pytest.raises(BackendError, match=r"no RealSense camera found .*plug the D455 into a USB 3 port"):
         cam.connect()
@@ -28,9 +29,9 @@ def test_missing_camera_is_a_clear_error_within_seconds():
     assert not cam.is_connected
 
 
-def test_settings_validate():
-    with pytest.raises(ConfigError, match="visual_preset 'sharp' is not one of"):
-        RealSenseSettings(visual_preset="sharp")
+def test_the_visual_preset_is_validated_in_the_config():
+    with pytest.raises(ConfigError, match=r"realsense.visual_preset.*'high_accuracy'"):
+        load_config(None, ["realsense.visual_preset=sharp"])
 
 
 def _intr(fx: float) -> "rs.intrinsics":
@@ -70,7 +71,7 @@ class SoftwareD455:
         self.started = False
 
     # the camera's source protocol
-    def __call__(self, rs_module, serial, settings):
+    def __call__(self, rs_module, serial, settings, width, height):
         assert serial == "SW123"
         return self
 
@@ -107,7 +108,7 @@ def test_capture_from_a_software_device_aligns_depth_to_colour():
     rgb = np.zeros((H, W, 3), np.uint8)
     rgb[..., 0], rgb[..., 1], rgb[..., 2] = 200, 10, 30
     sw = SoftwareD455(depth, rgb)
-    cam = RealSenseCamera(RealSenseSettings(width=W, height=H, warmup_frames=2), source_factory=sw,
+    cam = RealSenseCamera(RealSenseConfig(warmup_frames=2), CameraConfig(width=W, height=H), source_factory=sw,
                           context_factory=lambda: SimpleNamespace(query_devices=lambda: [sw.dev]))
     with cam:
         assert sw.started and cam.serial == "SW123"
@@ -130,7 +131,7 @@ def test_capture_from_a_software_device_aligns_depth_to_colour():
 
 def test_wrong_serial_lists_the_connected_cameras():
     sw = SoftwareD455(np.zeros((H, W), np.uint16), np.zeros((H, W, 3), np.uint8))
-    cam = RealSenseCamera(RealSenseSettings(serial="999"), source_factory=sw,
+    cam = RealSenseCamera(RealSenseConfig(serial="999"), source_factory=sw,
                           context_factory=lambda: SimpleNamespace(query_devices=lambda: [sw.dev]))
     with pytest.raises(BackendError, match=r"RealSense 999 not found; connected: SW123 \(USB 3.2\)"):
         cam.connect()

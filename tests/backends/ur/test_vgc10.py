@@ -9,8 +9,8 @@ import pytest
 from remp_robot.backends.commands import Status, VacuumCommand
 from remp_robot.backends.interfaces import BackendError, NotConnectedError
 from remp_robot.backends.ur.vgc10 import (MODE_GRIP, MODE_IDLE, MODE_RELEASE, URToolVacuum, URToolVacuumSettings,
-                                          VGC10Gripper, VGC10Settings, control_word)
-from remp_robot.errors import ConfigError
+                                          VGC10Gripper, control_word)
+from remp_robot.config import GripperConfig, VGC10Config
 from tests.backends.ur.test_support import VGC10Server, free_port
 
 
@@ -20,8 +20,9 @@ def server():
         yield srv
 
 
-def gripper_for(srv, **kw) -> VGC10Gripper:
-    return VGC10Gripper(VGC10Settings(host="127.0.0.1", port=srv.port, **kw))
+def gripper_for(srv, confirm_timeout_s: float = 1.0, **kw) -> VGC10Gripper:
+    """The gripper from its config sections, as the cell makes it."""
+    return VGC10Gripper(VGC10Config(host="127.0.0.1", port=srv.port, **kw), GripperConfig(confirm_timeout_s=confirm_timeout_s))
 
 
 def test_control_word_matches_the_connectivity_guide():
@@ -84,7 +85,7 @@ def test_unknown_channel_is_refused_without_writing(server):
 
 
 def test_nothing_listening_is_a_quick_backend_error():
-    g = VGC10Gripper(VGC10Settings(host="127.0.0.1", port=free_port(), timeout_s=0.5))
+    g = VGC10Gripper(VGC10Config(host="127.0.0.1", port=free_port(), timeout_s=0.5))
     t0 = time.monotonic()
     with pytest.raises(BackendError, match=r"OnRobot Compute Box at 127.0.0.1:\d+ \(unit 65\): no Modbus TCP connection"):
         g.connect()
@@ -104,9 +105,14 @@ def test_unconnected_use_raises():
         VGC10Gripper().holding()
 
 
-def test_settings_validate():
-    with pytest.raises(ConfigError, match="confirm_pct"):
-        VGC10Settings(confirm_pct=90)
+def test_settings_validate_in_the_config():
+    from remp_robot.config import load_config
+    from remp_robot.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="gripper.confirm_pct"):
+        load_config(None, ["gripper.confirm_pct=90"])
+    with pytest.raises(ConfigError, match="vgc10.port"):
+        load_config(None, ["vgc10.port=70000"])
 
 
 class _FakeIO:

@@ -1,0 +1,175 @@
+"""The cell: one robot (inside the safety fence), gripper and camera, the robot model and
+the table, made by name from the config.
+
+Every cell — the PyBullet sim, the lab's UR5e, a dry run of either — has the same parts,
+so the loop, calibration and the CLI never ask which one they drive:
+
+- ``robot``: the arm wrapped in :class:`~remp_robot.backends.safety.SafeRobot`
+  (``arm``: the unwrapped driver, for what only the driver knows);
+- ``gripper``, ``camera``: the backend interfaces;
+- ``model``: the :class:`~remp_robot.model.robot.RobotModel` (DH table, limits, FK with the tool);
+- ``table``: the workspace's size (``cell.workspace_size_m``) and pose in the base frame
+  (``cell.workspace_in_base``);
+- ``fence``: the box the robot may not leave.
+
+:func:`make_cell` is the one registry: ``make_cell("sim", cfg, scene=...)``,
+``make_cell("ur", cfg, host=...)``, either with ``dry_run=True``; a new backend adds itself
+with :func:`register_cell`.  Factories are named by import path, so this module imports
+no backend.
+"""
+from __future__ import annotations
+
+import importlib
+import logging
+from dataclasses import dataclass
+from typing import Any, Callable, Protocol, runtime_checkable
+
+import numpy as np
+
+from remp_robot.backends.interfaces import BackendError, Camera, Gripper, Robot
+from remp_robot.backends.safety import Fence
+from remp_robot.config import Config
+from remp_robot.errors import InputError
+from remp_robot.model.robot import RobotModel
+from remp_robot.model.scene import Scene, Workspace
+from remp_robot.model.transform import xyzyaw_to_T
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class Table:
+    """The workspace rectangle (m) and its frame in the robot's base frame (x, y, z, yaw)."""
+
+    width_m: float
+    depth_m: float
+    workspace_in_base: tuple[float, float, float, float]
+
+    @classmethod
+    def from_config(cls, cfg: Config) -> "Table":
+        w, d = cfg.cell.workspace_size_m
+        return cls(float(w), float(d), tuple(float(v) for v in cfg.cell.workspace_in_base))
+
+    @property
+    def workspace(self) -> Workspace:
+        return Workspace(self.width_m, self.depth_m)
+
+    @property
+    def T_workspace_in_base(self) -> np.ndarray:
+        return xyzyaw_to_T(*self.workspace_in_base)
+
+    def check(self, width_m: float, depth_m: float, what: str) -> None:
+        """Refuse (:class:`InputError`) a goal photo or case made for another table."""
+        if abs(width_m - self.width_m) > 1e-6 or abs(depth_m - self.depth_m) > 1e-6:
+            raise InputError(f"{what} is for a {width_m:g} x {depth_m:g} m table, the cell's is {self.width_m:g} x "
+                             f"{self.depth_m:g} m (cell.workspace_size_m): nothing moved")
+
+
+@runtime_checkable
+class Cell(Protocol):
+    name: str
+    dry_run: bool
+    robot: Robot
+    gripper: Gripper
+    camera: Camera
+    model: RobotModel
+    table: Table
+    fence: Fence
+
+    def connect(self) -> "Cell": ...
+
+    def disconnect(self) -> None: ...
+
+    def describe(self) -> str: ...
+
+
+class CellParts:
+    """Connects ``robot``, ``gripper``, ``camera`` in that order (closing what opened if
+    one fails) and disconnects them in reverse; a context manager."""
+
+    name = "cell"
+    dry_run = False
+    robot: Robot
+    gripper: Gripper
+    camera: Camera
+
+    def _parts(self):
+        return (self.robot, self.gripper, self.camera)
+
+    def connect(self):
+        opened = []
+        try:
+            for part in self._parts():
+                part.connect()
+                opened.append(part)
+        except BaseException:
+            for part in reversed(opened):
+                part.disconnect()
+            raise
+        return self
+
+    def disconnect(self) -> None:
+        for part in reversed(self._parts()):
+            if part.is_connected:
+                try:
+                    part.disconnect()
+                except BackendError as e:  # closing must not hide why we stopped
+                    log.warning("disconnecting %s: %s", type(part).__name__, e)
+
+    def describe(self) -> str:
+        return self.name
+
+    def __enter__(self):
+        return self.connect()
+
+    def __exit__(self, *exc) -> None:
+        self.disconnect()
+
+
+@dataclass(frozen=True)
+class CellOptions:
+    """What a factory may need: the sim its case (``scene``, objects at ``state``, default
+    the start) and a seed, the lab cell the robot's address (``host``, else ``ur.host``)."""
+
+    scene: Scene | None = None
+    state: np.ndarray | None = None
+    seed: int = 0
+    gui: bool = False
+    host: str | None = None
+
+
+CellFactory = Callable[[Config, CellOptions], Any]
+_FACTORIES: dict[str, str | CellFactory] = {
+    "sim": "remp_robot.backends.sim.cell:make_sim_cell",
+    "ur": "remp_robot.backends.ur.cell:make_ur_cell",
+}
+
+
+def register_cell(name: str, factory: str | CellFactory) -> None:
+    """Add a backend: ``factory(cfg, options) -> Cell``, or its ``"module:function"`` path."""
+    _FACTORIES[name] = factory
+
+
+def cell_names() -> list[str]:
+    return sorted(_FACTORIES)
+
+
+def _factory(name: str) -> CellFactory:
+    if name not in _FACTORIES:
+        raise InputError(f"unknown backend {name!r} (valid: {', '.join(cell_names())})")
+    f = _FACTORIES[name]
+    if isinstance(f, str):
+        module, attr = f.split(":")
+        f = getattr(importlib.import_module(module), attr)
+    return f
+
+
+def make_cell(name: str, cfg: Config, *, dry_run: bool = False, **options) -> Cell:
+    """The cell ``name`` (not connected yet); ``dry_run``: its camera and the arm's state are
+    read, every command goes to a recording robot and gripper inside the same fence."""
+    cell = _factory(name)(cfg, CellOptions(**options))
+    if dry_run:
+        from remp_robot.backends.dryrun import DryRunCell
+
+        return DryRunCell(cell)
+    return cell

@@ -1,0 +1,235 @@
+"""One planner run in a process of its own, killed whole at its wall-clock bound.
+
+The run's child calls ``setsid()``: its pid names a process group and a session that
+hold it and the planner's workers.  The supervisor (the bench, or a Ray task) waits for
+the child's answer up to ``kill_after_s``, then SIGKILLs everything in that group and
+session.  Whatever is still alive there a moment after a run that ended by itself is
+*left behind*, and reported as such (the bench counts that run as failed).
+
+The child also watches a *lifeline*: a pipe whose other end only the supervisor holds.
+When the supervisor dies (SIGKILL, a lost Ray worker), the pipe reads end-of-file and
+the child kills its own group and session, so no run outlives its supervisor.
+
+Two ways to start the child, with the same protocol:
+
+* :func:`call_forked`: ``fork`` (local benchmarks).  Planners registered at run time
+  (tests, plug-ins) exist in the child, and nothing has to be pickled.
+* :func:`call_spawned`: a fresh interpreter, ``python -m remp_robot.bench.child``
+  (Ray tasks: forking a Ray worker, with its gRPC threads, is not safe).  The planner
+  must be importable there: ``planner_module`` is imported before planning.
+"""
+from __future__ import annotations
+
+import logging
+import multiprocessing as mp
+import os
+import pickle
+import subprocess
+import sys
+import threading
+import time
+import traceback
+from dataclasses import dataclass
+from multiprocessing.connection import Connection
+from typing import Protocol
+
+from remp_robot.bench import procs
+from remp_robot.config import Config
+from remp_robot.model.io import plan_to_dict
+from remp_robot.model.scene import Scene
+from remp_robot.planning.api import PlanOptions
+
+log = logging.getLogger(__name__)
+
+EXIT_WAIT_S = 5.0  # how long a child that answered may take to exit
+LEFT_BEHIND_GRACE_S = 1.0  # how long its processes may take to go after it exited
+
+
+@dataclass(frozen=True)
+class ChildResult:
+    message: tuple | None  # what the child sent, None when it sent nothing
+    wall_s: float
+    exitcode: int | None
+    timed_out: bool
+    left_behind: str = ""  # processes alive in the run's group/session after it ended ("" = none)
+    host: str = ""  # where it ran (Ray)
+
+
+# ----------------------------------------------------------------------- in the child
+def watch_lifeline(fd: int) -> None:
+    """Start a daemon thread that kills this process's group and session when ``fd`` reads EOF."""
+
+    def watch() -> None:
+        try:
+            while os.read(fd, 4096):
+                pass
+        except OSError:
+            pass
+        procs.kill_all(os.getpid())  # the supervisor is gone: end the run, workers included
+
+    threading.Thread(target=watch, name="bench-lifeline", daemon=True).start()
+
+
+def plan_and_answer(conn: Connection, scene: Scene, planner: str, cfg: Config, options: PlanOptions) -> None:
+    """Plan and send ``("ok", plan_dict, wall)`` or ``("error", message, traceback, wall)``."""
+    from remp_robot.planning.api import plan_scene
+
+    # Whatever the planner prints goes to stderr: the bench's stdout may be one JSON object.
+    # The plain streams also sidestep any wrapper the parent had installed (a progress
+    # display), whose locks a forked child must not touch.
+    try:
+        os.dup2(2, 1)
+    except OSError:
+        pass
+    sys.stdout = sys.stderr = sys.__stderr__
+    t0 = time.perf_counter()
+    try:
+        plan = plan_scene(scene, planner, cfg, options)
+        conn.send(("ok", plan_to_dict(plan), time.perf_counter() - t0))
+    except BaseException as e:  # noqa: BLE001 - every failure becomes a row
+        conn.send(("error", f"{type(e).__name__}: {e}", traceback.format_exc(), time.perf_counter() - t0))
+    finally:
+        conn.close()
+
+
+def _forked_main(conn: Connection, life_r: int, life_w: int, scene: Scene, planner: str, cfg: Config,
+                 options: PlanOptions) -> None:
+    try:
+        os.setsid()  # own group and session: a kill on overrun takes the planner's workers too
+    except OSError:
+        pass
+    os.close(life_w)
+    watch_lifeline(life_r)
+    plan_and_answer(conn, scene, planner, cfg, options)
+
+
+# ----------------------------------------------------------------------- in the supervisor
+class _Child(Protocol):
+    pid: int
+
+    def alive(self) -> bool: ...
+
+    def join(self, timeout: float) -> None: ...
+
+    def exitcode(self) -> int | None: ...
+
+
+class _ForkedChild:
+    def __init__(self, proc):
+        self._proc = proc
+        self.pid = proc.pid
+
+    def alive(self) -> bool:
+        return self._proc.is_alive()
+
+    def join(self, timeout: float) -> None:
+        self._proc.join(timeout)
+
+    def exitcode(self) -> int | None:
+        return self._proc.exitcode
+
+
+class _SpawnedChild:
+    def __init__(self, popen: subprocess.Popen):
+        self._p = popen
+        self.pid = popen.pid
+
+    def alive(self) -> bool:
+        return self._p.poll() is None
+
+    def join(self, timeout: float) -> None:
+        try:
+            self._p.wait(timeout)
+        except subprocess.TimeoutExpired:
+            pass
+
+    def exitcode(self) -> int | None:
+        return self._p.returncode
+
+
+def _supervise(child: _Child, recv: Connection, kill_after_s: float, t0: float) -> ChildResult:
+    msg, timed_out, left = None, False, ""
+    try:
+        while True:
+            wait = t0 + kill_after_s - time.monotonic()
+            if wait <= 0:
+                timed_out = True
+                break
+            if recv.poll(min(wait, 0.25)):
+                try:
+                    msg = recv.recv()
+                except (EOFError, OSError, pickle.UnpicklingError):
+                    msg = None  # the child died without (fully) answering
+                break
+            if not child.alive() and not recv.poll(0):
+                break
+    finally:
+        wall = time.monotonic() - t0
+        if not timed_out:
+            if msg is not None:
+                child.join(EXIT_WAIT_S)  # let it exit on its own
+            stray = procs.left_behind(child.pid, LEFT_BEHIND_GRACE_S)
+            if stray:
+                left = f"{len(stray)} process{'es' if len(stray) > 1 else ''} ({procs.describe(stray)})"
+        procs.kill_all(child.pid)  # the overrunning run, or what a finished one left
+        child.join(5.0)
+        recv.close()
+    return ChildResult(msg, wall, child.exitcode(), timed_out, left)
+
+
+def call_forked(scene: Scene, planner: str, cfg: Config, options: PlanOptions, kill_after_s: float) -> ChildResult:
+    """Run the planner in a forked child, killed after ``kill_after_s`` of wall-clock time."""
+    ctx = mp.get_context("fork")
+    recv, send = ctx.Pipe(duplex=False)
+    life_r, life_w = os.pipe()
+    proc = ctx.Process(target=_forked_main, args=(send, life_r, life_w, scene, planner, cfg, options), daemon=False)
+    t0 = time.monotonic()
+    try:
+        proc.start()
+    finally:
+        send.close()
+        os.close(life_r)
+    try:
+        return _supervise(_ForkedChild(proc), recv, kill_after_s, t0)
+    finally:
+        os.close(life_w)
+
+
+def call_spawned(scene: Scene, planner: str, planner_module: str, cfg: Config, options: PlanOptions,
+                 kill_after_s: float) -> ChildResult:
+    """Run the planner in a fresh ``python -m remp_robot.bench.child``, killed after ``kill_after_s``.
+
+    The job goes to the child's stdin, which then stays open as its lifeline; the answer
+    comes back on a pipe of its own (the planner may print to stdout).
+    """
+    r, w = os.pipe()
+    job = pickle.dumps((scene, planner, planner_module, cfg, options, list(sys.path)))
+    t0 = time.monotonic()
+    try:
+        popen = subprocess.Popen([sys.executable, "-m", "remp_robot.bench.child", str(w)], stdin=subprocess.PIPE,
+                                 pass_fds=(w,), start_new_session=True, close_fds=True)
+    except BaseException:
+        os.close(r)
+        raise
+    finally:
+        os.close(w)
+    recv = Connection(r, writable=False)
+
+    def feed() -> None:  # a thread: a child that never reads must not block the supervisor
+        try:
+            popen.stdin.write(job)
+            popen.stdin.flush()
+        except (BrokenPipeError, OSError, ValueError):
+            pass  # it died: supervision makes that a crash row
+
+    threading.Thread(target=feed, name="bench-feed", daemon=True).start()
+    try:
+        return _supervise(_SpawnedChild(popen), recv, kill_after_s, t0)
+    finally:
+        try:
+            popen.stdin.close()
+        except OSError:
+            pass
+        if popen.poll() is None:
+            procs.kill_all(popen.pid)
+            popen.wait(5.0)
