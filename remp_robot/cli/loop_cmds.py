@@ -27,12 +27,12 @@ class State(str, enum.Enum):
 
 
 def _sim_cell(scene_path: Optional[Path], cfg: Config, state: State = State.start, seed: int = 0):
-    from remp_robot.backends.sim.cell import SimCell
+    from remp_robot.backends.cell import make_cell
 
     if scene_path is None:
         fail_input("--backend sim needs --scene SCENE (the case that sets the simulated table)")
     scene = load_scene(scene_path)
-    return scene, SimCell(scene, cfg, state=scene.goal_state if state is State.goal else None, seed=seed)
+    return scene, make_cell("sim", cfg, scene=scene, state=scene.goal_state if state is State.goal else None, seed=seed)
 
 
 def capture_goal(scene_path: Path, cfg: Config, state: State, out: Path, frame_dir: Optional[Path] = None) -> Path:
@@ -99,22 +99,21 @@ def run_loop(goal: Path, backend: Backend, scene_path: Optional[Path], cfg: Conf
              record: Optional[Path] = None, no_record: bool = False):
     """Run the loop; returns ``(result, session folder or None)``.  Records a session
     unless ``no_record`` (to ``record``, else a new folder under ``loop.record_dir``)."""
-    from remp_robot.cli.cell import confirm_motion, open_ur_cell
+    from remp_robot.backends.cell import Table
+    from remp_robot.cli.cell import confirm_motion, open_cell
     from remp_robot.loop.percept import PerceptPlanActLoop
-    from remp_robot.model.scene import Workspace
     from remp_robot.perception.goal_photo import read_goal_photo
 
     view, width, depth = read_goal_photo(goal)
-    workspace = Workspace(width, depth)
+    table = Table.from_config(cfg)
+    table.check(width, depth, f"the goal photo {goal}")
+    workspace = table.workspace
     declared = load_scene(scene_path) if scene_path is not None else None
     if backend is Backend.sim:
         declared, cell = _sim_cell(scene_path, cfg, seed=seed)
-        if abs(declared.workspace.width - width) > 1e-6 or abs(declared.workspace.depth - depth) > 1e-6:
-            fail_input(f"{goal}: the goal photo covers {width} x {depth} m, the table {declared.workspace.width} x "
-                       f"{declared.workspace.depth} m")
         cell.connect()
     else:
-        cell = open_ur_cell(cfg, workspace, robot_ip)
+        cell = open_cell("ur", cfg, host=robot_ip)
     try:
         if backend is Backend.ur and not dry_run:
             confirm_motion(cell, cfg, f"run the loop towards {goal} (planner {cfg.loop.planner}, at most "

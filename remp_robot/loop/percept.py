@@ -25,7 +25,7 @@ from remp_robot.backends.interfaces import Camera, Gripper, Robot
 from remp_robot.config import Config
 from remp_robot.errors import InputError
 from remp_robot.execution.executor import ActionExecutor, ActionReport
-from remp_robot.execution.fence import DryRunGripper, DryRunRobot, ur5e_tcp_fk
+from remp_robot.backends.dryrun import DryRunGripper, DryRunRobot
 from remp_robot.execution.survey import go_to_survey, grab_frame
 from remp_robot.geometry.collision import CollisionModel, Rules
 from remp_robot.geometry.pose_error import PoseError, goal_errors
@@ -33,6 +33,7 @@ from remp_robot.geometry.scene_rules import scene_rule_breaks
 from remp_robot.loop.common import all_within, snap_to_goal, still_fits
 from remp_robot.model.frame import Frame
 from remp_robot.model.plan import Action, Plan
+from remp_robot.model.robot import UR5E
 from remp_robot.model.scene import ObjectSpec, Primitive, Scene, Workspace
 from remp_robot.perception.association import associate
 from remp_robot.perception.ortho import OrthoView
@@ -211,7 +212,7 @@ class PerceptPlanActLoop:
     def _dry_run(self, result: LoopResult, scene: Scene, plan: Plan) -> LoopResult:
         """Every command of ``plan``, in order, as the executor would send them."""
         state = self.robot.state()
-        robot = DryRunRobot(tuple(state.q), tuple(state.tcp_pose_in_base), fk=ur5e_tcp_fk(self.cfg.cell.tcp_length_m))
+        robot = DryRunRobot(tuple(state.q), tuple(state.tcp_pose_in_base), fk=UR5E.with_tool(self.cfg.cell.tcp_length_m).fk_tcp)
         gripper = DryRunGripper()
         robot.connect()
         gripper.connect()

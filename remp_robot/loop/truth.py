@@ -16,7 +16,7 @@ import numpy as np
 from shapely.geometry import Polygon
 
 from remp_robot.backends.commands import Status
-from remp_robot.backends.sim.cell import SimCell
+from remp_robot.backends.cell import make_cell
 from remp_robot.config import Config
 from remp_robot.execution.executor import ActionExecutor, ActionReport
 from remp_robot.geometry.pose_error import PoseError, goal_errors, pose_error
@@ -76,7 +76,7 @@ class SimRun:
         }
 
 
-def _run_one(cell: SimCell, executor: ActionExecutor, scene: Scene, action: Action, index: int) -> ExecutedAction:
+def _run_one(cell, executor: ActionExecutor, scene: Scene, action: Action, index: int) -> ExecutedAction:
     report = executor.execute(action, index)
     i = scene.index(action.object_id)
     c = np.array(Polygon(scene.objects[i].polygon).centroid.coords[0])
@@ -88,7 +88,7 @@ def execute_plan(scene: Scene, plan: Plan, cfg: Config, gui: bool = False,
                  progress: Callable[[ExecutedAction], None] | None = None) -> SimRun:
     """Execute ``plan`` from the scene's start; stop at the first failed action."""
     run = SimRun(scene.name)
-    with SimCell(scene, cfg, gui=gui, seed=cfg.seed) as cell:
+    with make_cell("sim", cfg, scene=scene, gui=gui, seed=cfg.seed) as cell:
         executor = ActionExecutor(cell.robot, cell.gripper, scene, cfg)
         t0 = cell.world.time_s
         for k, action in enumerate(plan.actions):
@@ -115,7 +115,7 @@ def plan_and_execute(scene: Scene, planner: str, cfg: Config, options: PlanOptio
     run = SimRun(scene.name)
     max_actions = cfg.planning.max_actions if options.max_actions is None else options.max_actions
     pending: list[Action] = []
-    with SimCell(scene, cfg, gui=gui, seed=cfg.seed) as cell:
+    with make_cell("sim", cfg, scene=scene, gui=gui, seed=cfg.seed) as cell:
         executor = ActionExecutor(cell.robot, cell.gripper, scene, cfg)
         t0 = cell.world.time_s
         replans = 0
