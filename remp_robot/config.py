@@ -205,6 +205,10 @@ class SimConfig(_Section):
     depth_edge_dropout: float = Field(0.3, ge=0, le=1, description="chance a pixel on a depth edge reads 0")
     vacuum_rise_s: float = Field(0.2, gt=0, description="time constant of the vacuum build-up")
     renderer: Literal["tiny", "egl"] = "tiny"
+    appearance: Literal["plain", "printed", "one_color", "thin", "thin_printed"] = Field(
+        "plain", description="how the objects look (backends/sim/appearance.py): flat colours, book-cover-like "
+                             "printed tops, one colour for all, thin (heights x 0.3, >= 8 mm), thin and printed")
+    lighting: Literal["default", "side", "dim", "warm"] = Field("default", description="light of the camera renders")
 
 
 class ExecutionConfig(_Section):
@@ -228,17 +232,36 @@ class PerceptionConfig(_Section):
     table_ransac_m: float = Field(0.003, gt=0, description="RANSAC inlier distance of the table plane")
     table_max_tilt_rad: float = Field(0.1, gt=0, description="largest plausible correction of the table's tilt")
     table_max_offset_m: float = Field(0.03, gt=0, description="largest plausible correction of the table's height")
-    min_object_height_m: float = Field(0.01, gt=0, description="cells higher than this above the table are objects")
+    min_object_height_m: float = Field(0.004, gt=0, description="cells whose mean height (3x3 median) is above "
+                                                                  "this are objects")
+    rim_min_height_m: float = Field(0.002, ge=0, description="a low cell next to an object, raised at least this "
+                                                              "and not table-coloured, is the object's rim")
+    table_colour_sigmas: float = Field(4.0, gt=0, description="not table-coloured: farther than this many robust "
+                                                              "spreads from the table's median Lab")
+    table_colour_min_delta: float = Field(8.0, gt=0, description="... and at least this CIE Lab distance")
+    max_top_slope_rad: float = Field(0.6, gt=0, description="cells whose local normal tilts more than this are "
+                                                            "no part of a top (side walls, depth edges)")
+    uniform_fraction: float = Field(0.95, gt=0, le=1, description="a part is one colour when this share of its cells "
+                                                                  "is within half color_edge_threshold of its median")
+    split_solidity_gain: float = Field(0.05, ge=0, description="a patch splits along colour only when each part is "
+                                                               "this much more convex (solidity) than the patch")
     min_object_area_m2: float = Field(4e-4, gt=0, description="smaller regions are dropped as noise")
     color_edge_threshold: float = Field(20.0, gt=0, description="CIE Lab difference between neighbouring cells "
-                                                               "that splits touching objects")
+                                                               "that may split touching objects (see split_*)")
     height_edge_threshold_m: float = Field(0.008, gt=0, description="height step between neighbouring cells "
                                                                     "that splits touching objects")
     polygon_tolerance_m: float = Field(0.002, ge=0, description="Douglas-Peucker tolerance of the outlines")
     registration_step_rad: float = Field(0.05, gt=0, le=0.5, description="coarse angle step of the registration")
+    flip_tie_px: float = Field(0.6, ge=0, description="registration: turns whose outline fit is within this (mean "
+                                                      "pixels) of the best are told apart by the top's appearance")
+    track_search_m: float = Field(0.03, gt=0, description="later looks: a known object is searched this far around "
+                                                          "where it is expected")
+    track_min_cover: float = Field(0.8, gt=0, le=1, description="later looks: a known footprint counts as found when "
+                                                                "this share of it is seen at its height")
     match_max_cost: float = Field(1.0, gt=0, description="association: pairs costing more are not the same object")
-    match_ambiguity_margin: float = Field(0.2, ge=0, description="association: refuse when another pairing costs "
-                                                                  "less than this more than the chosen one")
+    match_ambiguity_margin: float = Field(0.2, ge=0, description="association: two pairs whose swapped pairing "
+                                                                  "costs less than this more are look-alikes (or "
+                                                                  "refused when the objects are not alike)")
 
 
 class LoopConfig(_Section):

@@ -30,7 +30,12 @@ class PerceivedObject:
     bbox_px: ``(col0, row0, col1, row1)`` of the mask on the view's grid, end exclusive.
     mask: ``(row1 - row0, col1 - col0)`` bool, the mask inside ``bbox_px``.
     label: the segmenter's label.
-    lab: ``(3,)`` CIE Lab of ``color`` (float, L in 0..100), for matching.
+    lab: ``(3,)`` CIE Lab of the top's mean colour white-balanced on the table (the table
+      is the grey card: a change of light moves every colour alike), for matching.
+    top_lab: ``(row1 - row0, col1 - col0, 3)`` float32 CIE Lab (white-balanced) of the view inside
+      ``bbox_px``: what the top looks like (print, colour blocks), for telling apart the
+      turns of a nearly symmetric outline (:mod:`~remp_robot.perception.appearance`).
+    contour_local: ``(K, 2)`` the smoothed contour before simplification, object frame.
     """
 
     polygon: np.ndarray
@@ -43,6 +48,14 @@ class PerceivedObject:
     mask: np.ndarray
     label: int
     lab: np.ndarray
+    top_lab: np.ndarray | None = None
+    contour_local: np.ndarray | None = None
+
+    @property
+    def outline_local(self) -> np.ndarray:
+        """The outline to register with: the dense contour (not simplified, so the small
+        asymmetries that tell a turn of a nearly symmetric object survive) when there is one."""
+        return self.polygon_local if self.contour_local is None else self.contour_local
 
     def to_json(self) -> dict:
         """The ``perceive --json`` entry: polygon, pose, height_m, color (+ area_m2)."""
@@ -139,8 +152,35 @@ def hex_color(rgb: np.ndarray) -> str:
     return f"#{r:02x}{g:02x}{b:02x}"
 
 
-def make_object(view: OrthoView, mask: np.ndarray, label: int, tolerance_m: float) -> PerceivedObject | None:
-    """A :class:`PerceivedObject` from a full-grid bool ``mask`` (None if it has no outline)."""
+TABLE_GREY = 150.0
+TABLE_BAND_M = 0.0015
+
+
+def table_gain(view: OrthoView, labels: np.ndarray | None = None) -> np.ndarray:
+    """``(3,)`` per-channel gains that make the table's median colour a neutral grey
+    (:data:`TABLE_GREY`): cells at table height outside every label.  Ones when too few."""
+    h = np.nan_to_num(view.mean_height, nan=1.0)
+    tab = view.valid & (np.abs(h) < TABLE_BAND_M)
+    if labels is not None:
+        tab &= labels == 0
+    if tab.sum() < 50:
+        return np.ones(3)
+    ref = np.median(view.color[tab].astype(float), axis=0)
+    return np.clip(TABLE_GREY / np.maximum(ref, 1.0), 0.25, 4.0)
+
+
+def balanced_lab(rgb: np.ndarray, gain: np.ndarray) -> np.ndarray:
+    """CIE Lab (float32) of ``(..., 3)`` RGB after the table's white balance ``gain``."""
+    bal = np.clip(np.asarray(rgb, np.float32) * gain.astype(np.float32), 0, 255) / np.float32(255.0)
+    shp = bal.shape
+    return cv2.cvtColor(bal.reshape(-1, 1, 3), cv2.COLOR_RGB2LAB).reshape(shp)
+
+
+def make_object(view: OrthoView, mask: np.ndarray, label: int, tolerance_m: float,
+                gain: np.ndarray | None = None) -> PerceivedObject | None:
+    """A :class:`PerceivedObject` from a full-grid bool ``mask`` (None if it has no outline).
+    ``gain``: the table's white balance (:func:`table_gain`; default: of this view)."""
+    gain = table_gain(view) if gain is None else gain
     grid = view.grid
     rows, cols = np.nonzero(mask)
     if len(rows) < 3:
@@ -163,17 +203,21 @@ def make_object(view: OrthoView, mask: np.ndarray, label: int, tolerance_m: floa
     if top.sum() < 5:
         top = core
     rgb = view.color[r0:r1, c0:c1][top].astype(float).mean(axis=0)
-    lab = cv2.cvtColor((rgb / 255.0).astype(np.float32).reshape(1, 1, 3), cv2.COLOR_RGB2LAB).reshape(3)
+    lab = balanced_lab(rgb, gain)
+    top_lab = balanced_lab(view.color[r0:r1, c0:c1], gain)
+    dense = mask_polygon(sub, grid, 0.0, (int(c0), int(r0)))
     return PerceivedObject(poly, to_local(poly, pose), pose, height, hex_color(rgb),
                            float(len(rows)) * grid.resolution_m**2, (int(c0), int(r0), int(c1), int(r1)),
-                           sub.copy(), int(label), lab.astype(float))
+                           sub.copy(), int(label), lab.astype(float), top_lab,
+                           None if dense is None else to_local(dense, pose))
 
 
 def objects_from_labels(view: OrthoView, labels: np.ndarray, n: int, tolerance_m: float) -> list[PerceivedObject]:
     """One :class:`PerceivedObject` per label 1..n, in label order."""
     out = []
+    gain = table_gain(view, labels)
     for k in range(1, n + 1):
-        o = make_object(view, labels == k, k, tolerance_m)
+        o = make_object(view, labels == k, k, tolerance_m, gain)
         if o is None:
             log.warning("label %d has no usable outline; dropped", k)
             continue

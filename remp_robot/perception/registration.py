@@ -10,9 +10,17 @@ SE(2) pose ``[x, y, theta]`` that places the polygon onto the mask:
    centroid, scored by the mean absolute signed distance (of the mask's boundary) at
    points sampled along the polygon's edges -- all candidates at once (vectorised);
 3. refinement of the best few by a shrinking pattern search over (x, y, theta);
-4. the symmetric equivalent nearest ``prior`` (or nearest theta = 0) is returned, so a
-   symmetric object gets a stable theta; with a prior, near-ties (nearly symmetric
-   footprints) go to the candidate nearest it.
+4. candidates the outline hardly tells apart (within ``flip_tie_px`` of the best score:
+   a nearly symmetric footprint turned by its near-symmetry) are settled by the top's
+   appearance when one is given and it has something to compare
+   (:mod:`~remp_robot.perception.appearance`: print, colour blocks); else, with a prior,
+   near-ties (within ``tie_px``) go to the candidate nearest it; else the best score wins;
+5. the symmetric equivalent nearest ``prior`` (or nearest theta = 0) is returned, so a
+   symmetric object gets a stable theta.
+
+Symmetry here is strict (:data:`STRICT_SYMMETRY_TOL`): a footprint that is only nearly
+symmetric is searched over the full turn, so its flips are candidates to be settled,
+not equivalents to be folded.
 """
 from __future__ import annotations
 
@@ -25,12 +33,17 @@ import shapely
 from shapely import affinity
 
 from remp_robot.model.pose import wrap_angle
+from remp_robot.perception.appearance import TopAppearance
 from remp_robot.perception.ortho import OrthoGrid
 from remp_robot.perception.polygons import PerceivedObject, area_centroid, ccw, mask_polygon
 
 log = logging.getLogger(__name__)
 
 TWO_PI = 2.0 * np.pi
+STRICT_SYMMETRY_TOL = 0.002  # share of the area a turn may change for the footprint to be symmetric
+FLIP_TIE_PX = 0.6
+APPEARANCE_MIN_CONTRAST = 2.0
+APPEARANCE_MARGIN = 1.5
 
 
 @dataclass(frozen=True)
@@ -44,6 +57,8 @@ class Registration:
     error_m: float
     iou: float
     symmetry: int
+    settled_by: str = "shape"  # "shape", "prior" or "appearance": what chose among near-ties
+    appearance_cost: float = float("nan")
 
 
 def rotational_symmetry(poly: np.ndarray, tol: float = 0.01, max_order: int = 12) -> int:
@@ -98,18 +113,20 @@ def bilinear(img: np.ndarray, uv: np.ndarray) -> np.ndarray:
 class _Scorer:
     """Mean |signed distance| (pixels) of outline samples placed at many (cx, cy, theta)."""
 
-    def __init__(self, samples_c: np.ndarray, sdf: np.ndarray, origin_px: np.ndarray, res: float):
+    def __init__(self, samples_c: np.ndarray, sdf: np.ndarray, origin_px: np.ndarray, res: float,
+                 truncate_px: float | None = None):
         self.s = samples_c  # (M, 2) outline samples relative to the polygon centroid, metres
         self.sdf = sdf
         self.origin = origin_px  # (u, v) of the sdf's [0, 0] cell on the grid
         self.res = res
+        self.cap = np.inf if truncate_px is None else float(truncate_px)
 
     def __call__(self, C: np.ndarray, th: np.ndarray) -> np.ndarray:
         c, s = np.cos(th)[:, None], np.sin(th)[:, None]
         x = self.s[None, :, 0] * c - self.s[None, :, 1] * s + C[:, 0:1]
         y = self.s[None, :, 0] * s + self.s[None, :, 1] * c + C[:, 1:2]
         uv = np.stack([x, y], axis=-1) / self.res - 0.5 - self.origin
-        return np.abs(bilinear(self.sdf, uv)).mean(axis=1)
+        return np.minimum(np.abs(bilinear(self.sdf, uv)), self.cap).mean(axis=1)
 
 
 def _refine(score: _Scorer, C: np.ndarray, th: float, step_xy: float, step_th: float,
@@ -132,20 +149,29 @@ def _refine(score: _Scorer, C: np.ndarray, th: float, step_xy: float, step_th: f
     return C, th, best
 
 
+def _angle_gap(a: float, b: float, period: float) -> float:
+    return abs((a - b + period / 2) % period - period / 2)
+
+
 def register_mask(known_local: np.ndarray, mask: np.ndarray, grid: OrthoGrid, offset_px: tuple[int, int] = (0, 0),
                   prior: np.ndarray | None = None, step_rad: float = 0.05, symmetry: int | None = None,
-                  top_k: int = 4, tie_px: float = 0.15) -> Registration:
+                  top_k: int = 4, tie_px: float = 0.15, appearance: TopAppearance | None = None,
+                  target_lab: np.ndarray | None = None, flip_tie_px: float = FLIP_TIE_PX,
+                  starts: tuple[np.ndarray, ...] = (), truncate_px: float | None = None) -> Registration:
     """Register ``known_local`` ``(V, 2)`` (object frame, metres) to a bool ``mask`` whose
     ``[0, 0]`` cell is grid cell ``offset_px`` = ``(col, row)``; see the module docstring.
 
     ``prior``: ``(3,)`` pose; among symmetric equivalents the one nearest it is returned,
     and among candidates scoring within ``tie_px`` of the best (a nearly symmetric
-    footprint) too.  Without a prior a nearly symmetric footprint may come out turned by
-    its near-symmetry.
+    footprint) too, unless the appearance settles them.  ``appearance`` (the known top)
+    with ``target_lab`` (``(H, W, 3)`` Lab over the same cells as ``mask``) settles
+    candidates within ``flip_tie_px``.  ``starts``: more poses ``(3,)`` of the known frame
+    to refine from (e.g. the expected pose).  ``truncate_px``: cap each outline sample's
+    distance (a touching neighbour hides part of the outline).
     """
     poly = ccw(np.asarray(known_local, dtype=float))
     res = grid.resolution_m
-    n_sym = rotational_symmetry(poly) if symmetry is None else int(symmetry)
+    n_sym = rotational_symmetry(poly, tol=STRICT_SYMMETRY_TOL) if symmetry is None else int(symmetry)
     c_t = area_centroid(poly)
     samples = sample_outline(poly, 0.5 * res) - c_t
     radius = float(np.linalg.norm(poly - c_t, axis=1).max())
@@ -153,12 +179,15 @@ def register_mask(known_local: np.ndarray, mask: np.ndarray, grid: OrthoGrid, of
     m = np.pad(mask.astype(bool), pad)
     sdf = signed_distance(m)
     origin = np.array([offset_px[0] - pad, offset_px[1] - pad], dtype=float)
-    score = _Scorer(samples, sdf, origin, res)
+    score = _Scorer(samples, sdf, origin, res, truncate_px)
     rows, cols = np.nonzero(m)
     if len(rows) == 0:
         raise ValueError("empty mask")
     C0 = grid.to_workspace(np.array([cols.mean(), rows.mean()]) + origin)
-    period = TWO_PI / n_sym
+    # a top with print to compare is searched over the full turn even when its outline is
+    # symmetric: the print says which way round it lies (a book's cover, not just its box)
+    use_app = appearance is not None and target_lab is not None and appearance.contrast >= APPEARANCE_MIN_CONTRAST
+    period = TWO_PI if use_app else TWO_PI / n_sym
     ths = np.arange(0.0, period, step_rad)
     sc = score(np.repeat(C0[None], len(ths), axis=0), ths)
     # the best few local minima (circularly) of the coarse scores
@@ -166,23 +195,46 @@ def register_mask(known_local: np.ndarray, mask: np.ndarray, grid: OrthoGrid, of
     cand = np.flatnonzero(is_min) if is_min.any() else np.arange(len(ths))
     cand = cand[np.argsort(sc[cand])][:top_k]
     refined = [_refine(score, C0.copy(), float(ths[k]), res, step_rad, 0.01 * res, 1e-4) for k in cand]
+    for st in starts:  # from a given pose of the known frame: its centroid and turn
+        R0 = np.array([[np.cos(st[2]), -np.sin(st[2])], [np.sin(st[2]), np.cos(st[2])]])
+        refined.append(_refine(score, np.asarray(st[:2], float) + R0 @ c_t, float(st[2]), res, step_rad,
+                               0.01 * res, 1e-4))
     best = min(refined, key=lambda r: r[2])
+    settled, app_cost = "shape", float("nan")
+
+    def pose_of(r) -> np.ndarray:
+        C, th, _ = r
+        R = np.array([[np.cos(th), -np.sin(th)], [np.sin(th), np.cos(th)]])
+        t = C - R @ c_t
+        return np.array([t[0], t[1], th])
+
+    close = [r for r in refined if r[2] <= best[2] + flip_tie_px]
+    rivals = [r for r in close if _angle_gap(r[1], best[1], period) > 0.2]
+    if rivals and use_app:
+        costs = appearance.costs(np.array([pose_of(r) for r in close]), target_lab, grid, offset_px)
+        k = int(np.argmin(costs))
+        others = [costs[j] for j, r in enumerate(close) if _angle_gap(r[1], close[k][1], period) > 0.2]
+        if others and min(others) - costs[k] > APPEARANCE_MARGIN:
+            best, settled, app_cost = close[k], "appearance", float(costs[k])
     ref = 0.0 if prior is None else float(prior[2])
-    if prior is not None:
+    if prior is not None and settled == "shape":
         # a nearly symmetric footprint fits well at several angles: within ``tie_px`` of
         # the best score, the candidate nearest the prior wins
-        close = [r for r in refined if r[2] <= best[2] + tie_px]
-        best = min(close, key=lambda r: abs((r[1] - ref + period / 2) % period - period / 2))
+        near = [r for r in refined if r[2] <= best[2] + tie_px]
+        pick = min(near, key=lambda r: _angle_gap(r[1], ref, period))
+        if pick is not best:
+            best, settled = pick, "prior"
     C, th, s = best
-    # the symmetric equivalent nearest the prior (or theta = 0)
-    if n_sym > 1:
+    # the symmetric equivalent nearest the prior (or theta = 0), unless the print chose
+    if n_sym > 1 and settled != "appearance":
+        period = TWO_PI / n_sym
         th = ref + float((th - ref + period / 2) % period - period / 2)
     th = float(wrap_angle(th))
     R = np.array([[np.cos(th), -np.sin(th)], [np.sin(th), np.cos(th)]])
     t = C - R @ c_t
     pose = np.array([t[0], t[1], th])
     iou = _outline_iou(poly, pose, m, origin, grid)
-    return Registration(pose, float(s) * res, iou, n_sym)
+    return Registration(pose, float(s) * res, iou, n_sym, settled, app_cost)
 
 
 def _outline_iou(poly: np.ndarray, pose: np.ndarray, m: np.ndarray, origin: np.ndarray, grid: OrthoGrid) -> float:
@@ -203,6 +255,8 @@ def _outline_iou(poly: np.ndarray, pose: np.ndarray, m: np.ndarray, origin: np.n
 
 def register_object(known_local: np.ndarray, obj: PerceivedObject, grid: OrthoGrid,
                     prior: np.ndarray | None = None, step_rad: float = 0.05,
-                    symmetry: int | None = None) -> Registration:
-    """:func:`register_mask` on a perceived object's mask."""
-    return register_mask(known_local, obj.mask, grid, (obj.bbox_px[0], obj.bbox_px[1]), prior, step_rad, symmetry)
+                    symmetry: int | None = None, appearance: TopAppearance | None = None,
+                    flip_tie_px: float = FLIP_TIE_PX) -> Registration:
+    """:func:`register_mask` on a perceived object's mask (and its colours, with ``appearance``)."""
+    return register_mask(known_local, obj.mask, grid, (obj.bbox_px[0], obj.bbox_px[1]), prior, step_rad, symmetry,
+                         appearance=appearance, target_lab=obj.top_lab, flip_tie_px=flip_tie_px)

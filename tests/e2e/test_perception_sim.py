@@ -217,3 +217,83 @@ def test_association_survives_rotated_objects(case):
         d = wrap(m.registration.pose[2] - ps_s.objects[m.start].pose[2] - (t_r[i][2] - t_s[i][2]))
         turns = np.array([0.0, *symmetry_angles(scene.objects[i].polygon)])
         assert np.abs(wrap(d - turns)).min() < np.radians(2.0)
+
+
+# ----------------------------------------------------------------- the hard cases
+CONDITIONS = {"one_color": ("one_color", "default"), "thin": ("thin", "default"),
+              "thin_printed": ("thin_printed", "default"), "lighting": ("printed", "side")}
+
+
+def _cfg(appearance, lighting="default"):
+    from remp_robot.config import with_overrides
+
+    return with_overrides(Config(), {"sim": {"appearance": appearance, "lighting": lighting}})
+
+
+@pytest.fixture(scope="module")
+def r52():
+    return load_scene(DATA / "paper40-r.5.2.json")
+
+
+@pytest.mark.parametrize("condition", sorted(CONDITIONS))
+def test_hard_conditions_every_object_found_and_matched(r52, condition):
+    """Case r.5.2 (a nearly symmetric object among five) rendered start and goal in each
+    condition: every object once, nothing extra, matched to the right goal object, the
+    goal pose it gets within 3 mm / 2 deg (modulo exact symmetries: no flips)."""
+    appearance, light_start = CONDITIONS[condition]
+    scene = r52
+    cfg_s, cfg_g = _cfg(appearance, light_start), _cfg(appearance)
+    (f_s, t_s), (f_g, t_g) = _render(scene, cfg_s, None), _render(scene, cfg_g, scene.goal_state)
+    ps_s, ps_g = perceive(f_s, scene.workspace, cfg_g), perceive(f_g, scene.workspace, cfg_g)
+    for ps, truth in ((ps_s, t_s), (ps_g, t_g)):
+        assert len(ps.objects) == scene.n
+        hits = _match_truth(scene, truth, ps)
+        assert len({j for j, _ in hits}) == scene.n and min(iou for _, iou in hits) > 0.9
+    if appearance.startswith("thin"):
+        assert all(abs(o.height_m - 0.015) < 0.003 for o in ps_s.objects)
+    true_s = {j: i for i, (j, _) in enumerate(_match_truth(scene, t_s, ps_s))}
+    true_g = {j: i for i, (j, _) in enumerate(_match_truth(scene, t_g, ps_g))}
+    assoc = associate(ps_s.objects, ps_g.objects, ps_g.view.grid, cfg_g.perception)
+    for m in assoc.matches:
+        i = true_s[m.start]
+        assert true_g[m.goal] == i
+        o = ps_s.objects[m.start]
+        # where the truth puts the start object's frame at the goal
+        d = wrap(o.pose[2] - t_s[i][2])
+        c, s = np.cos(t_g[i][2] - t_s[i][2]), np.sin(t_g[i][2] - t_s[i][2])
+        rel = o.pose[:2] - place_vertices(np.zeros((1, 2)), t_s[i])[0]
+        want_xy = place_vertices(np.zeros((1, 2)), t_g[i])[0] + np.array([c * rel[0] - s * rel[1], s * rel[0] + c * rel[1]])
+        turns = np.array([0.0, *symmetry_angles(scene.objects[i].polygon)])
+        dth = np.abs(wrap(m.registration.pose[2] - (t_g[i][2] + d) - turns))
+        assert dth.min() < np.radians(2.0), (scene.objects[i].id, np.degrees(dth.min()))
+        if dth.argmin() == 0:
+            assert np.linalg.norm(m.registration.pose[:2] - want_xy) < 0.003
+
+
+def test_tracking_in_the_sim_settles_a_turned_printed_object(r52):
+    """thin_printed r.5.2: every known object found again near where it is expected;
+    the nearly symmetric o4 turned by pi since the first look is registered turned (its
+    print says so), although it was expected unturned."""
+    from remp_robot.perception.tracking import track
+
+    cfg = _cfg("thin_printed")
+    scene = r52
+    f0, t0 = _render(scene, cfg, None)
+    ps0 = perceive(f0, scene.workspace, cfg)
+    k = [o.id for o in scene.objects].index("o4")
+    state = scene.start_state.copy()
+    c = area_centroid(scene.objects[k].polygon)
+    th = state[k, 2]
+    R = lambda a: np.array([[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]])  # noqa: E731
+    state[k, :2] += R(th) @ c - R(th + np.pi) @ c  # turned by pi about its centroid
+    state[k, 2] = th + np.pi
+    f1, t1 = _render(scene, cfg, state)
+    ps1 = perceive(f1, scene.workspace, cfg)
+    hits = _match_truth(scene, t0, ps0)
+    known = [ps0.objects[j] for j, _ in hits]  # in the scene's order
+    tr = track(known, ps1.view, np.array([o.pose for o in known]), cfg.perception)
+    assert tr.missing == () and tr.extras == ()
+    for i, f in enumerate(tr.found):
+        want = wrap(known[i].pose[2] + (t1[i][2] - t0[i][2]))
+        assert abs(wrap(f.registration.pose[2] - want)) < np.radians(2.0), scene.objects[i].id
+    assert tr.found[k].registration.settled_by == "appearance"

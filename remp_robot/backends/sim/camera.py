@@ -4,7 +4,9 @@ Colour and depth come from one PyBullet render (TinyRenderer, or EGL where avail
 through a projection matrix built from the configured intrinsics.  Depth noise follows
 the stereo model of a RealSense: axial error grows with the square of the distance,
 ``sigma_z = z^2 * sigma_disparity / (f * baseline)``; pixels on depth edges drop out
-(read 0) with a probability; readings are quantised to ``depth_scale_m``.
+(read 0) with a probability; readings are quantised to ``depth_scale_m``.  The light is
+``sim.lighting`` (:data:`~remp_robot.backends.sim.appearance.LIGHTING`); what the objects
+look like is ``sim.appearance`` (:mod:`~remp_robot.backends.sim.appearance`).
 """
 from __future__ import annotations
 
@@ -12,6 +14,7 @@ import numpy as np
 import pybullet as p
 
 from remp_robot.backends.interfaces import Camera
+from remp_robot.backends.sim.appearance import LIGHTING
 from remp_robot.backends.sim.world import SimWorld
 from remp_robot.config import CameraConfig, SimConfig
 from remp_robot.model.frame import Frame, Intrinsics
@@ -69,7 +72,7 @@ class SimCamera(Camera):
         _, _, rgba, zbuf, _ = p.getCameraImage(
             k.width, k.height, viewMatrix=view_matrix(T_camera_in_world),
             projectionMatrix=projection_matrix(k, near, far), renderer=renderer,
-            lightDirection=[0.3, -0.4, 1.0], shadow=0, physicsClientId=w.client)
+            physicsClientId=w.client, **LIGHTING[self.sim.lighting])
         rgba = np.asarray(rgba, dtype=np.uint8).reshape(k.height, k.width, 4)
         zbuf = np.asarray(zbuf, dtype=np.float64).reshape(k.height, k.width)
         z = far * near / (far - (far - near) * zbuf)

@@ -7,12 +7,15 @@ geometry and the simulated one are the same.
 from __future__ import annotations
 
 import math
+import tempfile
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 import pybullet as p
 from shapely.geometry import Polygon
 
+from remp_robot.backends.sim.appearance import cover_texture, object_seed, top_uv
 from remp_robot.geometry.decompose import convex_pieces
 from remp_robot.model.scene import ObjectSpec
 from remp_robot.model.transform import make_T, quat_xyzw_to_matrix
@@ -55,6 +58,65 @@ def _shrunk_prism(piece: np.ndarray, height: float, margin: float = COLLISION_MA
     return [[float(x), float(y), lo] for x, y in ring] + [[float(x), float(y), hi] for x, y in ring]
 
 
+_BORDER_PX = 2
+
+
+def _textured_prism(piece: np.ndarray, height: float, lo: np.ndarray, hi: np.ndarray, tex_shape: tuple[int, int]
+                    ) -> tuple[list, list[int], list, list]:
+    """A convex prism with its own vertices per face (flat normals) and texture
+    coordinates: the top face maps onto the cover (the object's bounding box ``[lo, hi]``
+    inside a ``_BORDER_PX`` border), sides and bottom onto the border (the base colour)."""
+    k = len(piece)
+    th, tw = tex_shape
+    uv_top = top_uv(piece, lo, hi)
+    uv_top = np.stack([(_BORDER_PX + uv_top[:, 0] * (tw - 2 * _BORDER_PX)) / tw,
+                       (_BORDER_PX + uv_top[:, 1] * (th - 2 * _BORDER_PX)) / th], axis=1)
+    edge_uv = [0.5 / tw, 0.5 / th]
+    verts, uvs, normals, idx = [], [], [], []
+    top0 = 0
+    for (x, y), uv in zip(piece, uv_top):
+        verts.append([float(x), float(y), height])
+        uvs.append([float(uv[0]), float(uv[1])])
+        normals.append([0.0, 0.0, 1.0])
+    for i in range(1, k - 1):
+        idx += [top0, top0 + i, top0 + i + 1]
+    bot0 = len(verts)
+    for x, y in piece:
+        verts.append([float(x), float(y), 0.0])
+        uvs.append(edge_uv)
+        normals.append([0.0, 0.0, -1.0])
+    for i in range(1, k - 1):
+        idx += [bot0, bot0 + i + 1, bot0 + i]
+    for i in range(k):
+        j = (i + 1) % k
+        a, b = piece[i], piece[j]
+        n = np.array([b[1] - a[1], a[0] - b[0], 0.0])
+        n /= max(np.linalg.norm(n), 1e-12)
+        s0 = len(verts)
+        for (x, y), z in ((a, 0.0), (b, 0.0), (b, height), (a, height)):
+            verts.append([float(x), float(y), z])
+            uvs.append(edge_uv)
+            normals.append(n.tolist())
+        idx += [s0, s0 + 1, s0 + 2, s0, s0 + 2, s0 + 3]
+    return verts, idx, uvs, normals
+
+
+def _cover_png(spec: ObjectSpec, index: int, base: str, folder: Path) -> tuple[Path, tuple[int, int], np.ndarray,
+                                                                                np.ndarray]:
+    """Write the object's cover (with its border) as a PNG; its path, shape and box."""
+    import cv2  # noqa: PLC0415
+
+    lo, hi = spec.polygon.min(axis=0), spec.polygon.max(axis=0)
+    img = cover_texture((float(hi[0] - lo[0]), float(hi[1] - lo[1])), base, object_seed(spec.id, index))
+    rgb = np.array([int(base.lstrip("#")[i:i + 2], 16) for i in (0, 2, 4)], np.uint8)
+    full = np.empty((img.shape[0] + 2 * _BORDER_PX, img.shape[1] + 2 * _BORDER_PX, 3), np.uint8)
+    full[:] = rgb
+    full[_BORDER_PX:-_BORDER_PX, _BORDER_PX:-_BORDER_PX] = img
+    path = folder / f"cover-{index}.png"
+    cv2.imwrite(str(path), cv2.cvtColor(full, cv2.COLOR_RGB2BGR))
+    return path, full.shape[:2], lo, hi
+
+
 @dataclass(frozen=True)
 class SimObject:
     """A body in the sim and what it was made from."""
@@ -66,18 +128,32 @@ class SimObject:
 
 
 def create_object(client: int, spec: ObjectSpec, pose: np.ndarray, index: int, mass_kg: float,
-                  friction: float) -> SimObject:
-    """A prism body for ``spec`` standing on the table at SE(2) ``pose`` (world = workspace frame)."""
+                  friction: float, printed: bool = False) -> SimObject:
+    """A prism body for ``spec`` standing on the table at SE(2) ``pose`` (world = workspace frame).
+
+    ``printed``: the top carries a procedural book-cover texture
+    (:func:`~remp_robot.backends.sim.appearance.cover_texture`) over the object's colour."""
     pieces = convex_pieces(spec.polygon)
     areas = np.array([Polygon(pc).area for pc in pieces])
     rgba = hex_rgba(spec.color, index)
     col_ids, vis_ids, masses, coms = [], [], [], []
+    tex = None
+    if printed:
+        base = "#" + "".join(f"{int(round(255 * c)):02x}" for c in rgba[:3])
+        with tempfile.TemporaryDirectory(prefix="remp-cover-") as tmp:
+            png, tex_shape, lo, hi = _cover_png(spec, index, base, Path(tmp))
+            tex = p.loadTexture(str(png), physicsClientId=client)
     for pc, area in zip(pieces, areas):
-        verts, idx = _prism(pc, spec.height)
         col_ids.append(p.createCollisionShape(p.GEOM_MESH, vertices=_shrunk_prism(pc, spec.height),
                                               physicsClientId=client))
-        vis_ids.append(p.createVisualShape(p.GEOM_MESH, vertices=verts, indices=idx, rgbaColor=rgba,
-                                           physicsClientId=client))
+        if tex is None:
+            verts, idx = _prism(pc, spec.height)
+            vis_ids.append(p.createVisualShape(p.GEOM_MESH, vertices=verts, indices=idx, rgbaColor=rgba,
+                                               physicsClientId=client))
+        else:
+            verts, idx, uvs, normals = _textured_prism(np.asarray(pc, float), spec.height, lo, hi, tex_shape)
+            vis_ids.append(p.createVisualShape(p.GEOM_MESH, vertices=verts, indices=idx, uvs=uvs, normals=normals,
+                                               rgbaColor=[1, 1, 1, 1], physicsClientId=client))
         masses.append(mass_kg * area / areas.sum())
         c = Polygon(pc).centroid
         coms.append([c.x, c.y, spec.height / 2.0])
@@ -94,6 +170,8 @@ def create_object(client: int, spec: ObjectSpec, pose: np.ndarray, index: int, m
         linkParentIndices=[0] * n_links, linkJointTypes=[p.JOINT_FIXED] * n_links,
         linkJointAxis=[[0, 0, 1]] * n_links, physicsClientId=client)
     for link in range(-1, n_links):
+        if tex is not None:
+            p.changeVisualShape(body, link, textureUniqueId=tex, rgbaColor=[1, 1, 1, 1], physicsClientId=client)
         p.changeDynamics(body, link, lateralFriction=friction, spinningFriction=0.0, rollingFriction=0.0,
                          collisionMargin=COLLISION_MARGIN_M, physicsClientId=client)
     return SimObject(spec, body, mass_kg, len(pieces))

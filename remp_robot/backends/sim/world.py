@@ -14,6 +14,7 @@ from typing import Callable
 import numpy as np
 import pybullet as p
 
+from remp_robot.backends.sim.appearance import apply_appearance, is_printed
 from remp_robot.backends.sim.objects import SimObject, create_object, object_pose
 from remp_robot.backends.sim.ur5e import ToolGeometry, urdf_text
 from remp_robot.config import Config
@@ -29,6 +30,7 @@ class SimWorld:
     """Owns one PyBullet client.  ``close()`` (or the context manager) ends it."""
 
     def __init__(self, scene: Scene, state: np.ndarray, cfg: Config, gui: bool = False):
+        scene = apply_appearance(scene, cfg.sim.appearance)  # thin objects are thinner bodies
         self.scene = scene
         self.cfg = cfg
         self.dt = cfg.sim.time_step_s
@@ -64,7 +66,8 @@ class SimWorld:
         state = np.asarray(state, dtype=float)
         for i, o in enumerate(scene.objects):
             mass = o.mass if o.mass is not None else (cfg.sim.mass_push_kg if o.pushed else cfg.sim.mass_pick_place_kg)
-            self.objects[o.id] = create_object(c, o, state[i], i, mass, cfg.sim.friction_table)
+            self.objects[o.id] = create_object(c, o, state[i], i, mass, cfg.sim.friction_table,
+                                               printed=is_printed(cfg.sim.appearance))
         # The cups are soft bellows pressed onto the top face: they do not collide with
         # objects (grip is decided geometrically); the gripper body and the arm do.
         for name in ("cup_a", "cup_b", "tcp", "camera_optical"):
