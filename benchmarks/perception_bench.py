@@ -35,13 +35,14 @@ import time
 from pathlib import Path
 
 import numpy as np
+import pybullet as p
 import shapely
 
 from remp_robot.backends.sim.appearance import is_printed
 from remp_robot.backends.sim.cell import SimCell
 from remp_robot.config import Config, with_overrides
 from remp_robot.errors import InputError
-from remp_robot.execution.survey import go_to_survey, grab_frame
+from remp_robot.execution.survey import grab_frame
 from remp_robot.geometry.collision import symmetry_angles
 from remp_robot.geometry.footprint import place_vertices
 from remp_robot.geometry.scene_rules import load_scene
@@ -58,8 +59,12 @@ log = logging.getLogger("perception_bench")
 
 
 def render(scene, cfg, state):
+    """A frame from the survey pose: the arm is put at ``cell.survey_q`` directly (where
+    the survey move ends; simulating the move took most of a render's time)."""
     with SimCell(scene, cfg, state=state) as cell:
-        go_to_survey(cell.robot, cfg, scene.workspace)
+        w = cell.world
+        for j, q in zip(w.arm_joints, cfg.cell.survey_q):
+            p.resetJointState(w.robot, j, q, physicsClientId=w.client)
         frame = grab_frame(cell.camera, cell.robot, cfg)
         truth = cell.world.state()
     return frame, truth

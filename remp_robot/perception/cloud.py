@@ -36,8 +36,18 @@ class Cloud:
 
     def transformed(self, T: np.ndarray) -> "Cloud":
         """The same cloud with ``T`` (4x4) applied to its points."""
-        T = np.asarray(T, dtype=np.float32)
-        return Cloud(self.points @ T[:3, :3].T + T[:3, 3], self.colors, self.pixels)
+        p = self.points
+        return Cloud(rigid(T, p[:, 0], p[:, 1], p[:, 2]), self.colors, self.pixels)
+
+
+def rigid(T: np.ndarray, x: np.ndarray, y: np.ndarray, z: np.ndarray) -> np.ndarray:
+    """``(N, 3)`` float32: ``T`` (4x4) applied to the points ``(x, y, z)``, column by column
+    (no BLAS call: its threads only contend on a busy machine for a 3x3 product)."""
+    T = np.asarray(T, dtype=np.float32)
+    out = np.empty((len(x), 3), np.float32)
+    for r in range(3):
+        out[:, r] = x * T[r, 0] + y * T[r, 1] + z * T[r, 2] + T[r, 3]
+    return out
 
 
 def check_frame(frame: Frame) -> None:
@@ -71,7 +81,6 @@ def frame_cloud(frame: Frame) -> Cloud:
     z = frame.depth_raw[rows, cols].astype(np.float32) * np.float32(frame.depth_scale_m)
     x = (cols.astype(np.float32) - np.float32(k.cx)) * (z / np.float32(k.fx))
     y = (rows.astype(np.float32) - np.float32(k.cy)) * (z / np.float32(k.fy))
-    T = np.asarray(frame.T_camera_in_workspace, dtype=np.float32)
-    pts = np.stack([x, y, z], axis=1) @ T[:3, :3].T + T[:3, 3]
+    pts = rigid(frame.T_camera_in_workspace, x, y, z)
     log.debug("cloud: %d points from %dx%d frame", len(z), k.width, k.height)
     return Cloud(pts, frame.color[rows, cols], np.stack([rows, cols], axis=1).astype(np.int32))
