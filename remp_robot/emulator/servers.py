@@ -59,6 +59,7 @@ class Links:
         self.refuse_until = 0.0
         self.conns: set[socket.socket] = set()
         self.generation = 0          # bumped by every drop / end of silence: older connections end
+        self.listeners: list["Listener"] = []
 
     def silent(self) -> bool:
         return time.monotonic() < self.silent_until
@@ -79,6 +80,8 @@ class Links:
             self.refuse_until = time.monotonic() + seconds
             self.generation += 1
             conns, self.conns = list(self.conns), set()
+        for lst in self.listeners:
+            lst.close_listening()            # refused from now on, not from the listener's next wake-up
         for s in conns:
             reset(s)
 
@@ -121,15 +124,20 @@ class Listener:
 
     def start(self) -> None:
         self.sock = self._open()
+        if self.links is not None:
+            self.links.listeners.append(self)
         self._thread.start()
+
+    def close_listening(self) -> None:
+        sock, self.sock = self.sock, None
+        if sock is not None:
+            sock.close()
 
     def _run(self) -> None:
         held: list[socket.socket] = []
         while not self.stop.is_set():
             if self.links is not None and self.links.refusing():
-                if self.sock is not None:
-                    self.sock.close()
-                    self.sock = None
+                self.close_listening()
                 time.sleep(0.02)
                 continue
             if self.sock is None:
@@ -139,11 +147,12 @@ class Listener:
                     log.warning("%s: cannot listen again on %s:%d: %s", self.name, self.host, self.port, e)
                     time.sleep(0.1)
                     continue
-            try:
-                conn, _ = self.sock.accept()
-            except socket.timeout:
+            sock = self.sock
+            if sock is None:
                 continue
-            except OSError:
+            try:
+                conn, _ = sock.accept()
+            except (socket.timeout, OSError):
                 continue
             conn.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
             if self.links is not None:
@@ -185,13 +194,14 @@ class RTDEServer:
         self.ctrl, self.links, self.stop, self.rate_hz = ctrl, links, stop, rate_hz
         self.snapshot = snapshot
         self._inputs_lock = threading.Lock()
-        self._inputs_in_use: dict[str, int] = {}     # input name -> connection id
+        self._inputs_in_use: dict[str, tuple[int, int]] = {}   # input name -> (connection id, link generation)
         self._next_conn = 0
 
     def handle(self, conn: socket.socket) -> None:
         with self._inputs_lock:
             self._next_conn += 1
             cid = self._next_conn
+        log.info("RTDE connection %d from %s", cid, conn.getpeername())
         gen = self.links.generation
         buf = b""
         inputs: dict[int, w.Recipe] = {}
@@ -241,7 +251,7 @@ class RTDEServer:
             return
         finally:
             with self._inputs_lock:
-                for n in [n for n, c in self._inputs_in_use.items() if c == cid]:
+                for n in [n for n, c in self._inputs_in_use.items() if c[0] == cid]:
                     del self._inputs_in_use[n]
 
     def _packet(self, cid: int, kind: int, body: bytes, inputs: dict[int, w.Recipe]):
@@ -262,13 +272,15 @@ class RTDEServer:
             names = w.split_names(body)
             types = tuple(w.known(n, w.INPUTS, v) for n in names)
             with self._inputs_lock:
-                in_use = {n for n in names if self._inputs_in_use.get(n, cid) != cid}
+                gen = self.links.generation      # registers of connections a drop or a silence ended are free
+                in_use = {n for n in names if self._inputs_in_use.get(n, (cid, gen)) != (cid, gen)
+                          and self._inputs_in_use[n][1] == gen}
                 rid = len(inputs) + 1
                 recipe = w.Recipe(rid, names, types)
                 ok = recipe.valid and not in_use
                 if ok:
                     for n in names:
-                        self._inputs_in_use[n] = cid
+                        self._inputs_in_use[n] = (cid, gen)
                     inputs[rid] = recipe
             return w.packet(kind, bytes([rid if ok else 0]) + recipe.reply_types(in_use).encode())
         if kind in (w.START, w.PAUSE):
@@ -277,6 +289,8 @@ class RTDEServer:
             recipe = inputs.get(body[0])
             if recipe is not None:
                 values = w.unpack_inputs(recipe, body[1:])
+                if values.get("input_int_register_0") == 255:
+                    log.info("RTDE connection %d: stop script command", cid)
                 with self.ctrl.lock:
                     self.ctrl.apply_inputs(values, time.monotonic())
             return None
@@ -432,6 +446,7 @@ class ScriptServer:
                 if not buf.strip():
                     buf = b""
                 self.uploads += 1
+                log.info("script upload %d (%d bytes) from %s", self.uploads, len(prog), conn.getpeername())
                 with self.ctrl.lock:
                     self.ctrl.upload(prog.decode(errors="replace"), time.monotonic())
 
