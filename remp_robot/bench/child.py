@@ -1,13 +1,14 @@
 """``python -m remp_robot.bench.child FD``: one benchmark run in a fresh interpreter.
 
 Started by :func:`remp_robot.bench.isolation.call_spawned` in a session of its own.
-Reads the pickled job from stdin, keeps stdin as the lifeline (end-of-file: the
-supervisor is gone, so the run kills its own group and session), and sends the answer
-on the pipe ``FD``.
+Reads the pickled job from stdin and forks the run, which keeps stdin as the lifeline
+(end-of-file: the supervisor is gone, so the run kills its own group and session) and
+sends the answer on the pipe ``FD``.
 """
 from __future__ import annotations
 
 import importlib
+import os
 import pickle
 import sys
 import traceback
@@ -17,9 +18,17 @@ from multiprocessing.connection import Connection
 def main(argv: list[str]) -> int:
     conn = Connection(int(argv[0]), readable=False)
     scene, planner, planner_module, cfg, options, path = pickle.load(sys.stdin.buffer)
+    # The run itself is a grandchild of the supervisor: a Ray worker that is force-killed
+    # SIGKILLs its direct children first, which would orphan a planner's workers.  This
+    # process only waits; the run below holds the lifeline, which outlives it.
+    pid = os.fork()
+    if pid:
+        conn.close()
+        _, status = os.waitpid(pid, 0)
+        return os.waitstatus_to_exitcode(status) & 0xFF
     from remp_robot.bench.isolation import plan_and_answer, watch_lifeline
 
-    watch_lifeline(sys.stdin.fileno())
+    watch_lifeline(sys.stdin.fileno(), os.getppid())  # the waiter above leads the run's session
     for p in path:
         if p not in sys.path:
             sys.path.append(p)

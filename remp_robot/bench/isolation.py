@@ -56,8 +56,8 @@ class ChildResult:
 
 
 # ----------------------------------------------------------------------- in the child
-def watch_lifeline(fd: int) -> None:
-    """Start a daemon thread that kills this process's group and session when ``fd`` reads EOF."""
+def watch_lifeline(fd: int, leader: int) -> None:
+    """Start a daemon thread that kills the group and session ``leader`` (the run's) when ``fd`` reads EOF."""
 
     def watch() -> None:
         try:
@@ -65,7 +65,7 @@ def watch_lifeline(fd: int) -> None:
                 pass
         except OSError:
             pass
-        procs.kill_all(os.getpid())  # the supervisor is gone: end the run, workers included
+        procs.kill_all(leader)  # the supervisor is gone: end the run, workers included
 
     threading.Thread(target=watch, name="bench-lifeline", daemon=True).start()
 
@@ -99,7 +99,7 @@ def _forked_main(conn: Connection, life_r: int, life_w: int, scene: Scene, plann
     except OSError:
         pass
     os.close(life_w)
-    watch_lifeline(life_r)
+    watch_lifeline(life_r, os.getpid())
     plan_and_answer(conn, scene, planner, cfg, options)
 
 

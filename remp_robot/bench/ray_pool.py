@@ -88,6 +88,7 @@ def connect(address: str, runtime_env: dict[str, Any] | None = None):
     env_address = os.environ.get("RAY_ADDRESS", "")
     if env_address and address not in ("auto", env_address):
         log.warning("RAY_ADDRESS=%s wins over --ray-address %s (Ray's rule)", env_address, address)
+    _probe(address)
     try:
         ray.init(address=address, runtime_env=runtime_env, log_to_driver=False, logging_level=logging.WARNING)
     except Exception as e:  # noqa: BLE001 - ConnectionError, ValueError, RuntimeError...
@@ -96,13 +97,41 @@ def connect(address: str, runtime_env: dict[str, Any] | None = None):
     return ray
 
 
+def _probe(address: str, timeout_s: float = 5.0) -> None:
+    """Fail fast when nothing listens where Ray will connect (``ray.init`` retries for minutes)."""
+    target = address[len("ray://"):] if address.startswith("ray://") else address
+    if not address.startswith("ray://"):
+        try:
+            from ray._private.services import canonicalize_bootstrap_address
+
+            target = canonicalize_bootstrap_address(address) or ""  # applies RAY_ADDRESS and "auto"
+        except Exception:  # noqa: BLE001 - let ray.init say what is wrong
+            return
+    host, _, port = target.rpartition(":")
+    if not host or not port.isdigit():
+        return
+    try:
+        socket.create_connection((host.strip("[]"), int(port)), timeout=timeout_s).close()
+    except OSError as e:
+        raise InputError(f"cannot connect to Ray at {address}: nothing answers at {target} ({e.strerror or e})") \
+            from e
+
+
 def _check_room(ray, num_cpus: int) -> None:
     sizes = [n.get("Resources", {}).get("CPU", 0.0) for n in ray.nodes() if n.get("Alive")]
     if not sizes:
         raise InputError("the Ray cluster has no live node")
     if max(sizes) < num_cpus:
-        raise InputError(f"--workers {num_cpus}: each run asks Ray for {num_cpus} CPUs, but the largest node "
+        raise InputError(f"each run asks Ray for {num_cpus} CPUs (--workers), but the largest node "
                          f"has {max(sizes):g}")
+
+
+def task_cpus(options: BenchOptions, cfg: Config) -> int:
+    """``num_cpus`` of each run: ``--workers``, else the config's ``planning.workers``; 1 for 0 (every core)."""
+    if options.workers:
+        return options.workers
+    planning = getattr(cfg, "planning", None)
+    return max(1, int(getattr(planning, "workers", 0) or 0))
 
 
 def run_bench_ray(cases: Sequence[BenchCase], options: BenchOptions, cfg: Config, out_dir: str | Path,
@@ -111,18 +140,17 @@ def run_bench_ray(cases: Sequence[BenchCase], options: BenchOptions, cfg: Config
                   on_connected: Callable[[int], None] | None = None) -> list[RunRow]:
     """Every case × trial × planner as Ray tasks; rows to ``runs.csv`` as they finish.
 
-    ``options.workers`` (at least 1) is each task's ``num_cpus``.  Returns the folder's
+    Each task's ``num_cpus`` is :func:`task_cpus`.  Returns the folder's
     rows: those kept by ``resume``, then the new ones in the order they finished.
     ``on_connected(n)`` is told how many runs were submitted.
     """
-    if options.workers < 1:
-        raise InputError("--workers must be 1 or more with --ray-address (it is each run's num_cpus)")
+    cpus = task_cpus(options, cfg)
     modules = {p: planner_module(p) for p in options.planners}
     out = Path(out_dir)
     check_settings(out, settings(options, cfg), resume)
     ray = connect(address, runtime_env)
     try:
-        _check_room(ray, options.workers)
+        _check_room(ray, cpus)
         task = ray.remote(run_task)
         with RowSink(out, resume) as sink:
             rows = list(sink.previous)
@@ -130,7 +158,7 @@ def run_bench_ray(cases: Sequence[BenchCase], options: BenchOptions, cfg: Config
             cfg_ref = ray.put(cfg)
             pending: dict[Any, Job] = {}
             for job in todo:
-                ref = task.options(num_cpus=options.workers, max_retries=0,
+                ref = task.options(num_cpus=cpus, max_retries=0,
                                    name=f"bench {job.planner} {job.case.name} s{job.seed}").remote(
                     job.case.scene, job.planner, modules[job.planner], cfg_ref,
                     options.plan_options(job.seed), options.kill_after_s)
@@ -164,12 +192,26 @@ def _collect(ray, pending: dict[Any, Job], options: BenchOptions, cfg: Config, o
                 if on_row is not None:
                     on_row(row)
     except BaseException:  # Ctrl-C, a stall: end what is still queued or running
-        for ref in pending:
-            try:
-                ray.cancel(ref, force=True)
-            except Exception:  # noqa: BLE001 - finished meanwhile, or already gone
-                pass
+        _cancel(ray, list(pending))
         raise
+
+
+def _cancel(ray, refs: list, grace_s: float = 10.0) -> None:
+    """Cancel tasks: first as an interrupt (each kills its run's session on the way out), then by force."""
+    for ref in refs:
+        try:
+            ray.cancel(ref, force=False)
+        except Exception:  # noqa: BLE001 - finished meanwhile, or already gone
+            pass
+    try:
+        _, left = ray.wait(refs, num_returns=len(refs), timeout=grace_s)
+    except Exception:  # noqa: BLE001
+        left = refs
+    for ref in left:
+        try:
+            ray.cancel(ref, force=True)
+        except Exception:  # noqa: BLE001
+            pass
 
 
 def _row(ray, ref, job: Job, options: BenchOptions, cfg: Config, out: Path) -> RunRow:

@@ -62,7 +62,7 @@ class BenchOptions:
     planners: tuple[str, ...]
     trials: int = 1
     seed: int = 0  # trial t runs with seed + t, for every planner and case
-    workers: int = 0
+    workers: int | None = None  # None: the config's planning.workers decides (0 = every core)
     budget_s: float | None = None
     time_limit_s: float | None = None
     hard_limit_s: float | None = None  # None: derived from time_limit_s, see kill_after_s

@@ -1,7 +1,10 @@
 """``remp-robot bench CASES... --planner P --trials T --out DIR``: the paper's Table I metrics."""
 from __future__ import annotations
 
+import contextlib
 import logging
+import os
+import sys
 from pathlib import Path
 from typing import Optional
 
@@ -37,9 +40,10 @@ def bench(
     out: Optional[Path] = typer.Option(None, "--out", metavar="DIR",
                                        help="folder for runs.csv, summary.md, fig4.png, plans/"),
     seed: int = typer.Option(0, "--seed", metavar="S", help="seed of the first trial"),
-    workers: int = typer.Option(0, "--workers", metavar="K",
-                                help="planner worker processes (0 = every core); with --ray-address each "
-                                     "run's num_cpus (default 1 there)"),
+    workers: Optional[int] = typer.Option(None, "--workers", metavar="K",
+                                          help="planner worker processes (0 = every core; default: the "
+                                               "config's planning.workers); with --ray-address each run's "
+                                               "num_cpus (0: 1)"),
     budget: Optional[float] = typer.Option(None, "--budget", metavar="S", help="per-decision time budget (s)"),
     time_limit: Optional[float] = typer.Option(None, "--time-limit", metavar="S",
                                                help="the planner's bound for a whole run (s)"),
@@ -86,14 +90,12 @@ def bench(
     out = out if out is not None else resume
     if resume is not None and not (resume / "runs.csv").is_file():
         fail_input(f"--resume {resume}: no runs.csv there")
-    if ray_address is not None and workers == 0:
-        workers = 1
     if trials < 1:
         fail_input(f"--trials {trials}: must be at least 1")
     for name, value in (("--budget", budget), ("--time-limit", time_limit), ("--hard-limit", hard_limit)):
         if value is not None and value <= 0:
             fail_input(f"{name} {value:g}: must be positive")
-    if workers < 0:
+    if workers is not None and workers < 0:
         fail_input(f"--workers {workers}: must be 0 (every core) or more")
     if out.exists() and not out.is_dir():
         fail_input(f"--out {out}: exists and is not a folder")
@@ -107,6 +109,8 @@ def bench(
         bench_cases = collect_cases(cases)
     except InputError as e:
         fail_input(str(e))
+    if time_limit is None:  # the config's bound on a planning run, if it has one: the kill follows it
+        time_limit = getattr(getattr(cfg, "planning", None), "time_limit_s", None)
     options = BenchOptions(tuple(planners), trials, seed, workers, budget, time_limit, hard_limit)
     try:
         runtime_env = _runtime_env(ray_runtime_env)
@@ -206,6 +210,26 @@ def _run(cases, options, cfg, out: Path, ray_address: str | None, runtime_env: d
                                                                         f"{t + 1}/{options.trials}"))
         from remp_robot.bench.ray_pool import run_bench_ray
 
-        return run_bench_ray(cases, options, cfg, out, ray_address, runtime_env, on_row=on_row, resume=resume,
-                             on_connected=lambda n: bar.update(task, completed=total - n,
-                                                               now=f"{n} runs on Ray at {ray_address}"))
+        with _stdout_to_stderr():  # Ray prints its workers' deaths on stdout: keep it one JSON object
+            return run_bench_ray(cases, options, cfg, out, ray_address, runtime_env, on_row=on_row, resume=resume,
+                                 on_connected=lambda n: bar.update(task, completed=total - n,
+                                                                   now=f"{n} runs on Ray at {ray_address}"))
+
+
+@contextlib.contextmanager
+def _stdout_to_stderr():
+    """File descriptor 1 and ``sys.stdout`` point at stderr inside, and are put back after."""
+    sys.stdout.flush()
+    saved, saved_obj = os.dup(1), sys.stdout
+    try:
+        os.dup2(2, 1)
+        sys.stdout = sys.stderr
+        yield
+    finally:
+        try:
+            sys.stdout.flush()
+        except (OSError, ValueError):
+            pass
+        os.dup2(saved, 1)
+        os.close(saved)
+        sys.stdout = saved_obj
