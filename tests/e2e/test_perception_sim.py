@@ -16,7 +16,7 @@ pytest.importorskip("pybullet")
 
 from remp_robot.backends.sim.cell import SimCell  # noqa: E402
 from remp_robot.config import Config  # noqa: E402
-from remp_robot.execution.survey import go_to_survey, grab_frame  # noqa: E402
+from remp_robot.execution.survey import grab_frame  # noqa: E402
 from remp_robot.geometry.footprint import place_vertices  # noqa: E402
 from remp_robot.geometry.scene_rules import load_scene  # noqa: E402
 from remp_robot.model.frame import write_frame  # noqa: E402
@@ -30,8 +30,14 @@ from tests.conftest import DATA
 
 
 def _render(scene, cfg, state):
+    """A frame from the survey pose (the arm put at ``cell.survey_q`` directly: the survey
+    move itself is the loop tests' business, and simulating it costs most of a render)."""
+    import pybullet as p
+
     with SimCell(scene, cfg, state=state) as cell:
-        go_to_survey(cell.robot, cfg, scene.workspace)
+        w = cell.world
+        for j, q in zip(w.arm_joints, cfg.cell.survey_q):
+            p.resetJointState(w.robot, j, q, physicsClientId=w.client)
         frame = grab_frame(cell.camera, cell.robot, cfg)
         truth = cell.world.state()
     return frame, truth
