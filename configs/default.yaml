@@ -58,6 +58,7 @@ hbfs:
   blocker_step_rad: 0.17453292519943295
   blocker_samples: 24
   random_samples: 32
+  buffer_poses: 8
 pmmr:
   c: 1.5
   top_k: 100
@@ -71,6 +72,7 @@ pmmr:
   widening_k: 1.0
   widening_alpha: 0.5
   max_push_targets: 4
+  clearing_targets: 3
   rollout_push_search: false
   max_root_visits: 20000
   goal_child_visits: 500

@@ -106,14 +106,12 @@ class HBFSConfig(_Section):
     blocker_step_rad: float = Field(math.radians(10.0), gt=0)
     blocker_samples: int = Field(24, ge=0, description="sampled poses when no step toward the goal is free")
     random_samples: int = Field(32, ge=1)
+    buffer_poses: int = Field(8, ge=0, description="parking poses in the largest free regions per blocker")
 
 
 class PMMRConfig(_Section):
     """Parallel MCTS for multi-primitive rearrangement (paper Sec. IV-C/D)."""
 
-    workers: int = Field(0, ge=0, description="rollout worker processes; 0 = every core")
-    budget_s: float = Field(5.0, gt=0, description="search seconds per decision (PMMR-X)")
-    max_actions: int = Field(20, ge=1)
     c: float = Field(1.5, ge=0, description="exploration constant of Eq. 2")
     top_k: int = Field(100, ge=1, description="Q is the mean of the top-k rewards")
     r_o: float = Field(0.7, ge=0, description="reward per object at goal")
@@ -126,6 +124,8 @@ class PMMRConfig(_Section):
     widening_k: float = Field(1.0, gt=0, description="children allowed = ceil(k * visits^alpha)")
     widening_alpha: float = Field(0.5, ge=0, le=1)
     max_push_targets: int = Field(4, ge=0, description="non-straight push targets per object and node")
+    clearing_targets: int = Field(3, ge=0, description="buffer poses per blocker of a stuck push corridor, "
+                                  "tried right after the direct-to-goal moves")
     rollout_push_search: bool = Field(False, description="rollouts may plan curved pushes with OMPL "
                                       "(else straight pushes only: the smaller rollout action space)")
     max_root_visits: int = Field(20000, ge=1)

@@ -1,6 +1,8 @@
 """Per-scene planning context shared by the planners: rules, sampler, push paths, costs."""
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import shapely
 
@@ -8,7 +10,9 @@ from remp_robot.config import Config
 from remp_robot.geometry.collision import CollisionModel, Rules
 from remp_robot.geometry.footprint import place_polygons
 from remp_robot.model.plan import Action
+from remp_robot.model.pose import interpolate_segment
 from remp_robot.model.scene import Primitive, Scene
+from remp_robot.planning.buffers import FreeSpace
 from remp_robot.planning.costs import RobotTimeModel, action_cost
 from remp_robot.planning.pushpath import PushPathPlanner
 from remp_robot.planning.sampling import PoseSampler
@@ -28,6 +32,7 @@ class PlanningContext:
         self.model = CollisionModel(scene, Rules.planner(cfg.geometry.margin_m))
         self.sampler = PoseSampler(self.model, cfg.sampling)
         self.pushes = PushPathPlanner(self.model, cfg.push_path)
+        self.free = FreeSpace(self.model)
         self.robot_time = RobotTimeModel(scene, cfg.robot_time)
         self.pushed = scene.pushed_mask
         self.goal_polys = np.array([place_polygons(o.polygon, o.goal[None])[0] for o in scene.objects], dtype=object)
@@ -52,6 +57,12 @@ class PlanningContext:
             return None
         return Action(self.scene.objects[i].id, Primitive.PUSH, res.path,
                       action_cost(Primitive.PUSH, res.path, self.cfg.costs))
+
+    def swept(self, i: int, path: np.ndarray):
+        """The area object ``i``'s footprint sweeps along ``path`` (sampled every 1 cm / 5°)."""
+        poses = np.concatenate([interpolate_segment(a, b, 0.01, math.radians(5), include_start=True)
+                                for a, b in zip(path[:-1], path[1:])])
+        return shapely.union_all(place_polygons(self.model.local[i], poses))
 
     def region_clear(self, region, j: int, poses: np.ndarray) -> np.ndarray:
         """``(k,)`` bool: object ``j`` at each pose keeps the margin from ``region``."""

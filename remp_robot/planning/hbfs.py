@@ -9,7 +9,10 @@ has any:
    (translation and rotation in step, so a pure rotation or translation works too —
    the authors' code skipped this tier whenever Δθ = 0), else to a sampled pose, in
    both cases to a pose that frees the goal.  For a push object whose goal is free but
-   unreachable, the objects on its straight corridor count as occupants;
+   unreachable, the objects on its corridor count as occupants.  When no step toward
+   the goal is free, the blocker is parked at sampled poses or at buffer poses in the
+   largest free regions of the table (:mod:`remp_robot.planning.buffers`), clear of
+   the corridor and, where possible, of the other unfinished objects' goals;
 3. a random valid action.
 
 Beyond the paper: tier-2 candidates are ranked by action cost plus a penalty for each
@@ -47,8 +50,11 @@ log = logging.getLogger(__name__)
 
 GOAL_OVERLAP_PENALTY = 0.5  # cost units per covered goal footprint (tier 2 ranking)
 AT_GOAL_PENALTY = 1.0  # moving an object off its goal costs it a second action later
+TRAP_PENALTY = 3.0  # a parked push object that could not get back to its goal
+MAX_TRAP_CHECKS = 3  # way-back checks per blocker and decision
+TRAP_CHECK_S = 0.2
 FAR_AWAY = 1e3  # where ignored objects are put when planning a corridor (never in reach)
-MAX_PUSH_TRIES = 4  # push-path calls per blocker before giving up on it
+MAX_PUSH_TRIES = 6  # push-path calls per blocker before giving up on it (unreachable ones are cheap)
 
 
 @dataclass(frozen=True)
@@ -162,10 +168,8 @@ def _random_actions(ctx: PlanningContext, state, polys, rng: np.random.Generator
 
 
 def _swept(ctx: PlanningContext, i: int, path: np.ndarray):
-    """The area object ``i``'s footprint sweeps along ``path`` (sampled every 1 cm / 5°)."""
-    poses = np.concatenate([interpolate_segment(a, b, 0.01, math.radians(5), include_start=True)
-                            for a, b in zip(path[:-1], path[1:])])
-    return shapely.union_all(place_polygons(ctx.model.local[i], poses))
+    """The area object ``i``'s footprint sweeps along ``path``."""
+    return ctx.swept(i, path)
 
 
 def _corridor(ctx: PlanningContext, state, i: int, goal, at_goal, rng, clock: _Clock) -> np.ndarray:
@@ -192,6 +196,11 @@ def _displace(ctx: PlanningContext, state, polys, i: int, j: int, region, unfini
         sampled = ctx.sampler.candidates(state, j, rng, polys=polys, include_goal=False)
         sampled = sampled[: hbfs.blocker_samples + 64]
         poses = sampled[ctx.region_clear(region, j, sampled)][: hbfs.blocker_samples]
+        # Buffer poses in the largest free regions, clear of the way (and of the others'
+        # goals where possible): a place to park when no free spot is near.
+        buffers = ctx.free.buffer_poses(state, j, avoid=[region], goals_to_keep=list(ctx.goal_polys[others_goals]),
+                                        count=hbfs.buffer_poses, polys=polys)
+        poses = np.concatenate([poses, buffers]) if len(buffers) else poses
     if len(poses) == 0:
         log.debug("hbfs tier 2: no pose for %s clears the way of %s", ctx.scene.ids[j], ctx.scene.ids[i])
         return []
@@ -210,9 +219,25 @@ def _displace(ctx: PlanningContext, state, polys, i: int, j: int, region, unfini
         a = ctx.make_action(state, j, poses[k], draw_seed(rng), clock.push_time(ctx.cfg.push_path.search_time_s))
         if a is None:
             continue
-        out.append(Candidate(2, float(score[k] - est[k] + a.cost + extra), a))
-        break
+        # A pushed blocker parked where it cannot get back to its goal once i is at its
+        # own (a dead end behind i's goal) is kept only as a last resort.
+        trapped = bool(ctx.pushed[j]) and len(out) < MAX_TRAP_CHECKS and _trapped(ctx, state, i, j, a.end, draw_seed(rng))
+        out.append(Candidate(2, float(score[k] - est[k] + a.cost + extra + TRAP_PENALTY * trapped), a))
+        if not trapped:
+            break
     return out
+
+
+def _trapped(ctx: PlanningContext, state, i: int, j: int, pose: np.ndarray, seed: int) -> bool:
+    """Whether push object ``j`` parked at ``pose`` finds no way back to its goal once ``i``
+    is at its goal (a push-path query of ``TRAP_CHECK_S``: a heuristic for ranking)."""
+    after = state.copy()
+    after[j] = pose
+    after[i] = ctx.model.nearest_goal(i, state[i])
+    goal = ctx.model.nearest_goal(j, pose)
+    if not ctx.model.valid_poses(after, j, goal[None])[0] or ctx.model.conflicts(after, j, pose[None])[0].any():
+        return False  # j's goal is taken, or not a state that follows: nothing to conclude
+    return not ctx.pushes.plan(after, j, goal, TRAP_CHECK_S, seed).ok
 
 
 def _state_key(state: np.ndarray) -> tuple:

@@ -1,8 +1,13 @@
 """Collision-free push paths in SE(2) with OMPL (PyPI ``ompl`` 2.x bindings).
 
 A push drags an object on the table, so every pose on its path must be valid.  The
-planner first tries the straight segment (checked densely, vectorised); otherwise it
-runs OMPL's RRT-Connect with a hard time bound.  The *executed* path of a plan is
+planner first tries the straight segment (checked densely, vectorised, a coarse
+subsample first); otherwise it runs OMPL's RRT-Connect with a hard time bound, guided by
+the object's configuration-space map (:mod:`remp_robot.planning.cspace`): a target the
+map proves unreachable is answered at once ("unreachable"), and poses in blocked cells
+are rejected without the exact checker.  The map is built when a short first
+RRT-Connect try fails (or at once when it is already cached for the state), so quick
+queries pay nothing for it.  The *executed* path of a plan is
 re-planned with an asymptotically optimal planner (AORRTC by default; the 2.x wheel has
 no LazyRRT binding) and then shortened by OMPL's path simplifier.  Every OMPL result is
 verified densely at the format's resolution (2 mm / 0.5°) with the planner margin
@@ -25,11 +30,14 @@ from ompl import util as ou
 from remp_robot.config import PushPathConfig
 from remp_robot.geometry.collision import CollisionModel
 from remp_robot.model.pose import angle_diff, interpolate_segment, wrap_angle
+from remp_robot.planning.cspace import CSpaceMaps
 
 log = logging.getLogger(__name__)
 ou.setLogLevel(ou.LOG_NONE)  # OMPL's own messages (e.g. on reseeding) are not errors for us
 
 EDGE_MARGIN_M = 0.002
+FIRST_TRY_S = 0.03  # RRT-Connect's quick first try before the map is consulted
+COARSE_STRIDE = 8  # straight pushes: every 8th pose is checked before all of them
 _OPTIMIZERS = {
     "rrtstar": og.RRTstar,
     "informed_rrtstar": og.InformedRRTstar,
@@ -43,7 +51,7 @@ class PushResult:
     """A push path (``(k, 3)`` poses, or ``None``) and how it was found."""
 
     path: np.ndarray | None
-    how: str  # "straight", "rrtconnect", "optimised", "no_path"
+    how: str  # "straight", "rrtconnect", "optimised", "no_path", "unreachable"
     time_s: float
 
     @property
@@ -59,12 +67,25 @@ class PushPathPlanner:
         self.cfg = cfg
         self.calls = 0
         self.ompl_calls = 0
+        self.maps = CSpaceMaps(model)
+        self.answers: dict[str, int] = {}  # how queries were answered (for profiling)
 
     # ---------------------------------------------------------------- helpers
     def straight_valid(self, state: np.ndarray, i: int, a: np.ndarray, b: np.ndarray,
                        polys: np.ndarray | None = None) -> bool:
+        """Every pose of the straight push from ``a`` to ``b`` is valid (checked densely).
+
+        Poses in blocked cells of a cached map, then a coarse subsample, reject most
+        invalid segments before the dense check."""
         m = self.model
         poses = interpolate_segment(a, b, m.rules.step_m, m.rules.step_rad, include_start=True)
+        omap = self.maps.cached(state, i)
+        if omap is not None and omap.blocked_many(poses).any():
+            return False
+        if len(poses) > 2 * COARSE_STRIDE:
+            coarse = poses[COARSE_STRIDE // 2::COARSE_STRIDE]
+            if not m.valid_poses(state, i, coarse, polys=polys).all():
+                return False
         return bool(m.valid_poses(state, i, poses, polys=polys).all())
 
     def _setup(self, state: np.ndarray, i: int, start: np.ndarray, goal: np.ndarray, polys: np.ndarray,
@@ -82,7 +103,17 @@ class PushPathPlanner:
         # margin), but never more than start and goal themselves have.
         edge = max(0.0, min(EDGE_MARGIN_M, 0.9 * m.edge_clearance(i, start), 0.9 * m.edge_clearance(i, goal)))
         check = m.point_checker(state, i, polys, edge_margin_m=edge)
-        ss.setStateValidityChecker(lambda s: check(s.getX(), s.getY(), s.getYaw()))
+        omap = self.maps.cached(state, i)
+        if omap is None:
+            ss.setStateValidityChecker(lambda s: check(s.getX(), s.getY(), s.getYaw()))
+        else:
+            blocked = omap.blocked
+
+            def valid(s) -> bool:
+                x, y, t = s.getX(), s.getY(), s.getYaw()
+                return not blocked(x, y, t) and check(x, y, t)
+
+            ss.setStateValidityChecker(valid)
         si = ss.getSpaceInformation()
         resolution = self.cfg.resolution_m / (4.0 if fine else 1.0)
         si.setStateValidityCheckingResolution(min(0.5, resolution / space.getMaximumExtent()))
@@ -115,37 +146,69 @@ class PushPathPlanner:
         """A valid push path for object ``i`` from ``state[i]`` to ``goal``, within ``time_s``.
 
         ``refine``: spend ``execute_time_s`` on a shorter path (for the executed plan)."""
-        t0 = time.perf_counter()
+        t0 = start_t = time.perf_counter()
         self.calls += 1
         start = np.asarray(state[i], dtype=float)
         goal = np.asarray(goal, dtype=float)
         m = self.model
         polys = m.polygons(state)
         if not (m.valid_poses(state, i, goal[None], polys=polys)[0] and m.valid_poses(state, i, start[None], polys=polys)[0]):
-            return PushResult(None, "no_path", time.perf_counter() - t0)
+            return self._answer("no_path", t0)
         if self.cfg.try_straight_first and self.straight_valid(state, i, start, goal, polys):
+            self.answers["straight"] = self.answers.get("straight", 0) + 1
             return PushResult(np.array([start, goal]), "straight", time.perf_counter() - t0)
         self.ompl_calls += 1
         path = None
-        for fine in (False, True):  # a rare graze between coarse checks: retry finer once
+        omap = self.maps.cached(state, i)
+        if omap is not None and not omap.reachable(start, goal):
+            return self._answer("unreachable", t0)
+        # First a short try: quick queries need no map.  The full try repeats it with the
+        # same seed (the map only rejects poses the exact checker would reject too, so
+        # the same tree grows): the path does not depend on whether the short try was cut.
+        quick = omap is None
+        fine = False
+        while True:
             left = time_s - (time.perf_counter() - t0)
             if left <= 1e-3:
                 break
-            path = self._rrt_connect(state, i, start, goal, polys, left, seed + int(fine), fine)
-            if path is None or self._verified(state, i, path, polys):
+            path = self._rrt_connect(state, i, start, goal, polys, min(FIRST_TRY_S, left) if quick else left,
+                                     seed + int(fine), fine, simplify_s=min(0.05, 0.25 * time_s))
+            if path is not None:
+                if self._verified(state, i, path, polys):
+                    break
+                log.debug("push path for %s failed dense verification", m.scene.ids[i])
+                path = None
+                if fine:
+                    break
+                fine = True  # a rare graze between coarse checks: retry finer once
+                continue
+            if not quick:
+                break  # a full try found nothing
+            quick = False
+            if time_s - (time.perf_counter() - t0) <= FIRST_TRY_S:
                 break
-            log.debug("push path for %s failed dense verification", m.scene.ids[i])
-            path = None
+            tic = time.perf_counter()
+            omap = self.maps.get(state, i, polys)  # the quick try failed: ask the map
+            if not omap.reachable(start, goal):
+                return self._answer("unreachable", t0)
+            t0 += time.perf_counter() - tic  # building the map (once per state) is not search time
         if path is None:
-            return PushResult(None, "no_path", time.perf_counter() - t0)
+            return self._answer("no_path", t0)
         how = "rrtconnect"
+        self.answers[how] = self.answers.get(how, 0) + 1
+        t0 = start_t
         if refine:
             better = self._optimise(state, i, start, goal, polys, seed)
             if better is not None and _length(better) <= _length(path):
                 path, how = better, "optimised"
         return PushResult(path, how, time.perf_counter() - t0)
 
-    def _rrt_connect(self, state, i, start, goal, polys, time_s: float, seed: int, fine: bool):
+    def _answer(self, how: str, t0: float) -> PushResult:
+        self.answers[how] = self.answers.get(how, 0) + 1
+        return PushResult(None, how, time.perf_counter() - t0)
+
+    def _rrt_connect(self, state, i, start, goal, polys, time_s: float, seed: int, fine: bool,
+                     simplify_s: float):
         ou.RNG.setSeed(int(seed) % (2**31 - 1) + 1)
         ss, si = self._setup(state, i, start, goal, polys, fine)
         planner = og.RRTConnect(si)
@@ -154,7 +217,7 @@ class PushPathPlanner:
         ss.solve(max(1e-3, float(time_s)))
         if not ss.haveExactSolutionPath():
             return None
-        ss.simplifySolution(min(0.05, 0.25 * time_s))
+        ss.simplifySolution(simplify_s)
         return self._extract(ss, start, goal)
 
     def _optimise(self, state, i, start, goal, polys, seed) -> np.ndarray | None:

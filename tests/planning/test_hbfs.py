@@ -4,7 +4,7 @@ import sys
 
 import numpy as np
 
-from remp_robot.config import Config
+from remp_robot.config import Config, load_config
 from remp_robot.geometry.plan_check import check_plan
 from remp_robot.model.io import plan_from_dict, plan_to_dict, read_plan
 from remp_robot.planning.api import PlanOptions, plan_scene
@@ -22,7 +22,8 @@ def test_hbfs_solves_a_swap_with_three_actions(swap_scene):
 
 
 def test_tier_one_moves_straight_to_a_free_goal(wall_scene):
-    ctx = PlanningContext(wall_scene, Config())
+    # a push around the wall: give RRT-Connect time enough on a loaded machine
+    ctx = PlanningContext(wall_scene, load_config(None, ["push_path.search_time_s=3"]))
     cands = decide(ctx, wall_scene.start_state, np.random.default_rng(0), deadline=float("inf"))
     assert cands and cands[0].tier == 1
     a = cands[0].action

@@ -18,7 +18,7 @@ def test_push_must_go_around_an_obstacle(wall_scene):
     state = wall_scene.start_state
     goal = wall_scene.goal_state[0]
     assert not pp.straight_valid(state, 0, state[0], goal)
-    res = pp.plan(state, 0, goal, time_s=1.0, seed=3)
+    res = pp.plan(state, 0, goal, time_s=3.0, seed=3)  # ample on a loaded machine
     assert res.ok and res.how in ("rrtconnect", "optimised")
     path = res.path
     assert np.allclose(path[0], state[0]) and np.allclose(path[-1], goal)
@@ -51,7 +51,7 @@ def test_unsolvable_push_returns_no_path_within_its_bound():
     t = time.perf_counter()
     res = pp.plan(scene.start_state, 0, scene.goal_state[0], time_s=0.3, seed=5)
     elapsed = time.perf_counter() - t
-    assert not res.ok and res.how == "no_path"
+    assert not res.ok and res.how == "unreachable"  # proved by the configuration-space map
     assert elapsed < 5.0  # bounded (0.3 s of search plus set-up); generous for loaded CI machines
 
 

@@ -23,7 +23,7 @@ from remp_robot.model.plan import Action, Plan
 from remp_robot.model.scene import Scene
 from remp_robot.planning.api import Mode, PlanOptions, RunSettings, register, run_settings
 from remp_robot.planning.context import PlanningContext
-from remp_robot.planning.parallel import JobPool
+from remp_robot.planning.parallel import JobPool, decide_all
 from remp_robot.planning.pmmr.search import Search
 from remp_robot.planning.refine import refine_pushes
 
@@ -63,6 +63,8 @@ def run_pmmr(scene: Scene, cfg: Config, opts: PlanOptions) -> Plan:
             # With a complete solution in hand, follow it (searching on only improves it);
             # without one, commit the root child with the best top-k mean.
             child = search.solution_child() if best is not None else search.best_child()
+            if child is None:  # the search made no child in time: one HBFS decision instead
+                child = _fallback_child(search, pool, run, hard, len(actions))
             if child is None:
                 status = "time_limit" if time.monotonic() >= hard else "no_action"
                 log.info("pmmr: no valid action from the current state")
@@ -83,6 +85,20 @@ def run_pmmr(scene: Scene, cfg: Config, opts: PlanOptions) -> Plan:
         extra={"status": status, "seed": run.seed, "workers": workers, "mode": run.mode.value,
                "budget_s": budget, "decisions": decisions},
     )
+
+
+def _fallback_child(search: Search, pool: JobPool, run: RunSettings, hard: float, step: int):
+    """A root child made from one parallel HBFS decision, or ``None``."""
+    from remp_robot.planning.hbfs import decide
+
+    deadline = min(time.monotonic() + run.budget_s, hard)
+    seeds = np.random.SeedSequence([run.seed, 0xFA11, step]).spawn(pool.workers)
+    answers = decide_all(pool, decide, search.root.state, seeds, deadline)
+    ranked = sorted((c for ans in answers for c in ans), key=lambda c: c.key)
+    if not ranked:
+        return None
+    log.info("pmmr: no searched move at step %d; taking HBFS's (tier %d)", step, ranked[0].tier)
+    return search.add_child(ranked[0].action)
 
 
 def _warm_start(scene: Scene, cfg: Config, run: RunSettings, pool: JobPool, hard: float) -> Plan | None:

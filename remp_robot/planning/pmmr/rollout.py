@@ -66,8 +66,9 @@ def _rollout_action(ctx: PlanningContext, state: np.ndarray, at_goal: np.ndarray
             continue
         poses = poses[rng.permutation(len(poses))]
         if ctx.pushed[j]:
-            straight = [p for p in poses[:8] if ctx.pushes.straight_valid(state, j, state[j], p, polys)]
-            a = move(j, straight[0] if straight else poses[0])
+            # the first straight push among a few (stop at the first: each is a dense check)
+            straight = next((p for p in poses[:8] if ctx.pushes.straight_valid(state, j, state[j], p, polys)), None)
+            a = move(j, poses[0] if straight is None else straight)
         else:
             a = ctx.make_action(state, j, poses[0], 0, 0.0)
         if a is not None:

@@ -85,13 +85,15 @@ class Search:
     def _targets(self, node: Node) -> list[tuple[int, np.ndarray]]:
         """Sampled moves of a node, in the order children are made from them.
 
-        Direct-to-goal moves first; then, shuffled, the moves that need no path search
+        Direct-to-goal moves first; then moves that clear the corridor of a blocked push
+        (:meth:`_clearing`); then, shuffled, the moves that need no path search
         (pick-n-place, straight pushes); last, shuffled, a few pushes that need OMPL
         (each may cost a push-path search, and many such targets are unreachable).
         """
         ctx = self.ctx
         polys = ctx.model.polygons(node.state)
         first, cheap, curved = [], [], []
+        clearing = self._clearing(node, polys)
         for i in range(ctx.n):
             poses = ctx.sampler.candidates(node.state, i, self.rng, at_goal=bool(node.at_goal[i]), polys=polys)
             if len(poses) == 0:
@@ -112,7 +114,34 @@ class Search:
             curved.extend((i, p) for p in rest)
         cheap = [cheap[k] for k in self.rng.permutation(len(cheap))]
         curved = [curved[k] for k in self.rng.permutation(len(curved))]
-        return first + cheap + curved
+        return first + clearing + cheap + curved
+
+    def _clearing(self, node: Node, polys) -> list[tuple[int, np.ndarray]]:
+        """Buffer poses for the objects on the straight corridor of each unfinished push
+        object (the corridor and, where possible, the other unfinished goals kept clear),
+        from the largest free regions of the table (:mod:`remp_robot.planning.buffers`)."""
+        count = self.cfg.clearing_targets
+        ctx, state = self.ctx, node.state
+        model = ctx.model
+        if count == 0:
+            return []
+        unfinished = [int(i) for i in np.nonzero(~node.at_goal)[0]]
+        out: list[tuple[int, np.ndarray]] = []
+        seen: set[int] = set()
+        for i in unfinished:
+            if not ctx.pushed[i]:
+                continue
+            path = np.array([state[i], model.nearest_goal(i, state[i])])
+            hits = sorted(j for j in model.path_conflicts(state, i, path) if j >= 0 and j not in seen)
+            if not hits:
+                continue
+            corridor = ctx.swept(i, path)
+            for j in hits:
+                seen.add(j)
+                keep = [ctx.goal_polys[k] for k in unfinished if k not in (i, j)]
+                poses = ctx.free.buffer_poses(state, j, avoid=[corridor], goals_to_keep=keep, count=count, polys=polys)
+                out.extend((j, p) for p in poses)
+        return out
 
     # ------------------------------------------------------------------ selection
     def _select(self) -> tuple[list[Node], Node, str]:
@@ -288,6 +317,10 @@ class Search:
                 return c
         # the solution's first move came from a rollout: add it to the tree
         return self._child(self.root, first)
+
+    def add_child(self, action: Action) -> Node:
+        """A root child reached by ``action`` (e.g. a fallback move from outside the search)."""
+        return self._child(self.root, action)
 
     def commit(self, child: Node) -> None:
         """Make ``child`` the root (its subtree and sampled targets are kept, stats reset).
