@@ -41,7 +41,7 @@ STALL_GRACE_S = 600.0  # beyond a run's hard limit: worker start-up, runtime_env
 
 
 class BenchStalled(RuntimeError):
-    """No run finished for longer than any run may take: the cluster has no room for them."""
+    """No run finished for longer than any run may take, and no live node could take one."""
 
 
 def run_task(scene: Scene, planner: str, planner_module: str, cfg: Config, plan_options: PlanOptions,
@@ -165,14 +165,14 @@ def run_bench_ray(cases: Sequence[BenchCase], options: BenchOptions, cfg: Config
                 pending[ref] = job
             if on_connected is not None:
                 on_connected(len(pending))
-            _collect(ray, pending, options, cfg, out, sink, rows, on_row)
+            _collect(ray, pending, options, cfg, out, sink, rows, on_row, cpus)
     finally:
         ray.shutdown()
     return rows
 
 
 def _collect(ray, pending: dict[Any, Job], options: BenchOptions, cfg: Config, out: Path, sink: RowSink,
-             rows: list[RunRow], on_row: Callable[[RunRow], None] | None) -> None:
+             rows: list[RunRow], on_row: Callable[[RunRow], None] | None, cpus: int) -> None:
     stall_s = options.kill_after_s + STALL_GRACE_S
     last = time.monotonic()
     try:
@@ -180,8 +180,15 @@ def _collect(ray, pending: dict[Any, Job], options: BenchOptions, cfg: Config, o
             done, _ = ray.wait(list(pending), num_returns=1, timeout=2.0)
             if not done:
                 if time.monotonic() - last > stall_s:
-                    raise BenchStalled(f"no run finished for {stall_s:g} s with {len(pending)} still to do: "
-                                       "the cluster has no room for them (lost nodes?)")
+                    # Other jobs may hold the cluster for long: waiting is fine while some node
+                    # could take these runs; a cluster that lost them all would never finish.
+                    try:
+                        _check_room(ray, cpus)
+                    except InputError as e:
+                        raise BenchStalled(f"no run finished for {stall_s:g} s with {len(pending)} still to do, "
+                                           f"and {e}") from e
+                    log.warning("no run finished for %.0f s; %d still queued or running", stall_s, len(pending))
+                    last = time.monotonic()
                 continue
             for ref in done:
                 job = pending.pop(ref)
