@@ -313,6 +313,8 @@ class RealSenseConfig(_Section):
     visual_preset: str | None = "high_accuracy"
     warmup_frames: int = Field(15, ge=0)
     frame_timeout_s: float = Field(2.0, gt=0)
+    frame_server: str | None = Field(None, description="HOST:PORT of an emulated cell's frame server "
+                                     "(`remp-robot emulate serve`), fed through rs.software_device; None: the USB camera")
 
 
 class FenceConfig(_Section):

@@ -8,3 +8,4 @@ from remp_robot.cli import loop_cmds  # noqa: F401
 from remp_robot.cli import perceive_cmd  # noqa: F401
 from remp_robot.cli import calibrate_cmd  # noqa: F401
 from remp_robot.cli import session_cmds  # noqa: F401
+from remp_robot.cli import emulate_cmd  # noqa: F401

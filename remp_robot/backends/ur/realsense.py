@@ -95,6 +95,11 @@ class RealSenseCamera(Camera):
                  source_factory: Callable[..., Any] | None = None, context_factory: Callable[[], Any] | None = None):
         self.settings = settings
         self.width, self.height = camera.width, camera.height
+        if settings.frame_server and source_factory is None and context_factory is None:
+            from remp_robot.backends.ur.frame_source import EmulatedCameraLink
+
+            link = EmulatedCameraLink(settings.frame_server, settings.frame_timeout_s, settings.fps)
+            source_factory, context_factory = link.source, link.context
         self._source_factory = source_factory
         self._context_factory = context_factory
         self._source = None
