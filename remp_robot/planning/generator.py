@@ -56,6 +56,7 @@ from remp_robot.model.plan import Action, Plan
 from remp_robot.model.pose import wrap_angle
 from remp_robot.model.scene import ObjectSpec, Primitive, Scene, Workspace
 from remp_robot.planning.costs import RobotTimeModel
+from remp_robot.planning.buffers import FreeSpace
 from remp_robot.planning.lower_bound import DependencyGraph, dependency_graph
 from remp_robot.planning.pushpath import PushPathPlanner
 
@@ -248,11 +249,31 @@ def _draw_goal(rng: np.random.Generator, name: str, specs: list[dict], cfg: Gene
             rng.uniform(-math.pi, math.pi, cfg.place_tries),
         ])
         ok = model.valid_poses(state, i, poses, others=placed)
-        if not ok.any():
-            return None
-        state[i] = poses[int(np.argmax(ok))]
+        if not ok.any():  # dense: scan a shuffled grid of poses before giving up
+            pose = _scan_for_pose(rng, model, state, i, placed, cfg)
+            if pose is None:
+                return None
+            state[i] = pose
+        else:
+            state[i] = poses[int(np.argmax(ok))]
         placed.append(i)
     return np.round(state, 6)
+
+
+def _scan_for_pose(rng: np.random.Generator, model, state: np.ndarray, i: int, placed: list[int],
+                   cfg: GeneratorConfig, step_m: float = 0.01, headings: int = 12, chunk: int = 4000):
+    """A valid pose for ``i`` from a shuffled grid (1 cm, 12 headings), or ``None``."""
+    xs = np.arange(step_m / 2, cfg.width_m, step_m)
+    ys = np.arange(step_m / 2, cfg.depth_m, step_m)
+    ts = rng.uniform(-math.pi, math.pi) + np.arange(headings) * (2 * math.pi / headings)
+    gx, gy, gt = np.meshgrid(xs, ys, ts, indexing="ij")
+    poses = np.column_stack([gx.ravel(), gy.ravel(), gt.ravel()])[rng.permutation(gx.size)]
+    for k in range(0, len(poses), chunk):
+        part = poses[k:k + chunk]
+        ok = model.valid_poses(state, i, part, others=placed)
+        if ok.any():
+            return part[int(np.argmax(ok))]
+    return None
 
 
 # ----------------------------------------------------------------------- scrambling
@@ -317,6 +338,9 @@ def _move(rng: np.random.Generator, c: _Construction, i: int, cfg: GeneratorConf
     ok = c.model.valid_poses(c.state, i, poses)
     ok &= _away(c, i, poses, cfg)
     poses = poses[ok]
+    if len(poses) == 0:  # dense: the centres of the largest free regions (deterministic)
+        poses = FreeSpace(c.model).buffer_poses(c.state, i, count=8)
+        poses = poses[_away(c, i, poses, cfg)] if len(poses) else poses
     if len(poses) == 0:
         return False
     if rng.random() < cfg.greedy:

@@ -155,3 +155,20 @@ def test_push_fraction_option(tmp_path):
 def verdict_ok(case) -> bool:
     v = check_plan(case.scene, case.witness)
     return v.valid and v.reached_goal
+
+
+def test_dense_cases_of_fifteen_objects_can_be_made():
+    """At 35-45 % coverage random placement rarely fits: the grid scan and the free-region
+    moves make such cases anyway, still valid, away from goal and solved by their witness."""
+    cfg = GeneratorConfig(coverage=(0.35, 0.45))
+    case = generate_case(15, case_rng(13, 15, 1), "dense", cfg)
+    scene = case.scene
+    area = sum(shapely.Polygon(o.polygon).area for o in scene.objects) / (cfg.width_m * cfg.depth_m)
+    assert 0.35 <= area <= 0.45 + 1e-6
+    formats = CollisionModel(scene, Rules.formats())
+    assert formats.state_conflicts(scene.start_state) == [] and formats.state_conflicts(scene.goal_state) == []
+    assert not formats.at_goal_mask(scene.start_state).any()
+    verdict = check_plan(scene, case.witness)
+    assert verdict.valid and verdict.reached_goal
+    again = generate_case(15, case_rng(13, 15, 1), "dense", cfg)
+    assert np.array_equal(again.scene.start_state, scene.start_state)  # deterministic
