@@ -254,15 +254,15 @@ def run_hbfs(scene: Scene, cfg: Config, opts: PlanOptions, refine: bool = True,
     ``refine``: re-plan the curved pushes of a solved plan for execution (off when the
     plan only seeds another planner).  ``pool``: workers to use (e.g. PMMR's, for its
     warm start); by default the run starts and ends its own."""
+    t0 = time.monotonic()  # the workers' start counts as planning time
+    run = run_settings(opts, cfg)
     if pool is None:
-        run = run_settings(opts, cfg)
         with JobPool(scene, cfg, run.workers) as own:
-            return _run_hbfs(scene, cfg, run, refine, own)
-    return _run_hbfs(scene, cfg, run_settings(opts, cfg), refine, pool)
+            return _run_hbfs(scene, cfg, run, refine, own, t0)
+    return _run_hbfs(scene, cfg, run, refine, pool, t0)
 
 
-def _run_hbfs(scene: Scene, cfg: Config, run: RunSettings, refine: bool, pool: JobPool) -> Plan:
-    t0 = time.monotonic()
+def _run_hbfs(scene: Scene, cfg: Config, run: RunSettings, refine: bool, pool: JobPool, t0: float) -> Plan:
     hard = t0 + run.time_limit_s
     ctx = pool.ctx or PlanningContext(scene, cfg)
     state = scene.start_state

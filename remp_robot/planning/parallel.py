@@ -61,6 +61,8 @@ PR_SET_PDEATHSIG = 1
 PARENT_POLL_S = 0.2  # the parent-pid watch's period
 STOP_JOIN_S = 1.0  # how long an idle worker may take to stop before it is killed
 KILL_JOIN_S = 2.0
+READY = "ready"
+READY_BOUND_S = 300.0  # a worker that has not built its context by then is killed
 
 
 class WorkerError(RuntimeError):
@@ -99,6 +101,10 @@ def _serve(conn, scene: Scene, cfg: Config, parent_pid: int) -> None:
         pass
     _die_with_parent(parent_pid)
     ctx = PlanningContext(scene, cfg)
+    try:
+        conn.send(READY)
+    except (BrokenPipeError, OSError):
+        return
     while True:
         try:
             msg = conn.recv()
@@ -201,7 +207,12 @@ def _spawn_worker(scene: Scene, cfg: Config) -> _Worker:
     a, b = socket.socketpair()
     try:
         fd = b.fileno()
-        code = f"from remp_robot.planning.parallel import spawned_main; spawned_main({fd})"
+        # Ask for SIGKILL on the parent's death before anything slow (imports) happens.
+        code = (f"import ctypes, os, signal\n"
+                f"try:\n    ctypes.CDLL(None).prctl({PR_SET_PDEATHSIG}, int(signal.SIGKILL), 0, 0, 0)\n"
+                f"except (OSError, AttributeError):\n    pass\n"
+                f"if os.getppid() != {os.getpid()}:\n    os._exit(0)\n"
+                f"from remp_robot.planning.parallel import spawned_main\nspawned_main({fd})\n")
         proc = subprocess.Popen([sys.executable, "-c", code], pass_fds=(fd,), stdin=subprocess.DEVNULL,
                                 stdout=subprocess.DEVNULL, close_fds=True)
     finally:
@@ -242,6 +253,7 @@ class JobPool:
                     self._procs.append(_fork_worker(self.scene, self.cfg, [w.conn.fileno() for w in self._procs]))
                 else:
                     self._procs.append(_spawn_worker(self.scene, self.cfg))
+            self._await_ready()
         except BaseException:
             self.close()
             raise
@@ -250,6 +262,25 @@ class JobPool:
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+    def _await_ready(self) -> None:
+        """Wait (bounded) until every worker has built its context, so that the first
+        decisions are not spent waiting for workers still importing (spawned ones)."""
+        deadline = time.monotonic() + READY_BOUND_S
+        waiting = {w.conn: w for w in self._procs}
+        while waiting:
+            left = deadline - time.monotonic()
+            if left <= 0:
+                raise WorkerError(f"{len(waiting)} planner worker(s) did not start within {READY_BOUND_S:g} s")
+            for conn in mpc.wait(list(waiting), timeout=left):
+                w = waiting.pop(conn)
+                try:
+                    msg = conn.recv()
+                except (EOFError, OSError):
+                    raise WorkerError(f"planner worker {w.pid} died while starting "
+                                      f"(exit code {w.exitcode})") from None
+                if msg != READY:
+                    raise WorkerError(f"planner worker {w.pid} sent {msg!r} instead of starting")
 
     def close(self) -> None:
         """End every worker within a bound (see the module docstring)."""
