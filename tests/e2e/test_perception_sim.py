@@ -303,3 +303,18 @@ def test_tracking_in_the_sim_settles_a_turned_printed_object(r52):
         want = wrap(known[i].pose[2] + (t1[i][2] - t0[i][2]))
         assert abs(wrap(f.registration.pose[2] - want)) < np.radians(2.0), scene.objects[i].id
     assert tr.found[k].registration.settled_by == "appearance"
+
+
+def test_an_8_mm_printed_object_is_found_whole():
+    """The thinnest the thin condition makes (8 mm), printed, beside a 15 mm one."""
+    from tests.conftest import make_scene, obj, rect
+
+    scene = make_scene(obj("a", rect(0.12, 0.08), [0.25, 0.25, 0.3], [0.25, 0.25, 0.3], height=0.05),
+                       obj("b", rect(0.09, 0.06), [0.52, 0.27, -0.4], [0.52, 0.27, -0.4], height=0.02))
+    cfg = _cfg("thin_printed", "side")
+    frame, truth = _render(scene, cfg, None)
+    ps = perceive(frame, scene.workspace, cfg)
+    assert len(ps.objects) == 2
+    hits = _match_truth(scene, truth, ps)
+    assert min(iou for _, iou in hits) > 0.9
+    assert sorted(round(o.height_m, 3) for o in ps.objects) == pytest.approx([0.008, 0.015], abs=0.002)
