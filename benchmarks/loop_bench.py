@@ -1,7 +1,7 @@
 """The closed loop with perception on benchmark cases, in the sim cell (issue 5's benchmark).
 
 For every case: render the goal state, keep only its top-down view (the goal photo),
-start the sim at the case's start and run the percept-plan-act loop towards that view.
+start the sim at the case's start and run the loop engine with the camera towards that view.
 Scored with the simulator's truth (``trace``: the actions, ``*`` where the loop planned again;
 ``at_goal_iou``: the formats' at-goal rule, IoU >= 0.99, on the true footprints): completion (every object within the execution
 tolerance of its true goal), actions, final errors.  Every case is a row; a loop that
@@ -20,15 +20,13 @@ from pathlib import Path
 
 import numpy as np
 
-from remp_robot.backends.sim.cell import SimCell
+from remp_robot.backends.cell import make_cell
 from remp_robot.bench.runner import collect_cases
 from remp_robot.config import load_config
-from remp_robot.execution.survey import go_to_survey, grab_frame
 from remp_robot.geometry.collision import CollisionModel, Rules
 from remp_robot.geometry.pose_error import goal_errors
 from remp_robot.loop.common import all_within
-from remp_robot.loop.percept import PerceptPlanActLoop
-from remp_robot.perception.pipeline import perceive
+from remp_robot.loop.observe import run_on_cell, sim_goal_view
 
 
 def main() -> None:
@@ -52,13 +50,9 @@ def main() -> None:
             row = {"case": scene.name, "planner": args.planner, "seed": args.seed}
             tic = time.perf_counter()
             try:
-                with SimCell(scene, cfg, state=scene.goal_state, seed=args.seed + 1) as cell:
-                    go_to_survey(cell.robot, cfg, scene.workspace)
-                    goal_view = perceive(grab_frame(cell.camera, cell.robot, cfg), scene.workspace, cfg).view
-                with SimCell(scene, cfg, seed=args.seed) as cell:
-                    loop = PerceptPlanActLoop(cell.robot, cell.gripper, cell.camera, cfg, goal_view, scene.workspace,
-                                              declared=scene, seed=args.seed, name=scene.name)
-                    result = loop.run()
+                goal_view = sim_goal_view(scene, cfg, args.seed + 1)[1].view
+                with make_cell("sim", cfg, scene=scene, seed=args.seed) as cell:
+                    result = run_on_cell(cell, cfg, goal_view, declared=scene, name=scene.name, seed=args.seed)
                     final = cell.world.state()
                     truth = goal_errors(scene, final)
                 errs = list(truth.values())

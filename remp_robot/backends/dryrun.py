@@ -98,7 +98,9 @@ class DryRunGripper(Gripper):
 
 
 class DryRunCell:
-    """``inner``'s camera, model, table and fence; a recording robot and gripper."""
+    """``inner``'s camera, model, table and fence; a recording robot and gripper starting
+    where ``inner``'s arm stands.  ``inner`` is opened and closed with it unless it is
+    connected already."""
 
     dry_run = True
 
@@ -111,7 +113,9 @@ class DryRunCell:
         self.gripper = DryRunGripper()
 
     def connect(self) -> "DryRunCell":
-        self.inner.connect()
+        self._opened_inner = not self.inner.robot.is_connected  # a connected cell is used as it is
+        if self._opened_inner:
+            self.inner.connect()
         state = self.inner.robot.state()  # start from where the real arm stands
         self.arm._q, self.arm._tcp = np.asarray(state.q, float), np.asarray(state.tcp_pose_in_base, float)
         self.robot.connect()
@@ -121,7 +125,8 @@ class DryRunCell:
     def disconnect(self) -> None:
         self.gripper.disconnect()
         self.robot.disconnect()
-        self.inner.disconnect()
+        if getattr(self, "_opened_inner", False):
+            self.inner.disconnect()
 
     def describe(self) -> str:
         return f"{self.inner.describe()}, dry run: nothing moves"

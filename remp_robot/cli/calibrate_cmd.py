@@ -91,6 +91,7 @@ def _collect_on_cell(cfg, n_poses: int, spec, board_at: Optional[str], robot_ip:
     from remp_robot.calibration.board import centred_board_pose, default_board_pose
     from remp_robot.backends.cell import Table
     from remp_robot.cli.cell import confirm_motion, open_cell
+    from remp_robot.loop.signals import interrupt_on_signals, stopped_by
 
     workspace = Table.from_config(cfg).workspace
     if board_at is None:
@@ -106,10 +107,11 @@ def _collect_on_cell(cfg, n_poses: int, spec, board_at: Optional[str], robot_ip:
     try:
         confirm_motion(cell, cfg, f"visit {len(poses)} calibration poses over the board", yes)
         try:
-            views, skipped = collect(cell.robot, cell.camera, cfg, [p for p, _ in poses], progress)
-        except KeyboardInterrupt:
+            with interrupt_on_signals():
+                views, skipped = collect(cell.robot, cell.camera, cfg, [p for p, _ in poses], progress)
+        except KeyboardInterrupt as e:
             cell.robot.stop()
-            fail_input("stopped by Ctrl-C: the arm was stopped where it was")
+            fail_input(f"stopped by {stopped_by(e)}: the arm was stopped where it was")
     finally:
         cell.disconnect()
     return HandEyeData(spec, cfg.cell.tcp_length_m, views, "ur", None), skipped

@@ -26,30 +26,24 @@ class State(str, enum.Enum):
     goal = "goal"
 
 
-def _sim_cell(scene_path: Optional[Path], cfg: Config, state: State = State.start, seed: int = 0):
-    from remp_robot.backends.cell import make_cell
-
+def _case(scene_path: Optional[Path]):
     if scene_path is None:
         fail_input("--backend sim needs --scene SCENE (the case that sets the simulated table)")
-    scene = load_scene(scene_path)
-    return scene, make_cell("sim", cfg, scene=scene, state=scene.goal_state if state is State.goal else None, seed=seed)
+    return load_scene(scene_path)
 
 
-def capture_goal(scene_path: Path, cfg: Config, state: State, out: Path, frame_dir: Optional[Path] = None) -> Path:
-    from remp_robot.execution.survey import go_to_survey, grab_frame
+def capture_goal(scene, cfg: Config, state: State, out: Path, frame_dir: Optional[Path] = None) -> Path:
+    """The sim's view of ``scene`` at its start or goal, written as a goal photo."""
+    from remp_robot.backends.cell import make_cell
+    from remp_robot.loop.observe import capture_view
     from remp_robot.model.frame import write_frame
     from remp_robot.perception.goal_photo import write_goal_photo
-    from remp_robot.perception.pipeline import perceive
 
-    scene, cell = _sim_cell(scene_path, cfg, state, seed=cfg.seed + 1)
-    with cell:
-        res = go_to_survey(cell.robot, cfg, scene.workspace)
-        if not res.ok:
-            raise RuntimeError(f"survey pose not reached: {res.message}")
-        frame = grab_frame(cell.camera, cell.robot, cfg)
+    with make_cell("sim", cfg, scene=scene, state=scene.goal_state if state is State.goal else None,
+                   seed=cfg.seed + 1) as cell:
+        frame, seen = capture_view(cell, cfg)
     if frame_dir is not None:
         write_frame(frame, frame_dir)
-    seen = perceive(frame, scene.workspace, cfg)
     return write_goal_photo(seen.view, out, scene.workspace.width, scene.workspace.depth)
 
 
@@ -71,7 +65,7 @@ def capture(
     if backend is Backend.ur:
         fail_input("--backend ur: the lab cell's camera is not wired into the CLI yet (issue 6)")
     cfg = load_config(config, overrides)
-    path = capture_goal(scene_path, cfg, state, out, frame_dir)
+    path = capture_goal(_case(scene_path), cfg, state, out, frame_dir)
     emit({"path": str(path)}, as_json, f"goal photo -> {path}")
     raise typer.Exit(EXIT_OK)
 
@@ -97,54 +91,39 @@ def _progress(quiet: bool, cfg: Config):
 def run_loop(goal: Path, backend: Backend, scene_path: Optional[Path], cfg: Config, quiet: bool, seed: int,
              robot_ip: Optional[str] = None, dry_run: bool = False, yes: bool = False,
              record: Optional[Path] = None, no_record: bool = False):
-    """Run the loop; returns ``(result, session folder or None)``.  Records a session
-    unless ``no_record`` (to ``record``, else a new folder under ``loop.record_dir``)."""
+    """Open the cell, confirm, run the loop; returns ``(result, session folder or None)``.
+    Records a session unless ``no_record`` (to ``record``, else under ``loop.record_dir``).
+    Ctrl-C / SIGTERM / SIGHUP: the arm stopped, the session closed, exit 1."""
     from remp_robot.backends.cell import Table
     from remp_robot.cli.cell import confirm_motion, open_cell
-    from remp_robot.loop.percept import PerceptPlanActLoop
+    from remp_robot.loop.observe import run_on_cell
+    from remp_robot.loop.signals import stopped_by
     from remp_robot.perception.goal_photo import read_goal_photo
 
     view, width, depth = read_goal_photo(goal)
-    table = Table.from_config(cfg)
-    table.check(width, depth, f"the goal photo {goal}")
-    workspace = table.workspace
-    declared = load_scene(scene_path) if scene_path is not None else None
-    if backend is Backend.sim:
-        declared, cell = _sim_cell(scene_path, cfg, seed=seed)
-        cell.connect()
-    else:
-        cell = open_cell("ur", cfg, host=robot_ip)
+    Table.from_config(cfg).check(width, depth, f"the goal photo {goal}")
+    declared = _case(scene_path) if backend is Backend.sim else (load_scene(scene_path) if scene_path else None)
+    name = declared.name if declared else "run"
+    cell = open_cell(backend.value, cfg, dry_run=dry_run, scene=declared, seed=seed, host=robot_ip)
+    recorder = None
     try:
         if backend is Backend.ur and not dry_run:
             confirm_motion(cell, cfg, f"run the loop towards {goal} (planner {cfg.loop.planner}, at most "
                                       f"{cfg.planning.max_actions} actions)", yes)
-        name = declared.name if declared else "run"
-        recorder = None
         if not no_record:
             from remp_robot.session.recorder import SessionRecorder, session_dir
 
             recorder = SessionRecorder(record or session_dir(cfg.loop.record_dir, name), cfg, name=name,
-                                       goal_view=view, goal_photo=goal, workspace=workspace, declared=declared,
-                                       seed=seed, color_format=cfg.loop.record_color,
+                                       goal_view=view, goal_photo=goal, workspace=cell.table.workspace,
+                                       declared=declared, seed=seed, color_format=cfg.loop.record_color,
                                        meta={"backend": backend.value, "dry_run": dry_run})
-        loop = PerceptPlanActLoop(cell.robot, cell.gripper, cell.camera, cfg, view, workspace, declared=declared,
-                                  seed=seed, name=name, progress=_progress(quiet, cfg), dry_run=dry_run,
-                                  on_step=recorder.on_step if recorder else None)
         try:
-            result = loop.run()
+            result = run_on_cell(cell, cfg, view, declared=declared, name=name, seed=seed, recorder=recorder,
+                                 progress=_progress(quiet, cfg))
         except KeyboardInterrupt as e:
-            cell.robot.stop()
-            if recorder:
-                recorder.close(error=e)
-            stderr.print("stopped by Ctrl-C: the arm was stopped where it was; the vacuum was left as it was"
-                         + (f"; session {recorder.dir}" if recorder else ""))
+            stderr.print(f"stopped by {stopped_by(e)}: the arm was stopped where it was; the vacuum was left as it "
+                         "was" + (f"; session {recorder.dir}" if recorder else ""))
             raise typer.Exit(EXIT_FAILED)
-        except BaseException as e:
-            if recorder:
-                recorder.close(error=e)
-            raise
-        if recorder:
-            recorder.close(result)
         return result, (recorder.dir if recorder else None)
     finally:
         cell.disconnect()
@@ -232,7 +211,7 @@ def demo(
     cfg = _loop_cfg(config, overrides, planner, budget, None, None, None)
     case = resources.files("remp_robot") / "data" / DEMO_CASE
     with resources.as_file(case) as scene_path, tempfile.TemporaryDirectory(prefix="remp-demo-") as tmp:
-        goal = capture_goal(Path(scene_path), cfg, State.goal, Path(tmp) / "goal.png")
+        goal = capture_goal(load_scene(scene_path), cfg, State.goal, Path(tmp) / "goal.png")
         if not as_json:
             stderr.print(f"demo: case {DEMO_CASE}, goal photo captured from its goal state")
         result, session = run_loop(goal, Backend.sim, Path(scene_path), cfg, as_json, cfg.seed, no_record=no_record)

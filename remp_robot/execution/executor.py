@@ -130,10 +130,7 @@ class ActionExecutor:
             report.message = f"{action.object_id}: the two cups do not fit on its top face"
             return report
         try:
-            if action.primitive is Primitive.PICK_PLACE:
-                self._pick_place(action, report)
-            else:
-                self._push(action, report)
+            self.primitives[action.primitive](self, action, report)
         except _Failed as f:
             report.status = f.result.status
             report.message = f"{action.object_id}: {f.result.message or f.result.status.value}"
@@ -204,3 +201,6 @@ class ActionExecutor:
 
     def go_home(self) -> CommandResult:
         return self.robot.move_joints(MoveJoints(tuple(self.cfg.cell.home_q)))
+
+    # a new primitive is a method taking (action, report) and an entry here
+    primitives = {Primitive.PICK_PLACE: _pick_place, Primitive.PUSH: _push}

@@ -1,2 +1,2 @@
-"""Loops that drive a backend: plan execution with the simulator's truth (``truth``) and
-the percept-plan-act loop."""
+"""The loop: one engine (``engine.run_loop``) with observers (``observe``: the camera,
+live or recorded; ``truth``: the simulator's state) and the kept-plan rule (``common``)."""

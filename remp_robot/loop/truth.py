@@ -1,29 +1,26 @@
 """Executing plans in the sim cell, with the simulator's true state (no perception).
 
-``execute_plan``: run a given plan's actions in order.  ``plan_and_execute``: plan from
-the true state, execute the first action, read the true state back and plan again,
-until every object is within the execution tolerance of its goal (the perception-free
-loop).  Robot time is simulated time.
+``execute_plan``: run a given plan's actions in order.  ``plan_and_execute``: the loop
+engine with :class:`TruthObserver` (the perception-free loop).  Robot time is simulated time.
 """
 from __future__ import annotations
 
 import logging
-import time
 from dataclasses import dataclass, field
 from typing import Callable
 
 import numpy as np
 from shapely.geometry import Polygon
 
-from remp_robot.backends.commands import Status
 from remp_robot.backends.cell import make_cell
 from remp_robot.config import Config
 from remp_robot.execution.executor import ActionExecutor, ActionReport
 from remp_robot.geometry.pose_error import PoseError, goal_errors, pose_error
-from remp_robot.loop.common import all_within, snap_to_goal, still_fits
+from remp_robot.loop.common import all_within
+from remp_robot.loop.engine import Observation, planner_for, run_loop
 from remp_robot.model.plan import Action, Plan
 from remp_robot.model.scene import Scene
-from remp_robot.planning.api import PlanOptions, plan_scene
+from remp_robot.planning.api import PlanOptions
 
 log = logging.getLogger(__name__)
 
@@ -107,55 +104,53 @@ def execute_plan(scene: Scene, plan: Plan, cfg: Config, gui: bool = False,
     return run
 
 
+class TruthObserver:
+    """The loop's observer in the sim without a camera: the simulator's true poses."""
+
+    def __init__(self, cell, scene: Scene):
+        self.cell, self.scene = cell, scene
+
+    def start(self) -> tuple[Scene, Observation]:
+        return self.scene, Observation(self.cell.world.state())
+
+    def observe(self, index: int, expected: np.ndarray) -> Observation:
+        return Observation(self.cell.world.state())
+
+
+class _Measured:
+    """The executor, each action's object then measured against its target (truth)."""
+
+    def __init__(self, cell, executor: ActionExecutor, scene: Scene, progress):
+        self.cell, self.executor, self.scene, self.progress = cell, executor, scene, progress
+        self.done: list[ExecutedAction] = []
+
+    def execute(self, action: Action, index: int) -> ActionReport:
+        self.done.append(_run_one(self.cell, self.executor, self.scene, action, index))
+        if self.progress:
+            self.progress(self.done[-1])
+        return self.done[-1].report
+
+    def go_home(self):
+        return self.executor.go_home()
+
+
 def plan_and_execute(scene: Scene, planner: str, cfg: Config, options: PlanOptions, gui: bool = False,
                      progress: Callable[[ExecutedAction], None] | None = None) -> SimRun:
-    """Plan from the true state, execute, read the true state back; keep the rest of the
-    plan while it is still valid and reaches the goal from the state as it is, else plan
-    again from there, until every object is within tolerance of its goal."""
-    run = SimRun(scene.name)
+    """The loop (:func:`~remp_robot.loop.engine.run_loop`) on the simulator's true state:
+    plan, execute, read the true state back, keep the rest of the plan while it still
+    fits, until every object is within tolerance of its goal."""
     max_actions = cfg.planning.max_actions if options.max_actions is None else options.max_actions
-    pending: list[Action] = []
+    plan = planner_for(cfg, planner, workers=options.workers, budget_s=options.budget_s, mode=options.mode,
+                       time_limit_s=options.time_limit_s)
     with make_cell("sim", cfg, scene=scene, gui=gui, seed=cfg.seed) as cell:
-        executor = ActionExecutor(cell.robot, cell.gripper, scene, cfg)
+        measured = _Measured(cell, ActionExecutor(cell.robot, cell.gripper, scene, cfg), scene, progress)
         t0 = cell.world.time_s
-        replans = 0
-        for k in range(max_actions + 1):
-            state = cell.world.state()
-            run.errors = goal_errors(scene, state)
-            if all_within(run.errors, cfg):
-                break
-            if k == max_actions:
-                run.stopped = f"not at goal after {max_actions} actions"
-                break
-            here = scene.with_start(snap_to_goal(scene, state, run.errors, cfg))
-            pending = still_fits(here, pending, cfg)
-            dt = 0.0
-            if not pending:
-                tic = time.perf_counter()
-                opts = PlanOptions(seed=options.seed + replans, workers=options.workers, budget_s=options.budget_s,
-                                   mode=options.mode, max_actions=max_actions - k, time_limit_s=options.time_limit_s)
-                plan = plan_scene(here, planner, cfg, opts)
-                replans += 1
-                dt = time.perf_counter() - tic
-                run.plan_time_s += dt
-                pending = list(plan.actions)
-                if not pending:
-                    run.stopped = "the planner found no action from the observed state"
-                    break
-            done = _run_one(cell, executor, scene, pending.pop(0), k)
-            done.plan_time_s = dt
-            run.actions.append(done)
-            if progress:
-                progress(done)
-            if not done.report.ok:
-                pending = []
-                if done.report.status not in (Status.NO_GRIP, Status.GRIP_LOST):
-                    run.stopped = f"action {k} failed: {done.report.message}"
-                    break
-        if run.actions and cfg.robot_time.return_home:
-            executor.go_home()
-        run.robot_time_s = cell.world.time_s - t0
-        run.errors = goal_errors(scene, cell.world.state())
-        run.replans = replans
+        result = run_loop(TruthObserver(cell, scene), lambda _: measured, plan, cfg, seed=options.seed,
+                          max_actions=max_actions)
+        run = SimRun(scene.name, measured.done, goal_errors(scene, cell.world.state()), cell.world.time_s - t0,
+                     stopped=result.stopped, replans=result.replans)
+    for step, done in zip((s for s in result.steps if s.report is not None), run.actions):
+        done.plan_time_s = step.timings_s.get("plan_s", 0.0)
+    run.plan_time_s = sum(s.timings_s.get("plan_s", 0.0) for s in result.steps)
     run.at_goal = all_within(run.errors, cfg)
     return run

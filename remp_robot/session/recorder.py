@@ -4,13 +4,7 @@ Use::
 
     rec = SessionRecorder(session_dir("recordings", scene.name), cfg, name=scene.name,
                           goal_view=view, workspace=workspace, declared=declared, seed=seed)
-    loop = PerceptPlanActLoop(..., on_step=rec.on_step)
-    try:
-        result = loop.run()
-    except BaseException as e:
-        rec.close(error=e)
-        raise
-    rec.close(result)
+    result = run_on_cell(cell, cfg, view, recorder=rec)  # closes it with the result or the error
 
 The MCAP file is written without chunks: every record goes to the file as it is made,
 and after each step the file is flushed (and fsynced), so a run killed at any moment
@@ -134,7 +128,7 @@ class SessionRecorder:
     goal_view / goal_photo: the goal (attached as ``goal.png`` + ``goal.height.png``).
       The case the loop solves is written from the first step's ``scene``.
     declared: the case file given with ``--scene`` (attached as ``declared_scene.json``).
-    seed: the loop's seed (plans are recorded with the seed they were made with).
+    seed: the loop's seed (each plan is recorded with the seed the loop made it with, ``LoopStep.seed``).
     color_format: ``png`` (lossless: replay sees exactly what the loop saw) or ``jpeg``.
     calibration_dir: its ``*.yaml`` files are attached as ``calibration/<name>``.
     meta: free JSON-able notes (backend, command line ...), kept in the start message.
@@ -279,7 +273,7 @@ class SessionRecorder:
         if step.plan is not None:
             from remp_robot.model.io import plan_to_dict
 
-            self._publish("/remp/plan", {"step": k, "seed": self.seed + self.plans, "planner": step.plan.planner,
+            self._publish("/remp/plan", {"step": k, "seed": step.seed, "planner": step.plan.planner,
                                          "plan_s": step.timings_s.get("plan_s"), "plan": plan_to_dict(step.plan)}, t)
             self.plans += 1
         if step.report is not None:

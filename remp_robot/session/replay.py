@@ -1,35 +1,43 @@
-"""Replay a session offline: perception and planning again on the recorded frames.
+"""Replay a session offline: the loop engine again on the recorded frames, diffed step by step.
 
-No hardware and no simulator: every recorded frame goes through ``perceive`` with the
-replay's config (the recorded one, with ``--config``/``--set`` changes on top); the
-known objects are found again as the loop finds them (step 0 builds the case from the
-goal photo, later steps register the first-seen outlines with the recorded action as
-the prior); where the loop planned, the replay plans again from its own state with the
-recorded seed.  What differs from the recording beyond the tolerances is a
-:class:`Difference`:
+No hardware and no simulator: :func:`~remp_robot.loop.engine.run_loop` runs with the
+camera observer on the recorded frames (perceived with the replay's config: the recorded
+one, with ``--config``/``--set`` changes on top), the recorded action results as its
+executor (nothing moves) and the recorded plans as its planner; where the engine plans,
+the planner also runs again with the seed the engine gives the step (not with
+``--no-plan``) and its first action is compared.  So the replay takes the loop's
+decisions again — where to plan, which plan to keep, when a lost grip means a new plan —
+with the same code as the run, and follows the recorded path whatever a time-bounded
+planner finds today.  What differs from the recording beyond the tolerances is a :class:`Difference`:
 
-- ``objects``: another number of objects perceived;
-- ``perceived_pose``: a perceived object's centroid or orientation (mod pi, the
-  canonical frame's ambiguity) moved;
+- ``perception``: a frame could not be perceived; ``objects``: another number of objects;
+  ``perceived_pose``: a perceived object's centroid or orientation (mod pi) moved;
 - ``scene``: the case could not be built, or its goal poses moved;
-- ``state``: a known object's observed pose moved;
+- ``state``: a known object's tracked pose moved, or the objects were lost;
 - ``at_goal``: an object counts as at goal in one and not in the other;
-- ``plan``: the loop planned and the replay found no plan (or could not plan);
+- ``plan``: one planned at a step and the other did not, or the replay found no plan;
 - ``first_action``: the first planned action moves another object or uses another
-  primitive, or (same object and primitive) ends elsewhere.
+  primitive, or (same object and primitive) ends elsewhere; ``seed``: another seed;
+- ``action``: the step acts on another object or with another primitive;
+- ``steps``: the replay ended at another step than the recording.
 """
 from __future__ import annotations
 
 import logging
 import math
-import time
 from dataclasses import asdict, dataclass, field
 from typing import Any, Callable
 
 import numpy as np
+from scipy.optimize import linear_sum_assignment
 
+from remp_robot.backends.commands import Status
 from remp_robot.config import Config
 from remp_robot.errors import InputError
+from remp_robot.execution.executor import ActionReport
+from remp_robot.loop.engine import LoopStep, Stop, planner_for, run_loop
+from remp_robot.loop.observe import CameraObserver, LoopError
+from remp_robot.model.plan import Action, Plan
 from remp_robot.model.pose import angle_diff
 from remp_robot.session.reader import Session
 
@@ -94,19 +102,11 @@ def replay_config(session: Session, config_path=None, overrides: list[str] | tup
 
 
 def _match(a: np.ndarray, b: np.ndarray) -> list[tuple[int, int]]:
-    """Greedy one-to-one pairs ``(i, j)`` of ``(n, 2+)`` and ``(m, 2+)`` by xy distance."""
+    """One-to-one pairs ``(i, j)`` of ``(n, 2+)`` and ``(m, 2+)`` with the least total xy distance."""
     if len(a) == 0 or len(b) == 0:
         return []
-    d = np.linalg.norm(a[:, None, :2] - b[None, :, :2], axis=2)
-    pairs, used_i, used_j = [], set(), set()
-    for flat in np.argsort(d, axis=None):
-        i, j = divmod(int(flat), d.shape[1])
-        if i in used_i or j in used_j:
-            continue
-        pairs.append((i, j))
-        used_i.add(i)
-        used_j.add(j)
-    return sorted(pairs)
+    rows, cols = linear_sum_assignment(np.linalg.norm(a[:, None, :2] - b[None, :, :2], axis=2))
+    return sorted(zip(rows.tolist(), cols.tolist()))
 
 
 def _angle_mod_pi(a: float, b: float) -> float:
@@ -114,180 +114,185 @@ def _angle_mod_pi(a: float, b: float) -> float:
     return float(min(d, math.pi - d))
 
 
-def _observe(known, seen, expected: np.ndarray, cfg: Config) -> np.ndarray:
-    """As the loop does: every known object found in the new view, registered with the
-    pose it is expected at as the prior."""
-    from remp_robot.perception.association import associate
-    from remp_robot.perception.registration import register_object
+class _Recording:
+    """The recording as the engine sees it: its frames (``look``), its action results
+    (``execute``: nothing moves) and its plans (``plan``)."""
 
-    assoc = associate(known, list(seen.objects), seen.view.grid, cfg.perception)
-    poses = []
-    for i, o in enumerate(known):
-        m = assoc.goal_of(i)
-        reg = register_object(o.polygon_local, seen.objects[m.goal], seen.view.grid, prior=expected[i],
-                              step_rad=cfg.perception.registration_step_rad)
-        poses.append(reg.pose)
-    return np.array(poses, dtype=float)
+    def __init__(self, session: Session):
+        self.steps = session.steps
+        self.k = 0
+        self.ids_map: dict[str, str] = {}  # replay id -> recorded id
+        self.replanned: dict[int, Plan] = {}  # step -> the plan the replay made there
+
+    def look(self, k: int):
+        if k >= len(self.steps):
+            raise Stop(f"the recording ends after {len(self.steps)} steps")
+        self.k = k
+        return self.steps[k].frame
+
+    def execute(self, action: Action, index: int) -> ActionReport:
+        rec = self.steps[index].action
+        if rec is None or rec.get("status") is None:
+            raise Stop(f"the recording has no action result at step {index}")
+        return ActionReport(index, action.object_id, action.primitive.value, Status(rec["status"]),
+                            rec.get("message") or "")
+
+    def go_home(self) -> None:
+        return None
+
+    def plan(self, scene, seed: int, max_actions: int) -> Plan:
+        """The recorded plan in force at this step (made here, or the rest of an earlier one)."""
+        made = [j for j in range(self.k + 1) if self.steps[j].plan_msg is not None]
+        if not made:
+            raise Stop(f"step {self.k}: no plan was recorded up to here")
+        j = made[-1]
+        plan = self.steps[j].plan
+        done = sum(1 for st in self.steps[j:self.k] if st.action is not None)
+        back = {rid: oid for oid, rid in self.ids_map.items()}
+        actions = [Action(back.get(a.object_id, a.object_id), a.primitive, a.path, a.cost, a.extra)
+                   for a in plan.actions[done:]]
+        if any(a.object_id not in scene.ids for a in actions):
+            raise Stop(f"step {self.k}: the recorded plan moves an object the replay does not know")
+        return Plan(plan.scene, plan.planner, plan.solved, actions)
 
 
-def replay_session(session: Session, cfg: Config | None = None, *, plan: bool = True, tol_m: float = 0.002,
-                   tol_rad: float = 0.02, progress: Callable[[dict], None] | None = None) -> ReplayResult:
-    """Replay ``session`` with ``cfg`` (default: the recorded config)."""
-    from remp_robot.geometry.collision import CollisionModel, Rules
-    from remp_robot.geometry.pose_error import goal_errors
-    from remp_robot.loop.common import snap_to_goal
-    from remp_robot.loop.percept import goal_objects, scene_from_views
-    from remp_robot.perception.pipeline import perceive
-    from remp_robot.perception.segment import make_segmenter
-    from remp_robot.planning.api import PlanOptions, plan_scene
+class _ReplayObserver:
+    """The camera observer on the recorded frames; a frame it cannot perceive or objects it
+    loses are a difference, and the replay ends there."""
 
-    recorded_cfg = session.config
-    cfg = cfg or recorded_cfg
-    out = ReplayResult(str(session.path), 0, config_changes=config_changes(recorded_cfg, cfg),
-                       truncated=session.truncated, planned=plan)
-    diffs = out.differences
-    workspace = session.workspace
-    if workspace is None:
-        raise InputError(f"{session.path}: the session does not say the workspace size")
-    segmenter = make_segmenter(cfg.perception.segmenter, cfg.perception)
-    rec_scene = session.scene
-    goal_view = session.goal_view()
-    declared = session.declared
-    tol_exec = (cfg.execution.position_tolerance_m, cfg.execution.angle_tolerance_rad)
-    scene = known = state = model = None
-    ids_map: dict[str, str] = {}  # replay id -> recorded id
-    for st in session.steps:
-        k = st.index
-        row: dict[str, Any] = {"step": k}
-        tic = time.perf_counter()
+    def __init__(self, inner: CameraObserver, diffs: list[Difference]):
+        self.inner, self.diffs = inner, diffs
+
+    def _fail(self, k: int, e: InputError, kind: str):
+        self.diffs.append(Difference(k, kind, str(e)))
+        raise Stop(f"step {k}: {e}") from None
+
+    def start(self):
         try:
-            seen = perceive(st.frame, workspace, cfg, segmenter)
+            return self.inner.start()
+        except LoopError as e:
+            self._fail(0, e, "scene")
         except InputError as e:
-            diffs.append(Difference(k, "perception", f"perception failed: {e}"))
-            out.steps += 1
-            out.per_step.append(row)
-            continue
-        row["perceive_s"] = round(time.perf_counter() - tic, 3)
+            self._fail(0, e, "perception")
+
+    def observe(self, index: int, expected: np.ndarray):
+        try:
+            return self.inner.observe(index, expected)
+        except LoopError as e:
+            self._fail(index, e, "state")
+        except InputError as e:
+            self._fail(index, e, "perception")
+
+
+class _Differ:
+    """Each replayed step against the recorded one (an ``on_step`` of the engine)."""
+
+    def __init__(self, session: Session, rec: _Recording, cfg: Config, out: ReplayResult, plan: bool, tol_m: float,
+                 tol_rad: float, progress: Callable[[dict], None] | None):
+        self.session, self.rec, self.cfg, self.out, self.plan = session, rec, cfg, out, plan
+        self.tol_m, self.tol_rad, self.progress = tol_m, tol_rad, progress
+
+    def _diff(self, *a, **kw) -> None:
+        self.out.differences.append(Difference(*a, **kw))
+
+    def __call__(self, step: LoopStep) -> None:
+        k, st = step.index, self.session.steps[step.index]
+        row: dict[str, Any] = {"step": k, "perceive_s": round(step.timings_s.get("look_s", 0.0), 3)}
+        self._perception(k, st, step, row)
+        if k == 0:
+            self._scene(step)
+        self._state(k, st, step, row)
+        self._plan(k, st, step, row)
+        self._action(k, st, step)
+        self.out.steps += 1
+        self.out.per_step.append(row)
+        if self.progress:
+            self.progress(row)
+
+    def _perception(self, k, st, step, row) -> None:
         rec_poses = st.perceived_poses
-        new_poses = np.array([o.pose for o in seen.objects], dtype=float).reshape(-1, 3)
+        new_poses = np.array([o.pose for o in step.perceived.objects], dtype=float).reshape(-1, 3)
         row["objects"] = [len(rec_poses), len(new_poses)]
         if len(rec_poses) != len(new_poses):
-            diffs.append(Difference(k, "objects", f"{len(new_poses)} objects perceived, {len(rec_poses)} recorded",
-                                    recorded=len(rec_poses), replayed=len(new_poses)))
+            self._diff(k, "objects", f"{len(new_poses)} objects perceived, {len(rec_poses)} recorded",
+                       recorded=len(rec_poses), replayed=len(new_poses))
         worst_m = worst_rad = 0.0
         for i, j in _match(rec_poses, new_poses):
             dm = float(np.linalg.norm(rec_poses[i, :2] - new_poses[j, :2]))
             dr = _angle_mod_pi(rec_poses[i, 2], new_poses[j, 2])
             worst_m, worst_rad = max(worst_m, dm), max(worst_rad, dr)
-            if dm > tol_m or dr > tol_rad:
-                diffs.append(Difference(k, "perceived_pose", f"perceived object {i} moved {dm * 1e3:.1f} mm, "
-                                        f"turned {math.degrees(dr):.1f} deg", object=f"#{i}",
-                                        recorded=np.round(rec_poses[i], 5).tolist(),
-                                        replayed=np.round(new_poses[j], 5).tolist()))
+            if dm > self.tol_m or dr > self.tol_rad:
+                self._diff(k, "perceived_pose", f"perceived object {i} moved {dm * 1e3:.1f} mm, turned "
+                           f"{math.degrees(dr):.1f} deg", object=f"#{i}", recorded=np.round(rec_poses[i], 5).tolist(),
+                           replayed=np.round(new_poses[j], 5).tolist())
         row["perceived_max_m"], row["perceived_max_rad"] = round(worst_m, 6), round(worst_rad, 6)
 
-        # the known objects' state, as the loop tracks it
-        if k == 0 or scene is None:
-            if k != 0:
-                out.steps += 1
-                out.per_step.append(row)
+    def _scene(self, step) -> None:
+        scene, rec_scene = step.scene, self.session.scene
+        if rec_scene is None:
+            return
+        ids = self.rec.ids_map
+        for i, j in _match(scene.start_state, rec_scene.start_state):
+            ids[scene.objects[i].id] = rec_scene.objects[j].id
+        if len(scene.objects) != len(rec_scene.objects):
+            self._diff(0, "scene", f"the case has {len(scene.objects)} objects, the recorded one "
+                       f"{len(rec_scene.objects)}")
+        rec_goal = {o.id: o.goal for o in rec_scene.objects}
+        for o in scene.objects:
+            rg = rec_goal.get(ids.get(o.id, ""))
+            if rg is None:
                 continue
-            if goal_view is None:
-                diffs.append(Difference(k, "scene", "the goal photo was not recorded: no state to compare"))
-            else:
-                try:
-                    goal = goal_objects(goal_view, segmenter, cfg)
-                    scene = scene_from_views(list(seen.objects), goal, goal_view, workspace, cfg, declared,
-                                             session.name)
-                except InputError as e:
-                    diffs.append(Difference(k, "scene", f"the case cannot be built: {e}"))
-            if scene is not None:
-                known = list(seen.objects)
-                state = scene.start_state
-                model = CollisionModel(scene, Rules.formats())
-                if rec_scene is not None:
-                    rec_start = rec_scene.start_state
-                    for i, j in _match(state, rec_start):
-                        ids_map[scene.objects[i].id] = rec_scene.objects[j].id
-                    if len(scene.objects) != len(rec_scene.objects):
-                        diffs.append(Difference(k, "scene", f"the case has {len(scene.objects)} objects, the "
-                                                f"recorded one {len(rec_scene.objects)}"))
-                    rec_goal = {o.id: o.goal for o in rec_scene.objects}
-                    for o in scene.objects:
-                        rg = rec_goal.get(ids_map.get(o.id, ""))
-                        if rg is None:
-                            continue
-                        dm = float(np.linalg.norm(o.goal[:2] - rg[:2]))
-                        dr = _angle_mod_pi(o.goal[2], rg[2])
-                        if dm > tol_m or dr > tol_rad:
-                            diffs.append(Difference(k, "scene", f"goal of {ids_map[o.id]} moved {dm * 1e3:.1f} mm, "
-                                                    f"turned {math.degrees(dr):.1f} deg", object=ids_map[o.id],
-                                                    recorded=np.round(rg, 5).tolist(),
-                                                    replayed=np.round(o.goal, 5).tolist()))
-        else:
-            expected = state.copy()
-            prev = session.steps[session.steps.index(st) - 1] if session.steps.index(st) > 0 else None
-            if prev is not None and prev.action is not None and prev.action.get("path"):
-                back = {v: kk for kk, v in ids_map.items()}
-                rid = back.get(prev.action["object"], prev.action["object"])
-                if rid in scene.ids:
-                    expected[scene.index(rid)] = np.asarray(prev.action["path"][-1], dtype=float)
-            try:
-                state = _observe(known, seen, expected, cfg)
-            except InputError as e:
-                diffs.append(Difference(k, "state", f"lost track of the objects: {e}"))
-                out.steps += 1
-                out.per_step.append(row)
-                scene = None
-                continue
-        if scene is None:
-            out.steps += 1
-            out.per_step.append(row)
-            continue
-        errors = goal_errors(scene, state)
+            dm, dr = float(np.linalg.norm(o.goal[:2] - rg[:2])), _angle_mod_pi(o.goal[2], rg[2])
+            if dm > self.tol_m or dr > self.tol_rad:
+                self._diff(0, "scene", f"goal of {ids[o.id]} moved {dm * 1e3:.1f} mm, turned {math.degrees(dr):.1f} "
+                           "deg", object=ids[o.id], recorded=np.round(rg, 5).tolist(),
+                           replayed=np.round(o.goal, 5).tolist())
+
+    def _state(self, k, st, step, row) -> None:
+        tol = (self.cfg.execution.position_tolerance_m, self.cfg.execution.angle_tolerance_rad)
         rec_state = {oid: st.state[i] for i, oid in enumerate(st.object_ids) if i < len(st.state)}
         rec_at_goal = {oid: bool(e) for oid, e in zip(st.object_ids, st.step_msg.get("at_goal") or [])}
         worst_m = worst_rad = 0.0
-        for i, o in enumerate(scene.objects):
-            rid = ids_map.get(o.id, o.id)
+        for i, o in enumerate(step.scene.objects):
+            rid = self.rec.ids_map.get(o.id, o.id)
             if rid not in rec_state:
                 continue
-            dm = float(np.linalg.norm(state[i, :2] - rec_state[rid][:2]))
-            dr = _angle_mod_pi(state[i, 2], rec_state[rid][2])
+            dm = float(np.linalg.norm(step.state[i, :2] - rec_state[rid][:2]))
+            dr = _angle_mod_pi(step.state[i, 2], rec_state[rid][2])
             worst_m, worst_rad = max(worst_m, dm), max(worst_rad, dr)
-            if dm > tol_m or dr > tol_rad:
-                diffs.append(Difference(k, "state", f"{rid} observed {dm * 1e3:.1f} mm, {math.degrees(dr):.1f} deg "
-                                        "from the recorded pose", object=rid, recorded=np.round(rec_state[rid], 5).tolist(),
-                                        replayed=np.round(state[i], 5).tolist()))
-            now = errors[o.id].within(*tol_exec)
+            if dm > self.tol_m or dr > self.tol_rad:
+                self._diff(k, "state", f"{rid} observed {dm * 1e3:.1f} mm, {math.degrees(dr):.1f} deg from the "
+                           "recorded pose", object=rid, recorded=np.round(rec_state[rid], 5).tolist(),
+                           replayed=np.round(step.state[i], 5).tolist())
+            now = step.errors[o.id].within(*tol)
             if rid in rec_at_goal and rec_at_goal[rid] != now:
-                diffs.append(Difference(k, "at_goal", f"{rid} is {'' if now else 'not '}at goal in the replay",
-                                        object=rid, recorded=rec_at_goal[rid], replayed=now))
+                self._diff(k, "at_goal", f"{rid} is {'' if now else 'not '}at goal in the replay", object=rid,
+                           recorded=rec_at_goal[rid], replayed=now)
         row["state_max_m"], row["state_max_rad"] = round(worst_m, 6), round(worst_rad, 6)
 
-        # planning, where the loop planned
-        if plan and st.plan_msg is not None:
-            row["recorded_first"] = _first(st.plan_doc)
-            plan_state = snap_to_goal(scene, state, errors, cfg)
-            if model.state_conflicts(plan_state):
-                diffs.append(Difference(k, "plan", "the replayed state has overlapping objects: no plan"))
-            else:
-                seed = st.plan_msg.get("seed")
-                opts = PlanOptions(seed=int(seed) if isinstance(seed, int) else cfg.seed,
-                                   max_actions=cfg.planning.max_actions - k)
-                tic = time.perf_counter()
-                try:
-                    new_plan = plan_scene(scene.with_start(plan_state), cfg.loop.planner, cfg, opts)
-                except ValueError as e:
-                    raise InputError(str(e)) from None
-                row["plan_s"] = round(time.perf_counter() - tic, 3)
-                row["replayed_actions"], row["recorded_actions"] = new_plan.n_actions, len(st.plan_doc["actions"])
-                _compare_first(k, st.plan_doc, new_plan, ids_map, tol_m, tol_rad, diffs, row)
-        out.steps += 1
-        out.per_step.append(row)
-        if progress:
-            progress(row)
-    return out
+    def _plan(self, k, st, step, row) -> None:
+        recorded, replayed = st.plan_msg is not None, step.plan is not None
+        if recorded != replayed:
+            self._diff(k, "plan", "the replay planned here, the loop kept its plan" if replayed else
+                       "the loop planned here, the replay kept its plan")
+        if replayed and st.plan_msg is not None and st.plan_msg.get("seed") not in (None, step.seed):
+            self._diff(k, "seed", f"planned with seed {step.seed}, the loop with {st.plan_msg['seed']}",
+                       recorded=st.plan_msg["seed"], replayed=step.seed)
+        new = self.rec.replanned.get(k)
+        if not (recorded and new is not None):
+            return
+        row["recorded_first"] = _first(st.plan_doc)
+        row["plan_s"] = round(step.timings_s.get("plan_s", 0.0), 3)
+        row["replayed_actions"], row["recorded_actions"] = new.n_actions, len(st.plan_doc["actions"])
+        _compare_first(k, st.plan_doc, new, self.rec.ids_map, self.tol_m, self.tol_rad, self.out.differences, row)
+
+    def _action(self, k, st, step) -> None:
+        if step.action is None or st.action is None:
+            return
+        new = (self.rec.ids_map.get(step.action.object_id, step.action.object_id), step.action.primitive.value)
+        if new != (st.action.get("object"), st.action.get("primitive")):
+            self._diff(k, "action", f"{new[1]} {new[0]} instead of {st.action.get('primitive')} "
+                       f"{st.action.get('object')}", object=st.action.get("object"))
 
 
 def _first(plan_doc: dict | None) -> dict | None:
@@ -323,3 +328,44 @@ def _compare_first(k: int, rec_doc: dict, new_plan, ids_map: dict, tol_m: float,
         diffs.append(Difference(k, "first_action", f"first action: {rec['primitive']} {rec['object']} ends "
                                 f"{dm * 1e3:.1f} mm, {math.degrees(dr):.1f} deg from the recorded target",
                                 object=rec["object"], recorded=rec, replayed=new))
+
+
+def replay_session(session: Session, cfg: Config | None = None, *, plan: bool = True, tol_m: float = 0.002,
+                   tol_rad: float = 0.02, progress: Callable[[dict], None] | None = None) -> ReplayResult:
+    """Replay ``session`` with ``cfg`` (default: the recorded config)."""
+    recorded_cfg = session.config
+    cfg = cfg or recorded_cfg
+    out = ReplayResult(str(session.path), 0, config_changes=config_changes(recorded_cfg, cfg),
+                       truncated=session.truncated, planned=plan)
+    if session.workspace is None:
+        raise InputError(f"{session.path}: the session does not say the workspace size")
+    goal_view = session.goal_view()
+    if goal_view is None:
+        out.differences.append(Difference(0, "scene", "the goal photo was not recorded: no case to replay"))
+        return out
+    if not session.steps:
+        return out
+    rec = _Recording(session)
+    observer = _ReplayObserver(CameraObserver(rec.look, cfg, goal_view, session.workspace, session.declared,
+                                              session.name), out.differences)
+    again = planner_for(cfg)
+
+    def planned(scene, seed, n):
+        """Plan again (to compare), then go on with the recorded plan: every later step
+        replays what the loop did, whatever a time-bounded planner finds today."""
+        if plan:
+            try:
+                rec.replanned[rec.k] = again(scene, seed, n)
+            except ValueError as e:
+                raise InputError(str(e)) from None
+        return rec.plan(scene, seed, n)
+
+    differ = _Differ(session, rec, cfg, out, plan, tol_m, tol_rad, progress)
+    result = run_loop(observer, lambda scene: rec, planned, cfg, seed=int(session.start.get("seed") or 0),
+                      max_actions=cfg.planning.max_actions, on_step=[differ])
+    if len(result.steps) != len(session.steps):
+        out.differences.append(Difference(len(result.steps), "steps", f"the replay ended after {len(result.steps)} "
+                                          f"steps ({result.stopped or 'at goal'}), the recording has "
+                                          f"{len(session.steps)}", recorded=len(session.steps),
+                                          replayed=len(result.steps)))
+    return out

@@ -23,31 +23,21 @@ def record_sim_run(case: str | Path, out_dir: str | Path, cfg: Config, *, seed: 
     """Run the loop on ``case`` in the sim and record it to ``out_dir``; returns
     ``(LoopResult, SessionRecorder)``."""
     from remp_robot.backends.cell import make_cell
-    from remp_robot.execution.survey import go_to_survey, grab_frame
     from remp_robot.geometry.scene_rules import load_scene
-    from remp_robot.loop.percept import PerceptPlanActLoop
-    from remp_robot.perception.pipeline import perceive
+    from remp_robot.loop.observe import run_on_cell, sim_goal_view
 
     seed = cfg.seed if seed is None else seed
     scene = load_scene(case)
-    with make_cell("sim", cfg, scene=scene, state=scene.goal_state, seed=cfg.seed + 1) as cell:  # as `capture` does
-        res = go_to_survey(cell.robot, cfg, scene.workspace)
-        if not res.ok:
-            raise RuntimeError(f"survey pose not reached: {res.message}")
-        goal_view = perceive(grab_frame(cell.camera, cell.robot, cfg), scene.workspace, cfg).view
+    goal_view = sim_goal_view(scene, cfg, cfg.seed + 1)[1].view  # as `capture` does
     rec = SessionRecorder(out_dir, cfg, name=scene.name, goal_view=goal_view, workspace=scene.workspace,
                           declared=scene, seed=seed, color_format=color_format, jpeg_quality=jpeg_quality,
                           calibration_dir=calibration_dir, fsync=fsync, strict=strict,
                           meta={"backend": "sim", "case": str(case)})
     try:
         with make_cell("sim", cfg, scene=scene, seed=seed) as cell:
-            loop = PerceptPlanActLoop(cell.robot, cell.gripper, cell.camera, cfg, goal_view, scene.workspace,
-                                      declared=scene, seed=seed, name=scene.name, on_step=rec.on_step)
-            result = loop.run()
-    except BaseException as e:
-        rec.close(error=e)
-        raise
-    rec.close(result)
+            result = run_on_cell(cell, cfg, goal_view, declared=scene, name=scene.name, seed=seed, recorder=rec)
+    finally:
+        rec.close(error="the run did not finish")  # a no-op once run_on_cell closed it
     return result, rec
 
 

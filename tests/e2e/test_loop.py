@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import json
+import os
 
 import numpy as np
 import pytest
@@ -86,27 +87,30 @@ def test_bad_goal_photos_are_clear_errors(tmp_path):
 
 
 def test_dry_run_plans_and_lists_commands_without_moving(goal_photo):
-    from remp_robot.backends.sim.cell import SimCell
+    from remp_robot.backends.cell import make_cell
+    from remp_robot.backends.dryrun import DryRunCell
     from remp_robot.execution.survey import go_to_survey
-    from remp_robot.loop.percept import PerceptPlanActLoop
+    from remp_robot.loop.observe import run_on_cell
     from remp_robot.perception.goal_photo import read_goal_photo
 
     scene = load_scene(CASE)
-    cfg = with_overrides(Config(), {"loop": {"planner": "hbfs", "workers": 1}})
+    cfg = with_overrides(Config(), {"loop": {"planner": "hbfs"}, "planning": {"workers": 1}})
     view, w, d = read_goal_photo(goal_photo)
-    with SimCell(scene, cfg) as cell:
-        assert go_to_survey(cell.robot, cfg, scene.workspace).ok  # dry runs look from where the arm is
-        tcp0 = cell.robot.state().tcp_pose_in_base
-        before = cell.world.state()
-        result = PerceptPlanActLoop(cell.robot, cell.gripper, cell.camera, cfg, view, scene.workspace,
-                                    declared=scene, dry_run=True).run()
-        assert np.allclose(cell.world.state(), before, atol=1e-3)  # nothing moved
-        assert np.allclose(cell.robot.state().tcp_pose_in_base, tcp0, atol=1e-6)
+    with make_cell("sim", cfg, scene=scene) as sim:
+        assert go_to_survey(sim.robot, cfg, scene.workspace).ok  # dry runs look from where the arm is
+        tcp0 = sim.robot.state().tcp_pose_in_base
+        before = sim.world.state()
+        with DryRunCell(sim) as cell:
+            result = run_on_cell(cell, cfg, view, declared=scene)
+        assert sim.robot.is_connected
+        assert np.allclose(sim.world.state(), before, atol=1e-3)  # nothing moved
+        assert np.allclose(sim.robot.state().tcp_pose_in_base, tcp0, atol=1e-6)
     kinds = [c["kind"] for c in result.dry_run_commands]
     plan = result.steps[0].plan
     assert plan is not None and plan.n_actions >= 4
     assert kinds.count("vacuum") == 2 * plan.n_actions  # a grip and a release per action
     assert "move_linear" in kinds and "dry run" in result.stopped
+    assert len(cell.arm.commands) + len(cell.gripper.commands) == len(kinds)  # the recording cell got them all
 
 
 def test_ur_backend_refusals_are_clear(goal_photo):
@@ -133,3 +137,33 @@ def test_a_goal_photo_for_another_table_is_refused(goal_photo):
                    "--set", "cell.workspace_size_m=[1.0,0.6]", "--no-record"])
     assert res.exit_code == 2, res.output
     assert "is for a 0.78 x 0.52 m table, the cell's is 1 x 0.6 m (cell.workspace_size_m)" in res.output
+
+
+def test_sigterm_stops_a_sim_run_and_closes_its_session_like_ctrl_c(goal_photo, tmp_path):
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    session = tmp_path / "s"
+    cmd = [sys.executable, "-m", "remp_robot.cli.main", "run", "--goal", str(goal_photo), "--backend", "sim",
+           "--scene", str(CASE), "--planner", "hbfs", "--workers", "1", "--record", str(session)]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    try:
+        deadline = time.monotonic() + 240
+        while time.monotonic() < deadline and proc.poll() is None:  # until the first step is on disk
+            index = session / "session.json"
+            if index.exists() and json.loads(index.read_text())["steps"] >= 1:
+                break
+            time.sleep(0.2)
+        assert proc.poll() is None, proc.communicate()
+        proc.send_signal(signal.SIGTERM)
+        out, err = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait(timeout=30)
+    assert proc.returncode == 1, err
+    assert "stopped by SIGTERM: the arm was stopped where it was" in err
+    doc = json.loads((session / "session.json").read_text())
+    assert doc["outcome"] == "error" and "Terminated: SIGTERM" in doc["error"]

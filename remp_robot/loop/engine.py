@@ -1,0 +1,217 @@
+"""The receding-horizon loop, written once: observe, compare, plan when needed, act, repeat.
+
+Each step (:func:`run_loop`)::
+
+    observe -> errors against the goal -> done? -> snap what is within tolerance onto its
+    goal -> does the rest of the plan still fit? (else plan, with the step's seed) ->
+    execute one action -> a lost or missed grip means planning again, another failure stops
+
+Every loop of the project is this function with an observer and an executor:
+
+- ``run`` / ``demo`` / ``benchmarks/loop_bench.py``: :class:`~remp_robot.loop.observe.CameraObserver`
+  (survey, grab, perceive, track) and the :class:`~remp_robot.execution.executor.ActionExecutor`
+  on a cell;
+- ``sim --planner``: :class:`~remp_robot.loop.truth.TruthObserver` (the simulator's true state);
+- ``replay``: the camera observer on recorded frames and the recorded results
+  (:mod:`remp_robot.session.replay`), the steps diffed against the recording.
+
+Each step goes, with the seed its plan was made with, to every ``on_step`` callback (the
+session recorder, a progress line, the replay's differ).
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Callable, Iterable, Protocol
+
+import numpy as np
+
+from remp_robot.backends.commands import CommandResult, Status
+from remp_robot.config import Config
+from remp_robot.execution.executor import ActionReport
+from remp_robot.geometry.collision import CollisionModel, Rules
+from remp_robot.geometry.pose_error import PoseError, goal_errors
+from remp_robot.loop.common import all_within, snap_to_goal, still_fits
+from remp_robot.model.frame import Frame
+from remp_robot.model.plan import Action, Plan
+from remp_robot.model.scene import Scene
+
+GRIP_FAILURES = (Status.NO_GRIP, Status.GRIP_LOST)  # plan again from what is seen; anything else stops
+
+
+class Stop(Exception):
+    """An observer or executor cannot go on (a survey move failed, a recording ends): the
+    loop ends there and says why."""
+
+
+@dataclass
+class Observation:
+    """What an observer saw: the known objects' poses ``(n, 3)`` (in the scene's order),
+    and for a camera the frame and its perception."""
+
+    state: np.ndarray
+    frame: Frame | None = None
+    perceived: object | None = None  # a PerceivedScene
+    timings_s: dict[str, float] = field(default_factory=dict)
+
+
+class Observer(Protocol):
+    def start(self) -> tuple[Scene, Observation]:
+        """The case the loop solves (start = what is seen now, goal) and the first look."""
+
+    def observe(self, index: int, expected: np.ndarray) -> Observation:
+        """A later look; ``expected``: where the last action should have left each object."""
+
+
+class Executor(Protocol):
+    def execute(self, action: Action, index: int) -> ActionReport: ...
+
+    def go_home(self) -> CommandResult | None: ...
+
+
+Planner = Callable[[Scene, int, int], Plan]  # (the case from the observed state, seed, actions left) -> plan
+
+
+def planner_for(cfg: Config, name: str | None = None, **options) -> Planner:
+    """``plan_scene`` with ``name`` (default ``loop.planner``); ``options``: the other
+    :class:`~remp_robot.planning.api.PlanOptions` (workers, budget, mode, time limit)."""
+    from remp_robot.planning.api import PlanOptions, plan_scene
+
+    name = name or cfg.loop.planner
+    return lambda scene, seed, n: plan_scene(scene, name, cfg, PlanOptions(seed=seed, max_actions=n, **options))
+
+
+@dataclass
+class LoopStep:
+    index: int
+    state: np.ndarray
+    errors: dict[str, PoseError]
+    frame: Frame | None = None
+    perceived: object | None = None
+    timings_s: dict[str, float] = field(default_factory=dict)
+    plan: Plan | None = None
+    seed: int | None = None  # the seed ``plan`` was made with
+    action: Action | None = None
+    report: ActionReport | None = None
+    scene: Scene | None = None  # the case the loop solves
+
+
+@dataclass
+class LoopResult:
+    scene: Scene | None
+    steps: list[LoopStep] = field(default_factory=list)
+    at_goal: bool = False
+    stopped: str = ""
+    replans: int = 0
+    dry_run_commands: list[dict] = field(default_factory=list)
+
+    @property
+    def actions(self) -> int:
+        return sum(1 for s in self.steps if s.action is not None)
+
+    @property
+    def success(self) -> bool:
+        return self.at_goal
+
+    def final_errors(self) -> dict[str, PoseError]:
+        return self.steps[-1].errors if self.steps else {}
+
+    def to_json(self) -> dict:
+        return {
+            "success": self.success,
+            "actions": self.actions,
+            "objects": {oid: {"position_error_m": e.position_m, "angle_error_rad": e.angle_rad}
+                        for oid, e in self.final_errors().items()},
+            "stopped": self.stopped,
+            "replans": self.replans,
+            "steps": len(self.steps),
+        }
+
+
+def run_loop(observer: Observer, make_executor: Callable[[Scene], Executor], planner: Planner, cfg: Config, *,
+             seed: int, max_actions: int, on_step: Iterable[Callable[[LoopStep], None]] = (),
+             dry_run: bool = False) -> LoopResult:
+    """Run the loop until every object is within the execution tolerance of its goal, at
+    most ``max_actions`` actions.  ``dry_run``: plan once and send the whole plan to the
+    executor (a recording cell), then stop."""
+    callbacks = [c for c in on_step if c is not None]
+    result = LoopResult(None)
+    try:
+        scene, obs = observer.start()
+    except Stop as e:
+        result.stopped = str(e)
+        return result
+    result.scene = scene
+    executor = make_executor(scene)
+    model = CollisionModel(scene, Rules.formats())
+    pending: list[Action] = []
+    expected = scene.start_state
+
+    def emit(step: LoopStep) -> None:
+        for c in callbacks:
+            c(step)
+
+    for k in range(max_actions + 1):
+        if k > 0:
+            try:
+                obs = observer.observe(k, expected)
+            except Stop as e:
+                result.stopped = str(e)
+                break
+        errors = goal_errors(scene, obs.state)
+        step = LoopStep(k, obs.state, errors, obs.frame, obs.perceived, dict(obs.timings_s), scene=scene)
+        result.steps.append(step)
+        if all_within(errors, cfg):
+            result.at_goal = True
+            emit(step)
+            break
+        if k == max_actions:
+            result.stopped = f"not at goal after {max_actions} actions"
+            emit(step)
+            break
+        plan_state = snap_to_goal(scene, obs.state, errors, cfg)
+        if model.state_conflicts(plan_state):
+            result.stopped = "the observed state has overlapping objects (perception error?)"
+            emit(step)
+            break
+        here = scene.with_start(plan_state)
+        pending = still_fits(here, pending, cfg)
+        if not pending:
+            step.seed = seed + result.replans
+            tic = time.perf_counter()
+            step.plan = planner(here, step.seed, max_actions - k)
+            step.timings_s["plan_s"] = time.perf_counter() - tic
+            result.replans += 1
+            pending = list(step.plan.actions)
+            if not pending:
+                result.stopped = "the planner found no action from the observed state"
+                emit(step)
+                break
+            if dry_run:
+                emit(step)
+                for j, action in enumerate(pending):
+                    result.dry_run_commands.extend(cmd for cmd, _ in executor.execute(action, j).commands)
+                result.stopped = f"dry run: {len(pending)} planned actions shown as commands, nothing moved"
+                return result
+        step.action = pending.pop(0)
+        expected = obs.state.copy()
+        expected[scene.index(step.action.object_id)] = step.action.end
+        tic = time.perf_counter()
+        try:
+            step.report = executor.execute(step.action, k)
+        except Stop as e:
+            result.stopped = str(e)
+            emit(step)
+            break
+        step.timings_s["act_s"] = time.perf_counter() - tic
+        emit(step)
+        if not step.report.ok:
+            pending = []
+            if step.report.status not in GRIP_FAILURES:
+                result.stopped = f"action {k} failed: {step.report.message}"
+                break
+    if result.actions and cfg.robot_time.return_home:
+        home = executor.go_home()
+        if home is not None and not home.ok:
+            result.stopped = result.stopped or f"return home: {home.status.value}: {home.message}"
+    return result

@@ -1,0 +1,116 @@
+"""The loop engine's step body with fakes at its boundary: a scripted observer, a
+recording executor and a counting planner (no simulator, no planner search)."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from tests.conftest import make_scene, obj, rect
+from remp_robot.backends.commands import Status
+from remp_robot.config import Config
+from remp_robot.execution.executor import ActionReport
+from remp_robot.loop.engine import Observation, Stop, run_loop
+from remp_robot.model.plan import Action, Plan
+from remp_robot.model.scene import Primitive
+
+SCENE = make_scene(obj("a", rect(0.06, 0.06), [0.15, 0.15, 0.0], [0.60, 0.15, 0.0]),
+                   obj("b", rect(0.06, 0.06), [0.15, 0.40, 0.0], [0.60, 0.40, 0.0]))
+
+
+def straight_plan(scene, seed, n):
+    """Each object not at its goal: one pick-n-place onto it, in id order."""
+    acts = [Action(o.id, Primitive.PICK_PLACE, np.array([scene.start_state[i], o.goal]))
+            for i, o in enumerate(scene.objects) if not np.allclose(scene.start_state[i], o.goal)]
+    return Plan(scene.name, "fake", True, acts[:n])
+
+
+class World:
+    """The fakes' shared truth: an executed action puts its object at the action's end
+    (plus ``drift``); ``fail`` maps a step to the status its action ends with."""
+
+    def __init__(self, drift=(0.0, 0.0, 0.0), fail=None):
+        self.state = SCENE.start_state.copy()
+        self.drift, self.fail = np.asarray(drift), dict(fail or {})
+        self.executed: list[tuple[int, str]] = []
+        self.plans: list[int] = []
+        self.homes = 0
+
+    # observer
+    def start(self):
+        return SCENE, Observation(self.state.copy())
+
+    def observe(self, index, expected):
+        return Observation(self.state.copy())
+
+    # executor
+    def execute(self, action, index):
+        self.executed.append((index, action.object_id))
+        status = self.fail.pop(index, Status.OK)
+        if status is Status.OK:
+            self.state[SCENE.index(action.object_id)] = action.end + self.drift
+        return ActionReport(index, action.object_id, action.primitive.value, status, "")
+
+    def go_home(self):
+        self.homes += 1
+
+    # planner
+    def plan(self, scene, seed, n):
+        self.plans.append(seed)
+        return straight_plan(scene, seed, n)
+
+
+def run(world, **kw):
+    steps = []
+    kw.setdefault("max_actions", 10)
+    result = run_loop(world, lambda scene: world, world.plan, Config(), seed=7, on_step=[steps.append], **kw)
+    return result, steps
+
+
+def test_a_plan_that_still_fits_is_kept_to_the_end():
+    world = World(drift=(0.002, -0.001, 0.01))  # within the 5 mm / 3 deg execution tolerance
+    result, steps = run(world)
+    assert result.at_goal and result.actions == 2 and result.replans == 1
+    assert world.plans == [7] and world.executed == [(0, "a"), (1, "b")]
+    assert [s.seed for s in steps] == [7, None, None] and steps[0].plan is not None
+    assert world.homes == 1
+
+
+def test_drift_beyond_the_tolerance_means_a_new_plan_with_the_next_seed():
+    world = World(drift=(0.02, 0.0, 0.0))
+    result, steps = run(world, max_actions=3)
+    assert world.plans[:2] == [7, 8]  # every step plans again: the seed goes up each time
+    assert [s.seed for s in steps if s.plan is not None] == world.plans
+    assert not result.at_goal and result.stopped == "not at goal after 3 actions"
+
+
+def test_a_lost_grip_means_planning_again_another_failure_stops():
+    world = World(fail={0: Status.GRIP_LOST})
+    result, _ = run(world)
+    assert result.at_goal and world.plans == [7, 8] and world.executed == [(0, "a"), (1, "a"), (2, "b")]
+    world = World(fail={0: Status.PROTECTIVE_STOP})
+    result, steps = run(world)
+    assert not result.at_goal and result.stopped.startswith("action 0 failed")
+    assert world.executed == [(0, "a")] and len(steps) == 1 and world.homes == 1
+
+
+def test_a_dry_run_sends_the_whole_first_plan_and_stops():
+    world = World()
+    result, steps = run(world, dry_run=True)
+    assert world.executed == [(0, "a"), (1, "b")] and len(steps) == 1
+    assert result.stopped.startswith("dry run: 2 planned actions") and not result.at_goal
+
+
+def test_an_observer_that_cannot_look_stops_the_loop_with_its_reason():
+    class Blind(World):
+        def observe(self, index, expected):
+            raise Stop("survey move: fence: refused")
+
+    result, steps = run(Blind())
+    assert result.stopped == "survey move: fence: refused" and len(steps) == 1 and result.actions == 1
+
+
+def test_overlapping_objects_in_the_observed_state_stop_before_planning():
+    world = World()
+    world.state[1] = world.state[0] + [0.01, 0.0, 0.0]
+    result, _ = run(world)
+    assert "overlapping objects" in result.stopped and world.plans == []
