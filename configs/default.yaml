@@ -84,6 +84,9 @@ execution:
   position_tolerance_m: 0.005
   angle_tolerance_rad: 0.05235987755982989
 cell:
+  workspace_size_m:
+  - 0.78
+  - 0.52
   workspace_in_base:
   - 0.39
   - -0.24
@@ -199,12 +202,21 @@ vgc10:
   hold_pct: null
   release_pct: 5.0
   release_timeout_s: 1.0
+  poll_s: 0.02
+  vacuum_scale_pct: 0.1
+  registers:
+    command_a: 0
+    command_b: 1
+    current_limit: 2
+    vacuum_a: 258
+    vacuum_b: 259
 realsense:
   serial: null
   fps: 30
   visual_preset: high_accuracy
   warmup_frames: 15
   frame_timeout_s: 2.0
+  name: d455
 fence:
   min_z_m: -0.005
   max_linear_speed_m_s: 0.5

@@ -9,7 +9,7 @@ from __future__ import annotations
 import logging
 import math
 from pathlib import Path
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
@@ -21,6 +21,9 @@ log = logging.getLogger(__name__)
 
 class _Section(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+_Positive = Annotated[float, Field(gt=0)]
 
 
 class GeometryConfig(_Section):
@@ -140,6 +143,9 @@ class CellConfig(_Section):
     """Where things are in the cell: the table in the robot's base frame, the tool and
     the camera on the flange (the results of calibration; defaults = the sim cell)."""
 
+    workspace_size_m: tuple[_Positive, _Positive] = Field(
+        (0.78, 0.52), description="the table (workspace) width along x and depth along y, metres: goal photos and "
+                                  "cases of another size are refused; the fence and calibration are sized from it")
     workspace_in_base: tuple[float, float, float, float] = Field(
         (0.39, -0.24, 0.0, math.pi),
         description="x, y, z (m) and yaw (rad) of the workspace frame in the base frame: "
@@ -278,47 +284,66 @@ class LoopConfig(_Section):
 
 
 class URConfig(_Section):
-    """The lab arm over RTDE (``remp_robot.backends.ur.URConnection``)."""
+    """The lab arm over RTDE: the settings of :class:`remp_robot.backends.ur.arm.URRobot`
+    (the tool length comes from ``cell.tcp_length_m``)."""
 
     host: str | None = Field(None, description="the robot's IP address (or --robot-ip)")
     timeout_s: float = Field(5.0, gt=0, description="bound of each connection handshake step")
-    frequency_hz: float = Field(-1.0, description="RTDE frequency; -1: the controller's default")
+    frequency_hz: float = Field(-1.0, description="RTDE frequency; -1: the controller's default (500 Hz)")
     payload_kg: float | None = Field(None, gt=0, description="None: keep the payload set on the pendant")
     payload_cog_m: tuple[float, float, float] = (0.0, 0.0, 0.05)
     poll_s: float = Field(0.01, gt=0, description="safety/grip watch period during moves")
-    stop_decel_m_s2: float = Field(2.0, gt=0)
-    stop_decel_rad_s2: float = Field(3.0, gt=0)
+    stop_decel_m_s2: float = Field(2.0, gt=0, description="stopL deceleration")
+    stop_decel_rad_s2: float = Field(3.0, gt=0, description="stopJ deceleration")
     move_timeout_margin_s: float = Field(5.0, gt=0)
-    require_remote_control: bool = True
+    require_remote_control: bool = Field(True, description="refuse to connect in Local mode (dashboard query)")
+
+
+class VGC10Registers(_Section):
+    """Modbus holding registers of the VGC-10 on the Compute Box."""
+
+    command_a: int = 0
+    command_b: int = 1
+    current_limit: int = 2
+    vacuum_a: int = 258
+    vacuum_b: int = 259
 
 
 class VGC10Config(_Section):
-    """The OnRobot Compute Box over Modbus TCP (``VGC10Settings``); grip confirmation
-    levels come from the ``gripper`` section."""
+    """The OnRobot Compute Box over Modbus TCP: the settings of
+    :class:`remp_robot.backends.ur.vgc10.VGC10Gripper` (grip confirmation from ``gripper``)."""
 
-    host: str = "192.168.1.1"
+    host: str = Field("192.168.1.1", min_length=1)
     port: int = Field(502, gt=0, lt=65536)
     unit_id: int = Field(65, ge=0, le=255)
-    timeout_s: float = Field(0.3, gt=0, description="per Modbus request, no retries")
+    timeout_s: float = Field(0.3, gt=0, description="per Modbus request and the TCP connect, no retries "
+                                                    "(a grip watch must not stall a move)")
     hold_pct: float | None = Field(None, gt=0, le=80, description="a held grip is lost below this (None: confirm_pct)")
-    release_pct: float = Field(5.0, gt=0)
+    release_pct: float = Field(5.0, gt=0, description="a release is done once every channel is below this")
     release_timeout_s: float = Field(1.0, gt=0)
+    poll_s: float = Field(0.02, gt=0)
+    vacuum_scale_pct: float = Field(0.1, gt=0, description="register units (1/1000 relative vacuum) -> %")
+    registers: VGC10Registers = VGC10Registers()
 
 
 class RealSenseConfig(_Section):
-    """The D455 (``RealSenseSettings``); resolution from the ``camera`` section."""
+    """The D455: the settings of :class:`remp_robot.backends.ur.realsense.RealSenseCamera`
+    (resolution from ``camera``)."""
 
     serial: str | None = Field(None, description="None: the only RealSense connected")
     fps: int = Field(30, gt=0)
-    visual_preset: str | None = "high_accuracy"
+    visual_preset: Literal["custom", "default", "hand", "high_accuracy", "high_density", "medium_density"] | None = (
+        Field("high_accuracy", description="the depth sensor's preset; None: leave the device's"))
     warmup_frames: int = Field(15, ge=0)
     frame_timeout_s: float = Field(2.0, gt=0)
+    name: str = Field("d455", description="the camera's name in frames and sessions")
     frame_server: str | None = Field(None, description="HOST:PORT of an emulated cell's frame server "
                                      "(`remp-robot emulate serve`), fed through rs.software_device; None: the USB camera")
 
 
 class FenceConfig(_Section):
-    """The software safety envelope of the lab cell (the box: cell.fence_margin_m / fence_max_z_m)."""
+    """The software safety envelope around every cell's arm (the box: cell.fence_margin_m /
+    fence_max_z_m around cell.workspace_size_m)."""
 
     min_z_m: float = Field(-0.005, description="lowest TCP height over the table")
     max_linear_speed_m_s: float = Field(0.5, gt=0)
