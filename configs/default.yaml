@@ -155,6 +155,8 @@ sim:
   depth_edge_dropout: 0.3
   vacuum_rise_s: 0.2
   renderer: tiny
+  appearance: plain
+  lighting: default
 perception:
   resolution_m: 0.002
   segmenter: depth
@@ -165,12 +167,21 @@ perception:
   table_ransac_m: 0.003
   table_max_tilt_rad: 0.1
   table_max_offset_m: 0.03
-  min_object_height_m: 0.01
+  min_object_height_m: 0.004
+  rim_min_height_m: 0.002
+  table_colour_sigmas: 4.0
+  table_colour_min_delta: 8.0
+  max_top_slope_rad: 0.6
+  uniform_fraction: 0.95
+  split_solidity_gain: 0.05
   min_object_area_m2: 0.0004
   color_edge_threshold: 20.0
   height_edge_threshold_m: 0.008
   polygon_tolerance_m: 0.002
   registration_step_rad: 0.05
+  flip_tie_px: 0.6
+  track_search_m: 0.03
+  track_min_cover: 0.8
   match_max_cost: 1.0
   match_ambiguity_margin: 0.2
 loop:
@@ -217,6 +228,7 @@ realsense:
   warmup_frames: 15
   frame_timeout_s: 2.0
   name: d455
+  frame_server: null
 fence:
   min_z_m: -0.005
   max_linear_speed_m_s: 0.5
