@@ -4,10 +4,12 @@ A nearly symmetric outline (a book, a tray) fits a view about as well turned by 
 not; its top's print does not.  :func:`sample_top` takes CIE Lab samples on a grid of
 points inside the outline (kept ``inset_m`` away from it, clear of mixed edge cells),
 in the object's frame; :meth:`TopAppearance.costs` compares them with another view at
-many candidate poses at once.  Each sample set has its mean taken off before comparing
-(a change of light shifts every colour alike), and each sample's difference is capped
-(specular spots, a neighbour's edge).  ``contrast`` says how much there is to compare:
-a plain top has none, and then the cost cannot tell candidates apart.
+many candidate poses at once.  Each sample set has its mean and its linear trend over
+the top taken off before comparing (a change of light shifts every colour alike; the
+shading of a flat top, a gradient fixed to the camera and the lamp, is no print), and
+each sample's difference is capped (specular spots, a neighbour's edge).  ``contrast``
+says how much there is to compare: a plain top has none, and then the cost cannot tell
+candidates apart (and must not: a gradient would favour the turn that lines it up).
 """
 from __future__ import annotations
 
@@ -25,11 +27,18 @@ MAX_SAMPLES = 1500
 @dataclass(frozen=True, eq=False)
 class TopAppearance:
     """points_local: ``(K, 2)`` object-frame points (m); lab: ``(K, 3)`` their colours with
-    the mean taken off; contrast: mean Lab distance of the samples from their mean."""
+    mean and linear trend taken off; contrast: mean Lab distance of those from zero."""
 
     points_local: np.ndarray
     lab: np.ndarray
     contrast: float
+
+    def _detrend(self, lab: np.ndarray) -> np.ndarray:
+        """``(..., K, 3)`` minus its least-squares fit ``a + b x + c y`` over the points."""
+        A = _design(self.points_local)
+        coef = np.linalg.lstsq(A, np.moveaxis(lab, -2, 0).reshape(len(A), -1), rcond=None)[0]
+        fit = (A @ coef).reshape((len(A),) + lab.shape[:-2] + lab.shape[-1:])
+        return lab - np.moveaxis(fit, 0, -2)
 
     def costs(self, poses: np.ndarray, lab_img: np.ndarray, grid: OrthoGrid, offset_px: tuple[int, int] = (0, 0)
               ) -> np.ndarray:
@@ -39,10 +48,13 @@ class TopAppearance:
         poses = np.atleast_2d(poses)
         if len(self.points_local) == 0:
             return np.zeros(len(poses))
-        b = sample_lab(lab_img, place_many(self.points_local, poses), grid, offset_px)  # (M, K, 3)
-        b = b - b.mean(axis=1, keepdims=True)
+        b = self._detrend(sample_lab(lab_img, place_many(self.points_local, poses), grid, offset_px))  # (M, K, 3)
         d = np.minimum(np.linalg.norm(b - self.lab[None], axis=-1), CAP)
         return d.mean(axis=1)
+
+
+def _design(pts: np.ndarray) -> np.ndarray:
+    return np.column_stack([np.ones(len(pts)), pts[:, 0], pts[:, 1]])
 
 
 def place_many(pts: np.ndarray, poses: np.ndarray) -> np.ndarray:
@@ -92,7 +104,8 @@ def sample_top(polygon_local: np.ndarray, pose: np.ndarray, lab_img: np.ndarray,
     if len(pts) == 0:
         return TopAppearance(pts, np.zeros((0, 3)), 0.0)
     lab = sample_lab(lab_img, place_many(pts, np.asarray(pose, float)[None])[0], grid, offset_px)
-    lab = lab - lab.mean(axis=0)
+    app = TopAppearance(pts, np.zeros_like(lab), 0.0)
+    lab = app._detrend(lab)
     return TopAppearance(pts, lab, float(np.linalg.norm(lab, axis=1).mean()))
 
 
