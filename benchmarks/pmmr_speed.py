@@ -5,7 +5,9 @@
 
 Runs the paper's PMMR (no warm start) in-process (one worker, so the profile sees
 every simulation) for a few decisions of ``--budget`` seconds from each case's start,
-and prints simulations per second, push-path queries and how they were answered.
+and prints simulations per second of wall time and of the process's CPU time (the
+latter is the fairer yardstick on a shared machine), push-path queries and how they
+were answered.
 """
 from __future__ import annotations
 
@@ -28,15 +30,16 @@ def measure(path: str, budget: float, decisions: int, seed: int, flags: list[str
     cfg = load_config(None, flags)
     rng = np.random.default_rng(seed)
     sims = 0
-    search_s = 0.0
+    search_s = cpu_s = 0.0
     with JobPool(scene, cfg, 1) as pool:
         search = Search(pool.ctx, pool, rng, scene.start_state)
         for _ in range(decisions):
             if search.root.terminal:
                 break
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             stats = search.run(budget)
             search_s += time.perf_counter() - t0
+            cpu_s += time.process_time() - c0
             sims += stats.simulations
             child = search.solution_child() if search.best is not None else search.best_child()
             if child is None:
@@ -44,7 +47,8 @@ def measure(path: str, budget: float, decisions: int, seed: int, flags: list[str
             search.commit(child)
         pp = pool.ctx.pushes
         return {"case": scene.name, "simulations": sims, "search_s": round(search_s, 2),
-                "sims_per_s": round(sims / max(search_s, 1e-9), 1), "push_calls": pp.calls,
+                "sims_per_s": round(sims / max(search_s, 1e-9), 1),
+                "cpu_s": round(cpu_s, 2), "sims_per_cpu_s": round(sims / max(cpu_s, 1e-9), 1), "push_calls": pp.calls,
                 "ompl_calls": pp.ompl_calls, "answers": dict(getattr(pp, "answers", {}))}
 
 
@@ -68,8 +72,9 @@ def main() -> None:
         pstats.Stats(prof).sort_stats("cumulative").print_stats(25)
     for r in rows:
         print(json.dumps(r))
-    total = sum(r["simulations"] for r in rows) / max(sum(r["search_s"] for r in rows), 1e-9)
-    print(json.dumps({"all": True, "sims_per_s": round(total, 1)}))
+    sims = sum(r["simulations"] for r in rows)
+    print(json.dumps({"all": True, "sims_per_s": round(sims / max(sum(r["search_s"] for r in rows), 1e-9), 1),
+                      "sims_per_cpu_s": round(sims / max(sum(r["cpu_s"] for r in rows), 1e-9), 1)}))
 
 
 if __name__ == "__main__":

@@ -10,9 +10,10 @@ has any:
    the authors' code skipped this tier whenever Δθ = 0), else to a sampled pose, in
    both cases to a pose that frees the goal.  For a push object whose goal is free but
    unreachable, the objects on its corridor count as occupants.  When no step toward
-   the goal is free, the blocker is parked at sampled poses or at buffer poses in the
-   largest free regions of the table (:mod:`remp_robot.planning.buffers`), clear of
-   the corridor and, where possible, of the other unfinished objects' goals;
+   the goal is free the blocker goes to a sampled pose, and when none of those gives an
+   action, to a buffer pose in the largest free regions of the table
+   (:mod:`remp_robot.planning.buffers`), clear of the corridor and, where possible, of
+   the other unfinished objects' goals;
 3. a random valid action.
 
 Beyond the paper: tier-2 candidates are ranked by action cost plus a penalty for each
@@ -188,7 +189,12 @@ def _corridor(ctx: PlanningContext, state, i: int, goal, at_goal, rng, clock: _C
 
 def _displace(ctx: PlanningContext, state, polys, i: int, j: int, region, unfinished: list[int],
               rng: np.random.Generator, clock: _Clock, hbfs, extra: float = 0.0) -> list[Candidate]:
-    """Tier-2 candidates moving blocker ``j`` off ``region`` (``i``'s goal or corridor)."""
+    """Tier-2 candidates moving blocker ``j`` off ``region`` (``i``'s goal or corridor).
+
+    Steps toward ``j``'s goal first, else sampled poses; when none of them gives an
+    action (no free spot near, or none reachable by a push), buffer poses in the largest
+    free regions of the table, clear of the region and where possible of the others'
+    goals."""
     others_goals = [k for k in unfinished if k != j]
     poses = ctx.sampler.toward(state, j, hbfs.blocker_step_m, hbfs.blocker_step_rad, polys=polys)
     poses = poses[ctx.region_clear(region, j, poses)]
@@ -196,13 +202,20 @@ def _displace(ctx: PlanningContext, state, polys, i: int, j: int, region, unfini
         sampled = ctx.sampler.candidates(state, j, rng, polys=polys, include_goal=False)
         sampled = sampled[: hbfs.blocker_samples + 64]
         poses = sampled[ctx.region_clear(region, j, sampled)][: hbfs.blocker_samples]
-        # Buffer poses in the largest free regions, clear of the way (and of the others'
-        # goals where possible): a place to park when no free spot is near.
+    out = _try_poses(ctx, state, polys, i, j, poses, others_goals, rng, clock, extra)
+    if not out and hbfs.buffer_poses > 0 and clock.left() > 0:
         buffers = ctx.free.buffer_poses(state, j, avoid=[region], goals_to_keep=list(ctx.goal_polys[others_goals]),
                                         count=hbfs.buffer_poses, polys=polys)
-        poses = np.concatenate([poses, buffers]) if len(buffers) else poses
-    if len(poses) == 0:
+        out = _try_poses(ctx, state, polys, i, j, buffers, others_goals, rng, clock, extra)
+    if not out:
         log.debug("hbfs tier 2: no pose for %s clears the way of %s", ctx.scene.ids[j], ctx.scene.ids[i])
+    return out
+
+
+def _try_poses(ctx: PlanningContext, state, polys, i: int, j: int, poses: np.ndarray, others_goals: list[int],
+               rng: np.random.Generator, clock: _Clock, extra: float) -> list[Candidate]:
+    """The best action moving ``j`` to one of ``poses`` (cost + goal-overlap penalty)."""
+    if len(poses) == 0:
         return []
     est = straight_move_costs(ctx.primitive(j), state[j], poses, ctx.cfg.costs)
     score = est + GOAL_OVERLAP_PENALTY * ctx.goal_overlaps(j, poses, others_goals)

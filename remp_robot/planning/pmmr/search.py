@@ -118,8 +118,9 @@ class Search:
 
     def _clearing(self, node: Node, polys) -> list[tuple[int, np.ndarray]]:
         """Buffer poses for the objects on the straight corridor of each unfinished push
-        object (the corridor and, where possible, the other unfinished goals kept clear),
-        from the largest free regions of the table (:mod:`remp_robot.planning.buffers`)."""
+        object whose goal is free but whose straight push is blocked (the corridor and,
+        where possible, the other unfinished goals kept clear), from the largest free
+        regions of the table (:mod:`remp_robot.planning.buffers`)."""
         count = self.cfg.clearing_targets
         ctx, state = self.ctx, node.state
         model = ctx.model
@@ -131,7 +132,10 @@ class Search:
         for i in unfinished:
             if not ctx.pushed[i]:
                 continue
-            path = np.array([state[i], model.nearest_goal(i, state[i])])
+            goal = model.nearest_goal(i, state[i])
+            if not model.valid_poses(state, i, goal[None], polys=polys)[0]:
+                continue  # the goal itself is taken: its occupants are moved by the usual samples
+            path = np.array([state[i], goal])
             hits = sorted(j for j in model.path_conflicts(state, i, path) if j >= 0 and j not in seen)
             if not hits:
                 continue
