@@ -1,21 +1,15 @@
-"""The cell: one robot (inside the safety fence), gripper and camera, the robot model and
-the table, made by name from the config.
+"""The cell, made by name from the config: the arm inside the safety fence, gripper, camera,
+robot model and table.
 
-Every cell — the PyBullet sim, the lab's UR5e, a dry run of either — has the same parts,
-so the loop, calibration and the CLI never ask which one they drive:
+Every cell (the PyBullet sim, the lab's UR5e, a dry run of either) has the same parts, so
+the loop, calibration and the CLI never ask which one they drive: ``robot`` (the arm in a
+:class:`~remp_robot.backends.safety.SafeRobot`; ``arm`` unwrapped), ``gripper``, ``camera``,
+``model`` (:class:`~remp_robot.model.robot.RobotModel` with the tool), ``table``
+(``cell.workspace_size_m`` at ``cell.workspace_in_base``) and ``fence``.
 
-- ``robot``: the arm wrapped in :class:`~remp_robot.backends.safety.SafeRobot`
-  (``arm``: the unwrapped driver, for what only the driver knows);
-- ``gripper``, ``camera``: the backend interfaces;
-- ``model``: the :class:`~remp_robot.model.robot.RobotModel` (DH table, limits, FK with the tool);
-- ``table``: the workspace's size (``cell.workspace_size_m``) and pose in the base frame
-  (``cell.workspace_in_base``);
-- ``fence``: the box the robot may not leave.
-
-:func:`make_cell` is the one registry: ``make_cell("sim", cfg, scene=...)``,
-``make_cell("ur", cfg, host=...)``, either with ``dry_run=True``; a new backend adds itself
-with :func:`register_cell`.  Factories are named by import path, so this module imports
-no backend.
+:func:`make_cell` is the one registry (``make_cell("sim", cfg, scene=...)``,
+``make_cell("ur", cfg, host=...)``, either with ``dry_run=True``); :func:`register_cell`
+adds a backend.  Factories are named by import path: this module imports no backend.
 """
 from __future__ import annotations
 

@@ -12,6 +12,7 @@ from typing import Callable
 
 import numpy as np
 
+from remp_robot.backends.cell import CellParts
 from remp_robot.backends.commands import CommandResult, MoveJoints, MoveLinear, Status, VacuumCommand
 from remp_robot.backends.interfaces import Gripper, Robot, RobotState, Watch
 from remp_robot.backends.safety import SafeRobot
@@ -97,7 +98,7 @@ class DryRunGripper(Gripper):
         return self._on
 
 
-class DryRunCell:
+class DryRunCell(CellParts):
     """``inner``'s camera, model, table and fence; a recording robot and gripper starting
     where ``inner``'s arm stands.  ``inner`` is opened and closed with it unless it is
     connected already."""
@@ -130,9 +131,3 @@ class DryRunCell:
 
     def describe(self) -> str:
         return f"{self.inner.describe()}, dry run: nothing moves"
-
-    def __enter__(self) -> "DryRunCell":
-        return self.connect()
-
-    def __exit__(self, *exc) -> None:
-        self.disconnect()

@@ -5,7 +5,6 @@ engine with :class:`TruthObserver` (the perception-free loop).  Robot time is si
 """
 from __future__ import annotations
 
-import logging
 from dataclasses import dataclass, field
 from typing import Callable
 
@@ -21,9 +20,6 @@ from remp_robot.loop.engine import Observation, planner_for, run_loop
 from remp_robot.model.plan import Action, Plan
 from remp_robot.model.scene import Scene
 from remp_robot.planning.api import PlanOptions
-
-log = logging.getLogger(__name__)
-
 
 @dataclass
 class ExecutedAction:
@@ -73,35 +69,52 @@ class SimRun:
         }
 
 
-def _run_one(cell, executor: ActionExecutor, scene: Scene, action: Action, index: int) -> ExecutedAction:
-    report = executor.execute(action, index)
-    i = scene.index(action.object_id)
-    c = np.array(Polygon(scene.objects[i].polygon).centroid.coords[0])
-    pose = cell.world.state()[i]
-    return ExecutedAction(report, action, pose_error(c, pose, action.end))
+class _Measured:
+    """The executor, each action's object then measured against its target (truth)."""
+
+    def __init__(self, cell, scene: Scene, cfg: Config, progress):
+        self.cell, self.scene, self.progress = cell, scene, progress
+        self.executor = ActionExecutor(cell.robot, cell.gripper, scene, cfg)
+        self.done: list[ExecutedAction] = []
+
+    def execute(self, action: Action, index: int) -> ActionReport:
+        report = self.executor.execute(action, index)
+        i = self.scene.index(action.object_id)
+        c = np.array(Polygon(self.scene.objects[i].polygon).centroid.coords[0])
+        self.done.append(ExecutedAction(report, action, pose_error(c, self.cell.world.state()[i], action.end)))
+        if self.progress:
+            self.progress(self.done[-1])
+        return report
+
+    def go_home(self):
+        return self.executor.go_home()
+
+
+def _in_sim(scene: Scene, cfg: Config, gui: bool, progress, body) -> SimRun:
+    """``body(cell, measured) -> (stopped, replans)`` in a fresh sim cell; the run's report."""
+    with make_cell("sim", cfg, scene=scene, gui=gui, seed=cfg.seed) as cell:
+        measured = _Measured(cell, scene, cfg, progress)
+        t0 = cell.world.time_s
+        stopped, replans = body(cell, measured)
+        run = SimRun(scene.name, measured.done, goal_errors(scene, cell.world.state()), cell.world.time_s - t0,
+                     stopped=stopped, replans=replans)
+    run.at_goal = all_within(run.errors, cfg)
+    return run
 
 
 def execute_plan(scene: Scene, plan: Plan, cfg: Config, gui: bool = False,
                  progress: Callable[[ExecutedAction], None] | None = None) -> SimRun:
     """Execute ``plan`` from the scene's start; stop at the first failed action."""
-    run = SimRun(scene.name)
-    with make_cell("sim", cfg, scene=scene, gui=gui, seed=cfg.seed) as cell:
-        executor = ActionExecutor(cell.robot, cell.gripper, scene, cfg)
-        t0 = cell.world.time_s
+    def body(cell, measured):
         for k, action in enumerate(plan.actions):
-            done = _run_one(cell, executor, scene, action, k)
-            run.actions.append(done)
-            if progress:
-                progress(done)
-            if not done.report.ok:
-                run.stopped = f"action {k} failed: {done.report.message}"
-                break
-        if run.all_actions_ok and cfg.robot_time.return_home and plan.actions:
-            executor.go_home()
-        run.robot_time_s = cell.world.time_s - t0
-        run.errors = goal_errors(scene, cell.world.state())
-    run.at_goal = all_within(run.errors, cfg)
-    return run
+            report = measured.execute(action, k)
+            if not report.ok:
+                return f"action {k} failed: {report.message}", 0
+        if cfg.robot_time.return_home and plan.actions:
+            measured.go_home()
+        return "", 0
+
+    return _in_sim(scene, cfg, gui, progress, body)
 
 
 class TruthObserver:
@@ -117,23 +130,6 @@ class TruthObserver:
         return Observation(self.cell.world.state())
 
 
-class _Measured:
-    """The executor, each action's object then measured against its target (truth)."""
-
-    def __init__(self, cell, executor: ActionExecutor, scene: Scene, progress):
-        self.cell, self.executor, self.scene, self.progress = cell, executor, scene, progress
-        self.done: list[ExecutedAction] = []
-
-    def execute(self, action: Action, index: int) -> ActionReport:
-        self.done.append(_run_one(self.cell, self.executor, self.scene, action, index))
-        if self.progress:
-            self.progress(self.done[-1])
-        return self.done[-1].report
-
-    def go_home(self):
-        return self.executor.go_home()
-
-
 def plan_and_execute(scene: Scene, planner: str, cfg: Config, options: PlanOptions, gui: bool = False,
                      progress: Callable[[ExecutedAction], None] | None = None) -> SimRun:
     """The loop (:func:`~remp_robot.loop.engine.run_loop`) on the simulator's true state:
@@ -142,15 +138,16 @@ def plan_and_execute(scene: Scene, planner: str, cfg: Config, options: PlanOptio
     max_actions = cfg.planning.max_actions if options.max_actions is None else options.max_actions
     plan = planner_for(cfg, planner, workers=options.workers, budget_s=options.budget_s, mode=options.mode,
                        time_limit_s=options.time_limit_s)
-    with make_cell("sim", cfg, scene=scene, gui=gui, seed=cfg.seed) as cell:
-        measured = _Measured(cell, ActionExecutor(cell.robot, cell.gripper, scene, cfg), scene, progress)
-        t0 = cell.world.time_s
+    result = None
+
+    def body(cell, measured):
+        nonlocal result
         result = run_loop(TruthObserver(cell, scene), lambda _: measured, plan, cfg, seed=options.seed,
                           max_actions=max_actions)
-        run = SimRun(scene.name, measured.done, goal_errors(scene, cell.world.state()), cell.world.time_s - t0,
-                     stopped=result.stopped, replans=result.replans)
+        return result.stopped, result.replans
+
+    run = _in_sim(scene, cfg, gui, progress, body)
     for step, done in zip((s for s in result.steps if s.report is not None), run.actions):
         done.plan_time_s = step.timings_s.get("plan_s", 0.0)
     run.plan_time_s = sum(s.timings_s.get("plan_s", 0.0) for s in result.steps)
-    run.at_goal = all_within(run.errors, cfg)
     return run

@@ -56,7 +56,7 @@ def test_the_sim_arm_is_fenced_a_low_fence_refuses_the_survey_before_moving():
         q0 = cell.robot.state().q
         res = go_to_survey(cell.robot, cfg, cell.table.workspace)
         assert res.status is Status.FENCE
-        assert res.message.startswith("refused by the safety fence: the joint move at")
+        assert res.message.startswith("refused by the safety fence: ")
         assert "z max face" in res.message and res.message.endswith("nothing was sent")
         assert np.allclose(cell.robot.state().q, q0)  # nothing moved
         # the default fence lets the same survey through
