@@ -25,7 +25,7 @@ from remp_robot.bench.runner import collect_cases
 from remp_robot.config import load_config
 from remp_robot.geometry.collision import CollisionModel, Rules
 from remp_robot.geometry.pose_error import goal_errors
-from remp_robot.loop.common import all_within
+from remp_robot.loop.engine import all_within
 from remp_robot.loop.observe import run_on_cell, sim_goal_view
 
 

@@ -1,2 +1,2 @@
 """The loop: one engine (``engine.run_loop``) with observers (``observe``: the camera,
-live or recorded; ``truth``: the simulator's state) and the kept-plan rule (``common``)."""
+live or recorded; ``truth``: the simulator's state)."""

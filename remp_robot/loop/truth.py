@@ -15,8 +15,7 @@ from remp_robot.backends.cell import make_cell
 from remp_robot.config import Config
 from remp_robot.execution.executor import ActionExecutor, ActionReport
 from remp_robot.geometry.pose_error import PoseError, goal_errors, pose_error
-from remp_robot.loop.common import all_within
-from remp_robot.loop.engine import Observation, planner_for, run_loop
+from remp_robot.loop.engine import Observation, all_within, planner_for, run_loop
 from remp_robot.model.plan import Action, Plan
 from remp_robot.model.scene import Scene
 from remp_robot.planning.api import PlanOptions
