@@ -32,19 +32,24 @@ def _case(scene_path: Optional[Path]):
     return load_scene(scene_path)
 
 
-def capture_goal(scene, cfg: Config, state: State, out: Path, frame_dir: Optional[Path] = None) -> Path:
-    """The sim's view of ``scene`` at its start or goal, written as a goal photo."""
-    from remp_robot.backends.cell import make_cell
+def capture_goal(cell, cfg: Config, out: Path, frame_dir: Optional[Path] = None) -> Path:
+    """One look on a cell (survey, grab, perceive), written as a goal photo."""
     from remp_robot.loop.observe import capture_view
     from remp_robot.model.frame import write_frame
     from remp_robot.perception.goal_photo import write_goal_photo
 
-    with make_cell("sim", cfg, scene=scene, state=scene.goal_state if state is State.goal else None,
-                   seed=cfg.seed + 1) as cell:
+    with cell:
         frame, seen = capture_view(cell, cfg)
     if frame_dir is not None:
         write_frame(frame, frame_dir)
-    return write_goal_photo(seen.view, out, scene.workspace.width, scene.workspace.depth)
+    return write_goal_photo(seen.view, out, cell.table.width_m, cell.table.depth_m)
+
+
+def _sim_at(scene, cfg: Config, state: State):
+    from remp_robot.backends.cell import make_cell
+
+    return make_cell("sim", cfg, scene=scene, state=scene.goal_state if state is State.goal else None,
+                     seed=cfg.seed + 1)
 
 
 @app.command("capture")
@@ -55,17 +60,28 @@ def capture(
     state: State = typer.Option(State.start, "--state", help="sim: the case's start or goal"),
     out: Path = typer.Option(..., "--out", help="goal photo PNG to write (height map beside it)"),
     frame_dir: Optional[Path] = typer.Option(None, "--frame", help="also save the raw remp-frame/1 here"),
+    robot_ip: Optional[str] = typer.Option(None, "--robot-ip", help="ur: the robot's address (else ur.host)"),
+    yes: bool = typer.Option(False, "--yes", help="ur: move to the survey pose without the confirmation prompt"),
     config: Optional[Path] = typer.Option(None, "--config"),
     overrides: List[str] = typer.Option([], "--set"),
     as_json: bool = typer.Option(False, "--json"),
     verbose: int = typer.Option(0, "--verbose", "-v", count=True),
 ):
     """Write the top-down colour view of the table with its scale (a goal photo)."""
+    from remp_robot.cli.cell import confirm_motion, open_cell
+
     setup_logging(verbose)
-    if backend is Backend.ur:
-        fail_input("--backend ur: the lab cell's camera is not wired into the CLI yet (issue 6)")
     cfg = load_config(config, overrides)
-    path = capture_goal(_case(scene_path), cfg, state, out, frame_dir)
+    if backend is Backend.ur:
+        cell = open_cell("ur", cfg, host=robot_ip)
+        try:
+            confirm_motion(cell, cfg, "move the camera over the table for a goal photo", yes)
+        except BaseException:
+            cell.disconnect()
+            raise
+    else:
+        cell = _sim_at(_case(scene_path), cfg, state)
+    path = capture_goal(cell, cfg, out, frame_dir)
     emit({"path": str(path)}, as_json, f"goal photo -> {path}")
     raise typer.Exit(EXIT_OK)
 
@@ -211,7 +227,7 @@ def demo(
     cfg = _loop_cfg(config, overrides, planner, budget, None, None, None)
     case = resources.files("remp_robot") / "data" / DEMO_CASE
     with resources.as_file(case) as scene_path, tempfile.TemporaryDirectory(prefix="remp-demo-") as tmp:
-        goal = capture_goal(load_scene(scene_path), cfg, State.goal, Path(tmp) / "goal.png")
+        goal = capture_goal(_sim_at(load_scene(scene_path), cfg, State.goal), cfg, Path(tmp) / "goal.png")
         if not as_json:
             stderr.print(f"demo: case {DEMO_CASE}, goal photo captured from its goal state")
         result, session = run_loop(goal, Backend.sim, Path(scene_path), cfg, as_json, cfg.seed, no_record=no_record)

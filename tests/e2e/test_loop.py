@@ -167,3 +167,11 @@ def test_sigterm_stops_a_sim_run_and_closes_its_session_like_ctrl_c(goal_photo, 
     assert "stopped by SIGTERM: the arm was stopped where it was" in err
     doc = json.loads((session / "session.json").read_text())
     assert doc["outcome"] == "error" and "Terminated: SIGTERM" in doc["error"]
+
+
+def test_capture_on_the_lab_cell_goes_through_the_registry_and_its_refusals(tmp_path):
+    res = _invoke(["capture", "--backend", "ur", "--set", "ur.host=null", "--out", str(tmp_path / "g.png")])
+    assert res.exit_code == 2 and "robot's address" in res.output
+    res = _invoke(["capture", "--backend", "ur", "--robot-ip", "127.0.0.1", "--set", "ur.timeout_s=1.0", "--yes",
+                   "--out", str(tmp_path / "g.png")])
+    assert res.exit_code == 2 and "127.0.0.1" in res.output and "Traceback" not in res.output
