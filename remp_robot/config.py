@@ -297,6 +297,10 @@ class URConfig(_Section):
     stop_decel_rad_s2: float = Field(3.0, gt=0, description="stopJ deceleration")
     move_timeout_margin_s: float = Field(5.0, gt=0)
     require_remote_control: bool = Field(True, description="refuse to connect in Local mode (dashboard query)")
+    watchdog_hz: float = Field(10.0, ge=0, description="RTDE watchdog during moves: the controller stops the arm "
+                               "when no packet came for 1/f s (a pulled cable); 0: off")
+    ready_timeout_s: float = Field(2.0, gt=0, description="connect: how long to wait for normal safety mode and "
+                                   "a running arm (e.g. right after a protective stop is unlocked)")
 
 
 class VGC10Registers(_Section):

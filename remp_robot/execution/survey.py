@@ -38,11 +38,32 @@ def camera_in_workspace(cfg: Config, tcp_pose_in_base) -> np.ndarray:
 
 def go_to_survey(robot: Robot, cfg: Config, workspace: Workspace) -> CommandResult:
     """To the survey pose: a joint move to ``cell.survey_q`` (one posture, every time),
-    or without one a straight move to :func:`survey_tcp_pose`."""
+    or without one a straight move to :func:`survey_tcp_pose`.  A tool below the travel
+    height (a run that stopped mid-push or mid-place) is first lifted straight up, so the
+    joint move does not sweep it through the objects."""
+    lift = _lift_to_travel_height(robot, cfg)
+    if lift is not None and not lift.ok:
+        return lift
     if cfg.cell.survey_q is not None:
         return robot.move_joints(MoveJoints(tuple(cfg.cell.survey_q), cfg.cell.survey_joint_speed_rad_s))
     rt = cfg.robot_time
     return robot.move_linear(MoveLinear((survey_tcp_pose(cfg, workspace),), rt.speed_m_s, rt.accel_m_s2))
+
+
+def _lift_to_travel_height(robot: Robot, cfg: Config) -> CommandResult | None:
+    """A vertical ``moveL`` up to the home height when the TCP is below it; None when not needed."""
+    pose = np.asarray(robot.state().tcp_pose_in_base, float)
+    if not np.isfinite(pose).all():
+        return None
+    T_ws = xyzyaw_to_T(*cfg.cell.workspace_in_base)
+    T = invert(T_ws) @ pose6_to_T(pose)
+    z_clear = cfg.robot_time.home_xyz_m[2]
+    if T[2, 3] >= z_clear - 1e-3:
+        return None
+    T[2, 3] = z_clear
+    rt = cfg.robot_time
+    return robot.move_linear(MoveLinear((tuple(float(v) for v in T_to_pose6(T_ws @ T)),), rt.approach_speed_m_s,
+                                        rt.accel_m_s2))
 
 
 def grab_frame(camera: Camera, robot: Robot, cfg: Config) -> Frame:

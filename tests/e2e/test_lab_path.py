@@ -15,7 +15,9 @@ from remp_robot.model.io import scene_to_dict, write_json  # noqa: E402
 from tests.conftest import make_scene, obj, rect  # noqa: E402
 from tests.emulator.support import CLI, Emulator  # noqa: E402
 
-RUN_ARGS = ["--planner", "hbfs", "--budget", "2", "--workers", "1"]
+# ur.watchdog_hz=5: on a loaded 2-core CI box a 0.1 s scheduling gap of the client trips the
+# default 10 Hz watchdog (the controller then stops the script, as a real one would)
+RUN_ARGS = ["--planner", "hbfs", "--budget", "2", "--workers", "1", "--set", "ur.watchdog_hz=5"]
 
 
 def lab_case(tmp_path, push: bool = False):

@@ -90,11 +90,6 @@ class URRtdeFactory:
 
         return rtde_control.RTDEControlInterface(host, self.frequency_hz)
 
-    def io(self, host: str):
-        import rtde_io
-
-        return rtde_io.RTDEIOInterface(host)
-
 
 # --- pre-flight ---------------------------------------------------------------------------
 def _open(host: str, port: int, timeout_s: float, what: str) -> socket.socket:
@@ -190,6 +185,7 @@ class URRobot(Robot):
         self._rc = None          # RTDEControlInterface
         self._rr = None          # RTDEReceiveInterface
         self._control_lost = False
+        self._watchdog_on = False
         self._stop_requested = threading.Event()
         self._moving = False
         self._last_state: RobotState | None = None
@@ -213,6 +209,7 @@ class URRobot(Robot):
                                        f"teach pendant (top right: Local -> Remote) and connect again")
         self._rr = self._make("receive", self.factory.receive)
         try:
+            self._wait_ready()
             self._rc = self._make("control", self.factory.control)
             if not self._rc.setTcp([0.0, 0.0, self.tcp_length_m, 0.0, 0.0, 0.0]):
                 raise BackendError(f"{self.where}: setTcp was refused (is the control script running?)")
@@ -223,6 +220,32 @@ class URRobot(Robot):
             raise
         self._control_lost = False
         self._connected = True
+
+    def _wait_ready(self) -> None:
+        """Normal safety mode and a running arm before the control script is uploaded (a UR
+        reports the new mode a few ms after an unlock); else one line saying what to do."""
+        deadline = time.monotonic() + self.settings.ready_timeout_s
+        while True:
+            why = self._not_ready()
+            if why is None:
+                return
+            if time.monotonic() > deadline:
+                raise BackendError(f"{why}; then connect again")
+            time.sleep(0.02)
+
+    def _not_ready(self) -> str | None:
+        r = self._rr
+        sm, rm = int(r.getSafetyMode()), int(r.getRobotMode())
+        if r.isEmergencyStopped() or sm in _EMERGENCY:
+            return (f"{self.where} is in an emergency stop (safety mode {sm}): release the e-stop, power the arm on "
+                    f"and release the brakes on the pendant")
+        if r.isProtectiveStopped() or sm in _PROTECTIVE:
+            return (f"{self.where} is in a protective stop (safety mode {sm}): find its cause, unlock it on the "
+                    f"pendant")
+        if rm != ROBOT_MODE_RUNNING:
+            return (f"{self.where}: robot mode is {ROBOT_MODES.get(rm, rm)}: power the arm on and release the "
+                    f"brakes on the pendant")
+        return None
 
     def _make(self, what: str, fn: Callable[[str], Any]):
         try:
@@ -287,8 +310,9 @@ class URRobot(Robot):
         except RuntimeError as e:
             log.warning("%s: reading the state failed: %s", self.where, _first_line(e))
         last = self._last_state
-        if last is None:
-            raise BackendError(f"{self.where}: connection lost and the read-only reconnect failed: no state to report")
+        if last is None:   # never read: nothing known, said so (NaN), not an exception
+            nan = np.full(6, np.nan)
+            return RobotState(q=nan, tcp_pose_in_base=nan.copy(), time_s=float("nan"), mode="disconnected")
         return RobotState(q=last.q, tcp_pose_in_base=last.tcp_pose_in_base, time_s=last.time_s, mode="disconnected")
 
     # --- motion ------------------------------------------------------------------------
@@ -321,9 +345,10 @@ class URRobot(Robot):
                                     f"power the arm on and release the brakes")
         return None
 
-    def _send_stop(self, joint: bool) -> None:
+    def _send_stop(self, joint: bool) -> bool:
+        """``stopJ``/``stopL``; False when it could not be sent (the control link is gone)."""
         if self._control_lost:
-            return
+            return False
         try:
             if joint:
                 self._rc.stopJ(self.settings.stop_decel_rad_s2)
@@ -331,6 +356,25 @@ class URRobot(Robot):
                 self._rc.stopL(self.settings.stop_decel_m_s2)
         except Exception as e:  # ur_rtde may refuse a stop on a stopped arm; the arm is still
             log.warning("%s: stop failed: %s", self.where, _first_line(e))
+        return True
+
+    def _unsent_stop(self) -> str:
+        if self._watchdog_on:
+            return (f"no stop could be sent; the controller's RTDE watchdog stops the arm "
+                    f"{1.0 / self.settings.watchdog_hz:.2g} s after the last packet")
+        return "no stop could be sent: the arm may finish its move"
+
+    def _set_watchdog(self, hz: float) -> None:
+        """The controller stops the program (and the arm) with no input for 1/hz s; kicked
+        every poll.  Set after the move starts (ur_rtde's moveL(path) re-uploads the script,
+        which drops a watchdog set before) and set to 0 (off) once it ends."""
+        if self.settings.watchdog_hz <= 0 or self._control_lost:
+            return
+        try:
+            self._watchdog_on = bool(self._rc.setWatchdog(hz)) and hz > 0
+        except RuntimeError as e:
+            log.warning("%s: setWatchdog(%g) failed: %s", self.where, hz, _first_line(e))
+            self._watchdog_on = False
 
     def _run(self, start: Callable[[], bool], nominal_s: float, watch: Watch | None, joint: bool,
              what: str) -> CommandResult:
@@ -352,16 +396,21 @@ class URRobot(Robot):
                     return CommandResult(why[0], time.monotonic() - t0, why[1])
                 return CommandResult(Status.STOPPED, time.monotonic() - t0,
                                      f"{self.where}: the controller refused the {what} (control script not running?)")
+            self._set_watchdog(self.settings.watchdog_hz)
             deadline = t0 + 2.0 * nominal_s + self.settings.move_timeout_margin_s
             started = False
             while True:
+                if self._watchdog_on:
+                    self._rc.kickWatchdog()
                 why = self._safety()
                 if why is not None:
                     status, msg = why
                     if status is Status.CONNECTION_LOST:
                         self._control_lost = not self._rc.isConnected()
-                    self._send_stop(joint)
-                    return CommandResult(status, time.monotonic() - t0, f"{msg}; arm stopped, vacuum left as it was")
+                    sent = self._send_stop(joint)
+                    return CommandResult(status, time.monotonic() - t0,
+                                         f"{msg}; {'arm stopped' if sent else self._unsent_stop()}, vacuum left as "
+                                         f"it was")
                 if watch is not None:
                     try:
                         w = watch()
@@ -377,6 +426,11 @@ class URRobot(Robot):
                 if self._stop_requested.is_set():
                     self._send_stop(joint)
                     return CommandResult(Status.STOPPED, time.monotonic() - t0, f"{what} stopped on request")
+                if not self._rc.isProgramRunning():     # halted on the controller (watchdog, runtime error)
+                    return CommandResult(Status.STOPPED, time.monotonic() - t0,
+                                         f"{self.where}: the control script stopped on the controller during the "
+                                         f"{what} (its RTDE watchdog missed a packet, or a runtime error); the "
+                                         f"controller stopped the arm, vacuum left as it was")
                 progress = int(self._rc.getAsyncOperationProgress())
                 if progress >= 0:
                     started = True
@@ -391,9 +445,12 @@ class URRobot(Robot):
         except RuntimeError as e:  # ur_rtde raises RuntimeError when a link dies mid-call
             self._control_lost = self._rc is None or not _safe_bool(self._rc.isConnected)
             return CommandResult(Status.CONNECTION_LOST, time.monotonic() - t0,
-                                 f"{self.where}: {_first_line(e)} during the {what}")
+                                 f"{self.where}: {_first_line(e)} during the {what}; {self._unsent_stop()}")
         finally:
             self._moving = False
+            if self._watchdog_on:
+                self._set_watchdog(0.0)
+                self._watchdog_on = False
 
     def move_linear(self, cmd: MoveLinear, watch: Watch | None = None) -> CommandResult:
         self._require()

@@ -19,7 +19,7 @@ from remp_robot.errors import ConfigError
 from tests.backends.ur.test_support import FakeController, FakeFactory, RTDEPeer, VGC10Server, loopback_ip
 
 PUSH = MoveLinear(((0.45, -0.1, 0.05, 0.0, 3.14159, 0.0), (0.50, -0.05, 0.05, 0.0, 3.14159, 0.0)),
-                  speed_m_s=0.05, accel_m_s2=0.5, blend_m=0.005, hold_object=True)
+                  speed_m_s=0.05, accel_m_s2=0.5, blend_m=0.005)
 
 
 def ur(host: str, tcp_length_m: float = 0.16, **kw) -> URRobot:
@@ -226,12 +226,21 @@ def test_lost_connection_then_read_only_state():
 
 def test_a_move_is_not_sent_in_a_protective_stop():
     ctrl = FakeController()
-    ctrl.safety_mode, ctrl.protective = 3, True
     with fake_robot(ctrl) as robot:
+        ctrl.safety_mode, ctrl.protective = 3, True
         res = robot.move_linear(PUSH)
         assert robot.state().mode == "protective_stop"
     assert res.status is Status.PROTECTIVE_STOP and "(the moveL was not sent)" in res.message
     assert not any(c[0] == "moveL" for c in ctrl.calls)
+
+
+def test_connecting_in_a_protective_stop_says_what_to_do_and_uploads_nothing():
+    ctrl = FakeController()
+    ctrl.safety_mode, ctrl.protective = 3, True
+    robot = fake_robot(ctrl, ready_timeout_s=0.1)
+    with pytest.raises(BackendError, match="is in a protective stop .*unlock it on the pendant; then connect again"):
+        robot.connect()
+    assert not any(c[0] in ("setTcp", "moveL", "moveJ") for c in ctrl.calls)
 
 
 def test_a_move_that_never_ends_times_out():

@@ -240,6 +240,16 @@ class FakeControl:
         self.c.calls.append(("stopJ", a))
         self.c._halt()
 
+    def setWatchdog(self, hz):
+        self.c.calls.append(("setWatchdog", hz))
+        return True
+
+    def kickWatchdog(self):
+        return True
+
+    def isProgramRunning(self):
+        return True
+
     def getAsyncOperationProgress(self):
         return 0 if self.c.moving else self.c._idle_progress
 

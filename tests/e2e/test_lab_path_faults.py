@@ -1,0 +1,153 @@
+"""Faults on the emulated lab cell, each through the real CLI: exit code, message, session.
+
+`run --backend ur` against `emulate serve`; the fault is injected by `emulate fault` at a
+moment read from the emulator's own state (the arm in a push, in any linear move ...)."""
+from __future__ import annotations
+
+import json
+import signal
+import socket
+import subprocess
+import time
+
+import pytest
+
+pytest.importorskip("rtde_control")
+pytest.importorskip("pyrealsense2")
+
+from remp_robot.backends.commands import VacuumCommand  # noqa: E402
+from remp_robot.backends.ur.vgc10 import VGC10Gripper  # noqa: E402
+from remp_robot.config import GripperConfig, VGC10Config  # noqa: E402
+from remp_robot.session.reader import read_session  # noqa: E402
+from tests.e2e.test_lab_path import RUN_ARGS, goal_photo, lab_case  # noqa: E402
+from tests.emulator.support import CLI, Emulator  # noqa: E402
+
+PUSH_SPEED = 0.05     # robot_time.push_speed_m_s: a linear move at this speed is the drag of a push
+
+
+@pytest.fixture
+def emulator(tmp_path):
+    started = []
+
+    def start(scene, *args):
+        e = Emulator(scene, tmp_path, args=args)
+        started.append(e)
+        return e.start()
+
+    yield start
+    for e in started:
+        e.stop()
+
+
+class Run:
+    """`remp-robot run --backend ur ... --yes` in the background, always ended."""
+
+    def __init__(self, emu, goal, session, *extra):
+        self.cmd = CLI + ["run", "--backend", "ur", "--config", str(emu.config), "--goal", str(goal), "--yes",
+                          "--push-rule", "height", "--record", str(session), *RUN_ARGS, *extra]
+        self.proc = subprocess.Popen(self.cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+    def finish(self, timeout_s: float) -> tuple[int, str]:
+        try:
+            out, err = self.proc.communicate(timeout=timeout_s)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            out, err = self.proc.communicate(timeout=10)
+            raise AssertionError(f"run did not end within {timeout_s} s: {err[-2000:]}")
+        return self.proc.returncode, out + err
+
+    def wait_for(self, emu, pred, timeout_s: float, what: str) -> dict:
+        """The emulator's state once ``pred`` holds; fails at once if the run ended first."""
+        deadline = time.monotonic() + timeout_s
+        while True:
+            st = emu.state()
+            if pred(st):
+                return st
+            if self.proc.poll() is not None:
+                code, text = self.finish(10)
+                raise AssertionError(f"the run ended ({code}) before {what}: {text[-3000:]}")
+            if time.monotonic() > deadline:
+                raise AssertionError(f"{what} not within {timeout_s} s; last state {st}")
+            time.sleep(0.03)
+
+    def kill(self):
+        if self.proc.poll() is None:
+            self.proc.kill()
+            self.proc.communicate(timeout=10)
+
+
+@pytest.fixture
+def runs():
+    started = []
+
+    def start(*a):
+        r = Run(*a)
+        started.append(r)
+        return r
+
+    yield start
+    for r in started:
+        r.kill()
+
+
+def dashboard(host: str, command: str) -> str:
+    with socket.create_connection((host, 29999), timeout=3) as s:
+        f = s.makefile("rwb")
+        f.readline()
+        f.write(command.encode() + b"\n")
+        f.flush()
+        return f.readline().decode().strip()
+
+
+def in_push(st) -> bool:
+    m = st["motion"]
+    return m is not None and m["kind"] == "moveL" and abs(m["speed"] - PUSH_SPEED) < 1e-6
+
+
+def test_protective_stop_mid_push_then_a_new_run_goes_on(emulator, runs, tmp_path):
+    scene = lab_case(tmp_path, push=True)
+    emu = emulator(scene, "--unlock-delay", "1")
+    goal = goal_photo(scene, tmp_path)
+    run = runs(emu, goal, tmp_path / "s1")
+    run.wait_for(emu, in_push, 240, "the arm dragging the push object")
+    emu.fault("pstop")
+    t_stop = time.monotonic()
+    code, text = run.finish(60)
+    assert code == 1, text[-2000:]
+    assert "protective stop" in text and "vacuum left as it was" in text
+    assert time.monotonic() - t_stop < 30
+    st = emu.state()
+    assert st["safety_mode"] == "protective_stop" and not st["program_running"] and st["motion"] is None
+    session = read_session(tmp_path / "s1")
+    assert session.outcome in ("failed", "stopped") and session.steps
+    # not unlocked yet: a new run refuses with what to do, nothing moves
+    code, text = runs(emu, goal, tmp_path / "s2").finish(60)
+    assert code == 2 and "protective stop" in text and "unlock it on the pendant" in text, text[-2000:]
+    assert max(st["vacuum_pct"].values()) > 40 and st["held"] == "b"    # the drag's grip kept
+    time.sleep(1.0)
+    assert dashboard(emu.host, "unlock protective stop") == "Protective stop releasing"
+    # the operator lets go of the object where it stands (the new run lifts the tool first)
+    with VGC10Gripper(VGC10Config(host=emu.host, port=5020), GripperConfig()) as g:
+        assert g.command(VacuumCommand(False)).ok
+    code, text = runs(emu, goal, tmp_path / "s3", "--json").finish(400)
+    assert code == 0, text[-3000:]
+    assert emu.state()["success"]
+
+
+def test_cable_pull_during_a_move_the_watchdog_stops_the_arm(emulator, runs, tmp_path):
+    scene = lab_case(tmp_path, push=True)
+    emu = emulator(scene)
+    goal = goal_photo(scene, tmp_path)
+    run = runs(emu, goal, tmp_path / "s1")
+    run.wait_for(emu, lambda s: s["motion"] is not None and s["motion"]["kind"] == "moveL"
+                 and s["watchdog_hz"] > 0, 240, "a watched linear move")
+    emu.fault("silent", 8.0)
+    t0 = time.monotonic()
+    st = emu.wait_for(lambda s: not s["program_running"], 2.0, "the controller's watchdog stop")
+    assert time.monotonic() - t0 < 0.6 and any("RTDE watchdog" in e for e in st["events"])
+    code, text = run.finish(60)
+    assert code == 1, text[-2000:]
+    assert "connection was lost" in text and "no stop could be sent" in text and "watchdog stops the arm" in text
+    assert "arm stopped," not in text                          # no stop is claimed that was not sent
+    session = read_session(tmp_path / "s1")      # closed, with the reason
+    assert session.outcome in ("failed", "stopped") and "no stop could be sent" in json.dumps(session.summary)
