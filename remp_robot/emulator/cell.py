@@ -135,7 +135,9 @@ class EmulatedCell:
         h = self.opts.host
         return {"ur": {"host": h},
                 "vgc10": {"host": h, "port": self.opts.modbus_port},
-                "realsense": {"frame_server": f"{h}:{self.opts.frames_port}", "warmup_frames": 1}}
+                # a 1280x720 render takes 0.2 s idle and seconds on a loaded box: a longer frame bound
+                "realsense": {"frame_server": f"{h}:{self.opts.frames_port}", "warmup_frames": 1,
+                              "frame_timeout_s": 10.0}}
 
     # --- the control thread ---------------------------------------------------------------
     def _loop(self) -> None:

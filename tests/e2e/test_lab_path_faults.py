@@ -151,3 +151,75 @@ def test_cable_pull_during_a_move_the_watchdog_stops_the_arm(emulator, runs, tmp
     assert "arm stopped," not in text                          # no stop is claimed that was not sent
     session = read_session(tmp_path / "s1")      # closed, with the reason
     assert session.outcome in ("failed", "stopped") and "no stop could be sent" in json.dumps(session.summary)
+
+
+def moving_in_action(st) -> bool:
+    """The arm in a linear move (the survey is a joint move): an action is being executed."""
+    return st["motion"] is not None and st["motion"]["kind"] == "moveL"
+
+
+def test_vacuum_leak_while_carrying_is_detected_and_replanned(emulator, runs, tmp_path):
+    scene = lab_case(tmp_path)
+    emu = emulator(scene)
+    goal = goal_photo(scene, tmp_path)
+    run = runs(emu, goal, tmp_path / "s1")
+    st = run.wait_for(emu, lambda s: s["held"] is not None and moving_in_action(s), 240, "an object carried")
+    held = st["held"]
+    assert "vacuum leak" in emu.fault("vacuum-leak")
+    code, text = run.finish(400)
+    assert "grip_lost" in text, text[-3000:]                # detected and reported ...
+    assert code in (0, 1), text[-3000:]
+    steps = read_session(tmp_path / "s1").steps
+    assert any((s.action or {}).get("status") == "grip_lost" for s in steps) or "grip_lost" in text
+    assert len(steps) >= 2                                  # ... and the loop went on from there
+    if code == 0:
+        assert emu.state()["success"], f"{held} dropped, then the run said success"
+
+
+def test_camera_frames_that_stop_end_the_run_with_a_message(emulator, runs, tmp_path):
+    scene = lab_case(tmp_path)
+    emu = emulator(scene)
+    goal = goal_photo(scene, tmp_path)
+    run = runs(emu, goal, tmp_path / "s1")
+    run.wait_for(emu, moving_in_action, 240, "the first action")
+    emu.fault("camera-stop")                                 # no frame ever again
+    t0 = time.monotonic()
+    code, text = run.finish(120)
+    assert code != 0 and "no frame within" in text, text[-3000:]
+    assert time.monotonic() - t0 < 90                        # a bounded wait, not a hang
+    assert read_session(tmp_path / "s1").outcome != "interrupted"
+
+
+def test_emergency_stop_then_release_power_on_brake_release(emulator, runs, tmp_path):
+    scene = lab_case(tmp_path)
+    emu = emulator(scene)
+    goal = goal_photo(scene, tmp_path)
+    run = runs(emu, goal, tmp_path / "s1")
+    run.wait_for(emu, moving_in_action, 240, "the first action")
+    emu.fault("estop")
+    code, text = run.finish(60)
+    assert code == 1 and "emergency stop" in text and "vacuum left as it was" in text, text[-3000:]
+    code, text = runs(emu, goal, tmp_path / "s2").finish(60)
+    assert code == 2 and "emergency stop" in text and "release the e-stop" in text, text[-3000:]
+    emu.fault("release")
+    code, text = runs(emu, goal, tmp_path / "s3").finish(60)
+    assert code == 2 and "power the arm on and release the brakes" in text, text[-3000:]
+    assert dashboard(emu.host, "power on") == "Powering on"
+    emu.wait_for(lambda s: s["robot_mode"] == "idle", 5, "powered on")
+    assert dashboard(emu.host, "brake release") == "Brake releasing"
+    emu.wait_for(lambda s: s["robot_mode"] == "running", 5, "brakes released")
+
+
+def test_sigterm_stops_the_arm_and_closes_the_session(emulator, runs, tmp_path):
+    scene = lab_case(tmp_path)
+    emu = emulator(scene)
+    goal = goal_photo(scene, tmp_path)
+    run = runs(emu, goal, tmp_path / "s1")
+    run.wait_for(emu, moving_in_action, 240, "the first action")
+    run.proc.send_signal(signal.SIGTERM)
+    t0 = time.monotonic()
+    emu.wait_for(lambda s: s["motion"] is None, 3.0, "the arm stopped")
+    assert time.monotonic() - t0 < 3.0
+    code, text = run.finish(60)
+    assert code == 1 and "SIGTERM" in text and "the arm was stopped" in text, text[-3000:]
+    assert read_session(tmp_path / "s1").outcome != "interrupted"
