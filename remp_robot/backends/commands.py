@@ -54,15 +54,14 @@ class MoveLinear:
 
     ``blend_m`` rounds the corners between waypoints (0: stop at each); the whole path
     follows one speed profile, as UR's ``moveL`` with a path of blended poses does.
-    ``hold_object`` marks a move that carries or drags a gripped object: the backend
-    stops it as soon as the grip is lost.
+    A move that carries or drags a gripped object is sent with the gripper's grip watch
+    (``Robot.execute(cmd, watch)``): the backend stops it as soon as the grip is lost.
     """
 
     poses: tuple[tuple[float, ...], ...]
     speed_m_s: float = 0.25
     accel_m_s2: float = 1.2
     blend_m: float = 0.0
-    hold_object: bool = False
     kind: str = "move_linear"
 
     def __post_init__(self):

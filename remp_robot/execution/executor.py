@@ -171,12 +171,11 @@ class ActionExecutor:
         grip_z = self._approach(report, action, yaw0, xy0)
         watch = self.gripper.grip_watch
         carry_z = self.travel_z + h
-        self._send(report, MoveLinear((self.tcp_pose(xy0, carry_z, yaw0),), rt.approach_speed_m_s, rt.accel_m_s2,
-                                      hold_object=True), watch)
-        self._send(report, MoveLinear((self.tcp_pose(xy1, carry_z, yaw1),), rt.speed_m_s, rt.accel_m_s2,
-                                      hold_object=True), watch)
+        self._send(report, MoveLinear((self.tcp_pose(xy0, carry_z, yaw0),), rt.approach_speed_m_s, rt.accel_m_s2),
+                   watch)
+        self._send(report, MoveLinear((self.tcp_pose(xy1, carry_z, yaw1),), rt.speed_m_s, rt.accel_m_s2), watch)
         self._send(report, MoveLinear((self.tcp_pose(xy1, grip_z + PLACE_DROP_M, yaw1),), rt.approach_speed_m_s,
-                                      rt.accel_m_s2, hold_object=True), watch)
+                                      rt.accel_m_s2), watch)
         self._send(report, VacuumCommand(False))
         self._send(report, MoveLinear((self.tcp_pose(xy1, self.travel_z, yaw1),), rt.approach_speed_m_s,
                                       rt.accel_m_s2))
@@ -193,8 +192,8 @@ class ActionExecutor:
             yaw += turn
             xy, _ = self.grasp_point(action.object_id, pose)
             poses.append(self.tcp_pose(xy, grip_z, yaw))
-        self._send(report, MoveLinear(tuple(poses), rt.push_speed_m_s, rt.push_accel_m_s2, blend_m=0.005,
-                                      hold_object=True), self.gripper.grip_watch)
+        self._send(report, MoveLinear(tuple(poses), rt.push_speed_m_s, rt.push_accel_m_s2, blend_m=0.005),
+                   self.gripper.grip_watch)
         self._send(report, VacuumCommand(False))
         self._send(report, MoveLinear((self.tcp_pose(xy, self.travel_z, yaw),),
                                       rt.approach_speed_m_s, rt.accel_m_s2))

@@ -81,12 +81,7 @@ def register(name: str):
 
 
 def _load_builtin() -> None:
-    from remp_robot.planning import hbfs  # noqa: F401
-
-    try:
-        from remp_robot.planning import pmmr  # noqa: F401
-    except ImportError:  # not written yet
-        pass
+    from remp_robot.planning import hbfs, pmmr  # noqa: F401
 
 
 def planner_names() -> list[str]:

@@ -121,7 +121,7 @@ def _commands_table(st: RecordedStep) -> str:
             poses = cmd.get("poses") or []
             last = poses[-1] if poses else []
             what = (f"moveL {len(poses)} pose(s) to [{', '.join(f'{v:.3f}' for v in last[:3])}] "
-                    f"at {cmd.get('speed_m_s')} m/s" + (" holding" if cmd.get("hold_object") else ""))
+                    f"at {cmd.get('speed_m_s')} m/s")
         elif kind == "move_joints":
             what = f"moveJ to [{', '.join(f'{v:.2f}' for v in cmd.get('q') or [])}]"
         else:

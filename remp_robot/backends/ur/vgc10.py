@@ -36,15 +36,11 @@ running: the executor decides whether to release).  :meth:`holding` reads the va
 again, so the inherited :meth:`Gripper.grip_watch` reports ``GRIP_LOST`` during a move
 the moment a channel drops below ``hold_pct``.  A Modbus failure while reading raises
 :class:`BackendError` (the arm then stops the move: it does not guess).
-
-:class:`URToolVacuum` is the small alternative for a vacuum generator switched by the
-UR's tool digital outputs (RTDE IO), confirmed by a tool digital input.
 """
 from __future__ import annotations
 
 import logging
 import time
-from dataclasses import dataclass, field
 from typing import Any, Callable
 
 from remp_robot.backends.commands import CommandResult, Status, VacuumCommand
@@ -225,75 +221,3 @@ class VGC10Gripper(Gripper):
     @staticmethod
     def _fmt(vac: dict[str, float], channels) -> str:
         return ", ".join(f"{ch} {vac[ch]:.1f} %" for ch in channels)
-
-
-@dataclass(frozen=True)
-class URToolVacuumSettings:
-    """A vacuum generator on the UR tool connector: outputs switch it, an input confirms."""
-
-    host: str
-    outputs: dict = field(default_factory=lambda: {"A": 0, "B": 1})   # tool digital output per channel
-    confirm_input: int = 16          # RTDE digital input index of the tool input 0 (16, 17 = tool inputs)
-    confirm_timeout_s: float = 1.0
-    poll_s: float = 0.01
-
-
-class URToolVacuum(Gripper):
-    """Vacuum over the UR's tool digital outputs (RTDE IO); ``holding`` is the confirm
-    input (a vacuum switch).  It has no analogue vacuum reading: ``vacuum_pct`` reports
-    100 % / 0 % from the switch.  ``io`` and ``receive`` are the ur_rtde interfaces
-    (``RTDEIOInterface``, ``RTDEReceiveInterface``) of a connected :class:`URRobot`."""
-
-    def __init__(self, settings: URToolVacuumSettings, io_factory: Callable[[], Any], receive_source: Callable[[], Any]):
-        self.settings = settings
-        self.channels = tuple(settings.outputs)
-        self._io_factory = io_factory
-        self._receive_source = receive_source
-        self._io = None
-        self._on: set[str] = set()
-
-    def connect(self) -> None:
-        try:
-            self._io = self._io_factory()
-        except RuntimeError as e:
-            raise BackendError(f"robot at {self.settings.host}: the RTDE IO interface could not connect: {e}") from None
-        self._connected = True
-
-    def disconnect(self) -> None:
-        if self._io is not None:
-            self._io.disconnect()
-        self._io = None
-        self._connected = False
-
-    def _switch(self) -> bool:
-        return bool(self._receive_source().getDigitalInState(self.settings.confirm_input))
-
-    def vacuum_pct(self) -> dict[str, float]:
-        self._require()
-        v = 100.0 if self._switch() else 0.0
-        return {ch: (v if ch in self._on else 0.0) for ch in self.channels}
-
-    def holding(self) -> bool:
-        self._require()
-        return bool(self._on) and self._switch()
-
-    def command(self, cmd: VacuumCommand) -> CommandResult:
-        self._require()
-        t0 = time.monotonic()
-        unknown = [ch for ch in cmd.channels if ch not in self.channels]
-        if unknown:
-            return CommandResult(Status.NO_GRIP, 0.0, f"unknown vacuum channel(s) {unknown} (valid: {', '.join(self.channels)})")
-        for ch in cmd.channels:
-            if not self._io.setToolDigitalOut(self.settings.outputs[ch], bool(cmd.on)):
-                raise BackendError(f"robot at {self.settings.host}: setToolDigitalOut({self.settings.outputs[ch]}) failed")
-            (self._on.add if cmd.on else self._on.discard)(ch)
-        if not cmd.on:
-            return CommandResult(Status.OK, time.monotonic() - t0)
-        deadline = t0 + self.settings.confirm_timeout_s
-        while not self._switch():
-            if time.monotonic() >= deadline:
-                return CommandResult(Status.NO_GRIP, time.monotonic() - t0,
-                                     f"no grip: the vacuum switch (input {self.settings.confirm_input}) did not "
-                                     f"close within {self.settings.confirm_timeout_s:g} s")
-            time.sleep(self.settings.poll_s)
-        return CommandResult(Status.OK, time.monotonic() - t0)

@@ -8,8 +8,8 @@ import pytest
 
 from remp_robot.backends.commands import Status, VacuumCommand
 from remp_robot.backends.interfaces import BackendError, NotConnectedError
-from remp_robot.backends.ur.vgc10 import (MODE_GRIP, MODE_IDLE, MODE_RELEASE, URToolVacuum, URToolVacuumSettings,
-                                          VGC10Gripper, control_word)
+from remp_robot.backends.ur.vgc10 import (MODE_GRIP, MODE_IDLE, MODE_RELEASE, VGC10Gripper,
+                                          control_word)
 from remp_robot.config import GripperConfig, VGC10Config
 from tests.backends.ur.test_support import VGC10Server, free_port
 
@@ -113,44 +113,6 @@ def test_settings_validate_in_the_config():
         load_config(None, ["gripper.confirm_pct=90"])
     with pytest.raises(ConfigError, match="vgc10.port"):
         load_config(None, ["vgc10.port=70000"])
-
-
-class _FakeIO:
-    def __init__(self, switch):
-        self.switch = switch
-        self.outs = {}
-
-    def setToolDigitalOut(self, i, level):
-        self.outs[i] = level
-        self.switch["closed"] = level and self.switch["seals"]
-        return True
-
-    def disconnect(self):
-        pass
-
-
-class _FakeReceive:
-    def __init__(self, switch):
-        self.switch = switch
-
-    def getDigitalInState(self, i):
-        assert i == 16
-        return self.switch["closed"]
-
-
-def test_tool_io_vacuum_confirms_from_the_switch():
-    sw = {"closed": False, "seals": True}
-    io = _FakeIO(sw)
-    g = URToolVacuum(URToolVacuumSettings("10.0.0.2", confirm_timeout_s=0.2), lambda: io, lambda: _FakeReceive(sw))
-    with g:
-        assert g.command(VacuumCommand(True)).ok and io.outs == {0: True, 1: True}
-        assert g.holding()
-        sw["closed"] = False
-        assert g.grip_watch() is Status.GRIP_LOST
-        assert g.command(VacuumCommand(False)).ok and io.outs == {0: False, 1: False}
-        sw["seals"] = False
-        res = g.command(VacuumCommand(True))
-        assert res.status is Status.NO_GRIP and "vacuum switch (input 16) did not close" in res.message
 
 
 def test_a_dead_compute_box_during_a_hold_raises_a_clear_error():
