@@ -4,6 +4,7 @@ from __future__ import annotations
 import contextlib
 import logging
 import os
+import signal
 import sys
 from pathlib import Path
 from typing import Optional
@@ -117,9 +118,9 @@ def bench(
         rows = _run(bench_cases, options, cfg, out, ray_address, runtime_env, resume is not None)
     except InputError as e:
         fail_input(str(e))
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as e:
         stderr.print(f"stopped: the finished runs are in {out / 'runs.csv'}; go on with --resume {out}")
-        raise typer.Exit(130)
+        raise typer.Exit(128 + getattr(e, "signum", signal.SIGINT))
     except RuntimeError as e:  # BenchStalled
         stderr.print(f"[bold red]STOPPED[/] {e}; the finished runs are in {out / 'runs.csv'}")
         raise typer.Exit(EXIT_FAILED)
@@ -189,8 +190,39 @@ def _runtime_env(text: str | None) -> dict | None:
     return doc
 
 
+class _Terminated(KeyboardInterrupt):
+    """SIGTERM, raised where Ctrl-C would be, so that it stops the runs the same way."""
+
+    def __init__(self, signum: int):
+        super().__init__(signum)
+        self.signum = signum
+
+
+@contextlib.contextmanager
+def _sigterm_as_interrupt():
+    """SIGTERM stops the runs as Ctrl-C does (rows kept, runs killed), not the process bare."""
+
+    def stop(signum, frame):  # noqa: ARG001
+        raise _Terminated(signum)
+
+    try:
+        before = signal.signal(signal.SIGTERM, stop)
+    except ValueError:  # not the main thread: leave SIGTERM as it is
+        yield
+        return
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, before)
+
+
 def _run(cases, options, cfg, out: Path, ray_address: str | None, runtime_env: dict | None, resume: bool):
     """The runs, locally one after another or as Ray tasks, under a progress bar on stderr."""
+    with _sigterm_as_interrupt():
+        return _run_all(cases, options, cfg, out, ray_address, runtime_env, resume)
+
+
+def _run_all(cases, options, cfg, out: Path, ray_address: str | None, runtime_env: dict | None, resume: bool):
     from remp_robot.bench.runner import jobs, read_runs, run_bench
 
     total = len(jobs(cases, options))

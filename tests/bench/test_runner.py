@@ -5,6 +5,7 @@ import csv
 import json
 import os
 import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -294,3 +295,38 @@ def test_cli_bench_stdout_is_one_json_object_even_if_the_planner_prints(case_dir
     payload = json.loads(res.stdout)  # nothing else on stdout
     assert payload["planners"]["t-chatty"]["completion"] == 0.0
     assert "planner noise" in res.stderr
+
+
+_HOLDING_BENCH = """
+import sys, tests.bench.planners
+from remp_robot.cli.main import main
+sys.argv = ["remp-robot", *sys.argv[1:]]
+main()
+"""
+
+
+def test_cli_bench_sigterm_stops_like_ctrl_c(case_dir, tmp_path):
+    """SIGTERM (a batch system's stop): finished rows kept, the running run killed whole, exit 143."""
+    from tests.bench.planners import wait_dead, wait_note
+
+    notes = tmp_path / "notes"
+    notes.mkdir()
+    root = Path(__file__).resolve().parents[2]
+    out = tmp_path / "b"
+    bench = subprocess.Popen(
+        [sys.executable, "-c", _HOLDING_BENCH, "bench", str(case_dir / "chain.json"), "--planner", "tr-direct",
+         "--planner", "tr-hold", "--trials", "1", "--out", str(out), "--json"],
+        cwd=root, env={**os.environ, "PYTHONPATH": str(root), "T_RUN_DIR": str(notes)},
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        note = wait_note(notes, "hold-chain-s0", 60)
+        bench.terminate()
+        _, err = bench.communicate(timeout=30)
+    finally:
+        if bench.poll() is None:
+            bench.kill()
+            bench.communicate(timeout=10)
+    assert bench.returncode == 143, err[-2000:]
+    assert "--resume" in err
+    assert [(r.planner, r.status) for r in read_runs(out / "runs.csv")] == [("tr-direct", "solved")]
+    assert wait_dead([note["pid"], note["worker"]]) == []
