@@ -40,9 +40,11 @@ def run_case(case: Path, out: Path, host: str, args: argparse.Namespace) -> dict
                                   "--rate", str(args.rate)], stdout=log, stderr=subprocess.STDOUT)
     row = {"case": case.stem, "rate_hz": args.rate}
     try:
-        t_wait = time.monotonic() + 60
+        t_wait = time.monotonic() + 180
         while not cfg.exists() and time.monotonic() < t_wait and emu.poll() is None:
             time.sleep(0.1)
+        if not cfg.exists():
+            raise RuntimeError(f"the emulator did not start: {(d / 'emulator.log').read_text()[-500:]}")
         subprocess.run(CLI + ["capture", "--backend", "sim", "--scene", str(case), "--state", "goal",
                               "--out", str(d / "goal.png")], check=True, capture_output=True, timeout=300)
         c0, t0 = cpu_s(emu.pid), time.monotonic()

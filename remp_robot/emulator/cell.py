@@ -115,6 +115,9 @@ class EmulatedCell:
                 lst.start()
                 started.append(lst)
             self.modbus.start()
+        except RuntimeError as e:
+            self.stop_event.set()
+            raise InputError(str(e)) from None
         except OSError as e:
             self.stop_event.set()
             raise InputError(f"cannot listen on {self.opts.host}: {e.strerror or e} (another emulator on this "

@@ -136,7 +136,7 @@ class ModbusServer:
             self._error = e
             self._ready.set()
 
-    def start(self, timeout_s: float = 5.0) -> None:
+    def start(self, timeout_s: float = 30.0) -> None:
         self._thread.start()
         if not self._ready.wait(timeout_s) or self._error is not None:
             raise RuntimeError(f"Modbus server on {self.host}:{self.port} did not start: {self._error}")

@@ -30,7 +30,7 @@ def emulator(tmp_path):
     started = []
 
     def start(scene, *args):
-        e = Emulator(scene, tmp_path, args=args)
+        e = Emulator(scene, tmp_path, args=("--rate", "125", *args))   # 125 Hz: less CPU on CI
         started.append(e)
         return e.start()
 
