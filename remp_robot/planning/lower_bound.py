@@ -24,6 +24,8 @@ from dataclasses import dataclass
 from itertools import combinations
 
 import numpy as np
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
 
 from remp_robot.geometry.collision import CollisionModel, Rules
 from remp_robot.model.scene import Scene
@@ -74,7 +76,7 @@ def action_lower_bound(scene: Scene) -> int:
 def minimum_fvs(nodes: Iterable[int], edges: Iterable[tuple[int, int]]) -> list[int]:
     """A minimum feedback vertex set of a directed graph (sorted node list).
 
-    Exact: the graph is split into strongly connected components (an FVS only needs
+    Exact: the graph is split into strongly connected components (scipy; an FVS only needs
     nodes on cycles, and components are independent), then each component is searched
     over subsets of increasing size.  Exponential in the size of the largest
     component, which is fine for the few dozen objects of a tabletop case.
@@ -129,48 +131,18 @@ def _acyclic(mask: int, succ: list[int]) -> bool:
 
 
 def strongly_connected_components(nodes: Sequence[int], adj: dict[int, set[int]]) -> list[list[int]]:
-    """Tarjan's algorithm, iterative; components in reverse topological order."""
-    index: dict[int, int] = {}
-    low: dict[int, int] = {}
-    on_stack: set[int] = set()
-    stack: list[int] = []
-    comps: list[list[int]] = []
-    counter = 0
-    for root in nodes:
-        if root in index:
-            continue
-        work = [(root, iter(sorted(adj[root])))]
-        index[root] = low[root] = counter
-        counter += 1
-        stack.append(root)
-        on_stack.add(root)
-        while work:
-            v, it = work[-1]
-            advanced = False
-            for w in it:
-                if w not in index:
-                    index[w] = low[w] = counter
-                    counter += 1
-                    stack.append(w)
-                    on_stack.add(w)
-                    work.append((w, iter(sorted(adj[w]))))
-                    advanced = True
-                    break
-                if w in on_stack:
-                    low[v] = min(low[v], index[w])
-            if advanced:
-                continue
-            work.pop()
-            if work:
-                u = work[-1][0]
-                low[u] = min(low[u], low[v])
-            if low[v] == index[v]:
-                comp = []
-                while True:
-                    w = stack.pop()
-                    on_stack.discard(w)
-                    comp.append(w)
-                    if w == v:
-                        break
-                comps.append(sorted(comp))
-    return comps
+    """The strongly connected components (sorted node lists, sorted by first node), by
+    ``scipy.sparse.csgraph.connected_components(connection="strong")``."""
+    nodes = sorted(set(nodes))
+    if not nodes:
+        return []
+    index = {v: k for k, v in enumerate(nodes)}
+    pairs = [(index[a], index[b]) for a in nodes for b in adj.get(a, ()) if b in index]
+    rows = np.array([p[0] for p in pairs], dtype=np.int64)
+    cols = np.array([p[1] for p in pairs], dtype=np.int64)
+    graph = coo_matrix((np.ones(len(pairs), np.int8), (rows, cols)), shape=(len(nodes), len(nodes)))
+    _, labels = connected_components(graph, directed=True, connection="strong")
+    comps: dict[int, list[int]] = {}
+    for k, lab in enumerate(labels):
+        comps.setdefault(int(lab), []).append(nodes[k])
+    return sorted(comps.values(), key=lambda c: c[0])
