@@ -27,7 +27,7 @@ from remp_robot.backends.sim.world import SimWorld
 from remp_robot.config import Config
 from remp_robot.emulator.arm import EmulatedArm
 from remp_robot.emulator.controller import Controller
-from remp_robot.emulator.frames import FRAMES_PORT, FrameSource
+from remp_robot.emulator.frames import FRAMES_PORT, FrameSource, RenderProcess
 from remp_robot.emulator.servers import (DASHBOARD_PORT, RTDE_PORT, SCRIPT_PORT, DashboardServer, Links, Listener,
                                          RTDEServer, ScriptServer)
 from remp_robot.emulator.vgc10 import EmulatedVacuum, ModbusServer, VGC10Device
@@ -83,7 +83,8 @@ class EmulatedCell:
         self.gripper.connect()
         self.camera = SimCamera(lambda: self.world, cfg.camera, cfg.sim, np.random.default_rng(opts.seed))
         self.camera.connect()
-        self.frames = FrameSource(self.world, self.camera, self.lock)
+        self.renderer = RenderProcess(scene, cfg)
+        self.frames = FrameSource(self.world, self.camera, self.lock, self.renderer)
         self.vgc = VGC10Device(self.gripper, self.lock, unit_id=cfg.vgc10.unit_id)
         self.links = Links()
         self._snap: dict = {}
@@ -115,6 +116,7 @@ class EmulatedCell:
                 lst.start()
                 started.append(lst)
             self.modbus.start()
+            self.renderer.wait_ready()
         except RuntimeError as e:
             self.stop_event.set()
             raise InputError(str(e)) from None
@@ -130,6 +132,7 @@ class EmulatedCell:
         self.modbus.stop()
         if self._thread.is_alive():
             self._thread.join(3)
+        self.renderer.close()
         with self.lock:
             self.world.close()
 
@@ -137,7 +140,8 @@ class EmulatedCell:
         """The config keys that point ``run --backend ur`` at this emulator."""
         h = self.opts.host
         return {"ur": {"host": h},
-                "vgc10": {"host": h, "port": self.opts.modbus_port},
+                # the emulated Compute Box shares a process with the physics: 1 s, not 0.3 s, per request
+                "vgc10": {"host": h, "port": self.opts.modbus_port, "timeout_s": 1.0},
                 # a 1280x720 render takes 0.2 s idle and seconds on a loaded box: a longer frame bound
                 "realsense": {"frame_server": f"{h}:{self.opts.frames_port}", "warmup_frames": 1,
                               "frame_timeout_s": 10.0}}

@@ -23,6 +23,7 @@ import threading
 import time
 
 import numpy as np
+import pybullet as p
 
 from remp_robot.backends.sim.camera import SimCamera
 from remp_robot.backends.sim.world import SimWorld
@@ -32,11 +33,71 @@ log = logging.getLogger(__name__)
 FRAMES_PORT = 50010
 
 
-class FrameSource:
-    """Renders frames of the world from the camera link (the world's lock held)."""
+def _render_worker(conn, scene_doc: dict, cfg_doc: dict) -> None:
+    """A process of its own with a copy of the world: poses in, a noise-free render out.
+    (PyBullet's renderer holds the GIL for the whole render: in the emulator's process it
+    would stall the RTDE streams for seconds on a loaded box.)"""
+    import pybullet as pb
 
-    def __init__(self, world: SimWorld, camera: SimCamera, lock: threading.RLock):
+    from remp_robot.config import Config
+    from remp_robot.model.io import scene_from_dict
+
+    scene = scene_from_dict(scene_doc)
+    cfg = Config.model_validate(cfg_doc)
+    world = SimWorld(scene, scene.start_state, cfg)
+    cam = SimCamera(lambda: world, cfg.camera, cfg.sim, np.random.default_rng(0))
+    cam.connect()
+    conn.send("ready")
+    while True:
+        req = conn.recv()
+        if req is None:
+            break
+        q, bodies, T_cam = req
+        for j, qj in zip(world.arm_joints, q):
+            pb.resetJointState(world.robot, j, float(qj), physicsClientId=world.client)
+        for oid, (pos, orn) in bodies.items():
+            pb.resetBasePositionAndOrientation(world.objects[oid].body, pos, orn, physicsClientId=world.client)
+        color, z = cam.render(np.asarray(T_cam))
+        conn.send((color, z.astype(np.float32)))
+    world.close()
+
+
+class RenderProcess:
+    """The render worker: started once, asked per frame, ended with the emulator."""
+
+    def __init__(self, scene, cfg):
+        import multiprocessing as mp
+
+        from remp_robot.model.io import scene_to_dict
+
+        ctx = mp.get_context("spawn")
+        self.conn, child = ctx.Pipe()
+        self.proc = ctx.Process(target=_render_worker, args=(child, scene_to_dict(scene), cfg.model_dump()),
+                                daemon=True, name="emulator-render")
+        self.proc.start()
+
+    def wait_ready(self, timeout_s: float = 120.0) -> None:
+        if not self.conn.poll(timeout_s) or self.conn.recv() != "ready":
+            raise RuntimeError(f"the render process did not start within {timeout_s:g} s")
+
+    def close(self) -> None:
+        try:
+            self.conn.send(None)
+        except OSError:
+            pass
+        self.proc.join(3)
+        if self.proc.is_alive():
+            self.proc.kill()
+
+
+class FrameSource:
+    """Renders frames of the world from the camera link (poses read with the world's lock
+    held; the render itself in :class:`RenderProcess` when given)."""
+
+    def __init__(self, world: SimWorld, camera: SimCamera, lock: threading.RLock,
+                 renderer: "RenderProcess | None" = None):
         self.world, self.camera, self.lock = world, camera, lock
+        self.renderer = renderer
         self._cache_key: tuple | None = None
         self._cache: tuple[np.ndarray, np.ndarray] | None = None
         self.frame_number = 0
@@ -52,9 +113,24 @@ class FrameSource:
     def frame(self) -> tuple[dict, bytes, bytes]:
         with self.lock:
             key = self._key()
-            if key != self._cache_key or self._cache is None:
+            fresh = key != self._cache_key or self._cache is None
+            if fresh and self.renderer is None:
                 self._cache = self.camera.render(self.world.link_T("camera_optical"))
                 self._cache_key = key
+            elif fresh:
+                T_cam = self.world.link_T("camera_optical")
+                q = [p.getJointState(self.world.robot, j, physicsClientId=self.world.client)[0]
+                     for j in self.world.arm_joints]
+                bodies = {oid: p.getBasePositionAndOrientation(so.body, physicsClientId=self.world.client)
+                          for oid, so in self.world.objects.items()}
+        if fresh and self.renderer is not None:       # outside the lock: the controller runs on
+            self.renderer.conn.send((q, bodies, T_cam))
+            if not self.renderer.conn.poll(60.0):
+                raise RuntimeError("the render process did not answer")
+            color, z = self.renderer.conn.recv()
+            with self.lock:
+                self._cache, self._cache_key = (color, z.astype(np.float64)), key
+        with self.lock:
             color, z = self._cache
             depth = self.camera._noisy(z)
             self.frame_number += 1

@@ -223,3 +223,32 @@ def test_sigterm_stops_the_arm_and_closes_the_session(emulator, runs, tmp_path):
     code, text = run.finish(60)
     assert code == 1 and "SIGTERM" in text and "the arm was stopped" in text, text[-3000:]
     assert read_session(tmp_path / "s1").outcome != "interrupted"
+
+
+def test_connection_reset_during_a_move(emulator, runs, tmp_path):
+    scene = lab_case(tmp_path)
+    emu = emulator(scene)
+    goal = goal_photo(scene, tmp_path)
+    run = runs(emu, goal, tmp_path / "s1")
+    run.wait_for(emu, moving_in_action, 240, "the first action")
+    emu.fault("drop", 8.0)                  # reset, refused for 8 s (ur-rtde's own reconnect fails)
+    code, text = run.finish(90)
+    assert code == 1 and "connection_lost" in text and "no stop could be sent" in text, text[-3000:]
+    assert "arm stopped," not in text                      # the stop could not be sent, and is not claimed
+    assert read_session(tmp_path / "s1").outcome != "interrupted"
+
+
+def test_controller_restart_then_power_on(emulator, runs, tmp_path):
+    scene = lab_case(tmp_path)
+    emu = emulator(scene)
+    goal = goal_photo(scene, tmp_path)
+    run = runs(emu, goal, tmp_path / "s1")
+    run.wait_for(emu, moving_in_action, 240, "the first action")
+    emu.fault("restart", 6.0)
+    code, text = run.finish(90)
+    assert code == 1 and "connection_lost" in text, text[-3000:]
+    st = emu.wait_for(lambda s: s["robot_mode"] == "power_off", 10, "the restarted controller")
+    assert not st["program_running"] and st["motion"] is None
+    time.sleep(6.5)                                          # the controller is back
+    code, text = runs(emu, goal, tmp_path / "s2").finish(90)
+    assert code == 2 and "power the arm on and release the brakes" in text, text[-3000:]
