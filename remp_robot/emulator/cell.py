@@ -38,6 +38,7 @@ from remp_robot.model.scene import Scene
 log = logging.getLogger(__name__)
 
 CONTROL_PORT = 50099
+MAX_CATCH_UP_STEPS = 48      # physics steps one tick may take to catch up with the wall clock (0.2 s)
 MODBUS_PORT = 5020
 FAULTS = ("pstop", "estop", "release", "drop", "silent", "vacuum-leak", "camera-stop", "restart")
 DEFAULT_FAULT_S = {"drop": 3.0, "silent": 5.0, "restart": 3.0, "camera-stop": 0.0}
@@ -159,9 +160,11 @@ class EmulatedCell:
                 self.vgc.apply(now)
                 self.ctrl.tick(now)
                 due = int((now - origin) / w.dt) - w.steps
-                if due > 8 or self._quiet():      # far behind (a grip, a render), or nothing to move: resync
-                    origin = now - w.time_s
-                    due = 1 if due > 8 else 0
+                if self._quiet():                  # nothing can move: keep the clocks together, step nothing
+                    origin, due = now - w.time_s, 0
+                elif due > MAX_CATCH_UP_STEPS:     # far behind (a grip stepped ahead, a starved process)
+                    origin = now - (w.time_s + MAX_CATCH_UP_STEPS * w.dt)
+                    due = MAX_CATCH_UP_STEPS
                 for _ in range(max(0, due)):
                     w.step()
                     fault = self.arm.after_step()
