@@ -158,6 +158,10 @@ class EmulatedCell:
             now = time.monotonic()
             with self.lock:
                 self.vgc.apply(now)
+                took = time.monotonic() - now
+                if took > 0.02:
+                    self.ctrl.excuse_stall(took)
+                    now = time.monotonic()
                 self.ctrl.tick(now)
                 due = int((now - origin) / w.dt) - w.steps
                 if self._quiet():                  # nothing can move: keep the clocks together, step nothing

@@ -362,13 +362,12 @@ class Controller:
             self._process(prog, cmd, now)
 
     # --- the control tick ------------------------------------------------------------------
+    def excuse_stall(self, seconds: float) -> None:
+        """The emulator itself held everything for ``seconds`` (a grip stepped the world ahead):
+        that is not time without input (the packets waited in the socket)."""
+        self._wd_last_update += seconds
+
     def tick(self, now: float) -> None:
-        # A stall of the emulator itself (a grip stepped ahead, a render) must not count as
-        # missing input: the packets wait in the socket meanwhile.
-        last = getattr(self, "_last_tick", now)
-        if now - last > 0.02:
-            self._wd_last_update += now - last
-        self._last_tick = now
         for item in [x for x in self._pending if x[0] <= now]:
             self._pending.remove(item)
             what = item[1]
