@@ -205,6 +205,8 @@ ur:
   stop_decel_rad_s2: 3.0
   move_timeout_margin_s: 5.0
   require_remote_control: true
+  watchdog_hz: 10.0
+  ready_timeout_s: 2.0
 vgc10:
   host: 192.168.1.1
   port: 502
