@@ -37,8 +37,10 @@ def main() -> None:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", type=Path, required=True)
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="config override, e.g. sim.appearance=thin_printed (repeatable)")
     args = ap.parse_args()
-    flags = [f"loop.planner={args.planner}", f"planning.workers={args.workers}", f"seed={args.seed}"]
+    flags = [f"loop.planner={args.planner}", f"planning.workers={args.workers}", f"seed={args.seed}", *args.set]
     if args.budget is not None:
         flags.append(f"planning.budget_s={args.budget}")
     cfg = load_config(None, flags)
