@@ -15,9 +15,10 @@ from remp_robot.model.io import scene_to_dict, write_json  # noqa: E402
 from tests.conftest import make_scene, obj, rect  # noqa: E402
 from tests.emulator.support import CLI, Emulator  # noqa: E402
 
-# ur.watchdog_hz=5: on a loaded 2-core CI box a 0.1 s scheduling gap of the client trips the
-# default 10 Hz watchdog (the controller then stops the script, as a real one would)
-RUN_ARGS = ["--planner", "hbfs", "--budget", "2", "--workers", "1", "--set", "ur.watchdog_hz=5"]
+# ur.watchdog_hz=2: on a 2-core CI box running the emulator (physics, RTDE, renders) beside the
+# client, scheduling gaps of 0.1-0.2 s trip a 10 or 5 Hz watchdog (the controller then stops
+# the script, as a real one would); the cable-pull test sets 5 Hz for itself
+RUN_ARGS = ["--planner", "hbfs", "--budget", "2", "--workers", "1", "--set", "ur.watchdog_hz=2"]
 
 
 def lab_case(tmp_path, push: bool = False):

@@ -50,7 +50,10 @@ def test_the_loop_solves_a_four_object_case_in_sim_and_records_it(goal_photo, tm
     assert res.exit_code == 0, res.output
     out = json.loads(res.stdout)
     assert out["success"] is True
-    assert 4 <= out["actions"] <= 12
+    # How many actions depends on the seed's HBFS plan on the perceived scene: on one such scene
+    # seeds 0-3 gave 5 to 19 actions with the planner before and after issue 13 alike, so the
+    # count is a benchmark number (docs/benchmarks.md); here it only has to fit the action cap.
+    assert 4 <= out["actions"] <= 20
     assert out["session"] == str(tmp_path / "s")
     session = read_session(tmp_path / "s")
     assert len(session.steps) == out["steps"]

@@ -326,6 +326,16 @@ class URRobot(Robot):
             except RuntimeError as e:
                 log.warning("%s: stopL failed: %s", self.where, _first_line(e))
 
+    def _safety_after_halt(self, wait_s: float = 0.3) -> tuple[Status, str] | None:
+        """The safety stop behind a halted script, if any: the safety mode reaches the client
+        in a later RTDE package than the program state, so look again for up to ``wait_s``."""
+        deadline = time.monotonic() + wait_s
+        while True:
+            why = self._safety()
+            if why is not None or time.monotonic() >= deadline:
+                return why
+            time.sleep(self.settings.poll_s)
+
     def _safety(self) -> tuple[Status, str] | None:
         """A reason to end the move now, from the receive interface and both links."""
         r, c = self._rr, self._rc
@@ -426,7 +436,11 @@ class URRobot(Robot):
                 if self._stop_requested.is_set():
                     self._send_stop(joint)
                     return CommandResult(Status.STOPPED, time.monotonic() - t0, f"{what} stopped on request")
-                if not self._rc.isProgramRunning():     # halted on the controller (watchdog, runtime error)
+                if not self._rc.isProgramRunning():     # halted on the controller (safety stop, watchdog, error)
+                    why = self._safety_after_halt()
+                    if why is not None:  # a protective or emergency stop halts the script too: name it
+                        return CommandResult(why[0], time.monotonic() - t0,
+                                             f"{why[1]}; the controller stopped the arm, vacuum left as it was")
                     return CommandResult(Status.STOPPED, time.monotonic() - t0,
                                          f"{self.where}: the control script stopped on the controller during the "
                                          f"{what} (its RTDE watchdog missed a packet, or a runtime error); the "
