@@ -17,7 +17,7 @@ from tests.emulator.support import CLI, Emulator  # noqa: E402
 
 # ur.watchdog_hz=2: on a 2-core CI box running the emulator (physics, RTDE, renders) beside the
 # client, scheduling gaps of 0.1-0.2 s trip a 10 or 5 Hz watchdog (the controller then stops
-# the script, as a real one would); the cable-pull test sets 5 Hz for itself
+# the script, as a real one would); the cable-pull test checks the stop within 1 s of silence
 RUN_ARGS = ["--planner", "hbfs", "--budget", "2", "--workers", "1", "--set", "ur.watchdog_hz=2"]
 
 

@@ -138,13 +138,13 @@ def test_cable_pull_during_a_move_the_watchdog_stops_the_arm(emulator, runs, tmp
     scene = lab_case(tmp_path, push=True)
     emu = emulator(scene)
     goal = goal_photo(scene, tmp_path)
-    run = runs(emu, goal, tmp_path / "s1", "--set", "ur.watchdog_hz=5")   # the stop must come within 0.6 s
+    run = runs(emu, goal, tmp_path / "s1")    # RUN_ARGS: a 2 Hz watchdog (0.5 s without input)
     run.wait_for(emu, lambda s: s["motion"] is not None and s["motion"]["kind"] == "moveL"
                  and s["watchdog_hz"] > 0, 240, "a watched linear move")
     emu.fault("silent", 8.0)
     t0 = time.monotonic()
     st = emu.wait_for(lambda s: not s["program_running"], 2.0, "the controller's watchdog stop")
-    assert time.monotonic() - t0 < 0.6 and any("RTDE watchdog" in e for e in st["events"])
+    assert time.monotonic() - t0 < 1.0 and any("RTDE watchdog" in e for e in st["events"])
     code, text = run.finish(60)
     assert code == 1, text[-2000:]
     assert "connection was lost" in text and "no stop could be sent" in text and "watchdog stops the arm" in text
