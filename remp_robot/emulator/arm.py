@@ -32,7 +32,6 @@ log = logging.getLogger(__name__)
 
 IK_TOLERANCE_M = 0.5e-3
 IK_TOLERANCE_RAD = 0.01
-CONTACT_DEPTH_M = 1e-3
 
 
 @dataclass(frozen=True)
@@ -229,19 +228,7 @@ class EmulatedArm:
             self.motion = None
             self.qd_cmd = np.zeros(6)
         if self.motion is not None and self._steps % 4 == 0:
-            hit = self._contact()
+            hit = self.world.arm_contact()
             if hit:
                 return "collision", hit
-        return None
-
-    def _contact(self) -> str | None:
-        w = self.world
-        skip = {-1, 0, w.links["cup_a"], w.links["cup_b"], w.links["tcp"], w.links["camera_optical"]}
-        for cp in p.getContactPoints(bodyA=w.robot, physicsClientId=w.client):
-            if cp[3] in skip or cp[8] > -CONTACT_DEPTH_M:
-                continue
-            other = "the table" if cp[2] == w.table else next(
-                (oid for oid, so in w.objects.items() if so.body == cp[2]), f"body {cp[2]}")
-            link = p.getJointInfo(w.robot, cp[3], physicsClientId=w.client)[12].decode()
-            return f"{link} hit {other}"
         return None

@@ -25,7 +25,6 @@ log = logging.getLogger(__name__)
 
 IK_TOLERANCE_M = 0.5e-3
 IK_TOLERANCE_RAD = 0.01
-CONTACT_DEPTH_M = 1e-3
 _SETTLE_STEPS = 6
 
 
@@ -101,18 +100,6 @@ class SimRobot(Robot):
         self._set_joints(q_seed, self._qd_cmd)
         return q, err_p, err_r
 
-    def _arm_contact(self) -> str | None:
-        w = self.world
-        skip = {-1, 0, w.links["cup_a"], w.links["cup_b"], w.links["tcp"], w.links["camera_optical"]}
-        for cp in p.getContactPoints(bodyA=w.robot, physicsClientId=w.client):
-            if cp[3] in skip or cp[8] > -CONTACT_DEPTH_M:
-                continue
-            other = "the table" if cp[2] == w.table else next(
-                (oid for oid, so in w.objects.items() if so.body == cp[2]), f"body {cp[2]}")
-            link = p.getJointInfo(w.robot, cp[3], physicsClientId=w.client)[12].decode()
-            return f"{link} hit {other}"
-        return None
-
     def _run(self, q_of_t, duration: float, watch: Watch | None) -> CommandResult:
         """Drive the arm along ``q_of_t(t)`` (joints or None = unreachable) for ``duration``."""
         w = self.world
@@ -133,7 +120,7 @@ class SimRobot(Robot):
             q_prev = target
             w.step()
             if k % 4 == 0:
-                hit = self._arm_contact()
+                hit = self.world.arm_contact()
                 if hit:
                     self._hold(q_prev)
                     return CommandResult(Status.COLLISION, w.time_s - t0, f"protective stop: {hit}")

@@ -23,6 +23,8 @@ from remp_robot.model.transform import invert, pose6_to_T, quat_xyzw_to_matrix, 
 
 log = logging.getLogger(__name__)
 
+CONTACT_DEPTH_M = 1e-3  # penetration that counts as an arm collision (below: touching)
+
 TABLE_COLOR = (0.62, 0.60, 0.56, 1.0)
 
 
@@ -110,6 +112,19 @@ class SimWorld:
     def add_pre_step_hook(self, fn: Callable[[], None]) -> None:
         """``fn`` runs before every physics step (e.g. moving the suction's target)."""
         self._pre_hooks.append(fn)
+
+    def arm_contact(self, depth_m: float = CONTACT_DEPTH_M) -> str | None:
+        """``"<link> hit <body>"`` for the first arm link (not the tool) touching anything deeper
+        than ``depth_m``, else None: what the cell treats as a protective stop."""
+        skip = {-1, 0, self.links["cup_a"], self.links["cup_b"], self.links["tcp"], self.links["camera_optical"]}
+        for cp in p.getContactPoints(bodyA=self.robot, physicsClientId=self.client):
+            if cp[3] in skip or cp[8] > -depth_m:
+                continue
+            other = "the table" if cp[2] == self.table else next(
+                (oid for oid, so in self.objects.items() if so.body == cp[2]), f"body {cp[2]}")
+            link = p.getJointInfo(self.robot, cp[3], physicsClientId=self.client)[12].decode()
+            return f"{link} hit {other}"
+        return None
 
     def step(self, n: int = 1) -> None:
         for _ in range(n):
