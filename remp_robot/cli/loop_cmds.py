@@ -1,29 +1,22 @@
 """``capture``, ``run`` and ``demo``: the goal photo and the percept-plan-act loop."""
 from __future__ import annotations
 
-import enum
 import json
 import tempfile
 from importlib import resources
 from pathlib import Path
-from typing import List, Optional
+from typing import Annotated, Optional
 
 import typer
 
-from remp_robot.cli.common import EXIT_FAILED, EXIT_OK, emit, fail_input, guard, setup_logging, stderr
+from remp_robot.cli.common import EXIT_FAILED, EXIT_OK, emit, fail_input, guard, stderr
 from remp_robot.cli.main import app
-from remp_robot.config import Config, load_config
+from remp_robot.cli.options import (Backend, BackendOpt, Budget, ConfigFile, Json, Overrides, Planner, RobotIp,
+                                    Scene, Seed, Segmenter, State, Verbose, Workers, Yes, setup)
+from remp_robot.config import Config
 from remp_robot.geometry.scene_rules import load_scene
 
-
-class Backend(str, enum.Enum):
-    sim = "sim"
-    ur = "ur"
-
-
-class State(str, enum.Enum):
-    start = "start"
-    goal = "goal"
+NoRecord = Annotated[bool, typer.Option("--no-record", help="do not record a session")]
 
 
 def _case(scene_path: Optional[Path]):
@@ -55,23 +48,22 @@ def _sim_at(scene, cfg: Config, state: State):
 @app.command("capture")
 @guard
 def capture(
-    backend: Backend = typer.Option(Backend.sim, "--backend"),
-    scene_path: Optional[Path] = typer.Option(None, "--scene", help="sim: the case that sets the table"),
+    backend: BackendOpt = Backend.sim,
+    scene_path: Scene = None,
     state: State = typer.Option(State.start, "--state", help="sim: the case's start or goal"),
     out: Path = typer.Option(..., "--out", help="goal photo PNG to write (height map beside it)"),
     frame_dir: Optional[Path] = typer.Option(None, "--frame", help="also save the raw remp-frame/1 here"),
-    robot_ip: Optional[str] = typer.Option(None, "--robot-ip", help="ur: the robot's address (else ur.host)"),
-    yes: bool = typer.Option(False, "--yes", help="ur: move to the survey pose without the confirmation prompt"),
-    config: Optional[Path] = typer.Option(None, "--config"),
-    overrides: List[str] = typer.Option([], "--set"),
-    as_json: bool = typer.Option(False, "--json"),
-    verbose: int = typer.Option(0, "--verbose", "-v", count=True),
+    robot_ip: RobotIp = None,
+    yes: Yes = False,
+    config: ConfigFile = None,
+    overrides: Overrides = [],
+    as_json: Json = False,
+    verbose: Verbose = 0,
 ):
     """Write the top-down colour view of the table with its scale (a goal photo)."""
     from remp_robot.cli.cell import confirm_motion, open_cell
 
-    setup_logging(verbose)
-    cfg = load_config(config, overrides)
+    cfg = setup(verbose, config, overrides)
     if backend is Backend.ur:
         cell = open_cell("ur", cfg, host=robot_ip)
         try:
@@ -159,50 +151,41 @@ def _finish(result, session: Optional[Path], as_json: bool, dry_run: bool = Fals
     raise typer.Exit(EXIT_OK if result.success else EXIT_FAILED)
 
 
-def _loop_cfg(config, overrides, planner, budget, segmenter, push_rule, workers) -> Config:
-    flags = list(overrides)
-    if planner:
-        flags.append(f"loop.planner={planner}")
-    if budget is not None:
-        flags.append(f"planning.budget_s={budget}")
-    if segmenter:
-        flags.append(f"perception.segmenter={segmenter}")
-    if push_rule:
-        flags.append(f"loop.push_rule={push_rule}")
-    if workers is not None:
-        flags.append(f"planning.workers={workers}")
-    return load_config(config, flags)
+def _loop_cfg(verbose, config, overrides, planner=None, budget=None, segmenter=None, push_rule=None,
+              workers=None) -> Config:
+    keys = {"loop.planner": planner, "planning.budget_s": budget, "perception.segmenter": segmenter,
+            "loop.push_rule": push_rule, "planning.workers": workers}
+    return setup(verbose, config, overrides, *(f"{k}={v}" for k, v in keys.items() if v is not None))
 
 
 @app.command("run")
 @guard
 def run(
     goal: Path = typer.Option(..., "--goal", help="goal photo (from `capture`)"),
-    backend: Backend = typer.Option(Backend.sim, "--backend"),
-    scene_path: Optional[Path] = typer.Option(None, "--scene", help="sim: the case that sets the start"),
-    planner: Optional[str] = typer.Option(None, "--planner", help="pmmr (default) or hbfs"),
-    budget: Optional[float] = typer.Option(None, "--budget", min=0.001, help="planner seconds per decision"),
-    segmenter: Optional[str] = typer.Option(None, "--segmenter", help="depth (default) or sam"),
+    backend: BackendOpt = Backend.sim,
+    scene_path: Scene = None,
+    planner: Planner = None,
+    budget: Budget = None,
+    segmenter: Segmenter = None,
     push_rule: Optional[str] = typer.Option(None, "--push-rule", help="scene, size, height, none or all"),
-    workers: Optional[int] = typer.Option(None, "--workers", "-j", min=0),
-    seed: Optional[int] = typer.Option(None, "--seed"),
-    robot_ip: Optional[str] = typer.Option(None, "--robot-ip", help="ur: the robot's address (else ur.host)"),
+    workers: Workers = None,
+    seed: Seed = None,
+    robot_ip: RobotIp = None,
     dry_run: bool = typer.Option(False, "--dry-run", help="look once from where the arm is, plan, and print every "
                                                           "command without moving anything"),
-    yes: bool = typer.Option(False, "--yes", help="ur: start without the confirmation prompt"),
+    yes: Yes = False,
     record: Optional[Path] = typer.Option(None, "--record", help="record the session into this folder "
                                                                 "(default: a new folder under loop.record_dir)"),
-    no_record: bool = typer.Option(False, "--no-record", help="do not record a session"),
-    config: Optional[Path] = typer.Option(None, "--config"),
-    overrides: List[str] = typer.Option([], "--set"),
-    as_json: bool = typer.Option(False, "--json"),
-    verbose: int = typer.Option(0, "--verbose", "-v", count=True),
+    no_record: NoRecord = False,
+    config: ConfigFile = None,
+    overrides: Overrides = [],
+    as_json: Json = False,
+    verbose: Verbose = 0,
 ):
     """The percept-plan-act loop: rearrange the table until it matches the goal photo."""
-    setup_logging(verbose)
     if record is not None and no_record:
         fail_input("--record DIR and --no-record: choose one")
-    cfg = _loop_cfg(config, overrides, planner, budget, segmenter, push_rule, workers)
+    cfg = _loop_cfg(verbose, config, overrides, planner, budget, segmenter, push_rule, workers)
     result, session = run_loop(goal, backend, scene_path, cfg, as_json, cfg.seed if seed is None else seed,
                                robot_ip, dry_run, yes, record, no_record)
     _finish(result, session, as_json, dry_run)
@@ -214,17 +197,16 @@ DEMO_CASE = "scene-demo.json"
 @app.command("demo")
 @guard
 def demo(
-    planner: Optional[str] = typer.Option(None, "--planner"),
-    budget: Optional[float] = typer.Option(None, "--budget", min=0.001),
-    no_record: bool = typer.Option(False, "--no-record", help="do not record a session"),
-    config: Optional[Path] = typer.Option(None, "--config"),
-    overrides: List[str] = typer.Option([], "--set"),
-    as_json: bool = typer.Option(False, "--json"),
-    verbose: int = typer.Option(0, "--verbose", "-v", count=True),
+    planner: Planner = None,
+    budget: Budget = None,
+    no_record: NoRecord = False,
+    config: ConfigFile = None,
+    overrides: Overrides = [],
+    as_json: Json = False,
+    verbose: Verbose = 0,
 ):
     """The whole loop on a bundled case in the sim, headless: capture the goal, then run."""
-    setup_logging(verbose)
-    cfg = _loop_cfg(config, overrides, planner, budget, None, None, None)
+    cfg = _loop_cfg(verbose, config, overrides, planner, budget)
     case = resources.files("remp_robot") / "data" / DEMO_CASE
     with resources.as_file(case) as scene_path, tempfile.TemporaryDirectory(prefix="remp-demo-") as tmp:
         goal = capture_goal(_sim_at(load_scene(scene_path), cfg, State.goal), cfg, Path(tmp) / "goal.png")
