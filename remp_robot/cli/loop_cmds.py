@@ -15,6 +15,7 @@ from remp_robot.cli.options import (Backend, BackendOpt, Budget, ConfigFile, Jso
                                     Scene, Seed, Segmenter, State, Verbose, Workers, Yes, setup)
 from remp_robot.config import Config
 from remp_robot.geometry.scene_rules import load_scene
+from remp_robot.loop.resume import RESUME_HELP
 
 NoRecord = Annotated[bool, typer.Option("--no-record", help="do not record a session")]
 
@@ -98,7 +99,7 @@ def _progress(quiet: bool, cfg: Config):
 
 def run_loop(goal: Path, backend: Backend, scene_path: Optional[Path], cfg: Config, quiet: bool, seed: int,
              robot_ip: Optional[str] = None, dry_run: bool = False, yes: bool = False,
-             record: Optional[Path] = None, no_record: bool = False):
+             record: Optional[Path] = None, no_record: bool = False, meta: Optional[dict] = None):
     """Open the cell, confirm, run the loop; returns ``(result, session folder or None)``.
     Records a session unless ``no_record`` (to ``record``, else under ``loop.record_dir``).
     Ctrl-C / SIGTERM / SIGHUP: the arm stopped, the session closed, exit 1."""
@@ -124,7 +125,7 @@ def run_loop(goal: Path, backend: Backend, scene_path: Optional[Path], cfg: Conf
             recorder = SessionRecorder(record or session_dir(cfg.loop.record_dir, name), cfg, name=name,
                                        goal_view=view, goal_photo=goal, workspace=cell.table.workspace,
                                        declared=declared, seed=seed, color_format=cfg.loop.record_color,
-                                       meta={"backend": backend.value, "dry_run": dry_run})
+                                       meta={"backend": backend.value, "dry_run": dry_run, **(meta or {})})
         try:
             result = run_on_cell(cell, cfg, view, declared=declared, name=name, seed=seed, recorder=recorder,
                                  progress=_progress(quiet, cfg))
@@ -161,7 +162,7 @@ def _loop_cfg(verbose, config, overrides, planner=None, budget=None, segmenter=N
 @app.command("run")
 @guard
 def run(
-    goal: Path = typer.Option(..., "--goal", help="goal photo (from `capture`)"),
+    goal: Optional[Path] = typer.Option(None, "--goal", help="goal photo (from `capture`); not with --resume"),
     backend: BackendOpt = Backend.sim,
     scene_path: Scene = None,
     planner: Planner = None,
@@ -177,6 +178,7 @@ def run(
     record: Optional[Path] = typer.Option(None, "--record", help="record the session into this folder "
                                                                 "(default: a new folder under loop.record_dir)"),
     no_record: NoRecord = False,
+    resume: Optional[Path] = typer.Option(None, "--resume", metavar="SESSION", help=RESUME_HELP),
     config: ConfigFile = None,
     overrides: Overrides = [],
     as_json: Json = False,
@@ -185,9 +187,19 @@ def run(
     """The percept-plan-act loop: rearrange the table until it matches the goal photo."""
     if record is not None and no_record:
         fail_input("--record DIR and --no-record: choose one")
+    resumed = None
+    if resume is not None:   # the session's goal, config, case, backend and seed (loop/resume.py)
+        from remp_robot.loop.resume import resume_inputs
+
+        resumed = resume_inputs(resume, goal=goal, config=config, scene=scene_path, record=record,
+                                no_record=no_record)
+        goal, config, scene_path, record = resumed.goal, resumed.config, resumed.scene, resumed.record
+        backend, seed = Backend(resumed.backend), resumed.seed if seed is None else seed
+    elif goal is None:
+        fail_input("missing --goal PNG (or --resume SESSION)")
     cfg = _loop_cfg(verbose, config, overrides, planner, budget, segmenter, push_rule, workers)
     result, session = run_loop(goal, backend, scene_path, cfg, as_json, cfg.seed if seed is None else seed,
-                               robot_ip, dry_run, yes, record, no_record)
+                               robot_ip, dry_run, yes, record, no_record, resumed.meta if resumed else None)
     _finish(result, session, as_json, dry_run)
 
 
