@@ -1,6 +1,6 @@
 """Hand-eye calibration of the wrist camera: collect views of the board, solve AX = XB.
 
-Collection (any :class:`Robot` and :class:`Camera`): the arm visits TCP poses
+Collection (:mod:`remp_robot.calibration.collect`): the arm visits TCP poses
 (:mod:`remp_robot.calibration.poses`), and at each one a frame is grabbed with the TCP
 pose read at the same moment.  A data folder keeps everything the solve needs, so it
 can be rerun offline (``--from-dir``)::
@@ -26,16 +26,12 @@ import logging
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable, Sequence
+from typing import Sequence
 
 import numpy as np
 
-from remp_robot.backends.commands import MoveLinear
-from remp_robot.backends.interfaces import Camera, Robot
 from remp_robot.calibration.board import BoardDetector, BoardPose, BoardSpec
-from remp_robot.config import Config
 from remp_robot.errors import InputError
-from remp_robot.execution.survey import grab_frame
 from remp_robot.model.frame import Frame, FrameFormatError, read_frame, write_frame
 from remp_robot.model.files import atomic_write
 from remp_robot.model.io import read_json
@@ -71,29 +67,7 @@ class HandEyeData:
     sim_truth: dict | None = None  # the simulator's truth, for evaluation only (never solved from)
 
 
-# --- collection ---------------------------------------------------------------------------
-def collect(robot: Robot, camera: Camera, cfg: Config, tcp_poses: Sequence[Sequence[float]],
-            progress: Callable[[str], None] | None = None) -> tuple[list[View], list[str]]:
-    """Visit every pose (moveL) and grab a frame there; unreachable poses are skipped.
-
-    Returns the views and one line per skipped pose."""
-    rt = cfg.robot_time
-    views: list[View] = []
-    skipped: list[str] = []
-    for i, pose in enumerate(tcp_poses):
-        res = robot.move_linear(MoveLinear((tuple(float(v) for v in pose),), rt.speed_m_s, rt.accel_m_s2))
-        if not res.ok:
-            skipped.append(f"pose {i}: {res.status.value}: {res.message}")
-            if progress:
-                progress(f"pose {i}: skipped ({res.status.value})")
-            continue
-        frame = grab_frame(camera, robot, cfg)
-        views.append(View(np.asarray(frame.extra["tcp_pose_in_base"], dtype=float), frame, f"view-{len(views):02d}"))
-        if progress:
-            progress(f"pose {i}: frame {len(views)}")
-    return views, skipped
-
-
+# --- the data folder ------------------------------------------------------------------------
 def save_data(data: HandEyeData, folder: str | Path) -> Path:
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)

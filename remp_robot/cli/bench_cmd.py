@@ -2,7 +2,6 @@
 from __future__ import annotations
 
 import contextlib
-import logging
 import os
 import signal
 import sys
@@ -14,26 +13,18 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 from rich import box
 from rich.table import Table
 
-from remp_robot.cli.common import EXIT_FAILED, EXIT_OK, emit, fail_input, setup_logging, stderr
+from remp_robot.cli.common import EXIT_FAILED, EXIT_OK, check_planners, emit, fail_input, guard, stderr
 from remp_robot.cli.main import app
+from remp_robot.cli.options import ConfigFile, Json, Overrides, Verbose, setup
 from remp_robot.errors import InputError
+from remp_robot.loop.signals import Terminated, interrupt_on_signals
 
-log = logging.getLogger(__name__)
 _SHORT = {"robot time": "robot t", "completion": "done", "plan time": "plan t", "actions ÷ bound": "÷ bound",
           "median plan time": "median t", "unsolved/timeout/crashed/invalid": "u/t/c/i"}
 
 
-def _known_planners() -> list[str]:
-    from remp_robot.planning import api
-
-    try:
-        return api.planner_names()
-    except Exception as e:  # a planner module that does not import yet: use what is registered
-        log.warning("some built-in planners did not load (%s: %s)", type(e).__name__, e)
-        return sorted(api.PLANNERS)
-
-
 @app.command("bench")
+@guard
 def bench(
     cases: list[Path] = typer.Argument(..., metavar="CASES...", help="remp-scene/1 files or folders of them"),
     planners: list[str] = typer.Option(..., "--planner", metavar="P", help="planner name; repeat for several"),
@@ -51,8 +42,8 @@ def bench(
     hard_limit: Optional[float] = typer.Option(None, "--hard-limit", metavar="S",
                                                help="kill a run after this wall time (s); default "
                                                     "1.25 × time limit + 10, or 900"),
-    config: Optional[Path] = typer.Option(None, "--config", metavar="YAML", help="config file"),
-    overrides: list[str] = typer.Option([], "--set", metavar="KEY=VALUE", help="config override, repeatable"),
+    config: ConfigFile = None,
+    overrides: Overrides = [],
     ray_address: Optional[str] = typer.Option(None, "--ray-address", metavar="HOST:PORT|auto",
                                               help="run every run as a task on this Ray cluster (auto: "
                                                    "RAY_ADDRESS or the cluster on this machine)"),
@@ -62,8 +53,8 @@ def bench(
     resume: Optional[Path] = typer.Option(None, "--resume", metavar="DIR",
                                           help="go on with the benchmark in DIR: keep its rows, skip "
                                                "their (case, planner, seed)"),
-    as_json: bool = typer.Option(False, "--json", help="print one JSON object"),
-    verbose: int = typer.Option(0, "--verbose", "-v", count=True, help="more logging on stderr"),
+    as_json: Json = False,
+    verbose: Verbose = 0,
 ):
     """Run planners over cases, each run in its own hard-bounded process.
 
@@ -81,9 +72,7 @@ def bench(
     from remp_robot.bench.table import (
         TABLE_ONE_HEADER, per_case, per_case_compact, summarize, summary_markdown, table_one_rows,
     )
-    from remp_robot.config import load_config
 
-    setup_logging(verbose)
     if out is None and resume is None:
         fail_input("missing --out DIR (or --resume DIR)")
     if out is not None and resume is not None and out.resolve() != resume.resolve():
@@ -100,27 +89,20 @@ def bench(
         fail_input(f"--workers {workers}: must be 0 (every core) or more")
     if out.exists() and not out.is_dir():
         fail_input(f"--out {out}: exists and is not a folder")
-    known = _known_planners()
-    unknown = [p for p in planners if p not in known]
-    if unknown:
-        fail_input(f"unknown planner {unknown[0]!r} (valid: {', '.join(known) or 'none registered'})")
+    check_planners(planners)
     planners = list(dict.fromkeys(planners))
-    try:
-        cfg = load_config(config, overrides)
-        bench_cases = collect_cases(cases)
-    except InputError as e:
-        fail_input(str(e))
+    cfg = setup(verbose, config, overrides)
+    bench_cases = collect_cases(cases)
     if time_limit is None:  # the config's bound on a planning run, if it has one: the kill follows it
         time_limit = getattr(getattr(cfg, "planning", None), "time_limit_s", None)
     options = BenchOptions(tuple(planners), trials, seed, workers, budget, time_limit, hard_limit)
+    runtime_env = _runtime_env(ray_runtime_env)
     try:
-        runtime_env = _runtime_env(ray_runtime_env)
-        rows = _run(bench_cases, options, cfg, out, ray_address, runtime_env, resume is not None)
-    except InputError as e:
-        fail_input(str(e))
+        with interrupt_on_signals((signal.SIGTERM,)):  # rows kept and runs killed as on Ctrl-C
+            rows = _run(bench_cases, options, cfg, out, ray_address, runtime_env, resume is not None)
     except KeyboardInterrupt as e:
         stderr.print(f"stopped: the finished runs are in {out / 'runs.csv'}; go on with --resume {out}")
-        raise typer.Exit(128 + getattr(e, "signum", signal.SIGINT))
+        raise typer.Exit(128 + (signal.Signals[str(e)] if isinstance(e, Terminated) else signal.SIGINT))
     except RuntimeError as e:  # BenchStalled
         stderr.print(f"[bold red]STOPPED[/] {e}; the finished runs are in {out / 'runs.csv'}")
         raise typer.Exit(EXIT_FAILED)
@@ -190,39 +172,8 @@ def _runtime_env(text: str | None) -> dict | None:
     return doc
 
 
-class _Terminated(KeyboardInterrupt):
-    """SIGTERM, raised where Ctrl-C would be, so that it stops the runs the same way."""
-
-    def __init__(self, signum: int):
-        super().__init__(signum)
-        self.signum = signum
-
-
-@contextlib.contextmanager
-def _sigterm_as_interrupt():
-    """SIGTERM stops the runs as Ctrl-C does (rows kept, runs killed), not the process bare."""
-
-    def stop(signum, frame):  # noqa: ARG001
-        raise _Terminated(signum)
-
-    try:
-        before = signal.signal(signal.SIGTERM, stop)
-    except ValueError:  # not the main thread: leave SIGTERM as it is
-        yield
-        return
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGTERM, before)
-
-
 def _run(cases, options, cfg, out: Path, ray_address: str | None, runtime_env: dict | None, resume: bool):
     """The runs, locally one after another or as Ray tasks, under a progress bar on stderr."""
-    with _sigterm_as_interrupt():
-        return _run_all(cases, options, cfg, out, ray_address, runtime_env, resume)
-
-
-def _run_all(cases, options, cfg, out: Path, ray_address: str | None, runtime_env: dict | None, resume: bool):
     from remp_robot.bench.runner import jobs, read_runs, run_bench
 
     total = len(jobs(cases, options))

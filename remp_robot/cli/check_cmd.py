@@ -6,27 +6,26 @@ from typing import Optional
 
 import typer
 
-from remp_robot.cli.common import EXIT_FAILED, EXIT_OK, emit, fail_input
+from remp_robot.cli.common import EXIT_FAILED, EXIT_OK, emit, guard
 from remp_robot.cli.main import app
-from remp_robot.errors import InputError, PlanFormatError, SceneFormatError
+from remp_robot.cli.options import Json
+from remp_robot.errors import PlanFormatError, SceneFormatError
 from remp_robot.geometry.plan_check import check_plan
 from remp_robot.geometry.scene_rules import scene_rule_breaks
 from remp_robot.model.io import plan_from_dict, read_json, scene_from_dict
 
 
 @app.command("check")
+@guard
 def check(
     scene_path: Path = typer.Argument(..., metavar="SCENE", help="remp-scene/1 file"),
     plan_path: Optional[Path] = typer.Argument(None, metavar="PLAN", help="remp-plan/1 file"),
-    as_json: bool = typer.Option(False, "--json", help="print one JSON object"),
+    as_json: Json = False,
 ):
     """Validate a case, and a plan against it (the rules of formats.md)."""
-    # A file that cannot be read as JSON is bad input (exit 2); a document that breaks a
-    # rule of the format is the verdict this command exists for (valid: false, exit 1).
-    try:
-        doc = read_json(scene_path, SceneFormatError)
-    except SceneFormatError as e:
-        fail_input(str(e))
+    # A file that cannot be read as JSON is bad input (exit 2, by @guard); a document that
+    # breaks a rule of the format is the verdict this command exists for (valid: false, exit 1).
+    doc = read_json(scene_path, SceneFormatError)
     try:
         scene = scene_from_dict(doc, str(scene_path))
         errors = [f"scene: {e}" for e in scene_rule_breaks(scene)]
@@ -34,10 +33,7 @@ def check(
         scene, errors = None, [f"scene: {e}"]
     reached = None
     if plan_path is not None:
-        try:
-            plan_doc = read_json(plan_path, PlanFormatError)
-        except InputError as e:
-            fail_input(str(e))
+        plan_doc = read_json(plan_path, PlanFormatError)
         try:
             plan = plan_from_dict(plan_doc, str(plan_path))
         except PlanFormatError as e:

@@ -52,6 +52,16 @@ def setup_logging(verbose: int) -> None:
                         format="%(levelname)s %(name)s: %(message)s")
 
 
+def check_planners(names) -> None:
+    """Exit 2 naming the valid planners when a name is none of them."""
+    from remp_robot.planning.api import planner_names
+
+    known = planner_names()
+    for name in names:
+        if name not in known:
+            fail_input(f"unknown planner {name!r} (valid: {', '.join(known) or 'none registered'})")
+
+
 def guard(fn):
     """Turn :class:`InputError` raised inside a verb into exit code 2 with one line."""
     import functools

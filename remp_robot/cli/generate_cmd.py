@@ -10,6 +10,7 @@ from rich.progress import Progress, TextColumn
 
 from remp_robot.cli.common import EXIT_FAILED, EXIT_OK, emit, fail_input, guard, setup_logging, stderr
 from remp_robot.cli.main import app
+from remp_robot.cli.options import Json, Verbose
 from remp_robot.model.files import ensure_dir
 
 _RANGE = re.compile(r"^\s*(\d+)\s*(?:\.\.\s*(\d+)\s*)?$")
@@ -41,8 +42,8 @@ def generate(
                                         help="share of push-only objects (rounded per case)"),
     coverage: str = typer.Option("0.15..0.30", "--coverage", metavar="LO..HI",
                                  help="total footprint area / table area, drawn per case"),
-    as_json: bool = typer.Option(False, "--json", help="print one JSON object"),
-    verbose: int = typer.Option(0, "--verbose", "-v", count=True, help="more logging on stderr"),
+    as_json: Json = False,
+    verbose: Verbose = 0,
 ):
     """Random feasible cases like the paper's (witness solutions go to DIR/witness/).
 

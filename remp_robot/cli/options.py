@@ -45,7 +45,6 @@ BackendOpt = Annotated[Backend, typer.Option("--backend", help="sim (the PyBulle
 Scene = Annotated[Optional[Path], typer.Option("--scene", help="sim: the case that sets the table")]
 RobotIp = Annotated[Optional[str], typer.Option("--robot-ip", help="ur: the robot's address (else ur.host)")]
 Yes = Annotated[bool, typer.Option("--yes", help="ur: start moving without the confirmation prompt")]
-Out = Annotated[Path, typer.Option("--out", help="the file to write")]
 SaveDir = Annotated[Optional[Path], typer.Option("--save-dir", help="keep the frames and poses here")]
 FromDir = Annotated[Optional[Path], typer.Option("--from-dir", help="use a saved data folder (no robot)")]
 Session = Annotated[Path, typer.Argument(metavar="SESSION", help="a session folder (or its session.mcap)")]

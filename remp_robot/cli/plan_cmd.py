@@ -2,18 +2,18 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import List, Optional
+from typing import Optional
 
 import typer
 
-from remp_robot.cli.common import EXIT_FAILED, EXIT_OK, emit, fail_input, guard, setup_logging
+from remp_robot.cli.common import EXIT_FAILED, EXIT_OK, check_planners, emit, guard
 from remp_robot.cli.main import app
-from remp_robot.config import load_config
+from remp_robot.cli.options import Budget, ConfigFile, Json, Overrides, Seed, Verbose, Workers, setup
 from remp_robot.geometry.plan_check import check_plan
 from remp_robot.geometry.scene_rules import load_scene
 from remp_robot.model.files import ensure_file_target
 from remp_robot.model.io import plan_from_dict, plan_to_dict, write_json
-from remp_robot.planning.api import Mode, PlanOptions, plan_scene, planner_names
+from remp_robot.planning.api import Mode, PlanOptions, plan_scene
 
 
 @app.command("plan")
@@ -22,11 +22,9 @@ def plan(
     scene_path: Path = typer.Argument(..., metavar="SCENE", help="remp-scene/1 case"),
     planner: str = typer.Option("hbfs", "--planner", "-p", help="hbfs or pmmr"),
     out: Optional[Path] = typer.Option(None, "--out", "-o", help="where to write the remp-plan/1 file"),
-    seed: Optional[int] = typer.Option(None, "--seed", help="random seed (default: config seed)"),
-    workers: Optional[int] = typer.Option(None, "--workers", "-j", min=0,
-                                         help="worker processes; 0 = every core (default: planning.workers)"),
-    budget: Optional[float] = typer.Option(None, "--budget", min=0.001,
-                                           help="seconds per decision (default: planning.budget_s)"),
+    seed: Seed = None,
+    workers: Workers = None,
+    budget: Budget = None,
     mode: Mode = typer.Option(Mode.RECEDING, "--mode", help="receding (one action per decision) or once"),
     max_actions: Optional[int] = typer.Option(None, "--max-actions", min=1,
                                              help="stop after this many actions (default: planning.max_actions)"),
@@ -36,25 +34,17 @@ def plan(
                                             help="PMMR tree depth D (default 2N+2; Table II: 3)"),
     no_base_reward: bool = typer.Option(False, "--no-base-reward", help="PMMR without R_b (Table II ablation)"),
     no_warm_start: bool = typer.Option(False, "--no-warm-start", help="PMMR as in the paper, without the HBFS seed"),
-    config: Optional[Path] = typer.Option(None, "--config", help="YAML config overriding the defaults"),
-    overrides: List[str] = typer.Option([], "--set", help="override a config key: section.key=value"),
+    config: ConfigFile = None,
+    overrides: Overrides = [],
     draw: Optional[Path] = typer.Option(None, "--draw", help="also draw the case and the plan to this PNG"),
-    as_json: bool = typer.Option(False, "--json", help="print one JSON object"),
-    verbose: int = typer.Option(0, "--verbose", "-v", count=True),
+    as_json: Json = False,
+    verbose: Verbose = 0,
 ):
     """Plan a rearrangement case and write the plan (remp-plan/1)."""
-    setup_logging(verbose)
-    names = planner_names()
-    if planner not in names:
-        fail_input(f"unknown planner {planner!r} (valid: {', '.join(names)})")
-    flags = list(overrides)
-    if max_depth is not None:
-        flags.append(f"pmmr.max_depth={max_depth}")
-    if no_base_reward:
-        flags.append("pmmr.base_reward=false")
-    if no_warm_start:
-        flags.append("pmmr.warm_start=none")
-    cfg = load_config(config, flags)
+    check_planners([planner])
+    flags = {f"pmmr.max_depth={max_depth}": max_depth is not None, "pmmr.base_reward=false": no_base_reward,
+             "pmmr.warm_start=none": no_warm_start}
+    cfg = setup(verbose, config, overrides, *(flag for flag, given in flags.items() if given))
     scene = load_scene(scene_path)
     for target in (out, draw):  # refuse an unwritable output before planning, not after
         if target is not None:

@@ -14,19 +14,20 @@ import typer
 
 from remp_robot.cli.common import EXIT_FAILED, EXIT_OK, emit, guard, setup_logging, stderr
 from remp_robot.cli.main import app
+from remp_robot.cli.options import Json, Session, Verbose
 
 
 @app.command("replay")
 @guard
 def replay(
-    session: Path = typer.Argument(..., metavar="SESSION", help="a session folder (or its session.mcap)"),
+    session: Session,
     config: Optional[Path] = typer.Option(None, "--config", help="YAML keys to change from the recorded config"),
     overrides: List[str] = typer.Option([], "--set", help="section.key=value on top of the recorded config"),
     no_plan: bool = typer.Option(False, "--no-plan", help="perception only; do not plan again"),
     tol_m: float = typer.Option(0.002, "--tol-m", min=0.0, help="pose differences up to this are equal (m)"),
     tol_rad: float = typer.Option(0.02, "--tol-rad", min=0.0, help="angle differences up to this are equal (rad)"),
-    as_json: bool = typer.Option(False, "--json"),
-    verbose: int = typer.Option(0, "--verbose", "-v", count=True),
+    as_json: Json = False,
+    verbose: Verbose = 0,
 ):
     """Re-run perception and planning on a recorded session; report what differs."""
     from remp_robot.session.reader import read_session
@@ -59,10 +60,10 @@ def replay(
 @app.command("report")
 @guard
 def report(
-    session: Path = typer.Argument(..., metavar="SESSION", help="a session folder (or its session.mcap)"),
+    session: Session,
     out: Path = typer.Option(..., "--out", help="folder for index.html and its PNGs"),
-    as_json: bool = typer.Option(False, "--json"),
-    verbose: int = typer.Option(0, "--verbose", "-v", count=True),
+    as_json: Json = False,
+    verbose: Verbose = 0,
 ):
     """Write an HTML page (and PNGs) of a session: views, masks, plans, timeline."""
     from remp_robot.session.reader import read_session
@@ -79,7 +80,7 @@ def report(
 @guard
 def sessions(
     root: Path = typer.Argument(Path("recordings"), metavar="[DIR]", help="where the recordings are"),
-    as_json: bool = typer.Option(False, "--json"),
+    as_json: Json = False,
 ):
     """List the recorded sessions under DIR with outcome, steps and duration."""
     from remp_robot.session.reader import list_sessions

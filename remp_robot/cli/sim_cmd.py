@@ -3,17 +3,17 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
-from typing import List, Optional
+from typing import Optional
 
 import typer
 
-from remp_robot.cli.common import EXIT_FAILED, EXIT_OK, emit, fail_input, guard, setup_logging, stderr
+from remp_robot.cli.common import EXIT_FAILED, EXIT_OK, check_planners, emit, fail_input, guard, stderr
 from remp_robot.cli.main import app
-from remp_robot.config import load_config
+from remp_robot.cli.options import Budget, ConfigFile, Json, Overrides, Planner, Seed, Verbose, Workers, setup
 from remp_robot.geometry.plan_check import check_plan
 from remp_robot.geometry.scene_rules import load_scene
 from remp_robot.model.io import read_plan, write_json
-from remp_robot.planning.api import Mode, PlanOptions, planner_names
+from remp_robot.planning.api import Mode, PlanOptions
 
 
 @app.command("sim")
@@ -21,26 +21,24 @@ from remp_robot.planning.api import Mode, PlanOptions, planner_names
 def sim(
     scene_path: Path = typer.Argument(..., metavar="SCENE", help="remp-scene/1 case"),
     plan_path: Optional[Path] = typer.Option(None, "--plan", help="execute this remp-plan/1 file"),
-    planner: Optional[str] = typer.Option(None, "--planner", "-p", help="plan and execute: hbfs or pmmr"),
+    planner: Planner = None,
     gui: bool = typer.Option(False, "--gui", help="open a PyBullet window (needs a display)"),
-    seed: Optional[int] = typer.Option(None, "--seed"),
-    workers: Optional[int] = typer.Option(None, "--workers", "-j", min=0,
-                                         help="planner workers; 0 = every core (default: planning.workers)"),
-    budget: Optional[float] = typer.Option(None, "--budget", min=0.001, help="planner seconds per decision"),
+    seed: Seed = None,
+    workers: Workers = None,
+    budget: Budget = None,
     mode: Mode = typer.Option(Mode.RECEDING, "--mode"),
     report: Optional[Path] = typer.Option(None, "--report", help="write the full run report (JSON) here"),
-    config: Optional[Path] = typer.Option(None, "--config"),
-    overrides: List[str] = typer.Option([], "--set", help="override a config key: section.key=value"),
-    as_json: bool = typer.Option(False, "--json", help="print one JSON object"),
-    verbose: int = typer.Option(0, "--verbose", "-v", count=True),
+    config: ConfigFile = None,
+    overrides: Overrides = [],
+    as_json: Json = False,
+    verbose: Verbose = 0,
 ):
     """Execute a plan in the simulated cell, or plan and execute re-reading the true state."""
-    setup_logging(verbose)
     from remp_robot.loop.truth import execute_plan, plan_and_execute
 
     if (plan_path is None) == (planner is None):
         fail_input("give exactly one of --plan PLAN or --planner hbfs|pmmr")
-    cfg = load_config(config, overrides)
+    cfg = setup(verbose, config, overrides)
     scene = load_scene(scene_path)
     quiet = as_json
 
@@ -59,8 +57,7 @@ def sim(
             fail_input(f"{plan_path}: not a valid plan for {scene_path}: {verdict.errors[0]}")
         run = execute_plan(scene, plan, cfg, gui=gui, progress=progress)
     else:
-        if planner not in planner_names():
-            fail_input(f"unknown planner {planner!r} (valid: {', '.join(planner_names())})")
+        check_planners([planner])
         opts = PlanOptions(seed=cfg.seed if seed is None else seed, workers=workers, budget_s=budget, mode=mode)
         run = plan_and_execute(scene, planner, cfg, opts, gui=gui, progress=progress)
     doc = run.to_dict()
