@@ -7,12 +7,22 @@ it to just above the table, release, back up.  A push: over the object, down, gr
 drag along the planned waypoints at table height in one blended move, release, up.
 Moves that hold an object stop the moment the grip is lost.  Every command and its
 result is kept in the action's report, in order, exactly as sent.
+
+Where the cups go: the grasps that fit the object's top face (:func:`choose_grasps` on
+its measured outline where the caller gives one -- a perceived object's dense contour,
+not the simplified polygon whose chords cut up to the simplification tolerance into the
+face --, else on its polygon), the best first.  When the cups do not seal, the next
+action on that object uses the next of them (another spot, not the same press again);
+when every one has failed the action is refused without a command.  Where nothing fits
+with :data:`~remp_robot.geometry.grasp.MIN_CLEARANCE_M`, grasps with
+:data:`TIGHT_CLEARANCE_M` are tried.
 """
 from __future__ import annotations
 
 import logging
 import math
 from dataclasses import dataclass, field
+from typing import Mapping
 
 import numpy as np
 
@@ -20,7 +30,7 @@ from remp_robot.backends.commands import CommandResult, MoveJoints, MoveLinear, 
 from remp_robot.backends.interfaces import Gripper, Robot
 from remp_robot.config import Config
 from remp_robot.geometry.footprint import place_vertices
-from remp_robot.geometry.grasp import Grasp, choose_grasp
+from remp_robot.geometry.grasp import Grasp, choose_grasps
 from remp_robot.model.plan import Action
 from remp_robot.model.pose import angle_diff, wrap_angle
 from remp_robot.model.scene import Primitive, Scene
@@ -29,6 +39,8 @@ from remp_robot.model.transform import T_to_pose6, make_T, pose6_to_T, rot_x, ro
 log = logging.getLogger(__name__)
 
 PLACE_DROP_M = 0.001  # a placed object is released this far above the table
+GRASPS_PER_OBJECT = 4  # distinct grasps tried on one object, one after each failed seal
+TIGHT_CLEARANCE_M = 0.001  # cup rim to edge, only where nothing fits with the usual clearance
 
 
 @dataclass
@@ -42,6 +54,7 @@ class ActionReport:
     message: str = ""
     robot_time_s: float = 0.0
     commands: list[tuple[dict, dict]] = field(default_factory=list)
+    grasp: int | None = None  # which of the object's grasps the cups were put on (None: none tried)
 
     @property
     def ok(self) -> bool:
@@ -63,9 +76,13 @@ class ActionExecutor:
 
     ``T_workspace_in_base`` comes from the table calibration (``cell.workspace_in_base``);
     speeds, heights and vacuum from the config (``robot_time``, ``gripper``).
+    ``outlines``: per object id, the measured outline of its top face in the object
+    frame (a perceived object's dense contour); the grasps are fitted to it instead of
+    the scene's polygon.
     """
 
-    def __init__(self, robot: Robot, gripper: Gripper, scene: Scene, cfg: Config):
+    def __init__(self, robot: Robot, gripper: Gripper, scene: Scene, cfg: Config,
+                 outlines: Mapping[str, np.ndarray] | None = None):
         self.robot = robot
         self.gripper = gripper
         self.scene = scene
@@ -73,13 +90,28 @@ class ActionExecutor:
         self.T_ws_in_base = xyzyaw_to_T(*cfg.cell.workspace_in_base)
         self.heights = {o.id: o.height for o in scene.objects}
         self.tallest = max(self.heights.values()) if self.heights else 0.0
-        g = cfg.gripper
-        self._grasps: dict[str, Grasp] = {}
-        for o in scene.objects:
-            grasp = choose_grasp(o.polygon, g.cup_spacing_m, g.cup_radius_m, both_cups=g.require_both_cups)
-            if grasp is not None:
-                self._grasps[o.id] = grasp
+        outlines = outlines or {}
+        self._grasps: dict[str, list[Grasp]] = {o.id: self._fit(outlines.get(o.id, o.polygon)) for o in scene.objects}
+        self._failed_seals: dict[str, int] = {o.id: 0 for o in scene.objects}
         self.travel_z = self.tallest + cfg.robot_time.lift_clearance_m
+
+    def _fit(self, outline: np.ndarray) -> list[Grasp]:
+        g = self.cfg.gripper
+        for clearance in (None, TIGHT_CLEARANCE_M):
+            kw = {} if clearance is None else {"min_clearance": clearance}
+            found = choose_grasps(outline, g.cup_spacing_m, g.cup_radius_m, GRASPS_PER_OBJECT,
+                                  both_cups=g.require_both_cups, **kw)
+            if found:
+                return found
+        return []
+
+    def grasps(self, object_id: str) -> list[Grasp]:
+        """The object's grasps, best first (the ones to try, in order)."""
+        return list(self._grasps[object_id])
+
+    def grasp_index(self, object_id: str) -> int:
+        """Which grasp the next action on the object uses (the number of failed seals on it)."""
+        return self._failed_seals[object_id]
 
     # --- poses ---------------------------------------------------------------------------
     def tcp_pose(self, xy, z: float, yaw: float) -> tuple[float, ...]:
@@ -89,7 +121,7 @@ class ActionExecutor:
 
     def grasp_point(self, object_id: str, pose) -> tuple[np.ndarray, float]:
         """Workspace xy of the cups' centre and the cup-axis yaw for the object at ``pose``."""
-        g = self._grasps[object_id]
+        g = self._grasps[object_id][self._failed_seals[object_id]]
         return place_vertices(np.array([[g.x, g.y]]), pose)[0], float(pose[2] + g.phi)
 
     def _yaw_family(self, yaw0: float, turn: float) -> float:
@@ -112,8 +144,20 @@ class ActionExecutor:
         report.commands.append((cmd.to_dict(), res.to_dict()))
         report.robot_time_s += res.duration_s
         if not res.ok:
+            if isinstance(cmd, VacuumCommand) and cmd.on and res.status is Status.NO_GRIP:
+                self._seal_failed(report)
             raise _Failed(res)
         return res
+
+    def _seal_failed(self, report: ActionReport) -> None:
+        """The cups are on the face and did not seal: the next try goes to the next grasp."""
+        oid = report.object_id
+        g = self._grasps[oid][self._failed_seals[oid]]
+        self._failed_seals[oid] += 1
+        left = len(self._grasps[oid]) - self._failed_seals[oid]
+        log.info("%s: the cups did not seal at grasp %d (x=%.1f mm, y=%.1f mm, %.0f deg in its frame); %s",
+                 oid, report.grasp, g.x * 1e3, g.y * 1e3, math.degrees(g.phi),
+                 f"the next try uses grasp {report.grasp + 1}" if left else "no other grasp fits its top face")
 
     def _up_to(self, report: ActionReport, z: float) -> None:
         tcp = self.robot.state().tcp_pose_in_base
@@ -125,10 +169,17 @@ class ActionExecutor:
 
     def execute(self, action: Action, index: int = 0) -> ActionReport:
         report = ActionReport(index, action.object_id, action.primitive.value, Status.OK)
-        if action.object_id not in self._grasps:
+        oid = action.object_id
+        tried, fits = self._failed_seals[oid], len(self._grasps[oid])
+        if not fits:
             report.status = Status.NO_GRIP
-            report.message = f"{action.object_id}: the two cups do not fit on its top face"
+            report.message = f"{oid}: the two cups do not fit on its top face"
             return report
+        if tried >= fits:
+            report.status = Status.NO_GRIP
+            report.message = f"{oid}: the cups did not seal at any of the {fits} grasps that fit its top face"
+            return report
+        report.grasp = tried
         try:
             self.primitives[action.primitive](self, action, report)
         except _Failed as f:

@@ -5,6 +5,10 @@ A grasp is a centre point and a cup-axis angle in the object's frame.  Both cup 
 clearance; among the grasps that fit, the one nearest the footprint's centroid wins
 (least torque when dragging), then the one with the most clearance.  Vectorised over
 candidate centres and angles.
+
+:func:`grasp_candidates` ranks every grasp that fits; :func:`choose_grasps` keeps the
+best few that put the cups on clearly different spots (another try after a cup did not
+seal must not press on the same spot again); :func:`choose_grasp` is the best one.
 """
 from __future__ import annotations
 
@@ -14,6 +18,9 @@ from dataclasses import dataclass
 import numpy as np
 import shapely
 from shapely.geometry import Polygon
+
+MIN_CLEARANCE_M = 0.002  # cup rim to footprint edge: pose error of perception and arm
+ALTERNATIVE_SEPARATION_M = 0.003  # an alternative grasp moves a cup at least this far
 
 
 @dataclass(frozen=True)
@@ -32,11 +39,25 @@ class Grasp:
         c = np.array([self.x, self.y])
         return np.stack([c + d, c - d])
 
+    def cup_shift(self, other: Grasp, spacing: float) -> float:
+        """How far the cups move from this grasp to ``other``: the larger of the two cup
+        displacements, with the cups paired the way that moves them least (the cups are
+        interchangeable)."""
+        a, b = self.cups(spacing), other.cups(spacing)
+        straight = np.linalg.norm(a - b, axis=1).max()
+        swapped = np.linalg.norm(a - b[::-1], axis=1).max()
+        return float(min(straight, swapped))
 
-def choose_grasp(polygon: np.ndarray, spacing: float, radius: float, min_clearance: float = 0.002,
-                 both_cups: bool = True) -> Grasp | None:
-    """The best grasp of footprint ``polygon`` ``(V, 2)``, or ``None`` when none fits."""
+
+def grasp_candidates(polygon: np.ndarray, spacing: float, radius: float, min_clearance: float = MIN_CLEARANCE_M,
+                     both_cups: bool = True) -> list[Grasp]:
+    """Every grasp of footprint ``polygon`` ``(V, 2)`` that fits, best first (nearest the
+    centroid, then widest); ``[]`` when none fits."""
     poly = Polygon(np.asarray(polygon, dtype=float))
+    if not poly.is_valid:
+        poly = poly.buffer(0)
+    if poly.is_empty or poly.geom_type != "Polygon":
+        return []
     boundary = poly.exterior
     centroid = np.array(poly.centroid.coords[0])
     minx, miny, maxx, maxy = poly.bounds
@@ -58,8 +79,31 @@ def choose_grasp(polygon: np.ndarray, spacing: float, radius: float, min_clearan
     clearance = np.where(ins.all(axis=0), dist.min(axis=0) - radius, -np.inf)
     ok = clearance >= min_clearance
     if not ok.any():
-        return None
+        return []
     off = np.linalg.norm(centres - centroid, axis=1)[:, None] * np.ones((1, len(phis)))
     score = np.where(ok, off - 1e-3 * clearance, np.inf)  # nearest the centroid, then widest
-    i, j = np.unravel_index(int(np.argmin(score)), score.shape)
-    return Grasp(float(centres[i, 0]), float(centres[i, 1]), float(phis[j]), float(clearance[i, j]))
+    ii, jj = np.nonzero(ok)
+    order = np.argsort(score[ii, jj], kind="stable")
+    return [Grasp(float(centres[i, 0]), float(centres[i, 1]), float(phis[j]), float(clearance[i, j]))
+            for i, j in zip(ii[order], jj[order])]
+
+
+def choose_grasps(polygon: np.ndarray, spacing: float, radius: float, n: int = 4,
+                  min_clearance: float = MIN_CLEARANCE_M, both_cups: bool = True,
+                  separation_m: float = ALTERNATIVE_SEPARATION_M) -> list[Grasp]:
+    """Up to ``n`` grasps, best first, each moving a cup at least ``separation_m`` from
+    every earlier one (:meth:`Grasp.cup_shift`); fewer where the face has no room for more."""
+    out: list[Grasp] = []
+    for g in grasp_candidates(polygon, spacing, radius, min_clearance, both_cups):
+        if all(g.cup_shift(h, spacing) >= separation_m for h in out):
+            out.append(g)
+            if len(out) == n:
+                break
+    return out
+
+
+def choose_grasp(polygon: np.ndarray, spacing: float, radius: float, min_clearance: float = MIN_CLEARANCE_M,
+                 both_cups: bool = True) -> Grasp | None:
+    """The best grasp of footprint ``polygon`` ``(V, 2)``, or ``None`` when none fits."""
+    found = grasp_candidates(polygon, spacing, radius, min_clearance, both_cups)
+    return found[0] if found else None

@@ -4,7 +4,9 @@ Each step (:func:`run_loop`)::
 
     observe -> errors against the goal -> done? -> snap what is within tolerance onto its
     goal -> does the rest of the plan still fit? (else plan, with the step's seed) ->
-    execute one action -> a lost or missed grip means planning again, another failure stops
+    execute one action -> a lost or missed grip means planning again (the executor puts
+    the cups elsewhere after a seal that failed), another failure stops; so does the
+    ``max_grasp_failures``-th failed grip in a row on one object
 
 Every loop of the project is this function with an observer and an executor:
 
@@ -43,6 +45,7 @@ from remp_robot.model.scene import Scene
 log = logging.getLogger(__name__)
 
 GRIP_FAILURES = (Status.NO_GRIP, Status.GRIP_LOST)  # plan again from what is seen; anything else stops
+MAX_GRASP_FAILURES = 3  # failed grips in a row on one object before the loop gives up on it
 
 
 # --- when the table counts as done, the state to plan from, the kept-plan rule ------------------
@@ -200,12 +203,19 @@ class LoopResult:
         }
 
 
+def _describe(scene: Scene, object_id: str) -> str:
+    o = scene.objects[scene.index(object_id)]
+    return f"{object_id} ({o.label})" if o.label else object_id
+
+
 def run_loop(observer: Observer, make_executor: Callable[[Scene], Executor], planner: Planner, cfg: Config, *,
              seed: int, max_actions: int, on_step: Iterable[Callable[[LoopStep], None]] = (),
-             dry_run: bool = False) -> LoopResult:
+             dry_run: bool = False, max_grasp_failures: int = MAX_GRASP_FAILURES) -> LoopResult:
     """Run the loop until every object is within the execution tolerance of its goal, at
     most ``max_actions`` actions.  ``dry_run``: plan once and send the whole plan to the
-    executor (a recording cell), then stop."""
+    executor (a recording cell), then stop.  ``max_grasp_failures``: after that many
+    failed grips in a row on the same object (no seal, or the grip lost) the loop stops
+    and names the object."""
     callbacks = [c for c in on_step if c is not None]
     result = LoopResult(None)
     try:
@@ -218,6 +228,7 @@ def run_loop(observer: Observer, make_executor: Callable[[Scene], Executor], pla
     model = CollisionModel(scene, Rules.formats())
     pending: list[Action] = []
     expected = scene.start_state
+    grip_failures: dict[str, int] = {}  # failed grips in a row, per object
 
     def emit(step: LoopStep) -> None:
         for c in callbacks:
@@ -277,11 +288,22 @@ def run_loop(observer: Observer, make_executor: Callable[[Scene], Executor], pla
             break
         step.timings_s["act_s"] = time.perf_counter() - tic
         emit(step)
-        if not step.report.ok:
-            pending = []
-            if step.report.status not in GRIP_FAILURES:
-                result.stopped = f"action {k} failed: {step.report.message}"
-                break
+        oid = step.action.object_id
+        if step.report.ok:
+            grip_failures.pop(oid, None)
+            continue
+        pending = []
+        if step.report.status not in GRIP_FAILURES:
+            result.stopped = f"action {k} failed: {step.report.message}"
+            break
+        if step.report.status is Status.NO_GRIP:
+            expected = obs.state.copy()  # never held: it is still where it was seen
+        grip_failures[oid] = grip_failures.get(oid, 0) + 1
+        if grip_failures[oid] >= max_grasp_failures:
+            result.stopped = (f"{_describe(scene, oid)} could not be gripped: {grip_failures[oid]} failed grips in "
+                              f"a row, the last at action {k}: {step.report.message or step.report.status.value}")
+            log.warning("stopping: %s", result.stopped)
+            break
     if result.actions and cfg.robot_time.return_home:
         home = executor.go_home()
         if home is not None and not home.ok:

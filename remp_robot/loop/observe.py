@@ -152,6 +152,12 @@ class CameraObserver:
             raise LoopError(f"lost track of the objects: {e}") from None
         return tr.poses()
 
+    def top_outlines(self) -> dict[str, np.ndarray]:
+        """Per case object, its top face's measured outline in its frame (the dense
+        contour of the first look): where the cups go is fitted to it, not to the
+        simplified polygon, whose chords lie inside the face."""
+        return {f"o{i}": np.asarray(o.outline_local, float) for i, o in enumerate(self.known)}
+
 
 def run_on_cell(cell, cfg: Config, goal_view: OrthoView, *, declared: Scene | None = None, name: str = "run",
                 seed: int = 0, recorder=None, progress: Callable | None = None):
@@ -170,7 +176,8 @@ def run_on_cell(cell, cfg: Config, goal_view: OrthoView, *, declared: Scene | No
                               declared, name)
     with interrupt_on_signals():
         try:
-            result = run_loop(observer, lambda scene: ActionExecutor(cell.robot, cell.gripper, scene, cfg),
+            result = run_loop(observer, lambda scene: ActionExecutor(cell.robot, cell.gripper, scene, cfg,
+                                                                     observer.top_outlines()),
                               planner_for(cfg), cfg, seed=seed, max_actions=cfg.planning.max_actions,
                               on_step=[recorder.on_step if recorder else None, progress], dry_run=cell.dry_run)
         except KeyboardInterrupt as e:

@@ -79,3 +79,69 @@ def test_an_object_the_cups_do_not_fit_is_refused_before_any_command():
     report = ActionExecutor(robot, gripper, tiny, Config()).execute(
         Action("pin", Primitive.PICK_PLACE, np.array([[0.2, 0.2, 0.0], [0.3, 0.2, 0.0]])))
     assert report.status is Status.NO_GRIP and report.commands == [] and robot.commands == []
+
+
+class _SealsOnTry(DryRunGripper):
+    """The cups seal from the ``n``-th vacuum-on (1-based) on; before that they do not."""
+
+    def __init__(self, n: int):
+        super().__init__()
+        self.n, self.tries = n, 0
+
+    def command(self, cmd: VacuumCommand) -> CommandResult:
+        super().command(cmd)
+        if cmd.on:
+            self.tries += 1
+            if self.tries < self.n:
+                return CommandResult(Status.NO_GRIP, 0.0, "no grip: cup(s) A do not seal on a top face")
+        return CommandResult(Status.OK, 0.0)
+
+
+def _cup_spots(robot) -> np.ndarray:
+    """The cups' two contact points (workspace xy) of the last press onto a face."""
+    T = _ws(robot.commands[2].poses[-1])
+    half = Config().gripper.cup_spacing_m / 2
+    return np.stack([T[:2, 3] + T[:2, 0] * half, T[:2, 3] - T[:2, 0] * half])
+
+
+def test_after_a_seal_that_failed_the_next_try_puts_the_cups_elsewhere():
+    gripper = _SealsOnTry(2)
+    robot, gripper, ex = _cell(gripper)
+    a = Action("box", Primitive.PICK_PLACE, np.array([SCENE.objects[0].start, SCENE.objects[0].goal]))
+    first = ex.execute(a, 0)
+    assert first.status is Status.NO_GRIP and first.grasp == 0 and ex.grasp_index("box") == 1
+    spots0 = _cup_spots(robot)
+    robot.commands.clear()
+    second = ex.execute(a, 1)
+    assert second.ok and second.grasp == 1
+    spots1 = _cup_spots(robot)
+    moved = min(np.linalg.norm(spots1 - spots0, axis=1).max(), np.linalg.norm(spots1[::-1] - spots0, axis=1).max())
+    assert moved >= 0.003  # another spot on the face, not the same press again
+    third = ex.execute(a, 2)
+    assert third.ok and third.grasp == 1  # a grasp that held is kept
+
+
+def test_when_every_grasp_has_failed_to_seal_the_action_is_refused_without_a_command():
+    robot, gripper, ex = _cell(_SealsOnTry(10 ** 6))
+    a = Action("box", Primitive.PICK_PLACE, np.array([SCENE.objects[0].start, SCENE.objects[0].goal]))
+    fits = len(ex.grasps("box"))
+    assert fits >= 2
+    assert all(ex.execute(a, k).grasp == k for k in range(fits))
+    sent = len(robot.commands)
+    last = ex.execute(a, fits)
+    assert last.status is Status.NO_GRIP and last.grasp is None and last.commands == [] and len(robot.commands) == sent
+    assert last.message == f"box: the cups did not seal at any of the {fits} grasps that fit its top face"
+
+
+def test_grasps_are_fitted_to_the_measured_outline_where_one_is_given():
+    # the simplified polygon is a little short for the cups' 60 mm span; the outline is not
+    narrow = make_scene(obj("card", rect(0.061, 0.026), [0.2, 0.2, 0.0], [0.3, 0.2, 0.0]))
+    a = Action("card", Primitive.PICK_PLACE, np.array([[0.2, 0.2, 0.0], [0.3, 0.2, 0.0]]))
+    robot, gripper = DryRunRobot(), DryRunGripper()
+    robot.connect()
+    gripper.connect()
+    assert ActionExecutor(robot, gripper, narrow, Config()).execute(a).status is Status.NO_GRIP
+    ex = ActionExecutor(robot, gripper, narrow, Config(), {"card": rect(0.066, 0.026)})
+    report = ex.execute(a)
+    assert report.ok and report.grasp == 0
+    assert abs(math.remainder(ex.grasps("card")[0].phi, math.pi)) < 1e-9  # the cups along the long side

@@ -10,7 +10,7 @@ from remp_robot.backends.commands import Status
 from remp_robot.config import Config
 from remp_robot.execution.executor import ActionReport
 from remp_robot.geometry.pose_error import goal_errors
-from remp_robot.loop.engine import Observation, Stop, run_loop, snap_to_goal, still_fits
+from remp_robot.loop.engine import MAX_GRASP_FAILURES, Observation, Stop, run_loop, snap_to_goal, still_fits
 from remp_robot.model.plan import Action, Plan
 from remp_robot.model.scene import Primitive
 
@@ -35,12 +35,14 @@ class World:
         self.executed: list[tuple[int, str]] = []
         self.plans: list[int] = []
         self.homes = 0
+        self.expected: list[np.ndarray] = []
 
     # observer
     def start(self):
         return SCENE, Observation(self.state.copy())
 
     def observe(self, index, expected):
+        self.expected.append(np.array(expected, copy=True))
         return Observation(self.state.copy())
 
     # executor
@@ -92,6 +94,30 @@ def test_a_lost_grip_means_planning_again_another_failure_stops():
     result, steps = run(world)
     assert not result.at_goal and result.stopped.startswith("action 0 failed")
     assert world.executed == [(0, "a")] and len(steps) == 1 and world.homes == 1
+
+
+def test_an_object_that_fails_to_grip_again_and_again_stops_the_loop_with_its_name():
+    n = MAX_GRASP_FAILURES
+    world = World(fail={k: Status.NO_GRIP for k in range(n)})
+    result, steps = run(world)
+    assert not result.at_goal and world.executed == [(k, "a") for k in range(n)]  # a bounded number of tries
+    assert result.stopped.startswith(f"a could not be gripped: {n} failed grips in a row, the last at action {n - 1}")
+    assert world.plans == [7 + k for k in range(n)]  # each failure: a new look and a new plan
+    assert world.homes == 1 and len(steps) == n
+    # a cup that did not seal moved nothing: the next look expects the object where it was
+    assert all(np.allclose(e, SCENE.start_state) for e in world.expected)
+
+
+def test_grip_failures_count_per_object_and_a_grip_that_holds_resets_them():
+    n = MAX_GRASP_FAILURES
+    # a fails n - 1 times, then holds; b fails n - 1 times too: no object reached the bound
+    world = World(fail={**{k: Status.NO_GRIP for k in range(n - 1)}, n: Status.GRIP_LOST})
+    result, _ = run(world)
+    assert result.at_goal, result.stopped
+    assert [oid for _, oid in world.executed] == ["a"] * n + ["b"] * 2
+    world = World(fail={0: Status.NO_GRIP, 1: Status.GRIP_LOST})
+    result, _ = run(world, max_grasp_failures=2)  # a lost grip counts as a failed grip
+    assert result.stopped.startswith("a could not be gripped: 2 failed grips") and world.executed == [(0, "a"), (1, "a")]
 
 
 def test_a_dry_run_sends_the_whole_first_plan_and_stops():

@@ -46,3 +46,22 @@ def test_a_cut_recording_replays_to_its_end(sample):
     sample.steps = sample.steps[:3]
     out = replay_session(sample, plan=False)
     assert out.ok and out.steps == 3
+
+
+def test_later_looks_are_tracked_by_the_live_loops_observer(sample, monkeypatch):
+    """Replay observes a recorded frame as the loop does: the first look makes the case,
+    every later one goes through ``perception.tracking.observe_known`` (the known
+    outlines searched for near where the engine expects them), not a re-association."""
+    import remp_robot.loop.observe as observe
+
+    calls: list[np.ndarray] = []
+
+    def counted(known, view, expected, cfg, names=None):
+        calls.append(np.array(expected, copy=True))
+        return real(known, view, expected, cfg, names=names)
+
+    real = observe.observe_known
+    monkeypatch.setattr(observe, "observe_known", counted)
+    out = replay_session(sample, plan=False)
+    assert out.ok, [d.to_json() for d in out.differences]
+    assert len(calls) == len(sample.steps) - 1 and all(len(e) == len(sample.steps[0].object_ids) for e in calls)
