@@ -132,10 +132,6 @@ class LocalRayHead:
         """The session (and pid) of ``ray start``: every process of the head is in it."""
         return self._proc.pid if self._proc is not None else 0
 
-    def processes(self) -> list[procs.Proc]:
-        """What of the head's session is alive (GCS, raylet, agents, workers)."""
-        return procs.members(self._proc.pid) if self._proc is not None else []
-
     def stop(self) -> None:
         """SIGTERM to ``ray start``, bounded wait, then SIGKILL to the rest of its session."""
         if self._proc is None:

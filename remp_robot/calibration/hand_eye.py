@@ -24,7 +24,7 @@ from __future__ import annotations
 import json
 import logging
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Sequence
 
@@ -170,18 +170,11 @@ class HandEyeResult:
     methods: dict[str, MethodResult]
     views_used: list[str]
     views_rejected: dict[str, str]
-    T_flange_in_base: list[np.ndarray] = field(repr=False, default_factory=list)
-    T_board_in_camera: list[np.ndarray] = field(repr=False, default_factory=list)
     reprojection_px: float = math.nan
 
     @property
     def camera_in_flange(self) -> list[float]:
         return [float(v) for v in T_to_pose6(self.best.T_camera_in_flange)]
-
-    def board_in_base(self) -> list[np.ndarray]:
-        """The board's pose in the base frame as each view sees it (by the result)."""
-        X = self.best.T_camera_in_flange
-        return [F @ X @ C for F, C in zip(self.T_flange_in_base, self.T_board_in_camera)]
 
 
 def detect_views(data: HandEyeData) -> tuple[list[tuple[View, BoardPose]], dict[str, str]]:
@@ -239,7 +232,7 @@ def solve(data: HandEyeData, methods: Sequence[str] = METHODS) -> HandEyeResult:
                                 "; ".join(f"{r.method}: {r.error}" for r in results.values()))
     best = min(ok, key=lambda r: (r.residual_m, r.residual_rad))
     reproj = float(np.mean([bp.reprojection_px for _, bp in good]))
-    return HandEyeResult(best, results, [v.name for v, _ in good], rejected, F, C, reproj)
+    return HandEyeResult(best, results, [v.name for v, _ in good], rejected, reproj)
 
 
 def pose_error(T_a: np.ndarray, T_b: np.ndarray) -> tuple[float, float]:

@@ -28,22 +28,15 @@ def fail_input(message: str) -> NoReturn:
 
 
 def emit(payload: dict[str, Any], as_json: bool, human: str | None = None) -> None:
-    """Print the command's result: one JSON object on stdout, or a human summary."""
+    """Print the command's result: one JSON object on stdout (numpy values as numbers and
+    lists, anything else JSON has no type for as its text), or a human summary."""
+    from remp_robot.model.jsonable import jsonable
+
     if as_json:
-        sys.stdout.write(json.dumps(payload, default=_default) + "\n")
+        sys.stdout.write(json.dumps(jsonable(payload), default=str) + "\n")
         sys.stdout.flush()
     elif human is not None:
         print(human)
-
-
-def _default(o: Any):
-    import numpy as np
-
-    if isinstance(o, np.generic):
-        return o.item()
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    return str(o)
 
 
 def setup_logging(verbose: int) -> None:

@@ -48,10 +48,3 @@ class Plan:
     def n_actions(self) -> int:
         return len(self.actions)
 
-    def final_state(self, start_state: np.ndarray, ids: list[str]) -> np.ndarray:
-        """The state reached from ``start_state`` by applying every action."""
-        state = np.array(start_state, dtype=float, copy=True)
-        index = {oid: i for i, oid in enumerate(ids)}
-        for a in self.actions:
-            state[index[a.object_id]] = a.end
-        return state

@@ -35,7 +35,6 @@ from scipy.sparse.csgraph import connected_components
 from shapely import affinity
 
 from remp_robot.geometry.collision import CollisionModel
-from remp_robot.geometry.footprint import place_polygons
 
 RES_M = 0.005  # cell size
 BINS = 36  # heading bins (10 deg)

@@ -37,9 +37,7 @@ import numpy as np
 import shapely
 
 from remp_robot.config import Config
-from remp_robot.geometry.footprint import place_polygons
 from remp_robot.model.plan import Action, Plan
-from remp_robot.model.pose import interpolate_segment
 from remp_robot.model.scene import Scene
 from remp_robot.planning.api import PlanOptions, RunSettings, register, run_settings
 from remp_robot.planning.context import PlanningContext, draw_seed

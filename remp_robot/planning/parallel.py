@@ -3,9 +3,9 @@
 OMPL objects cannot cross processes, so every worker builds the context once and runs
 jobs ``fn(ctx, *args)`` sent to it over its own pipe.
 
-* :class:`JobPool`: asynchronous jobs returning futures (PMMR's simulations).
-* :class:`DecisionPool`: one decision function run once per seed, all in parallel
-  (HBFS's parallel searches); every call gets its own child ``SeedSequence``, so no two
+* :class:`JobPool`: asynchronous jobs returning futures (PMMR's simulations), and
+  :func:`decide_all`: one decision function run once per seed, all in parallel (HBFS's
+  parallel searches); every call gets its own child ``SeedSequence``, so no two
   searches share a seed.
 
 With one worker everything runs in-process (no pool), which keeps ``--workers 1``
@@ -435,16 +435,3 @@ def decide_all(pool: JobPool, fn: Callable, state: np.ndarray, seeds: list[np.ra
             log.error("a search worker failed (%s: %s); its answer is dropped", type(e).__name__, e)
             out.append([])
     return out
-
-
-class DecisionPool(JobPool):
-    """``decide(state, seeds, deadline)`` → one answer per worker (failed workers give ``[]``)."""
-
-    def __init__(self, fn: Callable, scene: Scene, cfg: Config, workers: int):
-        super().__init__(scene, cfg, workers)
-        self.fn = fn
-
-    def decide(self, state: np.ndarray, seeds: list[np.random.SeedSequence], deadline: float,
-               **kwargs) -> list:
-        return decide_all(self, self.fn, state, seeds, deadline, **kwargs)
-

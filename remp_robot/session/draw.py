@@ -145,10 +145,10 @@ def draw_action(ax, scene, object_id: str, primitive: str, path: np.ndarray, num
                 bbox=dict(boxstyle="circle,pad=0.2", fc=color, ec="none", alpha=alpha))
 
 
-def draw_plan(ax, scene, plan, first_only: bool = False) -> None:
-    """Every action of ``plan`` numbered from 1 (the first one emphasised)."""
-    for k, a in enumerate(plan.actions[:1] if first_only else plan.actions):
-        draw_action(ax, scene, a.object_id, a.primitive.value, a.path, number=k + 1, emphasis=(k == 0))
+def draw_plan(ax, scene, plan, emphasis_all: bool = False) -> None:
+    """Every action of ``plan`` numbered from 1 (the first one emphasised, or all of them)."""
+    for k, a in enumerate(plan.actions):
+        draw_action(ax, scene, a.object_id, a.primitive.value, a.path, number=k + 1, emphasis=emphasis_all or k == 0)
 
 
 def legend(ax, loc: str = "upper right") -> None:
@@ -172,16 +172,6 @@ def save(fig, path: str | Path, dpi: int = 110) -> Path:
     return path
 
 
-def scene_figure(scene, out: str | Path, state: np.ndarray | None = None, title: str | None = None) -> Path:
-    """A case: footprints at ``state`` (default the start) and the goals dashed."""
-    w, d = scene.workspace.width, scene.workspace.depth
-    fig, ax = plt.subplots(figsize=(6.0, 6.0 * d / w + 0.6))
-    setup_table(ax, w, d, title or f"{scene.name}: start (filled) and goal (dashed)")
-    draw_scene_state(ax, scene, state)
-    legend(ax)
-    return save(fig, out)
-
-
 def plan_figure(scene, plan, out: str | Path, title: str | None = None) -> Path:
     """A case and a plan (``remp-robot plan --draw``): start footprints, goals dashed,
     actions numbered in order (pick-n-place arrows, push paths)."""
@@ -190,8 +180,7 @@ def plan_figure(scene, plan, out: str | Path, title: str | None = None) -> Path:
     setup_table(ax, w, d, title or f"{scene.name}: {plan.planner}, {plan.n_actions} actions"
                 + ("" if plan.solved else " (not solved)"))
     draw_scene_state(ax, scene)
-    for k, a in enumerate(plan.actions):
-        draw_action(ax, scene, a.object_id, a.primitive.value, a.path, number=k + 1, emphasis=True)
+    draw_plan(ax, scene, plan, emphasis_all=True)
     legend(ax)
     return save(fig, out)
 
