@@ -24,10 +24,15 @@ duration plus ``move_timeout_margin_s``).  Whatever ends it early, the arm is se
 comes back with a one-line message.  **The vacuum is never touched here**: an arm that
 stops holding an object keeps holding it.
 
-After a lost connection the control interface is not reused (a new ``connect()`` is
-needed, as the control script must be re-uploaded); ``state()`` reconnects the
-receive interface alone (read-only, pre-flighted, bounded by ``timeout_s``) so the
-caller can still see where the arm is.
+The real interfaces live in child processes (:mod:`.rtde_host`: ur-rtde 1.6.5 holds the
+GIL in its calls and, after a lost link, reconnects by itself in a loop), so every call
+answers within ``timeout_s`` or fails.  A lost link - a connection closed, a call that
+does not answer, or no new RTDE data for ``link_timeout_s`` (a pulled cable: ur-rtde
+itself notices only after its 2.5 s read deadline) - ends both interfaces at once (their
+processes are killed: ur-rtde's reconnect attempts end with them), and no stop is claimed
+that was not sent.  Moves are then refused until ``connect()``; ``state()`` opens a new
+receive interface alone (read-only, pre-flighted, bounded) so the caller can still see
+where the arm is, or returns the last known state with mode ``disconnected``.
 """
 from __future__ import annotations
 
@@ -43,6 +48,7 @@ import numpy as np
 
 from remp_robot.backends.commands import CommandResult, MoveJoints, MoveLinear, Status
 from remp_robot.backends.interfaces import BackendError, Robot, RobotState, Watch
+from remp_robot.backends.ur.rtde_host import HostedInterface, HostedRtdeFactory
 from remp_robot.config import URConfig
 from remp_robot.errors import ConfigError
 from remp_robot.model.transform import matrix_to_rotvec, rotvec_to_matrix
@@ -74,21 +80,37 @@ class RTDEFactory(Protocol):
     def control(self, host: str) -> Any: ...
 
 
-class URRtdeFactory:
-    """The real ur_rtde interfaces (imported on first use)."""
+URRtdeFactory = HostedRtdeFactory   # the real ur_rtde interfaces, each in a child process
 
-    def __init__(self, frequency_hz: float = -1.0):
-        self.frequency_hz = frequency_hz
+LINK_TIMEOUT_S = 1.5   # no new RTDE data for this long during a move: the link is lost (ur-rtde: 2.5 s)
 
-    def receive(self, host: str):
-        import rtde_receive
 
-        return rtde_receive.RTDEReceiveInterface(host, self.frequency_hz)
+def _discard(iface: Any) -> None:
+    """Drop an interface whose link is lost, in bounded time: a hosted one is killed (its
+    reconnects end with it); another (a test's fake) is asked to disconnect."""
+    if iface is None:
+        return
+    kill = getattr(iface, "kill", None)
+    try:
+        if callable(kill):
+            kill("the link was lost")
+        else:
+            iface.disconnect()
+    except Exception as e:  # noqa: BLE001 - dropping a dead link must not hide the real error
+        log.debug("discard: %s", e)
 
-    def control(self, host: str):
-        import rtde_control
 
-        return rtde_control.RTDEControlInterface(host, self.frequency_hz)
+def _close(iface: Any) -> None:
+    """``disconnect()`` (bounded for a hosted interface), then end its process."""
+    if iface is None:
+        return
+    try:
+        iface.disconnect()
+    except Exception as e:  # noqa: BLE001 - closing a dead link must not hide the real error
+        log.debug("disconnect: %s", e)
+    close = getattr(iface, "close", None)
+    if callable(close):
+        close()
 
 
 # --- pre-flight ---------------------------------------------------------------------------
@@ -171,9 +193,10 @@ class URRobot(Robot):
     """A :class:`Robot` on a UR e-Series controller through ur_rtde."""
 
     def __init__(self, settings: URConfig, *, tcp_length_m: float, factory: RTDEFactory | None = None,
-                 preflight: bool = True):
+                 preflight: bool = True, link_timeout_s: float = LINK_TIMEOUT_S):
         """``settings``: the config's ``ur`` section; ``tcp_length_m``: ``cell.tcp_length_m``;
-        ``preflight=False`` only for tests whose fake ``factory`` has no sockets behind it."""
+        ``preflight=False`` only for tests whose fake ``factory`` has no sockets behind it;
+        ``link_timeout_s``: no new RTDE data for this long during a move is a lost link."""
         if not settings.host:
             raise ConfigError("--backend ur needs the robot's address: --robot-ip IP or ur.host in the config")
         if not tcp_length_m > 0:
@@ -181,7 +204,8 @@ class URRobot(Robot):
         self.settings = settings
         self.tcp_length_m = float(tcp_length_m)
         self.preflight = preflight
-        self.factory = factory if factory is not None else URRtdeFactory(settings.frequency_hz)
+        self.factory = factory if factory is not None else URRtdeFactory(settings.frequency_hz, settings.timeout_s)
+        self.link_timeout_s = float(link_timeout_s)
         self._rc = None          # RTDEControlInterface
         self._rr = None          # RTDEReceiveInterface
         self._control_lost = False
@@ -190,6 +214,9 @@ class URRobot(Robot):
         self._moving = False
         self._last_state: RobotState | None = None
         self._t0 = time.monotonic()
+        self._data_ts: float | None = None     # the last RTDE timestamp seen while watching a move
+        self._data_at = 0.0                    # when it was seen (monotonic)
+        self._reopen_after = 0.0               # no read-only reconnect before this (monotonic)
 
     @property
     def where(self) -> str:
@@ -197,8 +224,11 @@ class URRobot(Robot):
 
     # --- connection --------------------------------------------------------------------
     def connect(self) -> None:
-        if self._connected:
+        if self._connected and not self._control_lost:
             return
+        if self._connected:      # after a lost link: everything afresh (the control script is uploaded again)
+            self._close_all()
+            self._connected = False
         c = self.settings
         if self.preflight:
             probe_rtde(c.host, c.timeout_s)
@@ -255,11 +285,18 @@ class URRobot(Robot):
 
     def _close_all(self) -> None:
         for iface in (self._rc, self._rr):
-            if iface is not None:
-                try:
-                    iface.disconnect()
-                except Exception as e:  # closing a dead link must not hide the real error
-                    log.debug("disconnect: %s", e)
+            if self._control_lost:
+                _discard(iface)
+            else:
+                _close(iface)
+        self._rc = self._rr = None
+
+    def _lose_link(self) -> None:
+        """The link is lost: both interfaces ended now (no reconnects of ur-rtde's own)."""
+        self._control_lost = True
+        self._watchdog_on = False
+        for iface in (self._rc, self._rr):
+            _discard(iface)
         self._rc = self._rr = None
 
     def disconnect(self) -> None:
@@ -273,14 +310,24 @@ class URRobot(Robot):
 
     # --- state -------------------------------------------------------------------------
     def _reconnect_receive(self) -> bool:
-        """Read-only reconnect after a lost link: pre-flight, then ``reconnect()``."""
+        """Read-only reconnect after a lost link: pre-flight, then a new receive interface
+        (the old one is dropped).  After a failure, not again for ``timeout_s``."""
+        if time.monotonic() < self._reopen_after:
+            return False
+        _discard(self._rr)
+        self._rr = None
         try:
             if self.preflight:
                 probe_rtde(self.settings.host, self.settings.timeout_s)
-            return bool(self._rr.reconnect()) and bool(self._rr.isConnected())
+            self._rr = self.factory.receive(self.settings.host)
+            if bool(self._rr.isConnected()):
+                return True
         except (BackendError, RuntimeError) as e:
             log.warning("%s: read-only reconnect failed: %s", self.where, _first_line(e))
-            return False
+        _discard(self._rr)
+        self._rr = None
+        self._reopen_after = time.monotonic() + self.settings.timeout_s
+        return False
 
     def _mode_name(self) -> str:
         r = self._rr
@@ -296,10 +343,10 @@ class URRobot(Robot):
 
     def state(self) -> RobotState:
         self._require()
-        r = self._rr
         try:
-            alive = bool(r.isConnected()) or self._reconnect_receive()
+            alive = (self._rr is not None and _safe_bool(self._rr.isConnected)) or self._reconnect_receive()
             if alive:
+                r = self._rr
                 qd = np.asarray(r.getActualQd(), float)
                 st = RobotState(q=np.asarray(r.getActualQ(), float),
                                 tcp_pose_in_base=np.asarray(r.getActualTCPPose(), float),
@@ -325,6 +372,7 @@ class URRobot(Robot):
                 self._rc.stopL(self.settings.stop_decel_m_s2)
             except RuntimeError as e:
                 log.warning("%s: stopL failed: %s", self.where, _first_line(e))
+                self._lose_link()
 
     def _safety_after_halt(self, wait_s: float = 0.3) -> tuple[Status, str] | None:
         """The safety stop behind a halted script, if any: the safety mode reaches the client
@@ -336,12 +384,27 @@ class URRobot(Robot):
                 return why
             time.sleep(self.settings.poll_s)
 
+    def _link_lost(self) -> str | None:
+        """Why the link counts as lost (a connection closed, or no new RTDE data for
+        ``link_timeout_s``: a pulled cable), or None.  The data clock restarts with each move."""
+        r, c = self._rr, self._rc
+        if not r.isConnected():
+            return "the RTDE receive connection closed"
+        if not c.isConnected():
+            return "the RTDE control connection closed"
+        ts, now = float(r.getTimestamp()), time.monotonic()
+        if ts != self._data_ts:
+            self._data_ts, self._data_at = ts, now
+        elif now - self._data_at > self.link_timeout_s:
+            return f"no RTDE data for {now - self._data_at:.1f} s: a pulled cable or a controller gone"
+        return None
+
     def _safety(self) -> tuple[Status, str] | None:
         """A reason to end the move now, from the receive interface and both links."""
-        r, c = self._rr, self._rc
-        if not (r.isConnected() and c.isConnected()):
-            which = "control" if r.isConnected() else "receive"
-            return Status.CONNECTION_LOST, f"{self.where}: the RTDE {which} connection was lost during the move"
+        r = self._rr
+        lost = self._link_lost()
+        if lost is not None:
+            return Status.CONNECTION_LOST, f"{self.where}: the connection was lost during the move ({lost})"
         sm = int(r.getSafetyMode())
         if r.isEmergencyStopped() or sm in _EMERGENCY:
             return Status.EMERGENCY_STOP, (f"{self.where}: {SAFETY_MODES.get(sm, 'emergency stop').replace('_', ' ')}"
@@ -356,16 +419,19 @@ class URRobot(Robot):
         return None
 
     def _send_stop(self, joint: bool) -> bool:
-        """``stopJ``/``stopL``; False when it could not be sent (the control link is gone)."""
-        if self._control_lost:
+        """``stopJ``/``stopL``; False when it could not be sent (the control link is gone, or
+        the call failed: ur-rtde refuses a stop on a stopped arm by returning, not raising)."""
+        if self._control_lost or self._rc is None:
             return False
         try:
             if joint:
                 self._rc.stopJ(self.settings.stop_decel_rad_s2)
             else:
                 self._rc.stopL(self.settings.stop_decel_m_s2)
-        except Exception as e:  # ur_rtde may refuse a stop on a stopped arm; the arm is still
+        except Exception as e:  # noqa: BLE001 - a link that died under the call: not sent
             log.warning("%s: stop failed: %s", self.where, _first_line(e))
+            self._lose_link()
+            return False
         return True
 
     def _unsent_stop(self) -> str:
@@ -378,7 +444,7 @@ class URRobot(Robot):
         """The controller stops the program (and the arm) with no input for 1/hz s; kicked
         every poll.  Set after the move starts (ur_rtde's moveL(path) re-uploads the script,
         which drops a watchdog set before) and set to 0 (off) once it ends."""
-        if self.settings.watchdog_hz <= 0 or self._control_lost:
+        if self.settings.watchdog_hz <= 0 or self._control_lost or self._rc is None:
             return
         try:
             self._watchdog_on = bool(self._rc.setWatchdog(hz)) and hz > 0
@@ -386,13 +452,20 @@ class URRobot(Robot):
             log.warning("%s: setWatchdog(%g) failed: %s", self.where, hz, _first_line(e))
             self._watchdog_on = False
 
+    def _refused_after_loss(self) -> CommandResult | None:
+        if self._control_lost or self._rc is None:
+            return CommandResult(Status.CONNECTION_LOST, 0.0,
+                                 f"{self.where}: the control connection was lost earlier: connect() again first")
+        return None
+
     def _run(self, start: Callable[[], bool], nominal_s: float, watch: Watch | None, joint: bool,
              what: str) -> CommandResult:
         self._require()
-        if self._control_lost:
-            return CommandResult(Status.CONNECTION_LOST, 0.0,
-                                 f"{self.where}: the control connection was lost earlier: connect() again first")
+        refused = self._refused_after_loss()
+        if refused is not None:
+            return refused
         t0 = time.monotonic()
+        self._data_ts = None
         try:
             pre = self._safety()
             if pre is not None:
@@ -410,17 +483,20 @@ class URRobot(Robot):
             deadline = t0 + 2.0 * nominal_s + self.settings.move_timeout_margin_s
             started = False
             while True:
-                if self._watchdog_on:
-                    self._rc.kickWatchdog()
                 why = self._safety()
                 if why is not None:
                     status, msg = why
-                    if status is Status.CONNECTION_LOST:
-                        self._control_lost = not self._rc.isConnected()
+                    if status is Status.CONNECTION_LOST:   # a stop could not arrive: none is sent or claimed
+                        unsent = self._unsent_stop()
+                        self._lose_link()
+                        return CommandResult(status, time.monotonic() - t0,
+                                             f"{msg}; {unsent}, vacuum left as it was")
                     sent = self._send_stop(joint)
                     return CommandResult(status, time.monotonic() - t0,
                                          f"{msg}; {'arm stopped' if sent else self._unsent_stop()}, vacuum left as "
                                          f"it was")
+                if self._watchdog_on:   # on a silent link ur-rtde waits up to 3 s for "ready": bounded here
+                    _bounded(self._rc, "kickWatchdog", self.link_timeout_s)
                 if watch is not None:
                     try:
                         w = watch()
@@ -456,10 +532,12 @@ class URRobot(Robot):
                                          f"{self.where}: the {what} did not finish within "
                                          f"{deadline - t0:.1f} s (nominal {nominal_s:.1f} s); arm stopped")
                 time.sleep(self.settings.poll_s)
-        except RuntimeError as e:  # ur_rtde raises RuntimeError when a link dies mid-call
-            self._control_lost = self._rc is None or not _safe_bool(self._rc.isConnected)
+        except RuntimeError as e:  # ur_rtde raises RuntimeError when a link dies mid-call (or a call timed out)
+            unsent = self._unsent_stop()
+            self._lose_link()
             return CommandResult(Status.CONNECTION_LOST, time.monotonic() - t0,
-                                 f"{self.where}: {_first_line(e)} during the {what}; {self._unsent_stop()}")
+                                 f"{self.where}: the connection was lost during the {what} ({_first_line(e)}); "
+                                 f"{unsent}, vacuum left as it was")
         finally:
             self._moving = False
             if self._watchdog_on:
@@ -468,6 +546,9 @@ class URRobot(Robot):
 
     def move_linear(self, cmd: MoveLinear, watch: Watch | None = None) -> CommandResult:
         self._require()
+        refused = self._refused_after_loss()
+        if refused is not None:
+            return refused
         n = len(cmd.poses)
         path = [list(map(float, p)) + [cmd.speed_m_s, cmd.accel_m_s2, cmd.blend_m if i < n - 1 else 0.0]
                 for i, p in enumerate(cmd.poses)]
@@ -476,6 +557,9 @@ class URRobot(Robot):
 
     def move_joints(self, cmd: MoveJoints) -> CommandResult:
         self._require()
+        refused = self._refused_after_loss()
+        if refused is not None:
+            return refused
         q = [float(v) for v in cmd.q]
         try:
             dq = float(np.abs(np.asarray(q) - np.asarray(self._rr.getActualQ(), float)).max())
@@ -498,6 +582,14 @@ class URRobot(Robot):
             t += max(lin, ang) / cmd.speed_m_s
         stops = 1 if cmd.blend_m > 0 else len(cmd.poses)
         return t + stops * 2.0 * cmd.speed_m_s / cmd.accel_m_s2
+
+
+def _bounded(iface: Any, name: str, timeout_s: float, *args: Any) -> Any:
+    """``iface.name(*args)``, answered within ``timeout_s`` when the interface is hosted
+    (else ``RuntimeError`` and the interface ended); a plain call otherwise."""
+    if isinstance(iface, HostedInterface):
+        return iface.call(name, *args, timeout_s=timeout_s)
+    return getattr(iface, name)(*args)
 
 
 def _safe_bool(fn: Callable[[], Any]) -> bool:

@@ -215,13 +215,44 @@ def test_lost_connection_then_read_only_state():
         assert "connection was lost during the move" in res.message
         again = robot.move_linear(PUSH)
         assert again.status is Status.CONNECTION_LOST and "connect() again first" in again.message
-        st = robot.state()  # the receive interface reconnects, read-only
-        assert ("receive.reconnect",) in ctrl.calls
+        # both interfaces were dropped at the loss (hosted ones are killed: no ur-rtde reconnects)
+        assert ("control.disconnect",) in ctrl.calls and ("receive.disconnect",) in ctrl.calls
+        st = robot.state()  # a new receive interface, read-only
+        assert robot.factory.made == ["receive", "control", "receive"]
         assert st.mode == "running" and len(st.q) == 6
         ctrl.receive_connected = False
         ctrl.reconnect_ok = False
         st = robot.state()
         assert st.mode == "disconnected"
+
+
+def test_rtde_data_that_stop_coming_are_a_lost_link_and_no_stop_is_claimed():
+    """A pulled cable: both connections still look up, but the data stop; after the link
+    timeout the move ends as a lost link, no stop is sent (it could not arrive) and both
+    interfaces are dropped (hosted ones killed, so ur-rtde's own reconnects never start)."""
+    ctrl = FakeController(move_s=5.0)
+    ctrl.at(0.05, lambda c: setattr(c, "frozen_ts", 123.0))
+    with fake_robot(ctrl, watchdog_hz=5.0) as robot:
+        robot.link_timeout_s = 0.3
+        res = robot.move_linear(PUSH)
+        assert res.status is Status.CONNECTION_LOST
+        assert "no RTDE data for" in res.message and "no stop could be sent" in res.message
+        assert "watchdog stops the arm 0.2 s after the last packet" in res.message
+        assert "arm stopped," not in res.message
+        assert not any(c[0] in ("stopL", "stopJ") for c in ctrl.calls)
+        assert ("control.disconnect",) in ctrl.calls and ("receive.disconnect",) in ctrl.calls
+        assert robot.move_linear(PUSH).status is Status.CONNECTION_LOST   # refused until connect()
+
+
+def test_connect_after_a_lost_link_opens_both_interfaces_again():
+    ctrl = FakeController(move_s=2.0)
+    ctrl.at(0.05, lambda c: setattr(c, "control_connected", False))
+    with fake_robot(ctrl) as robot:
+        assert robot.move_linear(PUSH).status is Status.CONNECTION_LOST
+        ctrl.control_connected = True
+        robot.connect()
+        assert robot.factory.made == ["receive", "control", "receive", "control"]
+        assert robot.move_linear(PUSH).status is Status.OK
 
 
 def test_a_move_is_not_sent_in_a_protective_stop():

@@ -120,6 +120,7 @@ class FakeController:
         self._target = None
         self._idle_progress = -1
         self.reconnect_ok = True
+        self.frozen_ts: float | None = None   # set: the RTDE data stop coming (a pulled cable), links look up
 
     def at(self, t_s: float, fn) -> None:
         self.events.append((t_s, fn))
@@ -185,7 +186,7 @@ class FakeReceive:
         return self._get("getActualTCPPose", lambda: list(self.c.tcp))
 
     def getTimestamp(self):
-        return self._get("getTimestamp", time.monotonic)
+        return self._get("getTimestamp", lambda: time.monotonic() if self.c.frozen_ts is None else self.c.frozen_ts)
 
     def getSafetyMode(self):
         return self._get("getSafetyMode", lambda: self.c.safety_mode)
@@ -260,7 +261,13 @@ class FakeFactory:
         self.made: list[str] = []
 
     def receive(self, host):
+        """A new receive interface; after the first, one that connects only if ``reconnect_ok``."""
+        again = "receive" in self.made
         self.made.append("receive")
+        if again:
+            if not self.ctrl.reconnect_ok:
+                raise RuntimeError("Error: Could not connect to: 10.0.0.2 at 30004, verify the IP")
+            self.ctrl.receive_connected = True
         return FakeReceive(self.ctrl)
 
     def control(self, host):
