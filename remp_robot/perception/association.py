@@ -8,8 +8,8 @@ above ``match_max_cost`` cannot match.  The one-to-one assignment of least total
 (``scipy.optimize.linear_sum_assignment``) is then checked: a start object left without a goal raises
 :class:`MissingObjectError`, a goal object left over :class:`ExtraObjectError`, and two
 pairs whose swapped pairing costs less than ``match_ambiguity_margin`` more are either
-look-alikes (:func:`lookalike`: the same kind of object, so either pairing reaches the
-same table; the one with the shorter moves is kept and reported) or an
+look-alikes (:func:`lookalike`: the same kind of object; the cheaper pairing is kept and
+the pair reported) or an
 :class:`AmbiguousMatchError`.
 Ids and order play no part, so shuffled ids and rotated objects are matched the same.
 
@@ -32,7 +32,7 @@ from remp_robot.perception.appearance import TopAppearance, appearance_of
 from remp_robot.perception.errors import AmbiguousMatchError, ExtraObjectError, MissingObjectError
 from remp_robot.perception.ortho import OrthoGrid
 from remp_robot.perception.polygons import PerceivedObject, signed_area
-from remp_robot.perception.registration import Registration, register_object
+from remp_robot.perception.registration import APPEARANCE_MIN_CONTRAST, Registration, register_object
 
 log = logging.getLogger(__name__)
 
@@ -62,8 +62,8 @@ class Match:
 @dataclass(frozen=True)
 class Association:
     """matches: one per start object.  lookalikes: pairs of start indices that are the
-    same kind of object (same outline, height, colour and print within the tolerances):
-    either pairing reaches the same table, and the one with the shorter moves was kept."""
+    same kind of object (same outline, height, colour and print within the tolerances),
+    whose two pairings cost about the same; the cheaper one was kept."""
 
     matches: tuple[Match, ...]
     lookalikes: tuple[tuple[int, int], ...] = ()
@@ -146,20 +146,17 @@ def associate(start: Sequence[PerceivedObject], goal: Sequence[PerceivedObject],
                 f"{describe(start[i], 'start', i)} and {describe(start[k], 'start', k)} fit {describe(goal[j], 'goal', j)} "
                 f"and {describe(goal[l], 'goal', l)} about as well either way round (costs {cost[i, j] + cost[k, l]:.2f} "
                 f"and {swapped:.2f}) but are not alike")
+        # the same kind of object: the cheaper pairing stands.  Two boxes a millimetre or two
+        # apart in size cost about as much apart as two identical boxes seen at different
+        # turns (rasterisation), so no margin tells them apart; the cheaper pairing is the
+        # likelier one for the first and harmless for the second
         lookalikes.append((i, k))
-        # the same kind of object: keep the pairing with the shorter moves
-        here = _travel(start[i], goal[j]) + _travel(start[k], goal[l])
-        if _travel(start[i], goal[l]) + _travel(start[k], goal[j]) < here:
-            goal_of[i], goal_of[k] = l, j
-            log.info("start objects %d and %d are look-alikes: paired the way with the shorter moves", i, k)
+        log.info("start objects %d and %d are look-alikes: kept the cheaper pairing (%.2f against %.2f)",
+                 i, k, cost[i, j] + cost[k, l], swapped)
     pairs = sorted(goal_of.items())
     out = tuple(Match(i, j, float(cost[i, j]), tuple(float(x) for x in terms[i, j]), regs[i, j]) for i, j in pairs)
     log.debug("associated %d objects, worst cost %.3f", len(out), max((x.cost for x in out), default=0.0))
     return Association(out, tuple(lookalikes))
-
-
-def _travel(a: PerceivedObject, b: PerceivedObject) -> float:
-    return float(np.linalg.norm(np.asarray(a.pose[:2]) - np.asarray(b.pose[:2])))
 
 
 def lookalike(a: PerceivedObject, b: PerceivedObject, grid: OrthoGrid, cfg: PerceptionConfig) -> bool:
@@ -172,7 +169,7 @@ def lookalike(a: PerceivedObject, b: PerceivedObject, grid: OrthoGrid, cfg: Perc
     if max(t) > 0.5:
         return False
     app = appearance_of(a, grid)
-    if app is None or b.top_lab is None or app.contrast < 2.0:
+    if app is None or b.top_lab is None or app.contrast < APPEARANCE_MIN_CONTRAST:
         return True  # plain tops: nothing more to compare
     cost = float(app.costs(reg.pose[None], b.top_lab, grid, (b.bbox_px[0], b.bbox_px[1]))[0])
     return cost < 0.5 * app.contrast

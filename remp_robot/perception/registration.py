@@ -42,7 +42,11 @@ log = logging.getLogger(__name__)
 TWO_PI = 2.0 * np.pi
 STRICT_SYMMETRY_TOL = 0.002  # share of the area a turn may change for the footprint to be symmetric
 FLIP_TIE_PX = 0.6
-APPEARANCE_MIN_CONTRAST = 2.0
+# a top whose mean-free, trend-free Lab samples vary less than this (mean Lab distance) has no
+# print to compare: plain sim tops measure 0.9-6.3 (sensor noise, shading a plane cannot
+# take off), printed ones 9.6-39 (paper cases, five appearances); below it a cost would
+# compare noise, and a flip or a look-alike test would follow the noise
+APPEARANCE_MIN_CONTRAST = 7.0
 APPEARANCE_MARGIN = 1.5
 
 

@@ -1,5 +1,5 @@
 """Start view to goal view: one-to-one by colour, area, height and outline (scipy's
-assignment), missing and extra objects named, look-alikes paired by the shorter moves."""
+assignment), missing and extra objects named, look-alikes reported and paired the cheaper way."""
 from __future__ import annotations
 
 import itertools
@@ -73,13 +73,19 @@ def _twins():
     return objects_of(a), objects_of(b), b.grid
 
 
-def test_lookalikes_are_paired_the_way_with_the_shorter_moves():
+def test_lookalikes_are_reported_and_paired_the_cheaper_way():
     s, g, grid = _twins()
-    assoc = associate(s, g, grid, PerceptionConfig())
+    cfg = PerceptionConfig()
+    assoc = associate(s, g, grid, cfg)
     assert assoc.lookalikes == ((0, 1),)
-    for m in assoc.matches:  # each box to the goal nearest it
-        d = [np.linalg.norm(s[m.start].pose[:2] - o.pose[:2]) for o in g]
-        assert m.goal == int(np.argmin(d))
+    kept = sum(m.cost for m in assoc.matches)
+    swapped = sum(pair_terms_cost(s[m.start], g[1 - m.goal], grid, cfg) for m in assoc.matches)
+    assert kept <= swapped < kept + cfg.match_ambiguity_margin
+
+
+def pair_terms_cost(a, b, grid, cfg) -> float:
+    t, _ = assoc_mod.pair_terms(a, b, grid, cfg, register=True)
+    return float(np.dot(assoc_mod.TERM_WEIGHTS, t))
 
 
 def test_near_tie_between_objects_that_are_not_alike_is_refused(monkeypatch):
