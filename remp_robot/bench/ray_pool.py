@@ -128,10 +128,7 @@ def _check_room(ray, num_cpus: int) -> None:
 
 def task_cpus(options: BenchOptions, cfg: Config) -> int:
     """``num_cpus`` of each run: ``--workers``, else the config's ``planning.workers``; 1 for 0 (every core)."""
-    if options.workers:
-        return options.workers
-    planning = getattr(cfg, "planning", None)
-    return max(1, int(getattr(planning, "workers", 0) or 0))
+    return options.workers or max(1, cfg.planning.workers)
 
 
 def run_bench_ray(cases: Sequence[BenchCase], options: BenchOptions, cfg: Config, out_dir: str | Path,

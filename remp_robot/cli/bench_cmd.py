@@ -13,7 +13,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 from rich import box
 from rich.table import Table
 
-from remp_robot.cli.common import EXIT_FAILED, EXIT_OK, check_planners, emit, fail_input, guard, stderr
+from remp_robot.cli.common import EXIT_FAILED, check_planners, fail_input, finish, guard, stderr
 from remp_robot.cli.main import app
 from remp_robot.cli.options import ConfigFile, Json, Overrides, Verbose, setup
 from remp_robot.errors import InputError
@@ -93,8 +93,8 @@ def bench(
     planners = list(dict.fromkeys(planners))
     cfg = setup(verbose, config, overrides)
     bench_cases = collect_cases(cases)
-    if time_limit is None:  # the config's bound on a planning run, if it has one: the kill follows it
-        time_limit = getattr(getattr(cfg, "planning", None), "time_limit_s", None)
+    if time_limit is None:  # the config's bound on a planning run: the kill follows it
+        time_limit = cfg.planning.time_limit_s
     options = BenchOptions(tuple(planners), trials, seed, workers, budget, time_limit, hard_limit)
     runtime_env = _runtime_env(ray_runtime_env)
     try:
@@ -120,38 +120,32 @@ def bench(
     for r in crashed:
         stderr.print(f"[bold red]CRASHED[/] {r.planner} on {r.case} (seed {r.seed}): {r.error}")
 
-    if as_json:
-        keys = ("completion", "actions_mean", "actions_over_bound", "plan_time_mean_s", "plan_time_median_s",
-                "robot_time_mean_s", "runs", "solved", "unsolved", "timeout", "crashed", "invalid")
-        payload = {
-            "planners": {p: {k: getattr(s, k) for k in keys} for p, s in summaries.items()},
-            "runs": len(rows), "invalid": len(invalid), "crashed": len(crashed),
-            "csv": str(out / "runs.csv"), "summary": str(out / "summary.md"), "figure": str(fig),
-        }
-        emit(payload, True)
-    else:
+    keys = ("completion", "actions_mean", "actions_over_bound", "plan_time_mean_s", "plan_time_median_s",
+            "robot_time_mean_s", "runs", "solved", "unsolved", "timeout", "crashed", "invalid")
+    payload = {"planners": {p: {k: getattr(s, k) for k in keys} for p, s in summaries.items()},
+               "runs": len(rows), "invalid": len(invalid), "crashed": len(crashed),
+               "csv": str(out / "runs.csv"), "summary": str(out / "summary.md"), "figure": str(fig)}
+    if not as_json:
         from rich.console import Console
 
         console = Console()
         if not console.is_terminal:
             console = Console(width=160)  # piped to a file: no need to squeeze the tables
-        t1 = Table(title="Table I", box=box.SIMPLE_HEAD, show_edge=False, pad_edge=False, collapse_padding=True)
-        for h in TABLE_ONE_HEADER:
-            t1.add_column(_SHORT.get(h, h), no_wrap=True)
-        for row in table_one_rows(summaries):
-            t1.add_row(*row)
-        console.print(t1)
-        head, body = per_case_compact(per_case(rows), list(dict.fromkeys(r.planner for r in rows)))
-        t2 = Table(title="Per case: solved/trials, actions, robot time, plan time", box=box.SIMPLE_HEAD,
-                   show_edge=False, pad_edge=False, collapse_padding=True)
-        for h in head:
-            t2.add_column(h, no_wrap=True)
-        for row in body:
-            t2.add_row(*row)
-        console.print(t2)
+        console.print(_table("Table I", [_SHORT.get(h, h) for h in TABLE_ONE_HEADER], table_one_rows(summaries)))
+        console.print(_table("Per case: solved/trials, actions, robot time, plan time",
+                             *per_case_compact(per_case(rows), list(dict.fromkeys(r.planner for r in rows)))))
         console.print("u/t/c/i: unsolved/timeout/crashed/invalid runs; robot time and actions over solved runs")
         console.print(f"wrote {out / 'runs.csv'}, {out / 'summary.md'}, {fig}")
-    raise typer.Exit(EXIT_FAILED if invalid or crashed else EXIT_OK)
+    finish(payload, as_json, ok=not (invalid or crashed))
+
+
+def _table(title: str, header: list[str], rows: list[list[str]]) -> Table:
+    table = Table(title=title, box=box.SIMPLE_HEAD, show_edge=False, pad_edge=False, collapse_padding=True)
+    for h in header:
+        table.add_column(h, no_wrap=True)
+    for row in rows:
+        table.add_row(*row)
+    return table
 
 
 def _runtime_env(text: str | None) -> dict | None:

@@ -17,7 +17,7 @@ from typing import Annotated, List, NoReturn, Optional
 import numpy as np
 import typer
 
-from remp_robot.cli.common import EXIT_FAILED, EXIT_OK, emit, fail_input, guard, stderr
+from remp_robot.cli.common import fail_input, finish, guard, stderr
 from remp_robot.cli.main import app
 from remp_robot.cli.options import (Backend, BackendOpt, ConfigFile, FromDir, Json, Overrides, RobotIp, SaveDir,
                                     Seed, Verbose, Yes, setup)
@@ -111,8 +111,7 @@ def _saved(from_dir: Path, save_dir: Optional[Path]):
 def _emit(run, as_json: bool) -> NoReturn:
     if run.error is not None:
         print(f"remp-robot: calibration failed: {run.error}", file=sys.stderr)
-    emit(run.payload, as_json, None if run.error is not None else run.summary)
-    raise typer.Exit(EXIT_FAILED if run.error is not None else EXIT_OK)
+    finish(run.payload, as_json, None if run.error is not None else run.summary, run.error is None)
 
 
 @calibrate_app.command("hand-eye")
@@ -237,7 +236,6 @@ def board_cmd(
     spec = _board_spec(squares, square_m, marker_m, dictionary)
     path = write_board_png(spec, out, px_per_square)
     w, h = board_image(spec, px_per_square).size_m
-    emit({"path": str(path), "size_m": [w, h], "square_m": spec.square_m}, as_json,
-         f"board {spec.squares[0]} x {spec.squares[1]} ({spec.dictionary}) -> {path}: print at "
-         f"{w * 1e3:.0f} x {h * 1e3:.0f} mm (squares of {spec.square_m * 1e3:.1f} mm)")
-    raise typer.Exit(EXIT_OK)
+    finish({"path": str(path), "size_m": [w, h], "square_m": spec.square_m}, as_json,
+           f"board {spec.squares[0]} x {spec.squares[1]} ({spec.dictionary}) -> {path}: print at "
+           f"{w * 1e3:.0f} x {h * 1e3:.0f} mm (squares of {spec.square_m * 1e3:.1f} mm)")

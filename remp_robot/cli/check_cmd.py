@@ -6,7 +6,7 @@ from typing import Optional
 
 import typer
 
-from remp_robot.cli.common import EXIT_FAILED, EXIT_OK, emit, guard
+from remp_robot.cli.common import finish, guard
 from remp_robot.cli.main import app
 from remp_robot.cli.options import Json
 from remp_robot.errors import PlanFormatError, SceneFormatError
@@ -49,5 +49,4 @@ def check(
     human = "valid" if valid else "invalid:\n  " + "\n  ".join(errors)
     if reached is not None:
         human += f"\nreached goal: {'yes' if reached else 'no'}"
-    emit({"valid": valid, "reached_goal": reached, "errors": errors}, as_json, human)
-    raise typer.Exit(EXIT_OK if ok else EXIT_FAILED)
+    finish({"valid": valid, "reached_goal": reached, "errors": errors}, as_json, human, ok)

@@ -39,6 +39,12 @@ def emit(payload: dict[str, Any], as_json: bool, human: str | None = None) -> No
         print(human)
 
 
+def finish(payload: dict[str, Any], as_json: bool, human: str | None = None, ok: bool = True) -> NoReturn:
+    """:func:`emit` the result, then exit 0, or 1 when the work was done but failed."""
+    emit(payload, as_json, human)
+    raise typer.Exit(EXIT_OK if ok else EXIT_FAILED)
+
+
 def setup_logging(verbose: int) -> None:
     level = logging.WARNING - 10 * verbose
     logging.basicConfig(level=max(level, logging.DEBUG), stream=sys.stderr,

@@ -8,7 +8,7 @@ from pathlib import Path
 import typer
 from rich.progress import Progress, TextColumn
 
-from remp_robot.cli.common import EXIT_FAILED, EXIT_OK, emit, fail_input, guard, setup_logging, stderr
+from remp_robot.cli.common import fail_input, finish, guard, setup_logging, stderr
 from remp_robot.cli.main import app
 from remp_robot.cli.options import Json, Verbose
 from remp_robot.model.files import ensure_dir
@@ -92,5 +92,4 @@ def generate(
             error = str(e)
     payload = {"cases": written, "witnesses": witnesses, "error": error}
     human = "\n".join(written) + (f"\nerror: {error}" if error else "")
-    emit(payload, as_json, human)
-    raise typer.Exit(EXIT_FAILED if error else EXIT_OK)
+    finish(payload, as_json, human, ok=not error)

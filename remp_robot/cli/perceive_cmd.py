@@ -6,7 +6,7 @@ from typing import Optional, Tuple
 
 import typer
 
-from remp_robot.cli.common import EXIT_OK, emit, fail_input, guard
+from remp_robot.cli.common import fail_input, finish, guard
 from remp_robot.cli.main import app
 from remp_robot.cli.options import ConfigFile, Json, Overrides, Segmenter, Verbose, setup
 
@@ -38,5 +38,4 @@ def perceive_cmd(
         x, y, th = o.pose
         lines.append(f"  {i}: {o.color} at x={x:.4f} y={y:.4f} theta={th:+.4f} rad, height {o.height_m * 1000:.1f} mm, "
                      f"{len(o.polygon)} vertices, {o.area_m2 * 1e4:.1f} cm2")
-    emit(scene.to_json(), as_json, "\n".join(lines))
-    raise typer.Exit(EXIT_OK)
+    finish(scene.to_json(), as_json, "\n".join(lines))

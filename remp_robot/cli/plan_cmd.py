@@ -6,7 +6,7 @@ from typing import Optional
 
 import typer
 
-from remp_robot.cli.common import EXIT_FAILED, EXIT_OK, check_planners, emit, guard
+from remp_robot.cli.common import check_planners, finish, guard
 from remp_robot.cli.main import app
 from remp_robot.cli.options import Budget, ConfigFile, Json, Overrides, Seed, Verbose, Workers, setup
 from remp_robot.geometry.plan_check import check_plan
@@ -76,5 +76,4 @@ def plan(
     human = (f"{scene.name}: {'solved' if result.solved else 'NOT solved'} with {result.n_actions} actions "
              f"in {result.plan_time_s:.2f} s (robot time {result.robot_time_s:.1f} s)"
              + (f" -> {out}" if out else ""))
-    emit(payload, as_json, human)
-    raise typer.Exit(EXIT_OK if result.solved else EXIT_FAILED)
+    finish(payload, as_json, human, result.solved)

@@ -12,7 +12,7 @@ from typing import List, Optional
 
 import typer
 
-from remp_robot.cli.common import EXIT_FAILED, EXIT_OK, emit, guard, setup_logging, stderr
+from remp_robot.cli.common import finish, guard, setup_logging, stderr
 from remp_robot.cli.main import app
 from remp_robot.cli.options import Json, Session, Verbose
 
@@ -53,8 +53,7 @@ def replay(
         human += "\nconfig changes: " + ", ".join(f"{k} {a} -> {b}" for k, (a, b) in result.config_changes.items())
     if s.truncated:
         human += f"\nnote: the session file is truncated ({s.note or 'no footer'})"
-    emit(result.to_json(), as_json, human)
-    raise typer.Exit(EXIT_OK if result.ok else EXIT_FAILED)
+    finish(result.to_json(), as_json, human, result.ok)
 
 
 @app.command("report")
@@ -72,8 +71,7 @@ def report(
     setup_logging(verbose)
     s = read_session(session)
     path = write_report(s, out)
-    emit({"path": str(path), "steps": len(s.steps), "outcome": s.outcome}, as_json, f"report -> {path}")
-    raise typer.Exit(EXIT_OK)
+    finish({"path": str(path), "steps": len(s.steps), "outcome": s.outcome}, as_json, f"report -> {path}")
 
 
 @app.command("sessions")
@@ -92,5 +90,4 @@ def sessions(
         lines.append(f"{str(s.started or ''):25} {s.outcome:12} {s.steps:5d} {s.actions:7d} {dur:>9}  {s.path}")
     if not found:
         lines = [f"no sessions under {root}"]
-    emit({"sessions": [s.to_json() for s in found], "root": str(root)}, as_json, "\n".join(lines))
-    raise typer.Exit(EXIT_OK)
+    finish({"sessions": [s.to_json() for s in found], "root": str(root)}, as_json, "\n".join(lines))

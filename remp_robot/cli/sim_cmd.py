@@ -7,7 +7,7 @@ from typing import Optional
 
 import typer
 
-from remp_robot.cli.common import EXIT_FAILED, EXIT_OK, check_planners, emit, fail_input, guard, stderr
+from remp_robot.cli.common import check_planners, fail_input, finish, guard, stderr
 from remp_robot.cli.main import app
 from remp_robot.cli.options import Budget, ConfigFile, Json, Overrides, Planner, Seed, Verbose, Workers, setup
 from remp_robot.geometry.plan_check import check_plan
@@ -69,5 +69,4 @@ def sim(
              f"robot time {run.robot_time_s:.1f} s (simulated)"
              + (f", worst error {worst.position_m * 1e3:.2f} mm" if worst else "")
              + (f"; {run.stopped}" if run.stopped else ""))
-    emit(payload, as_json, human)
-    raise typer.Exit(EXIT_OK if run.success else EXIT_FAILED)
+    finish(payload, as_json, human, run.success)
