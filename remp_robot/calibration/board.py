@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from remp_robot.errors import InputError
+from remp_robot.model.files import atomic_write
 from remp_robot.model.frame import Frame
 from remp_robot.model.transform import make_T, rot_z, rotvec_to_matrix
 
@@ -101,13 +102,10 @@ def board_image(spec: BoardSpec, px_per_square: int = 128) -> BoardImage:
 
 
 def write_board_png(spec: BoardSpec, path: str | Path, px_per_square: int = 128) -> Path:
+    """The board's image as a PNG, written atomically (an unwritable path: ``OutputError``)."""
     import cv2
 
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    if not cv2.imwrite(str(path), board_image(spec, px_per_square).image):
-        raise OSError(f"{path}: cannot write")
-    return path
+    return atomic_write(path, cv2.imencode(".png", board_image(spec, px_per_square).image)[1].tobytes())
 
 
 @dataclass(frozen=True)

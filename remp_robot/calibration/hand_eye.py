@@ -33,7 +33,7 @@ import numpy as np
 from remp_robot.calibration.board import BoardDetector, BoardPose, BoardSpec
 from remp_robot.errors import InputError
 from remp_robot.model.frame import Frame, FrameFormatError, read_frame, write_frame
-from remp_robot.model.files import atomic_write
+from remp_robot.model.files import atomic_write, ensure_dir
 from remp_robot.model.io import read_json
 from remp_robot.model.transform import T_to_pose6, invert, make_T, pose6_to_T, rotation_angle_between
 
@@ -69,8 +69,7 @@ class HandEyeData:
 
 # --- the data folder ------------------------------------------------------------------------
 def save_data(data: HandEyeData, folder: str | Path) -> Path:
-    folder = Path(folder)
-    folder.mkdir(parents=True, exist_ok=True)
+    folder = ensure_dir(folder)
     entries = []
     for i, v in enumerate(data.views):
         name = v.name or f"view-{i:02d}"
@@ -80,7 +79,7 @@ def save_data(data: HandEyeData, folder: str | Path) -> Path:
            "tcp_length_m": data.tcp_length_m, "views": entries}
     if data.sim_truth is not None:
         doc["sim_truth"] = data.sim_truth
-    (folder / DATA_FILE).write_text(json.dumps(doc, indent=1), encoding="utf-8")
+    atomic_write(folder / DATA_FILE, json.dumps(doc, indent=1))
     return folder
 
 

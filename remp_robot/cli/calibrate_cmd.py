@@ -97,6 +97,15 @@ def _views(backend: Backend, cfg: Config, spec, T_board, n_poses: int, robot_ip,
     return data, skipped, T_board
 
 
+def _outputs(out: Path, save_dir: Optional[Path]) -> None:
+    """Refuse an output that cannot be written before any robot moves (exit 2)."""
+    from remp_robot.model.files import ensure_dir, ensure_file_target
+
+    ensure_file_target(out)
+    if save_dir is not None:
+        ensure_dir(save_dir)
+
+
 def _saved(from_dir: Path, save_dir: Optional[Path]):
     from remp_robot.calibration.hand_eye import load_data
 
@@ -144,6 +153,7 @@ def hand_eye_cmd(
     from remp_robot.calibration.collect import hand_eye_run
 
     cfg = setup(verbose, config, overrides)
+    _outputs(out, save_dir)
     skipped: list[str] = []
     if from_dir is not None:
         data, source = _saved(from_dir, save_dir), f"data {from_dir}"
@@ -192,6 +202,7 @@ def table_cmd(
     from remp_robot.calibration.collect import table_run_from_board, table_run_from_points
 
     cfg = setup(verbose, config, overrides)
+    _outputs(out, save_dir)
     if points:
         if len(points) != 3:
             fail_input(f"--point: give exactly three (origin, +x, y > 0), got {len(points)}")

@@ -24,6 +24,9 @@ def _run(*args: str) -> subprocess.CompletedProcess:
     ["plan", SCENE, "--planner", "hbfs", "--seed", "1", "--draw", "/proc/remp-x/d.png"],
     ["generate", "--objects", "3..3", "--per-size", "1", "--seed", "1", "--out", "/proc/remp-x"],
     ["report", SAMPLE, "--out", "/proc/remp-x/report"],
+    ["calibrate", "board", "--out", "/proc/remp-x/board.png"],
+    ["calibrate", "hand-eye", "--out", "/proc/remp-x/he.yaml"],  # refused before the sim cell is made
+    ["calibrate", "table", "--save-dir", "/proc/remp-x/data", "--out", "/tmp/remp-unused.yaml"],
 ])
 def test_unwritable_output_is_exit_2_with_one_line(args):
     r = _run(*args)
