@@ -138,30 +138,21 @@ def per_case_header(planners: Sequence[str]) -> list[str]:
     return head
 
 
+def _cell_texts(cell: CaseCell) -> list[str]:
+    return [f"{cell.solved}/{cell.trials}", fmt(cell.actions_mean, digits=1), fmt(cell.robot_time_mean_s, "s", 1),
+            fmt(cell.plan_time_mean_s, "s", 1)]
+
+
 def per_case_rows(cases: Sequence[CaseSummary], planners: Sequence[str]) -> list[list[str]]:
-    out = []
-    for c in cases:
-        row = [c.case, str(c.n_objects), str(c.lower_bound)]
-        for p in planners:
-            cell = c.cells[p]
-            row += [f"{cell.solved}/{cell.trials}", fmt(cell.actions_mean, digits=1),
-                    fmt(cell.robot_time_mean_s, "s", 1), fmt(cell.plan_time_mean_s, "s", 1)]
-        out.append(row)
-    return out
+    return [[c.case, str(c.n_objects), str(c.lower_bound), *(t for p in planners for t in _cell_texts(c.cells[p]))]
+            for c in cases]
 
 
 def per_case_compact(cases: Sequence[CaseSummary], planners: Sequence[str]) -> tuple[list[str], list[list[str]]]:
     """The per-case table with one column per planner: ``solved/trials actions robot-time plan-time``."""
-    head = ["case", "objects", "bound", *planners]
-    rows = []
-    for c in cases:
-        row = [c.case, str(c.n_objects), str(c.lower_bound)]
-        for p in planners:
-            cell = c.cells[p]
-            row.append(f"{cell.solved}/{cell.trials}  {fmt(cell.actions_mean, digits=1)}  "
-                       f"{fmt(cell.robot_time_mean_s, 's', 1)}  {fmt(cell.plan_time_mean_s, 's', 1)}")
-        rows.append(row)
-    return head, rows
+    return (["case", "objects", "bound", *planners],
+            [[c.case, str(c.n_objects), str(c.lower_bound), *("  ".join(_cell_texts(c.cells[p])) for p in planners)]
+             for c in cases])
 
 
 def markdown_table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:

@@ -61,9 +61,8 @@ def generate(
         fail_input(str(e))
     if not 0.0 <= push_fraction <= 1.0:
         fail_input(f"--push-fraction {push_fraction:g}: must be between 0 and 1")
-    m = re.match(r"^\s*([0-9.]+)\s*\.\.\s*([0-9.]+)\s*$", coverage)
     try:
-        lo, hi = (float(m.group(1)), float(m.group(2))) if m else (math.nan, math.nan)
+        lo, hi = (float(v) for v in coverage.split(".."))
     except ValueError:
         lo = hi = math.nan
     if not (0.0 < lo <= hi <= 0.6):
