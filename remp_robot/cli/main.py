@@ -35,12 +35,9 @@ def _register() -> None:
 
 
 def main() -> None:
+    from typer._click import exceptions as click_exc  # typer >= 0.20 (pyproject) vendors click here
+
     _register()
-    # typer >= 0.20 vendors click as typer._click; older releases use click itself.
-    try:
-        from typer._click import exceptions as click_exc
-    except ImportError:  # pragma: no cover - depends on the typer release
-        import click.exceptions as click_exc
     try:
         code = app(standalone_mode=False)
     except SystemExit as e:
