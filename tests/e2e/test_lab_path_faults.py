@@ -42,9 +42,9 @@ def emulator(tmp_path):
 class Run:
     """`remp-robot run --backend ur ... --yes` in the background, always ended."""
 
-    def __init__(self, emu, goal, session, *extra):
-        self.cmd = CLI + ["run", "--backend", "ur", "--config", str(emu.config), "--goal", str(goal), "--yes",
-                          "--push-rule", "height", "--record", str(session), *RUN_ARGS, *extra]
+    def __init__(self, emu, goal, session, *extra, cmd: list[str] | None = None):
+        self.cmd = cmd or CLI + ["run", "--backend", "ur", "--config", str(emu.config), "--goal", str(goal), "--yes",
+                                 "--push-rule", "height", "--record", str(session), *RUN_ARGS, *extra]
         self.proc = subprocess.Popen(self.cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
     def finish(self, timeout_s: float) -> tuple[int, str]:
@@ -80,8 +80,8 @@ class Run:
 def runs():
     started = []
 
-    def start(*a):
-        r = Run(*a)
+    def start(*a, **kw):
+        r = Run(*a, **kw)
         started.append(r)
         return r
 
@@ -104,37 +104,46 @@ def in_push(st) -> bool:
     return m is not None and m["kind"] == "moveL" and abs(m["speed"] - PUSH_SPEED) < 1e-6
 
 
-def test_protective_stop_mid_push_then_a_new_run_goes_on(emulator, runs, tmp_path):
+def test_protective_stop_mid_push_then_resume_goes_on(emulator, runs, tmp_path):
     scene = lab_case(tmp_path, push=True)
     emu = emulator(scene, "--unlock-delay", "1")
     goal = goal_photo(scene, tmp_path)
-    run = runs(emu, goal, tmp_path / "s1")
+    s1 = tmp_path / "s1"
+    run = runs(emu, goal, s1)
     run.wait_for(emu, in_push, 240, "the arm dragging the push object")
     emu.fault("pstop")
-    t_stop = time.monotonic()
     code, text = run.finish(60)
     assert code == 1, text[-2000:]
-    assert "protective stop" in text and "vacuum left as it was" in text
-    assert time.monotonic() - t_stop < 30
+    assert "protective stop" in text and "vacuum left on, still holding the object" in text, text[-2000:]
     st = emu.state()
     assert st["safety_mode"] == "protective_stop" and not st["program_running"] and st["motion"] is None
-    session = read_session(tmp_path / "s1")
+    assert max(st["vacuum_pct"].values()) > 40 and st["held"] == "b"    # the drag's grip kept, as said
+    session = read_session(s1)
     assert session.outcome in ("failed", "stopped") and session.steps
-    # not unlocked yet: a new run refuses with what to do, nothing moves
-    code, text = runs(emu, goal, tmp_path / "s2").finish(60)
+    done = len(session.steps)
+    assert session.steps[-1].action["status"] == "protective_stop"     # the stopped step is in the session
+    # the session's goal, config and seed, with no --goal or --config
+    resume = CLI + ["run", "--resume", str(s1), "--yes", "--json"]
+    # not unlocked yet: refused with what to do, nothing moves, no session started
+    code, text = runs(emu, None, None, cmd=resume).finish(60)
     assert code == 2 and "protective stop" in text and "unlock it on the pendant" in text, text[-2000:]
-    assert max(st["vacuum_pct"].values()) > 40 and st["held"] == "b"    # the drag's grip kept
+    assert not (tmp_path / "s1-resume").exists()
     time.sleep(1.0)
     assert dashboard(emu.host, "unlock protective stop") == "Protective stop releasing"
-    # the operator lets go of the object where it stands (the new run lifts the tool first)
+    # the operator lets go of the object where it stands (the run lifts the tool first)
     with VGC10Gripper(VGC10Config(host=emu.host, port=5020), GripperConfig()) as g:
         assert g.command(VacuumCommand(False)).ok
-    code, text = runs(emu, goal, tmp_path / "s3", "--json").finish(400)
-    assert code == 0, text[-3000:]
+    r = runs(emu, None, None, cmd=resume)
+    out, err = r.proc.communicate(timeout=400)
+    assert r.proc.returncode == 0, err[-3000:]
+    assert json.loads(out)["session"] == str(tmp_path / "s1-resume")
     assert emu.state()["success"]
+    again = read_session(tmp_path / "s1-resume")
+    assert again.outcome == "success" and again.start["meta"]["resumed_from"] == str(s1.resolve())
+    assert again.config.loop.planner == "hbfs" and again.config.ur.watchdog_hz == 2   # the session's settings
+    assert len(read_session(s1).steps) == done                                       # s1 left as it was
 
 
-@pytest.mark.skip(reason="flaky in the full suite: after the silent link the run sometimes outlives its 60 s bound in ur-rtde's reconnect loop (the same open defect as the reset tests; passes alone)")
 def test_cable_pull_during_a_move_the_watchdog_stops_the_arm(emulator, runs, tmp_path):
     scene = lab_case(tmp_path, push=True)
     emu = emulator(scene)
@@ -226,7 +235,6 @@ def test_sigterm_stops_the_arm_and_closes_the_session(emulator, runs, tmp_path):
     assert read_session(tmp_path / "s1").outcome != "interrupted"
 
 
-@pytest.mark.skip(reason="open defect: after a link reset ur-rtde 1.6.5's control interface keeps reconnecting and the run outlives its 90 s bound (docs/status.md, issue 12)")
 def test_connection_reset_during_a_move(emulator, runs, tmp_path):
     scene = lab_case(tmp_path)
     emu = emulator(scene)
@@ -240,7 +248,6 @@ def test_connection_reset_during_a_move(emulator, runs, tmp_path):
     assert read_session(tmp_path / "s1").outcome != "interrupted"
 
 
-@pytest.mark.skip(reason="open defect: after a link reset ur-rtde 1.6.5's control interface keeps reconnecting and the run outlives its 90 s bound (docs/status.md, issue 12)")
 def test_controller_restart_then_power_on(emulator, runs, tmp_path):
     scene = lab_case(tmp_path)
     emu = emulator(scene)

@@ -490,11 +490,11 @@ class URRobot(Robot):
                         unsent = self._unsent_stop()
                         self._lose_link()
                         return CommandResult(status, time.monotonic() - t0,
-                                             f"{msg}; {unsent}, vacuum left as it was")
+                                             f"{msg}; {unsent}, {_vacuum_said(watch)}")
                     sent = self._send_stop(joint)
                     return CommandResult(status, time.monotonic() - t0,
-                                         f"{msg}; {'arm stopped' if sent else self._unsent_stop()}, vacuum left as "
-                                         f"it was")
+                                         f"{msg}; {'arm stopped' if sent else self._unsent_stop()}, "
+                                         f"{_vacuum_said(watch)}")
                 if self._watchdog_on:   # on a silent link ur-rtde waits up to 3 s for "ready": bounded here
                     _bounded(self._rc, "kickWatchdog", self.link_timeout_s)
                 if watch is not None:
@@ -516,11 +516,11 @@ class URRobot(Robot):
                     why = self._safety_after_halt()
                     if why is not None:  # a protective or emergency stop halts the script too: name it
                         return CommandResult(why[0], time.monotonic() - t0,
-                                             f"{why[1]}; the controller stopped the arm, vacuum left as it was")
+                                             f"{why[1]}; the controller stopped the arm, {_vacuum_said(watch)}")
                     return CommandResult(Status.STOPPED, time.monotonic() - t0,
                                          f"{self.where}: the control script stopped on the controller during the "
                                          f"{what} (its RTDE watchdog missed a packet, or a runtime error); the "
-                                         f"controller stopped the arm, vacuum left as it was")
+                                         f"controller stopped the arm, {_vacuum_said(watch)}")
                 progress = int(self._rc.getAsyncOperationProgress())
                 if progress >= 0:
                     started = True
@@ -537,7 +537,7 @@ class URRobot(Robot):
             self._lose_link()
             return CommandResult(Status.CONNECTION_LOST, time.monotonic() - t0,
                                  f"{self.where}: the connection was lost during the {what} ({_first_line(e)}); "
-                                 f"{unsent}, vacuum left as it was")
+                                 f"{unsent}, {_vacuum_said(watch)}")
         finally:
             self._moving = False
             if self._watchdog_on:
@@ -582,6 +582,20 @@ class URRobot(Robot):
             t += max(lin, ang) / cmd.speed_m_s
         stops = 1 if cmd.blend_m > 0 else len(cmd.poses)
         return t + stops * 2.0 * cmd.speed_m_s / cmd.accel_m_s2
+
+
+def _vacuum_said(watch: Watch | None) -> str:
+    """The vacuum's state after a stop, in words: the arm never touches it; a move that
+    watched a grip reads it once more (the gripper's own bounded read)."""
+    if watch is None:
+        return "vacuum left as it was"
+    try:
+        w = watch()
+    except BackendError as e:
+        return f"vacuum left as it was (its state could not be read: {_first_line(e)})"
+    if w is None:
+        return "vacuum left on, still holding the object"
+    return f"vacuum left on, {w.value.replace('_', ' ')}"
 
 
 def _bounded(iface: Any, name: str, timeout_s: float, *args: Any) -> Any:

@@ -168,7 +168,7 @@ def test_protective_stop_mid_push_stops_the_arm_and_keeps_the_vacuum(vgc10):
         assert time.monotonic() - t0 < 1.5  # stopped, not run to the end
     assert res.status is Status.PROTECTIVE_STOP
     assert "protective stop (safety mode 3)" in res.message
-    assert "arm stopped, vacuum left as it was" in res.message
+    assert "arm stopped, vacuum left on, still holding the object" in res.message   # the vacuum state, said
     assert any(c[0] == "stopL" for c in ctrl.calls)
     assert srv.command_words() == (0x013C, 0x013C)  # still gripping at 60 %: nothing released it
     assert gripper.holding()
