@@ -14,8 +14,7 @@ from pathlib import Path
 import numpy as np
 import pybullet as p
 
-from remp_robot.calibration.board import (BOARD_THICKNESS_M, BoardImage, BoardSpec, board_image, board_on_table,
-                                         centred_board_pose, default_board_pose)
+from remp_robot.calibration.board import BoardImage, BoardSpec, board_image
 
 GRID = (8, 6)
 
@@ -70,7 +69,3 @@ def add_board(world, spec: BoardSpec, T_board_in_workspace: np.ndarray, px_per_s
         tex = p.loadTexture(str(png), physicsClientId=c)
     p.changeVisualShape(body, -1, textureUniqueId=tex, rgbaColor=[1, 1, 1, 1], physicsClientId=c)
     return SimBoard(body, T, spec)
-
-
-__all__ = ["BOARD_THICKNESS_M", "SimBoard", "add_board", "board_on_table", "centred_board_pose",
-           "default_board_pose"]

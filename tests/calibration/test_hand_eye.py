@@ -9,11 +9,11 @@ import pytest
 from typer.testing import CliRunner
 
 import remp_robot.cli.calibrate_cmd  # noqa: F401  (registers `calibrate` on the app)
-from remp_robot.calibration.board import BoardDetector, BoardSpec
+from remp_robot.calibration.board import BoardDetector, BoardSpec, default_board_pose
 from remp_robot.calibration.hand_eye import METHODS, ax_xb_residual, load_data, pose_error
 from remp_robot.calibration.poses import calibration_poses
 from remp_robot.calibration.collect import empty_scene
-from remp_robot.calibration.sim_board import add_board, default_board_pose
+from remp_robot.calibration.sim_board import add_board
 from remp_robot.calibration.table import table_error, workspace_from_points
 from remp_robot.cli.main import app
 from remp_robot.config import Config, load_config
