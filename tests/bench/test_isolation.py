@@ -123,6 +123,7 @@ if pid == 0:
     os.setpgid(0, 0)  # a group of its own, still in the session
     time.sleep(30)
     os._exit(0)
+os.setpgid(pid, pid)  # the parent too, so the group exists before the pid is printed (no race)
 print(pid, flush=True)
 time.sleep(30)
 """
