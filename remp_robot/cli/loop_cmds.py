@@ -15,7 +15,7 @@ from remp_robot.cli.options import (Backend, BackendOpt, Budget, ConfigFile, Jso
                                     Scene, Seed, Segmenter, State, Verbose, Workers, Yes, setup)
 from remp_robot.config import Config
 from remp_robot.geometry.scene_rules import load_scene
-from remp_robot.loop.resume import RESUME_HELP
+from remp_robot.session.resume import RESUME_HELP
 
 NoRecord = Annotated[bool, typer.Option("--no-record", help="do not record a session")]
 
@@ -188,8 +188,8 @@ def run(
     if record is not None and no_record:
         fail_input("--record DIR and --no-record: choose one")
     resumed = None
-    if resume is not None:   # the session's goal, config, case, backend and seed (loop/resume.py)
-        from remp_robot.loop.resume import resume_inputs
+    if resume is not None:   # the session's goal, config, case, backend and seed (session/resume.py)
+        from remp_robot.session.resume import resume_inputs
 
         resumed = resume_inputs(resume, goal=goal, config=config, scene=scene_path, record=record,
                                 no_record=no_record)

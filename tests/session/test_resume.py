@@ -1,4 +1,4 @@
-"""``run --resume SESSION``'s inputs from a recorded session (loop/resume.py); the whole
+"""``run --resume SESSION``'s inputs from a recorded session (session/resume.py); the whole
 sequence on the emulated cell is in tests/e2e/test_lab_path_faults.py."""
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ import pytest
 
 from remp_robot.config import load_config
 from remp_robot.errors import InputError
-from remp_robot.loop.resume import resume_inputs
+from remp_robot.session.resume import resume_inputs
 from remp_robot.session import INDEX_NAME
 from remp_robot.session.recorder import SessionRecorder
 
