@@ -217,6 +217,7 @@ class URRobot(Robot):
         self._data_ts: float | None = None     # the last RTDE timestamp seen while watching a move
         self._data_at = 0.0                    # when it was seen (monotonic)
         self._reopen_after = 0.0               # no read-only reconnect before this (monotonic)
+        self._seen: dict[str, Any] = {}        # the last _poll()
 
     @property
     def where(self) -> str:
@@ -384,15 +385,25 @@ class URRobot(Robot):
                 return why
             time.sleep(self.settings.poll_s)
 
+    def _poll(self) -> None:
+        """One reading of both interfaces (one exchange each when hosted): the receive
+        side's link, clock, safety and robot mode, the control side's link, program state
+        and async progress, kept in ``self._seen`` for :meth:`_safety` and the move loop."""
+        r = _reads(self._rr, "isConnected", "getTimestamp", "getSafetyMode", "isEmergencyStopped",
+                   "isProtectiveStopped", "getRobotMode")
+        c = _reads(self._rc, "isConnected", "isProgramRunning", "getAsyncOperationProgress")
+        self._seen = dict(zip(("r_up", "ts", "sm", "estop", "pstop", "rm"), r))
+        self._seen.update(zip(("c_up", "running", "progress"), c))
+
     def _link_lost(self) -> str | None:
         """Why the link counts as lost (a connection closed, or no new RTDE data for
         ``link_timeout_s``: a pulled cable), or None.  The data clock restarts with each move."""
-        r, c = self._rr, self._rc
-        if not r.isConnected():
+        s = self._seen
+        if not _value(s["r_up"]):
             return "the RTDE receive connection closed"
-        if not c.isConnected():
+        if not _value(s["c_up"]):
             return "the RTDE control connection closed"
-        ts, now = float(r.getTimestamp()), time.monotonic()
+        ts, now = float(_value(s["ts"])), time.monotonic()
         if ts != self._data_ts:
             self._data_ts, self._data_at = ts, now
         elif now - self._data_at > self.link_timeout_s:
@@ -400,19 +411,20 @@ class URRobot(Robot):
         return None
 
     def _safety(self) -> tuple[Status, str] | None:
-        """A reason to end the move now, from the receive interface and both links."""
-        r = self._rr
+        """A reason to end the move now, from a fresh :meth:`_poll` of both interfaces."""
+        self._poll()
         lost = self._link_lost()
         if lost is not None:
             return Status.CONNECTION_LOST, f"{self.where}: the connection was lost during the move ({lost})"
-        sm = int(r.getSafetyMode())
-        if r.isEmergencyStopped() or sm in _EMERGENCY:
-            return Status.EMERGENCY_STOP, (f"{self.where}: {SAFETY_MODES.get(sm, 'emergency stop').replace('_', ' ')}"
-                                           f" (safety mode {sm}): release the e-stop and restart the arm on the pendant")
-        if r.isProtectiveStopped() or sm in _PROTECTIVE:
-            return Status.PROTECTIVE_STOP, (f"{self.where}: {SAFETY_MODES.get(sm, 'protective stop').replace('_', ' ')}"
-                                            f" (safety mode {sm}): check for a collision, then unlock it on the pendant")
-        rm = int(r.getRobotMode())
+        s = self._seen
+        sm = int(_value(s["sm"]))
+        if _value(s["estop"]) or sm in _EMERGENCY:
+            return Status.EMERGENCY_STOP, (f"{self.where}: {_stop_name(sm, _EMERGENCY, 'emergency stop')}: release "
+                                           f"the e-stop and restart the arm on the pendant")
+        if _value(s["pstop"]) or sm in _PROTECTIVE:
+            return Status.PROTECTIVE_STOP, (f"{self.where}: {_stop_name(sm, _PROTECTIVE, 'protective stop')}: check "
+                                            f"for a collision, then unlock it on the pendant")
+        rm = int(_value(s["rm"]))
         if rm != ROBOT_MODE_RUNNING:
             return Status.STOPPED, (f"{self.where}: robot mode is {ROBOT_MODES.get(rm, rm)} (not running): "
                                     f"power the arm on and release the brakes")
@@ -470,7 +482,7 @@ class URRobot(Robot):
             pre = self._safety()
             if pre is not None:
                 return CommandResult(pre[0], 0.0, f"{pre[1]} (the {what} was not sent)")
-            before = int(self._rc.getAsyncOperationProgress())
+            before = int(_value(self._seen["progress"]))
             self._stop_requested.clear()
             self._moving = True
             if not start():
@@ -482,6 +494,7 @@ class URRobot(Robot):
             self._set_watchdog(self.settings.watchdog_hz)
             deadline = t0 + 2.0 * nominal_s + self.settings.move_timeout_margin_s
             started = False
+            next_kick = 0.0
             while True:
                 why = self._safety()
                 if why is not None:
@@ -495,8 +508,11 @@ class URRobot(Robot):
                     return CommandResult(status, time.monotonic() - t0,
                                          f"{msg}; {'arm stopped' if sent else self._unsent_stop()}, "
                                          f"{_vacuum_said(watch)}")
-                if self._watchdog_on:   # on a silent link ur-rtde waits up to 3 s for "ready": bounded here
+                if self._watchdog_on and time.monotonic() >= next_kick:
+                    # each kick spins in ur-rtde until the script is ready (a controller cycle; up to
+                    # 3 s on a silent link: bounded here), so 4 per watchdog period, not every poll
                     _bounded(self._rc, "kickWatchdog", self.link_timeout_s)
+                    next_kick = time.monotonic() + 0.25 / self.settings.watchdog_hz
                 if watch is not None:
                     try:
                         w = watch()
@@ -512,7 +528,7 @@ class URRobot(Robot):
                 if self._stop_requested.is_set():
                     self._send_stop(joint)
                     return CommandResult(Status.STOPPED, time.monotonic() - t0, f"{what} stopped on request")
-                if not self._rc.isProgramRunning():     # halted on the controller (safety stop, watchdog, error)
+                if not _value(self._seen["running"]):   # halted on the controller (safety stop, watchdog, error)
                     why = self._safety_after_halt()
                     if why is not None:  # a protective or emergency stop halts the script too: name it
                         return CommandResult(why[0], time.monotonic() - t0,
@@ -521,7 +537,7 @@ class URRobot(Robot):
                                          f"{self.where}: the control script stopped on the controller during the "
                                          f"{what} (its RTDE watchdog missed a packet, or a runtime error); the "
                                          f"controller stopped the arm, {_vacuum_said(watch)}")
-                progress = int(self._rc.getAsyncOperationProgress())
+                progress = int(_value(self._seen["progress"]))
                 if progress >= 0:
                     started = True
                 elif started or progress != before:
@@ -582,6 +598,35 @@ class URRobot(Robot):
             t += max(lin, ang) / cmd.speed_m_s
         stops = 1 if cmd.blend_m > 0 else len(cmd.poses)
         return t + stops * 2.0 * cmd.speed_m_s / cmd.accel_m_s2
+
+
+def _reads(iface: Any, *names: str) -> list[Any]:
+    """Argument-less getters of ``iface``: one exchange when hosted; each entry its value
+    or the exception it raised (see :func:`_value`)."""
+    if isinstance(iface, HostedInterface):
+        return iface.call_many(names)
+    out: list[Any] = []
+    for n in names:
+        try:
+            out.append(getattr(iface, n)())
+        except RuntimeError as e:
+            out.append(e)
+    return out
+
+
+def _value(v: Any) -> Any:
+    """A value read by :func:`_reads`, raising the exception it stands for."""
+    if isinstance(v, BaseException):
+        raise v
+    return v
+
+
+def _stop_name(sm: int, modes: set[int], name: str) -> str:
+    """``protective stop (safety mode 3)``; the flag's own name when the safety mode read
+    with it is not (yet) that stop's: the two are separate fields of the RTDE state."""
+    if sm in modes:
+        return f"{SAFETY_MODES.get(sm, name).replace('_', ' ')} (safety mode {sm})"
+    return name
 
 
 def _vacuum_said(watch: Watch | None) -> str:

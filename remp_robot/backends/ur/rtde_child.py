@@ -7,6 +7,8 @@ carrying :class:`multiprocessing.connection.Connection` messages:
 - first ``("make", kind, host, frequency_hz)``, answered ``(0, "ok", None)`` once the
   interface (``receive`` or ``control``) is built, or ``(0, "err", type, message)``;
 - then ``(seq, method, args)``, answered ``(seq, "ok", value)`` or ``(seq, "err", type, message)``;
+- ``(seq, "__many__", (calls,))``: several ``(method, args)`` in one exchange (a poll of the
+  state), answered ``(seq, "ok", [("ok", value) | ("err", type, message), ...])``;
 - ``(seq, "__exit__", ())``: answered, then the process ends.
 
 The process dies with its parent (``PR_SET_PDEATHSIG``) and ends on end-of-file.  Its
@@ -47,6 +49,13 @@ def _error(seq: int, e: BaseException) -> tuple:
     return (seq, "err", type(e).__name__, str(e))
 
 
+def _one(iface, name: str, args) -> tuple:
+    try:
+        return ("ok", getattr(iface, name)(*args))
+    except Exception as e:  # noqa: BLE001
+        return ("err", type(e).__name__, str(e))
+
+
 def serve(conn: Connection) -> None:
     try:
         msg = conn.recv()
@@ -68,6 +77,9 @@ def serve(conn: Connection) -> None:
         if name == "__exit__":
             conn.send((seq, "ok", None))
             return
+        if name == "__many__":
+            conn.send((seq, "ok", [_one(iface, n, a) for n, a in args[0]]))
+            continue
         try:
             conn.send((seq, "ok", getattr(iface, name)(*args)))
         except Exception as e:  # noqa: BLE001

@@ -109,6 +109,12 @@ class HostedInterface:
             return self._exchange((self._seq, name, args), self._seq,
                                   self.call_timeout_s if timeout_s is None else timeout_s, name)
 
+    def call_many(self, names: tuple[str, ...], timeout_s: float | None = None) -> list[Any]:
+        """Several argument-less calls in one exchange (one wake-up of the child, values
+        read microseconds apart); each entry is its value or the exception it raised."""
+        out = self.call("__many__", [(n, ()) for n in names], timeout_s=timeout_s)
+        return [v[1] if v[0] == "ok" else _exception(v[1], v[2]) for v in out]
+
     def _exchange(self, msg: tuple, seq: int, timeout_s: float, what: str) -> Any:
         deadline = time.monotonic() + timeout_s
         try:

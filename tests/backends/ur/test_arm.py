@@ -174,6 +174,17 @@ def test_protective_stop_mid_push_stops_the_arm_and_keeps_the_vacuum(vgc10):
     assert gripper.holding()
 
 
+def test_a_protective_stop_flag_ahead_of_its_safety_mode_is_named_as_the_flag_says():
+    """The flag (safety_status_bits) and the safety mode are separate RTDE fields: one
+    package may carry the new flag with the old mode; the message must not say 'normal'."""
+    ctrl = FakeController(move_s=2.0)
+    ctrl.at(0.1, lambda c: setattr(c, "protective", True))
+    with fake_robot(ctrl) as robot:
+        res = robot.move_linear(PUSH)
+    assert res.status is Status.PROTECTIVE_STOP
+    assert "protective stop: check for a collision" in res.message and "normal" not in res.message
+
+
 def test_emergency_stop_mid_move(vgc10):
     ctrl = FakeController(move_s=2.0)
     ctrl.at(0.05, lambda c: (setattr(c, "safety_mode", 7), setattr(c, "emergency", True)))
