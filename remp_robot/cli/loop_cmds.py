@@ -9,7 +9,7 @@ from typing import Annotated, Optional
 
 import typer
 
-from remp_robot.cli.common import EXIT_FAILED, EXIT_OK, emit, fail_input, guard, stderr
+from remp_robot.cli.common import EXIT_FAILED, EXIT_OK, check_planners, emit, fail_input, guard, stderr
 from remp_robot.cli.main import app
 from remp_robot.cli.options import (Backend, BackendOpt, Budget, ConfigFile, Json, Overrides, Planner, RobotIp,
                                     Scene, Seed, Segmenter, State, Verbose, Workers, Yes, setup)
@@ -156,7 +156,9 @@ def _loop_cfg(verbose, config, overrides, planner=None, budget=None, segmenter=N
               workers=None) -> Config:
     keys = {"loop.planner": planner, "planning.budget_s": budget, "perception.segmenter": segmenter,
             "loop.push_rule": push_rule, "planning.workers": workers}
-    return setup(verbose, config, overrides, *(f"{k}={v}" for k, v in keys.items() if v is not None))
+    cfg = setup(verbose, config, overrides, *(f"{k}={v}" for k, v in keys.items() if v is not None))
+    check_planners([cfg.loop.planner])  # exit 2 before the cell is opened, not a traceback after it moved
+    return cfg
 
 
 @app.command("run")
