@@ -97,20 +97,21 @@ def _views(backend: Backend, cfg: Config, spec, T_board, n_poses: int, robot_ip,
     return data, skipped, T_board
 
 
-def _outputs(out: Path, save_dir: Optional[Path]) -> None:
-    """Refuse an output that cannot be written before any robot moves (exit 2)."""
+def _outputs(out: Path, save_dir: Optional[Path], from_dir: Optional[Path]) -> None:
+    """Refuse an output that cannot be written before any robot moves (exit 2), and
+    ``--save-dir`` with ``--from-dir`` before either folder is made."""
     from remp_robot.model.files import ensure_dir, ensure_file_target
 
+    if from_dir is not None and save_dir is not None:
+        fail_input("--from-dir and --save-dir: the data are already saved")
     ensure_file_target(out)
     if save_dir is not None:
         ensure_dir(save_dir)
 
 
-def _saved(from_dir: Path, save_dir: Optional[Path]):
+def _saved(from_dir: Path):
     from remp_robot.calibration.hand_eye import load_data
 
-    if save_dir is not None:
-        fail_input("--from-dir and --save-dir: the data are already saved")
     data = load_data(from_dir)
     if not data.views:
         fail_input(f"{from_dir}: the calibration data folder holds no views")
@@ -153,10 +154,10 @@ def hand_eye_cmd(
     from remp_robot.calibration.collect import hand_eye_run
 
     cfg = setup(verbose, config, overrides)
-    _outputs(out, save_dir)
+    _outputs(out, save_dir, from_dir)
     skipped: list[str] = []
     if from_dir is not None:
-        data, source = _saved(from_dir, save_dir), f"data {from_dir}"
+        data, source = _saved(from_dir), f"data {from_dir}"
     else:
         spec = _board_spec(squares, square_m, marker_m, dictionary)
         T_board = None  # the sim's board lies centred; on the lab cell where --board-at says
@@ -202,7 +203,7 @@ def table_cmd(
     from remp_robot.calibration.collect import table_run_from_board, table_run_from_points
 
     cfg = setup(verbose, config, overrides)
-    _outputs(out, save_dir)
+    _outputs(out, save_dir, from_dir)
     if points:
         if len(points) != 3:
             fail_input(f"--point: give exactly three (origin, +x, y > 0), got {len(points)}")
@@ -214,7 +215,7 @@ def table_cmd(
         T_board = board_on_table(*_floats(board_at, 3, "--board-at"), board_thickness_m)
     payload: dict = {"backend": backend.value}
     if from_dir is not None:
-        data = _saved(from_dir, save_dir)
+        data = _saved(from_dir)
         if T_board is None:
             if "T_board_in_workspace" not in (data.sim_truth or {}):
                 fail_input("--from-dir: give --board-at X,Y,YAW (where the board lay in the workspace)")
