@@ -36,7 +36,7 @@ import yaml
 
 from remp_robot import __version__
 from remp_robot.config import Config
-from remp_robot.model.files import atomic_path
+from remp_robot.model.files import atomic_path, ensure_dir
 from remp_robot.model.jsonable import jsonable
 from remp_robot.model.transform import matrix_to_quat_xyzw
 from remp_robot.session import INDEX_NAME, MCAP_NAME, SESSION_FORMAT
@@ -144,8 +144,7 @@ class SessionRecorder:
 
         if color_format not in ("png", "jpeg"):
             raise ValueError(f"color_format must be png or jpeg, got {color_format!r}")
-        self.dir = Path(directory)
-        self.dir.mkdir(parents=True, exist_ok=True)
+        self.dir = ensure_dir(directory)  # a folder that cannot be made or written: OutputError (exit 2)
         self.path = self.dir / MCAP_NAME
         self.index_path = self.dir / INDEX_NAME
         self.cfg, self.name, self.seed = cfg, name, int(seed)

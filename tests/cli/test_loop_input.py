@@ -1,5 +1,6 @@
-"""``run`` and ``demo``: a planner name that is none of the registered ones is bad input
-(exit 2, one line), found before a cell is opened or a goal photo read."""
+"""``run`` and ``demo``: bad input is exit 2 with one line, no traceback: a planner name
+that is none of the registered ones (found before a cell is opened or a goal photo read),
+a session folder that cannot be made."""
 from __future__ import annotations
 
 import subprocess
@@ -26,3 +27,16 @@ def test_an_unknown_planner_is_exit_2_with_one_line(args):
     assert "Traceback" not in r.stderr and r.stdout == ""
     lines = [ln for ln in r.stderr.splitlines() if ln.startswith("remp-robot: error:")]
     assert len(lines) == 1 and "unknown planner 'bogus'" in lines[0]
+
+
+def test_a_session_folder_that_cannot_be_made_is_exit_2_with_one_line(tmp_path):
+    pytest.importorskip("pybullet")
+    goal = tmp_path / "goal.png"
+    r = _run("capture", "--scene", str(DATA / "scene-5.1.json"), "--state", "goal", "--out", str(goal))
+    assert r.returncode == 0, r.stderr
+    r = _run("run", "--goal", str(goal), "--scene", str(DATA / "scene-5.1.json"), "--record", "/proc/remp-x/s",
+             "--json")
+    assert r.returncode == 2, r.stderr[-2000:]
+    assert "Traceback" not in r.stderr and r.stdout == ""
+    lines = [ln for ln in r.stderr.splitlines() if ln.startswith("remp-robot: error:")]
+    assert len(lines) == 1 and "/proc/remp-x/s" in lines[0]
