@@ -63,8 +63,12 @@ def capture(
 ):
     """Write the top-down colour view of the table with its scale (a goal photo)."""
     from remp_robot.cli.cell import confirm_motion, open_cell
+    from remp_robot.model.files import ensure_dir, ensure_file_target
 
     cfg = setup(verbose, config, overrides)
+    ensure_file_target(out)  # an output that cannot be written: exit 2 before the camera moves
+    if frame_dir is not None:
+        ensure_dir(frame_dir)
     if backend is Backend.ur:
         cell = open_cell("ur", cfg, host=robot_ip)
         try:

@@ -12,6 +12,7 @@ from remp_robot.cli.main import app
 from remp_robot.cli.options import Budget, ConfigFile, Json, Overrides, Planner, Seed, Verbose, Workers, setup
 from remp_robot.geometry.plan_check import check_plan
 from remp_robot.geometry.scene_rules import load_scene
+from remp_robot.model.files import ensure_file_target
 from remp_robot.model.io import read_plan, write_json
 from remp_robot.planning.api import Mode, PlanOptions
 
@@ -40,6 +41,8 @@ def sim(
         fail_input("give exactly one of --plan PLAN or --planner hbfs|pmmr")
     cfg = setup(verbose, config, overrides)
     scene = load_scene(scene_path)
+    if report is not None:  # refuse an unwritable report before the run, not after it
+        ensure_file_target(report)
     quiet = as_json
 
     def progress(done) -> None:

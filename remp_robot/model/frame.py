@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 
 from remp_robot.errors import InputError
-from remp_robot.model.files import atomic_write
+from remp_robot.model.files import OutputError, atomic_write, ensure_dir
 from remp_robot.model.io import read_json
 from remp_robot.model.jsonable import jsonable
 
@@ -77,12 +77,11 @@ def write_frame(frame: Frame, folder: str | Path) -> Path:
 
     if frame.T_camera_in_workspace is None:
         raise ValueError("a remp-frame/1 needs T_camera_in_workspace")
-    folder = Path(folder)
-    folder.mkdir(parents=True, exist_ok=True)
+    folder = ensure_dir(folder)  # a folder that cannot be made or written: OutputError
     if not cv2.imwrite(str(folder / "color.png"), cv2.cvtColor(frame.color, cv2.COLOR_RGB2BGR)):
-        raise OSError(f"{folder / 'color.png'}: cannot write")
+        raise OutputError(f"{folder / 'color.png'}: cannot write")
     if not cv2.imwrite(str(folder / "depth.png"), frame.depth_raw.astype(np.uint16)):
-        raise OSError(f"{folder / 'depth.png'}: cannot write")
+        raise OutputError(f"{folder / 'depth.png'}: cannot write")
     k = frame.intrinsics
     doc = {
         "format": FRAME_FORMAT,

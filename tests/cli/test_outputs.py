@@ -27,6 +27,9 @@ def _run(*args: str) -> subprocess.CompletedProcess:
     ["calibrate", "board", "--out", "/proc/remp-x/board.png"],
     ["calibrate", "hand-eye", "--out", "/proc/remp-x/he.yaml"],  # refused before the sim cell is made
     ["calibrate", "table", "--save-dir", "/proc/remp-x/data", "--out", "/tmp/remp-unused.yaml"],
+    ["capture", "--scene", SCENE, "--out", "/proc/remp-x/goal.png"],  # refused before the sim cell is made
+    ["capture", "--scene", SCENE, "--out", "/tmp/remp-unused.png", "--frame", "/proc/remp-x/frame"],
+    ["sim", SCENE, "--plan", str(DATA / "plan-5.1.json"), "--report", "/proc/remp-x/r.json"],  # before the run
 ])
 def test_unwritable_output_is_exit_2_with_one_line(args):
     r = _run(*args)
