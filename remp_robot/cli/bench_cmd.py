@@ -18,6 +18,7 @@ from remp_robot.cli.main import app
 from remp_robot.cli.options import ConfigFile, Json, Overrides, Verbose, setup
 from remp_robot.errors import InputError
 from remp_robot.loop.signals import Terminated, interrupt_on_signals
+from remp_robot.model.files import ensure_dir
 
 _SHORT = {"robot time": "robot t", "completion": "done", "plan time": "plan t", "actions ÷ bound": "÷ bound",
           "median plan time": "median t", "unsolved/timeout/crashed/invalid": "u/t/c/i"}
@@ -89,6 +90,7 @@ def bench(
         fail_input(f"--workers {workers}: must be 0 (every core) or more")
     if out.exists() and not out.is_dir():
         fail_input(f"--out {out}: exists and is not a folder")
+    ensure_dir(out)  # a folder that cannot be made or written: exit 2 before any run
     check_planners(planners)
     planners = list(dict.fromkeys(planners))
     cfg = setup(verbose, config, overrides)

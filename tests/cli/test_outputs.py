@@ -30,6 +30,7 @@ def _run(*args: str) -> subprocess.CompletedProcess:
     ["capture", "--scene", SCENE, "--out", "/proc/remp-x/goal.png"],  # refused before the sim cell is made
     ["capture", "--scene", SCENE, "--out", "/tmp/remp-unused.png", "--frame", "/proc/remp-x/frame"],
     ["sim", SCENE, "--plan", str(DATA / "plan-5.1.json"), "--report", "/proc/remp-x/r.json"],  # before the run
+    ["bench", SCENE, "--planner", "hbfs", "--trials", "1", "--out", "/proc/remp-x/bench"],  # before any run
 ])
 def test_unwritable_output_is_exit_2_with_one_line(args):
     r = _run(*args)
