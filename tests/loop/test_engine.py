@@ -110,7 +110,7 @@ def test_an_object_that_fails_to_grip_again_and_again_stops_the_loop_with_its_na
 
 def test_grip_failures_count_per_object_and_a_grip_that_holds_resets_them():
     n = MAX_GRASP_FAILURES
-    # a fails n - 1 times, then holds; b fails n - 1 times too: no object reached the bound
+    # a fails n - 1 times, then holds; b's grip is lost once: no object reached the bound
     world = World(fail={**{k: Status.NO_GRIP for k in range(n - 1)}, n: Status.GRIP_LOST})
     result, _ = run(world)
     assert result.at_goal, result.stopped
@@ -118,6 +118,10 @@ def test_grip_failures_count_per_object_and_a_grip_that_holds_resets_them():
     world = World(fail={0: Status.NO_GRIP, 1: Status.GRIP_LOST})
     result, _ = run(world, max_grasp_failures=2)  # a lost grip counts as a failed grip
     assert result.stopped.startswith("a could not be gripped: 2 failed grips") and world.executed == [(0, "a"), (1, "a")]
+    # a grip that held resets the count: a fails, holds (and lands off its goal), fails again
+    world = World(drift=(0.02, 0.0, 0.0), fail={0: Status.NO_GRIP, 2: Status.NO_GRIP})
+    result, _ = run(world, max_actions=4, max_grasp_failures=2)
+    assert result.stopped == "not at goal after 4 actions" and [oid for _, oid in world.executed] == ["a"] * 4
 
 
 def test_a_dry_run_sends_the_whole_first_plan_and_stops():
