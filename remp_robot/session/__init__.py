@@ -5,6 +5,7 @@
 - :mod:`.reader`: :func:`read_session`, tolerant of a truncated end.
 - :mod:`.replay`: :func:`replay_session`, perception and planning again on the recorded frames.
 - :mod:`.report`: :func:`write_report`, an HTML page with pictures (drawn by :mod:`.draw`).
+- :mod:`.resume`: :func:`resume_inputs`, what ``run --resume SESSION`` takes from a stopped run.
 
 The layout of a session folder and of its MCAP file is described in ``docs/sessions.md``.
 """
