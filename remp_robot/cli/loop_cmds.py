@@ -134,8 +134,11 @@ def run_loop(goal: Path, backend: Backend, scene_path: Optional[Path], cfg: Conf
             result = run_on_cell(cell, cfg, view, declared=declared, name=name, seed=seed, recorder=recorder,
                                  progress=_progress(quiet, cfg))
         except KeyboardInterrupt as e:
-            stderr.print(f"stopped by {stopped_by(e)}: the arm was stopped where it was; the vacuum was left as it "
-                         "was" + (f"; session {recorder.dir}" if recorder else ""))
+            why = f"stopped by {stopped_by(e)}: the arm was stopped where it was; the vacuum was left as it was"
+            stderr.print(why + (f"; session {recorder.dir}" if recorder else ""))
+            if quiet:  # --json: one object on stdout, as for every run that ends with exit 1
+                emit({"success": False, "actions": recorder.actions if recorder else None, "objects": {},
+                      "stopped": why, "session": str(recorder.dir) if recorder else None}, True)
             raise typer.Exit(EXIT_FAILED)
         return result, (recorder.dir if recorder else None)
     finally:

@@ -150,7 +150,7 @@ def test_sigterm_stops_a_sim_run_and_closes_its_session_like_ctrl_c(goal_photo, 
 
     session = tmp_path / "s"
     cmd = [sys.executable, "-m", "remp_robot.cli.main", "run", "--goal", str(goal_photo), "--backend", "sim",
-           "--scene", str(CASE), "--planner", "hbfs", "--workers", "1", "--record", str(session)]
+           "--scene", str(CASE), "--planner", "hbfs", "--workers", "1", "--record", str(session), "--json"]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
     try:
         deadline = time.monotonic() + 240
@@ -168,6 +168,8 @@ def test_sigterm_stops_a_sim_run_and_closes_its_session_like_ctrl_c(goal_photo, 
             proc.wait(timeout=30)
     assert proc.returncode == 1, err
     assert "stopped by SIGTERM: the arm was stopped where it was" in err
+    got = json.loads(out)  # --json: still exactly one object on stdout
+    assert got["success"] is False and got["session"] == str(session) and got["stopped"].startswith("stopped by SIGTERM")
     doc = json.loads((session / "session.json").read_text())
     assert doc["outcome"] == "error" and "Terminated: SIGTERM" in doc["error"]
 
