@@ -120,6 +120,8 @@ def run_loop(goal: Path, backend: Backend, scene_path: Optional[Path], cfg: Conf
     cell = open_cell(backend.value, cfg, dry_run=dry_run, scene=declared, seed=seed, host=robot_ip)
     recorder = None
     try:
+        if declared is None and cfg.loop.push_rule == "scene":  # refused before the arm moves, not after a look
+            fail_input("loop.push_rule=scene needs a case file (--scene); use --push-rule size, height, none or all")
         if backend is Backend.ur and not dry_run:
             confirm_motion(cell, cfg, f"run the loop towards {goal} (planner {cfg.loop.planner}, at most "
                                       f"{cfg.planning.max_actions} actions)", yes)

@@ -29,14 +29,46 @@ def test_an_unknown_planner_is_exit_2_with_one_line(args):
     assert len(lines) == 1 and "unknown planner 'bogus'" in lines[0]
 
 
-def test_a_session_folder_that_cannot_be_made_is_exit_2_with_one_line(tmp_path):
+@pytest.fixture(scope="module")
+def goal(tmp_path_factory):
     pytest.importorskip("pybullet")
-    goal = tmp_path / "goal.png"
-    r = _run("capture", "--scene", str(DATA / "scene-5.1.json"), "--state", "goal", "--out", str(goal))
+    path = tmp_path_factory.mktemp("goal") / "goal.png"
+    r = _run("capture", "--scene", str(DATA / "scene-5.1.json"), "--state", "goal", "--out", str(path))
     assert r.returncode == 0, r.stderr
+    return path
+
+
+def test_a_session_folder_that_cannot_be_made_is_exit_2_with_one_line(goal):
     r = _run("run", "--goal", str(goal), "--scene", str(DATA / "scene-5.1.json"), "--record", "/proc/remp-x/s",
              "--json")
     assert r.returncode == 2, r.stderr[-2000:]
     assert "Traceback" not in r.stderr and r.stdout == ""
     lines = [ln for ln in r.stderr.splitlines() if ln.startswith("remp-robot: error:")]
     assert len(lines) == 1 and "/proc/remp-x/s" in lines[0]
+
+
+def test_the_scene_push_rule_without_a_case_is_refused_before_the_arm_moves(goal, monkeypatch):
+    """``loop.push_rule=scene`` (the default) reads the case file: on the lab cell without
+    ``--scene`` that is exit 2 once connected, before the confirmation and the first look."""
+    from typer.testing import CliRunner
+
+    import remp_robot.cli.loop_cmds  # noqa: F401  (registers `run` on the app)
+    from remp_robot.cli.main import app
+
+    calls: list[str] = []
+
+    class Cell:
+        def disconnect(self):
+            calls.append("disconnect")
+
+        def __getattr__(self, name):  # the robot, camera, table ...: nothing else may be touched
+            calls.append(name)
+            raise AssertionError(f"cell.{name} used before the refusal")
+
+    monkeypatch.setattr("remp_robot.cli.cell.open_cell", lambda backend, cfg, **kw: Cell())
+    res = CliRunner().invoke(app, ["run", "--goal", str(goal), "--backend", "ur", "--robot-ip", "10.0.0.2",
+                                   "--yes", "--no-record"])
+    assert res.exit_code == 2, res.output
+    assert res.stderr.strip().splitlines() == [
+        "remp-robot: error: loop.push_rule=scene needs a case file (--scene); use --push-rule size, height, none or all"]
+    assert calls == ["disconnect"]
