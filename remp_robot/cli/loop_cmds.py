@@ -167,6 +167,10 @@ def _loop_cfg(verbose, config, overrides, planner=None, budget=None, segmenter=N
             "loop.push_rule": push_rule, "planning.workers": workers}
     cfg = setup(verbose, config, overrides, *(f"{k}={v}" for k, v in keys.items() if v is not None))
     check_planners([cfg.loop.planner])  # exit 2 before the cell is opened, not a traceback after it moved
+    from remp_robot.perception.segment import segmenter_names
+
+    if cfg.perception.segmenter not in segmenter_names():  # else refused only after the first look
+        fail_input(f"unknown segmenter {cfg.perception.segmenter!r} (known: {', '.join(segmenter_names())})")
     return cfg
 
 

@@ -1,6 +1,6 @@
-"""``run`` and ``demo``: bad input is exit 2 with one line, no traceback: a planner name
-that is none of the registered ones (found before a cell is opened or a goal photo read),
-a session folder that cannot be made."""
+"""``run`` and ``demo``: bad input is exit 2 with one line, no traceback: a planner or
+segmenter name that is none of the registered ones (found before a cell is opened or a
+goal photo read), a session folder that cannot be made, the scene push rule without a case."""
 from __future__ import annotations
 
 import subprocess
@@ -16,17 +16,19 @@ def _run(*args: str) -> subprocess.CompletedProcess:
                           timeout=120)
 
 
-@pytest.mark.parametrize("args", [
-    ["run", "--goal", "/nonexistent/goal.png", "--scene", str(DATA / "scene-5.1.json"), "--planner", "bogus",
-     "--no-record"],
-    ["demo", "--set", "loop.planner=bogus", "--no-record", "--json"],
+@pytest.mark.parametrize("args, said", [
+    (["run", "--goal", "/nonexistent/goal.png", "--scene", str(DATA / "scene-5.1.json"), "--planner", "bogus",
+      "--no-record"], "unknown planner 'bogus'"),
+    (["demo", "--set", "loop.planner=bogus", "--no-record", "--json"], "unknown planner 'bogus'"),
+    (["run", "--goal", "/nonexistent/goal.png", "--backend", "ur", "--robot-ip", "10.0.0.2", "--segmenter", "bogus"],
+     "unknown segmenter 'bogus'"),
 ])
-def test_an_unknown_planner_is_exit_2_with_one_line(args):
+def test_an_unknown_planner_or_segmenter_is_exit_2_with_one_line(args, said):
     r = _run(*args)
     assert r.returncode == 2, r.stderr
     assert "Traceback" not in r.stderr and r.stdout == ""
     lines = [ln for ln in r.stderr.splitlines() if ln.startswith("remp-robot: error:")]
-    assert len(lines) == 1 and "unknown planner 'bogus'" in lines[0]
+    assert len(lines) == 1 and said in lines[0]
 
 
 @pytest.fixture(scope="module")
