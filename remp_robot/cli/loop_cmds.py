@@ -208,6 +208,9 @@ def run(
 
         resumed = resume_inputs(resume, goal=goal, config=config, scene=scene_path, record=record,
                                 no_record=no_record)
+        if record is not None and record.resolve() == resumed.session.resolve():  # it would be overwritten
+            fail_input(f"--record {record}: that is the session being resumed, which is left as it was; give "
+                       f"another folder, or none for {resumed.session.name}-resume beside it")
         goal, config, scene_path, record = resumed.goal, resumed.config, resumed.scene, resumed.record
         backend, seed = Backend(resumed.backend), resumed.seed if seed is None else seed
     elif goal is None:

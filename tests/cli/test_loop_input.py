@@ -74,3 +74,25 @@ def test_the_scene_push_rule_without_a_case_is_refused_before_the_arm_moves(goal
     assert res.stderr.strip().splitlines() == [
         "remp-robot: error: loop.push_rule=scene needs a case file (--scene); use --push-rule size, height, none or all"]
     assert calls == ["disconnect"]
+
+
+def test_resume_into_the_resumed_session_s_own_folder_is_refused_and_leaves_it_as_it_was(tmp_path):
+    from typer.testing import CliRunner
+
+    import remp_robot.cli.loop_cmds  # noqa: F401  (registers `run` on the app)
+    from remp_robot.cli.main import app
+    from remp_robot.config import load_config
+    from remp_robot.session.recorder import SessionRecorder
+
+    photo = tmp_path / "goal.png"
+    photo.write_bytes(b"\x89PNG\r\n\x1a\n copied as it is")
+    rec = SessionRecorder(tmp_path / "s1", load_config(None, ["ur.host=127.0.5.5"]), name="lab", goal_photo=photo,
+                          fsync=False, calibration_dir=None, meta={"backend": "ur", "dry_run": False})
+    rec.close(outcome="stopped")
+    before = (tmp_path / "s1" / "session.mcap").read_bytes()
+    res = CliRunner().invoke(app, ["run", "--resume", str(tmp_path / "s1"), "--record", str(tmp_path / "s1"), "--yes"])
+    assert res.exit_code == 2, res.output
+    assert res.stderr.strip().splitlines() == [
+        f"remp-robot: error: --record {tmp_path / 's1'}: that is the session being resumed, which is left as it was; "
+        "give another folder, or none for s1-resume beside it"]
+    assert (tmp_path / "s1" / "session.mcap").read_bytes() == before
