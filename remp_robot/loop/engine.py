@@ -33,7 +33,7 @@ import numpy as np
 
 from remp_robot.backends.commands import CommandResult, Status
 from remp_robot.config import Config
-from remp_robot.execution.executor import ActionReport
+from remp_robot.execution.executor import GRASPS_PER_OBJECT, ActionReport
 from remp_robot.geometry.collision import CollisionModel, Rules
 from remp_robot.geometry.plan_check import check_plan
 from remp_robot.geometry.pose_error import PoseError, goal_errors
@@ -45,7 +45,9 @@ from remp_robot.model.scene import Scene
 log = logging.getLogger(__name__)
 
 GRIP_FAILURES = (Status.NO_GRIP, Status.GRIP_LOST)  # plan again from what is seen; anything else stops
-MAX_GRASP_FAILURES = 3  # failed grips in a row on one object before the loop gives up on it
+# failed grips in a row on one object before the loop gives up on it: one try on each of
+# the distinct grasps the executor moves to after a seal that failed
+MAX_GRASP_FAILURES = GRASPS_PER_OBJECT
 
 
 # --- when the table counts as done, the state to plan from, the kept-plan rule ------------------
