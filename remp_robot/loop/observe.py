@@ -38,6 +38,11 @@ class LoopError(InputError):
     """The loop cannot start or go on: the goal and the table do not describe the same objects."""
 
 
+class LostTrackError(LoopError, Stop):
+    """A later look misses a known object: the loop stops there (work was done and failed,
+    exit 1 with the result), and a replay records it as a difference of the state."""
+
+
 def cell_look(cell, cfg: Config, survey: bool = True) -> Callable[[int], Frame]:
     """``look(k)``: the camera over the table (``cell.survey_q``; none when ``survey`` is
     false: a dry run looks from where the arm stands) and one grab with the arm's pose."""
@@ -149,7 +154,7 @@ class CameraObserver:
             tr = observe_known(self.known, seen.view, expected, self.cfg.perception,
                                names=[f"o{i}" for i in range(len(self.known))])
         except InputError as e:
-            raise LoopError(f"lost track of the objects: {e}") from None
+            raise LostTrackError(f"lost track of the objects: {e}") from None
         return tr.poses()
 
     def top_outlines(self) -> dict[str, np.ndarray]:
