@@ -19,7 +19,7 @@ from remp_robot.backends.commands import VacuumCommand  # noqa: E402
 from remp_robot.backends.ur.vgc10 import VGC10Gripper  # noqa: E402
 from remp_robot.config import GripperConfig, VGC10Config  # noqa: E402
 from remp_robot.session.reader import read_session  # noqa: E402
-from tests.e2e.test_lab_path import RUN_ARGS, goal_photo, lab_case  # noqa: E402
+from tests.e2e.test_lab_path import RUN_ARGS, WATCHDOG_2HZ, goal_photo, lab_case  # noqa: E402
 from tests.emulator.support import CLI, Emulator  # noqa: E402
 
 PUSH_SPEED = 0.05     # robot_time.push_speed_m_s: a linear move at this speed is the drag of a push
@@ -135,12 +135,12 @@ def test_protective_stop_mid_push_then_resume_goes_on(emulator, runs, tmp_path):
         assert g.command(VacuumCommand(False)).ok
     r = runs(emu, None, None, cmd=resume)
     out, err = r.proc.communicate(timeout=400)
-    assert r.proc.returncode == 0, err[-3000:]
+    assert r.proc.returncode == 0, (out + err)[-3000:]     # stdout: the JSON with why it stopped
     assert json.loads(out)["session"] == str(tmp_path / "s1-resume")
     assert emu.state()["success"]
     again = read_session(tmp_path / "s1-resume")
     assert again.outcome == "success" and again.start["meta"]["resumed_from"] == str(s1.resolve())
-    assert again.config.loop.planner == "hbfs" and again.config.ur.watchdog_hz == 2   # the session's settings
+    assert again.config.loop.planner == "hbfs" and again.config.ur.watchdog_hz == 1   # the session's settings
     assert len(read_session(s1).steps) == done                                       # s1 left as it was
 
 
@@ -148,7 +148,7 @@ def test_cable_pull_during_a_move_the_watchdog_stops_the_arm(emulator, runs, tmp
     scene = lab_case(tmp_path, push=True)
     emu = emulator(scene)
     goal = goal_photo(scene, tmp_path)
-    run = runs(emu, goal, tmp_path / "s1")    # RUN_ARGS: a 2 Hz watchdog (0.5 s without input)
+    run = runs(emu, goal, tmp_path / "s1", *WATCHDOG_2HZ)    # 0.5 s without input stops the script
     run.wait_for(emu, lambda s: s["motion"] is not None and s["motion"]["kind"] == "moveL"
                  and s["watchdog_hz"] > 0, 240, "a watched linear move")
     emu.fault("silent", 8.0)

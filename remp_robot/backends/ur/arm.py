@@ -465,7 +465,7 @@ class URRobot(Robot):
             self._watchdog_on = False
 
     def _refused_after_loss(self) -> CommandResult | None:
-        if self._control_lost or self._rc is None:
+        if self._control_lost or self._rc is None or self._rr is None:
             return CommandResult(Status.CONNECTION_LOST, 0.0,
                                  f"{self.where}: the control connection was lost earlier: connect() again first")
         return None
@@ -510,9 +510,9 @@ class URRobot(Robot):
                                          f"{_vacuum_said(watch)}")
                 if self._watchdog_on and time.monotonic() >= next_kick:
                     # each kick spins in ur-rtde until the script is ready (a controller cycle; up to
-                    # 3 s on a silent link: bounded here), so 4 per watchdog period, not every poll
+                    # 3 s on a silent link: bounded here), so 8 per watchdog period, not every poll
                     _bounded(self._rc, "kickWatchdog", self.link_timeout_s)
-                    next_kick = time.monotonic() + 0.25 / self.settings.watchdog_hz
+                    next_kick = time.monotonic() + 0.125 / self.settings.watchdog_hz
                 if watch is not None:
                     try:
                         w = watch()
