@@ -478,6 +478,10 @@ class URRobot(Robot):
             return refused
         t0 = time.monotonic()
         self._data_ts = None
+
+        def stop() -> str:  # what the message may say: only a stop that was sent is claimed
+            return "arm stopped" if self._send_stop(joint) else self._unsent_stop()
+
         try:
             pre = self._safety()
             if pre is not None:
@@ -504,10 +508,7 @@ class URRobot(Robot):
                         self._lose_link()
                         return CommandResult(status, time.monotonic() - t0,
                                              f"{msg}; {unsent}, {_vacuum_said(watch)}")
-                    sent = self._send_stop(joint)
-                    return CommandResult(status, time.monotonic() - t0,
-                                         f"{msg}; {'arm stopped' if sent else self._unsent_stop()}, "
-                                         f"{_vacuum_said(watch)}")
+                    return CommandResult(status, time.monotonic() - t0, f"{msg}; {stop()}, {_vacuum_said(watch)}")
                 if self._watchdog_on and time.monotonic() >= next_kick:
                     # each kick spins in ur-rtde until the script is ready (a controller cycle; up to
                     # 3 s on a silent link: bounded here), so 8 per watchdog period, not every poll
@@ -517,17 +518,14 @@ class URRobot(Robot):
                     try:
                         w = watch()
                     except BackendError as e:
-                        self._send_stop(joint)
                         return CommandResult(Status.CONNECTION_LOST, time.monotonic() - t0,
-                                             f"{e}; arm stopped (the grip could not be checked)")
+                                             f"{e}; {stop()} (the grip could not be checked)")
                     if w is not None:
-                        self._send_stop(joint)
                         return CommandResult(w, time.monotonic() - t0,
                                              f"{self.where}: {what} stopped: {w.value.replace('_', ' ')}; "
-                                             f"arm stopped, vacuum left as it was")
+                                             f"{stop()}, vacuum left as it was")
                 if self._stop_requested.is_set():
-                    self._send_stop(joint)
-                    return CommandResult(Status.STOPPED, time.monotonic() - t0, f"{what} stopped on request")
+                    return CommandResult(Status.STOPPED, time.monotonic() - t0, f"{what} stopped on request: {stop()}")
                 if not _value(self._seen["running"]):   # halted on the controller (safety stop, watchdog, error)
                     why = self._safety_after_halt()
                     if why is not None:  # a protective or emergency stop halts the script too: name it
@@ -543,10 +541,9 @@ class URRobot(Robot):
                 elif started or progress != before:
                     return CommandResult(Status.OK, time.monotonic() - t0)
                 if time.monotonic() > deadline:
-                    self._send_stop(joint)
                     return CommandResult(Status.TIMEOUT, time.monotonic() - t0,
                                          f"{self.where}: the {what} did not finish within "
-                                         f"{deadline - t0:.1f} s (nominal {nominal_s:.1f} s); arm stopped")
+                                         f"{deadline - t0:.1f} s (nominal {nominal_s:.1f} s); {stop()}")
                 time.sleep(self.settings.poll_s)
         except RuntimeError as e:  # ur_rtde raises RuntimeError when a link dies mid-call (or a call timed out)
             unsent = self._unsent_stop()

@@ -16,7 +16,7 @@ from remp_robot.backends.ur.arm import URRobot
 from remp_robot.backends.ur.vgc10 import VGC10Gripper
 from remp_robot.config import GripperConfig, URConfig, VGC10Config
 from remp_robot.errors import ConfigError
-from tests.backends.ur.test_support import FakeController, FakeFactory, RTDEPeer, VGC10Server, loopback_ip
+from tests.backends.ur.test_support import FakeControl, FakeController, FakeFactory, RTDEPeer, VGC10Server, loopback_ip
 
 PUSH = MoveLinear(((0.45, -0.1, 0.05, 0.0, 3.14159, 0.0), (0.50, -0.05, 0.05, 0.0, 3.14159, 0.0)),
                   speed_m_s=0.05, accel_m_s2=0.5, blend_m=0.005)
@@ -304,3 +304,19 @@ def test_a_grip_check_that_fails_stops_the_arm():
     assert res.status is Status.CONNECTION_LOST
     assert "reading register 258 failed: timeout; arm stopped (the grip could not be checked)" in res.message
     assert any(c[0] == "stopL" for c in ctrl.calls)
+
+
+def test_a_timed_out_move_whose_stop_fails_claims_no_stop(monkeypatch):
+    """The stop after a timeout could not be sent (the link died under it): the message says
+    so, and never that the arm was stopped."""
+    def dead_link(self, a=10.0, asynchronous=False):
+        self.c.calls.append(("stopL", a))
+        raise RuntimeError("RTDEControlInterface: Failed to send command, the connection is closed")
+
+    monkeypatch.setattr(FakeControl, "stopL", dead_link)
+    ctrl = FakeController(move_s=60.0)
+    with fake_robot(ctrl, move_timeout_margin_s=0.2) as robot:
+        res = robot.move_linear(MoveLinear(((0.4, -0.1, 0.2, 0.0, 3.14159, 0.0),), speed_m_s=0.25))
+    assert res.status is Status.TIMEOUT and "did not finish within" in res.message
+    assert any(c[0] == "stopL" for c in ctrl.calls)
+    assert "arm stopped" not in res.message and "no stop could be sent" in res.message
