@@ -168,6 +168,17 @@ def moving_in_action(st) -> bool:
     return st["motion"] is not None and st["motion"]["kind"] == "moveL"
 
 
+def in_first_action(emulator, runs, tmp_path):
+    """The lab case served, its goal photo, and a run (session ``s1``) whose arm is in its
+    first action: ``(emulator, goal photo, run)``."""
+    scene = lab_case(tmp_path)
+    emu = emulator(scene)
+    goal = goal_photo(scene, tmp_path)
+    run = runs(emu, goal, tmp_path / "s1")
+    run.wait_for(emu, moving_in_action, 240, "the first action")
+    return emu, goal, run
+
+
 def test_vacuum_leak_while_carrying_is_detected_and_replanned(emulator, runs, tmp_path):
     scene = lab_case(tmp_path)
     emu = emulator(scene)
@@ -187,11 +198,7 @@ def test_vacuum_leak_while_carrying_is_detected_and_replanned(emulator, runs, tm
 
 
 def test_camera_frames_that_stop_end_the_run_with_a_message(emulator, runs, tmp_path):
-    scene = lab_case(tmp_path)
-    emu = emulator(scene)
-    goal = goal_photo(scene, tmp_path)
-    run = runs(emu, goal, tmp_path / "s1")
-    run.wait_for(emu, moving_in_action, 240, "the first action")
+    emu, goal, run = in_first_action(emulator, runs, tmp_path)
     emu.fault("camera-stop")                                 # no frame ever again
     t0 = time.monotonic()
     code, text = run.finish(120)
@@ -201,11 +208,7 @@ def test_camera_frames_that_stop_end_the_run_with_a_message(emulator, runs, tmp_
 
 
 def test_emergency_stop_then_release_power_on_brake_release(emulator, runs, tmp_path):
-    scene = lab_case(tmp_path)
-    emu = emulator(scene)
-    goal = goal_photo(scene, tmp_path)
-    run = runs(emu, goal, tmp_path / "s1")
-    run.wait_for(emu, moving_in_action, 240, "the first action")
+    emu, goal, run = in_first_action(emulator, runs, tmp_path)
     emu.fault("estop")
     code, text = run.finish(60)
     assert code == 1 and "emergency stop" in text and "vacuum left as it was" in text, text[-3000:]
@@ -221,11 +224,7 @@ def test_emergency_stop_then_release_power_on_brake_release(emulator, runs, tmp_
 
 
 def test_sigterm_stops_the_arm_and_closes_the_session(emulator, runs, tmp_path):
-    scene = lab_case(tmp_path)
-    emu = emulator(scene)
-    goal = goal_photo(scene, tmp_path)
-    run = runs(emu, goal, tmp_path / "s1")
-    run.wait_for(emu, moving_in_action, 240, "the first action")
+    emu, goal, run = in_first_action(emulator, runs, tmp_path)
     run.proc.send_signal(signal.SIGTERM)
     t0 = time.monotonic()
     emu.wait_for(lambda s: s["motion"] is None, 3.0, "the arm stopped")
@@ -236,11 +235,7 @@ def test_sigterm_stops_the_arm_and_closes_the_session(emulator, runs, tmp_path):
 
 
 def test_connection_reset_during_a_move(emulator, runs, tmp_path):
-    scene = lab_case(tmp_path)
-    emu = emulator(scene)
-    goal = goal_photo(scene, tmp_path)
-    run = runs(emu, goal, tmp_path / "s1")
-    run.wait_for(emu, moving_in_action, 240, "the first action")
+    emu, goal, run = in_first_action(emulator, runs, tmp_path)
     emu.fault("drop", 8.0)                  # reset, refused for 8 s (ur-rtde's own reconnect fails)
     code, text = run.finish(90)
     assert code == 1 and "connection_lost" in text and "no stop could be sent" in text, text[-3000:]
@@ -249,11 +244,7 @@ def test_connection_reset_during_a_move(emulator, runs, tmp_path):
 
 
 def test_controller_restart_then_power_on(emulator, runs, tmp_path):
-    scene = lab_case(tmp_path)
-    emu = emulator(scene)
-    goal = goal_photo(scene, tmp_path)
-    run = runs(emu, goal, tmp_path / "s1")
-    run.wait_for(emu, moving_in_action, 240, "the first action")
+    emu, goal, run = in_first_action(emulator, runs, tmp_path)
     emu.fault("restart", 6.0)
     code, text = run.finish(90)
     assert code == 1 and "connection_lost" in text, text[-3000:]
