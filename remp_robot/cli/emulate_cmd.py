@@ -13,15 +13,11 @@ import typer
 
 from remp_robot.cli.common import EXIT_FAILED, EXIT_OK, emit, fail_input, guard, setup_logging, stderr
 from remp_robot.cli.main import app
+from remp_robot.cli.options import State
 
 emulate = typer.Typer(help="An emulated UR5e + VGC-10 + D455 cell on a loopback address (for the lab path).",
                       no_args_is_help=True)
 app.add_typer(emulate, name="emulate")
-
-
-class State(str, enum.Enum):
-    start = "start"
-    goal = "goal"
 
 
 class Fault(str, enum.Enum):
