@@ -44,6 +44,8 @@ from typing import Any
 log = logging.getLogger(__name__)
 
 CHILD = Path(__file__).with_name("rtde_child.py")
+#: how long a broken pipe waits for the child to be reaped before blaming the pipe itself
+PIPE_FAILURE_REAP_S = 1.0
 
 
 def _exception(type_name: str, message: str) -> Exception:
@@ -128,7 +130,12 @@ class HostedInterface:
                 if reply[0] == seq:
                     break
         except (EOFError, OSError) as e:
-            code = self._proc.poll()
+            # a dying child closes its pipe a moment before it can be reaped: wait for it
+            # (bounded) so that a crash is named as a crash, not as a broken pipe
+            try:
+                code = self._proc.wait(timeout=PIPE_FAILURE_REAP_S)
+            except subprocess.TimeoutExpired:
+                code = None
             why = (f"its process ended (signal {-code})" if code is not None and code < 0 else
                    f"its process ended (exit {code})" if code is not None else f"its pipe failed: {e}")
             self._end(why)
