@@ -53,6 +53,7 @@ planning:
   budget_s: 3.0
   max_actions: 20
   time_limit_s: 300.0
+  clock: cpu
 hbfs:
   blocker_step_m: 0.02
   blocker_step_rad: 0.17453292519943295

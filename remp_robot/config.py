@@ -101,7 +101,10 @@ class PlanningConfig(_Section):
     budget_s: float = Field(3.0, gt=0, description="seconds per decision: PMMR's search (PMMR-X), "
                                                    "HBFS's bound on one decision")
     max_actions: int = Field(20, ge=1, description="a plan stops (unsolved) after this many actions")
-    time_limit_s: float = Field(300.0, gt=0, description="bound on one whole planning run (s)")
+    time_limit_s: float = Field(300.0, gt=0, description="bound on one whole planning run (s, always wall-clock)")
+    clock: Literal["cpu", "wall"] = Field("cpu", description="what budgets count: CPU seconds of each "
+                                          "process (cpu: a loaded machine does not shorten the search) "
+                                          "or elapsed seconds (wall); planning/clock.py")
 
 
 class HBFSConfig(_Section):

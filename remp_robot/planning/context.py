@@ -31,7 +31,7 @@ class PlanningContext:
         self.cfg = cfg
         self.model = CollisionModel(scene, Rules.planner(cfg.geometry.margin_m))
         self.sampler = PoseSampler(self.model, cfg.sampling)
-        self.pushes = PushPathPlanner(self.model, cfg.push_path)
+        self.pushes = PushPathPlanner(self.model, cfg.push_path, cfg.planning.clock)
         self.free = FreeSpace(self.model)
         self.robot_time = RobotTimeModel(scene, cfg.robot_time)
         self.pushed = scene.pushed_mask

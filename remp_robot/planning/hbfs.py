@@ -40,6 +40,7 @@ from remp_robot.config import Config
 from remp_robot.model.plan import Action, Plan
 from remp_robot.model.scene import Scene
 from remp_robot.planning.api import PlanOptions, RunSettings, register, run_settings
+from remp_robot.planning.clock import Budget, RunMeter, Timer
 from remp_robot.planning.context import PlanningContext, draw_seed
 from remp_robot.planning.costs import straight_move_costs
 from remp_robot.planning.refine import refine_pushes
@@ -69,24 +70,14 @@ class Candidate:
         return (self.tier, self.score)
 
 
-class _Clock:
-    def __init__(self, deadline: float):
-        self.deadline = deadline
-
-    def left(self) -> float:
-        return self.deadline - time.monotonic()
-
-    def push_time(self, cap: float) -> float:
-        return max(0.0, min(cap, self.left()))
-
-
-def decide(ctx: PlanningContext, state: np.ndarray, rng: np.random.Generator, deadline: float,
+def decide(ctx: PlanningContext, state: np.ndarray, rng: np.random.Generator, budget: Budget,
            keep: int = 6, random_only: bool = False) -> list[Candidate]:
-    """One HBFS decision: the best few candidates of the first tier that has any.
+    """One HBFS decision within ``budget`` (in the planner's clock, started here): the
+    best few candidates of the first tier that has any.
 
     ``random_only`` skips to tier 3 and returns up to ``keep`` random actions (used when
     every better candidate leads back to a visited state)."""
-    clock = _Clock(deadline)
+    clock = budget.start()
     model = ctx.model
     polys = model.polygons(state)
     at_goal = model.at_goal_mask(state)
@@ -144,7 +135,7 @@ def decide(ctx: PlanningContext, state: np.ndarray, rng: np.random.Generator, de
     return _random_actions(ctx, state, polys, rng, clock, 1)
 
 
-def _random_actions(ctx: PlanningContext, state, polys, rng: np.random.Generator, clock: _Clock,
+def _random_actions(ctx: PlanningContext, state, polys, rng: np.random.Generator, clock: Timer,
                     count: int) -> list[Candidate]:
     """Up to ``count`` random valid actions, each on a different random object."""
     out: list[Candidate] = []
@@ -171,7 +162,7 @@ def _swept(ctx: PlanningContext, i: int, path: np.ndarray):
     return ctx.swept(i, path)
 
 
-def _corridor(ctx: PlanningContext, state, i: int, goal, at_goal, rng, clock: _Clock) -> np.ndarray:
+def _corridor(ctx: PlanningContext, state, i: int, goal, at_goal, rng, clock: Timer) -> np.ndarray:
     """The way a push object ``i`` would take to its free goal if others made room.
 
     A push path that avoids only the objects already at their goals (the others are
@@ -186,7 +177,7 @@ def _corridor(ctx: PlanningContext, state, i: int, goal, at_goal, rng, clock: _C
 
 
 def _displace(ctx: PlanningContext, state, polys, i: int, j: int, region, unfinished: list[int],
-              rng: np.random.Generator, clock: _Clock, hbfs, extra: float = 0.0) -> list[Candidate]:
+              rng: np.random.Generator, clock: Timer, hbfs, extra: float = 0.0) -> list[Candidate]:
     """Tier-2 candidates moving blocker ``j`` off ``region`` (``i``'s goal or corridor).
 
     Steps toward ``j``'s goal first, else sampled poses; when none of them gives an
@@ -211,7 +202,7 @@ def _displace(ctx: PlanningContext, state, polys, i: int, j: int, region, unfini
 
 
 def _try_poses(ctx: PlanningContext, state, polys, i: int, j: int, poses: np.ndarray, others_goals: list[int],
-               rng: np.random.Generator, clock: _Clock, extra: float) -> list[Candidate]:
+               rng: np.random.Generator, clock: Timer, extra: float) -> list[Candidate]:
     """The best action moving ``j`` to one of ``poses`` (cost + goal-overlap penalty)."""
     if len(poses) == 0:
         return []
@@ -259,22 +250,27 @@ def _state_key(state: np.ndarray) -> tuple:
 
 
 def run_hbfs(scene: Scene, cfg: Config, opts: PlanOptions, refine: bool = True,
-             pool: JobPool | None = None) -> Plan:
+             pool: JobPool | None = None, limit_s: float | None = None) -> Plan:
     """Plan ``scene`` with receding-horizon parallel HBFS.
 
     ``refine``: re-plan the curved pushes of a solved plan for execution (off when the
     plan only seeds another planner).  ``pool``: workers to use (e.g. PMMR's, for its
-    warm start); by default the run starts and ends its own."""
+    warm start); by default the run starts and ends its own.  ``limit_s``: a bound on
+    the whole run in the planner's clock (PMMR's warm start), on top of the wall-clock
+    ``time_limit_s``."""
     t0 = time.monotonic()  # the workers' start counts as planning time
     run = run_settings(opts, cfg)
     if pool is None:
         with JobPool(scene, cfg, run.workers) as own:
-            return _run_hbfs(scene, cfg, run, refine, own, t0)
-    return _run_hbfs(scene, cfg, run, refine, pool, t0)
+            return _run_hbfs(scene, cfg, run, refine, own, t0, limit_s)
+    return _run_hbfs(scene, cfg, run, refine, pool, t0, limit_s)
 
 
-def _run_hbfs(scene: Scene, cfg: Config, run: RunSettings, refine: bool, pool: JobPool, t0: float) -> Plan:
+def _run_hbfs(scene: Scene, cfg: Config, run: RunSettings, refine: bool, pool: JobPool, t0: float,
+              limit_s: float | None) -> Plan:
     hard = t0 + run.time_limit_s
+    hard_wall = time.time() + (hard - time.monotonic())
+    meter = RunMeter(cfg.planning.clock, pool.workers)
     ctx = pool.ctx or PlanningContext(scene, cfg)
     state = scene.start_state
     actions: list[Action] = []
@@ -285,15 +281,16 @@ def _run_hbfs(scene: Scene, cfg: Config, run: RunSettings, refine: bool, pool: J
     for step in range(run.max_actions):
         if ctx.model.at_goal_mask(state).all():
             break
-        if time.monotonic() >= hard:
+        if time.monotonic() >= hard or (limit_s is not None and meter.elapsed() >= limit_s):
             status = "time_limit"
             break
         chosen = None
         for random_only in (False, True):
             # a fresh (bounded) budget for the fallback
-            deadline = min(time.monotonic() + run.budget_s, hard)
+            seconds = run.budget_s if limit_s is None else max(0.01, min(run.budget_s, limit_s - meter.elapsed()))
+            budget = Budget.of(cfg.planning.clock, seconds, hard_wall)
             seeds = root_seq.spawn(1)[0].spawn(workers)
-            answers = decide_all(pool, decide, state, seeds, deadline, random_only=random_only)
+            answers = decide_all(pool, decide, state, seeds, budget, meter, random_only=random_only)
             ranked = sorted((c for ans in answers for c in ans), key=lambda c: c.key)
             for c in ranked:
                 nxt = state.copy()
@@ -320,7 +317,7 @@ def _run_hbfs(scene: Scene, cfg: Config, run: RunSettings, refine: bool, pool: J
         scene=scene.name, planner="hbfs", solved=solved, actions=actions,
         plan_time_s=time.monotonic() - t0,
         robot_time_s=ctx.robot_time.plan_time(actions),
-        extra={"status": status, "seed": run.seed, "workers": workers},
+        extra={"status": status, "seed": run.seed, "workers": workers, "clock": cfg.planning.clock},
     )
 
 

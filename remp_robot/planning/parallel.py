@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import ctypes
 import itertools
+import math
 import logging
 import multiprocessing as mp
 import multiprocessing.connection as mpc
@@ -53,6 +54,7 @@ import numpy as np
 
 from remp_robot.config import Config
 from remp_robot.model.scene import Scene
+from remp_robot.planning.clock import Budget, ClockKind, RunMeter
 from remp_robot.planning.context import PlanningContext
 
 log = logging.getLogger(__name__)
@@ -63,6 +65,7 @@ STOP_JOIN_S = 1.0  # how long an idle worker may take to stop before it is kille
 KILL_JOIN_S = 2.0
 READY = "ready"
 READY_BOUND_S = 300.0  # a worker that has not built its context by then is killed
+WAIT_FACTOR = 30.0  # under the cpu clock, a decision is waited for this many times its CPU budget
 
 
 class WorkerError(RuntimeError):
@@ -404,31 +407,45 @@ class JobPool:
                 break
 
     @property
+    def in_process(self) -> bool:
+        """Jobs run in this process (one worker): their CPU time is this process's."""
+        return not self._procs
+
+    @property
     def pids(self) -> list[int]:
         return [w.pid for w in self._procs]
 
 
 def _decide(ctx: PlanningContext, fn: Callable, state: np.ndarray, seed: np.random.SeedSequence,
-            deadline_wall: float, kwargs: dict):
-    # Deadlines cross processes as wall-clock times (monotonic clocks are per process).
-    deadline = time.monotonic() + (deadline_wall - time.time())
-    return fn(ctx, state, np.random.default_rng(seed), deadline, **kwargs)
+            budget: Budget, kwargs: dict):
+    # A budget crosses processes as CPU seconds counted by the worker from its start
+    # and an absolute wall end (time.time()).
+    t0 = time.process_time()
+    out = fn(ctx, state, np.random.default_rng(seed), budget, **kwargs)
+    return out, time.process_time() - t0
 
 
 def decide_all(pool: JobPool, fn: Callable, state: np.ndarray, seeds: list[np.random.SeedSequence],
-               deadline: float, **kwargs) -> list:
-    """``fn(ctx, state, rng, deadline, **kwargs)`` once per worker, each with its own seed.
+               budget: Budget, meter: RunMeter | None = None, **kwargs) -> list:
+    """``fn(ctx, state, rng, budget, **kwargs)`` once per worker, each with its own seed.
 
-    One answer per worker; a worker that fails or overruns the deadline by more than
-    a second gives ``[]``."""
-    wall = time.time() + (deadline - time.monotonic())
-    futures = [pool.submit(_decide, fn, state, s, wall, kwargs) for s in seeds[: pool.workers]]
+    One answer per worker; a worker that fails or overruns its bound (the budget's wall
+    end, or under the cpu clock ``WAIT_FACTOR`` times its CPU seconds) by more than a
+    second gives ``[]``.  ``meter``: the workers' CPU seconds are reported to it."""
+    if budget.kind is ClockKind.WALL or not math.isfinite(budget.cpu_s):
+        wait_end = budget.wall_end
+    else:
+        wait_end = min(budget.wall_end, time.time() + WAIT_FACTOR * budget.cpu_s)
+    futures = [pool.submit(_decide, fn, state, s, budget, kwargs) for s in seeds[: pool.workers]]
     out = []
     for f in futures:
         try:
-            out.append(pool.result(f, max(0.0, deadline - time.monotonic()) + 1.0))
+            answer, cpu_s = pool.result(f, max(0.0, wait_end - time.time()) + 1.0)
+            out.append(answer)
+            if meter is not None and not pool.in_process:
+                meter.add_worker(cpu_s)
         except TimeoutError:
-            log.warning("a search worker overran its deadline; its answer is dropped")
+            log.warning("a search worker overran its bound; its answer is dropped")
             pool.cancel(f)
             out.append([])
         except Exception as e:  # a crashed worker or a raised error

@@ -13,6 +13,11 @@ no LazyRRT binding) and then shortened by OMPL's path simplifier.  Every OMPL re
 verified densely at the format's resolution (2 mm / 0.5°) with the planner margin
 before it is returned, so a coarse motion check can never let a graze through.
 
+Every time bound here is counted in the planner's clock (``planning.clock``,
+:mod:`remp_robot.planning.clock`): under ``cpu`` OMPL is stopped by a termination
+condition that reads this process's CPU time (``ob.PlannerTerminationCondition`` from a
+Python callable), so a loaded machine does not cut a query short.
+
 OMPL's global RNG is reseeded before each call from a seed the caller draws from its
 own generator, so a run is reproducible for a given seed.
 """
@@ -30,6 +35,7 @@ from ompl import util as ou
 from remp_robot.config import PushPathConfig
 from remp_robot.geometry.collision import CollisionModel
 from remp_robot.model.pose import angle_diff, interpolate_segment, wrap_angle
+from remp_robot.planning.clock import ClockKind
 from remp_robot.planning.cspace import CSpaceMaps
 
 log = logging.getLogger(__name__)
@@ -62,9 +68,11 @@ class PushResult:
 class PushPathPlanner:
     """Plans push paths for the objects of one scene (one :class:`CollisionModel`)."""
 
-    def __init__(self, model: CollisionModel, cfg: PushPathConfig):
+    def __init__(self, model: CollisionModel, cfg: PushPathConfig, clock: ClockKind | str = ClockKind.CPU):
         self.model = model
         self.cfg = cfg
+        self.clock = ClockKind(clock)
+        self._now = time.process_time if self.clock is ClockKind.CPU else time.perf_counter
         self.calls = 0
         self.ompl_calls = 0
         self.maps = CSpaceMaps(model)
@@ -146,7 +154,7 @@ class PushPathPlanner:
         """A valid push path for object ``i`` from ``state[i]`` to ``goal``, within ``time_s``.
 
         ``refine``: spend ``execute_time_s`` on a shorter path (for the executed plan)."""
-        t0 = start_t = time.perf_counter()
+        t0 = start_t = self._now()
         self.calls += 1
         start = np.asarray(state[i], dtype=float)
         goal = np.asarray(goal, dtype=float)
@@ -156,7 +164,7 @@ class PushPathPlanner:
             return self._answer("no_path", t0)
         if self.cfg.try_straight_first and self.straight_valid(state, i, start, goal, polys):
             self.answers["straight"] = self.answers.get("straight", 0) + 1
-            return PushResult(np.array([start, goal]), "straight", time.perf_counter() - t0)
+            return PushResult(np.array([start, goal]), "straight", self._now() - t0)
         self.ompl_calls += 1
         path = None
         omap = self.maps.cached(state, i)
@@ -168,7 +176,7 @@ class PushPathPlanner:
         quick = omap is None
         fine = False
         while True:
-            left = time_s - (time.perf_counter() - t0)
+            left = time_s - (self._now() - t0)
             if left <= 1e-3:
                 break
             path = self._rrt_connect(state, i, start, goal, polys, min(FIRST_TRY_S, left) if quick else left,
@@ -185,13 +193,13 @@ class PushPathPlanner:
             if not quick:
                 break  # a full try found nothing
             quick = False
-            if time_s - (time.perf_counter() - t0) <= FIRST_TRY_S:
+            if time_s - (self._now() - t0) <= FIRST_TRY_S:
                 break
-            tic = time.perf_counter()
+            tic = self._now()
             omap = self.maps.get(state, i, polys)  # the quick try failed: ask the map
             if not omap.reachable(start, goal):
                 return self._answer("unreachable", t0)
-            t0 += time.perf_counter() - tic  # building the map (once per state) is not search time
+            t0 += self._now() - tic  # building the map (once per state) is not search time
         if path is None:
             return self._answer("no_path", t0)
         how = "rrtconnect"
@@ -201,11 +209,19 @@ class PushPathPlanner:
             better = self._optimise(state, i, start, goal, polys, seed)
             if better is not None and _length(better) <= _length(path):
                 path, how = better, "optimised"
-        return PushResult(path, how, time.perf_counter() - t0)
+        return PushResult(path, how, self._now() - t0)
+
+    def _solve(self, ss, time_s: float) -> None:
+        """``ss.solve`` for ``time_s`` seconds of this planner's clock."""
+        if self.clock is ClockKind.WALL:
+            ss.solve(time_s)
+            return
+        end = time.process_time() + time_s
+        ss.solve(ob.PlannerTerminationCondition(lambda: time.process_time() >= end))
 
     def _answer(self, how: str, t0: float) -> PushResult:
         self.answers[how] = self.answers.get(how, 0) + 1
-        return PushResult(None, how, time.perf_counter() - t0)
+        return PushResult(None, how, self._now() - t0)
 
     def _rrt_connect(self, state, i, start, goal, polys, time_s: float, seed: int, fine: bool,
                      simplify_s: float):
@@ -214,7 +230,7 @@ class PushPathPlanner:
         planner = og.RRTConnect(si)
         planner.setRange(self.cfg.range_m)
         ss.setPlanner(planner)
-        ss.solve(max(1e-3, float(time_s)))
+        self._solve(ss, max(1e-3, float(time_s)))
         if not ss.haveExactSolutionPath():
             return None
         ss.simplifySolution(simplify_s)
@@ -228,7 +244,7 @@ class PushPathPlanner:
         if hasattr(planner, "setRange"):
             planner.setRange(self.cfg.range_m)
         ss.setPlanner(planner)
-        ss.solve(self.cfg.execute_time_s)
+        self._solve(ss, self.cfg.execute_time_s)
         if not ss.haveExactSolutionPath():
             return None
         if self.cfg.simplify_time_s > 0:

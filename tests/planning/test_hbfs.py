@@ -9,6 +9,7 @@ from remp_robot.geometry.plan_check import check_plan
 from remp_robot.model.io import plan_from_dict, plan_to_dict, read_plan
 from remp_robot.planning.api import PlanOptions, plan_scene
 from remp_robot.planning.context import PlanningContext
+from remp_robot.planning.clock import Budget, ClockKind
 from remp_robot.planning.hbfs import decide
 from tests.conftest import DATA
 
@@ -24,7 +25,7 @@ def test_hbfs_solves_a_swap_with_three_actions(swap_scene):
 def test_tier_one_moves_straight_to_a_free_goal(wall_scene):
     # a push around the wall: give RRT-Connect time enough on a loaded machine
     ctx = PlanningContext(wall_scene, load_config(None, ["push_path.search_time_s=3"]))
-    cands = decide(ctx, wall_scene.start_state, np.random.default_rng(0), deadline=float("inf"))
+    cands = decide(ctx, wall_scene.start_state, np.random.default_rng(0), Budget(ClockKind.CPU))  # no bound
     assert cands and cands[0].tier == 1
     a = cands[0].action
     assert a.object_id == "box" and a.primitive.value == "push"
@@ -33,7 +34,7 @@ def test_tier_one_moves_straight_to_a_free_goal(wall_scene):
 
 def test_tier_two_moves_a_blocker_off_the_goal(swap_scene):
     ctx = PlanningContext(swap_scene, Config())
-    cands = decide(ctx, swap_scene.start_state, np.random.default_rng(0), deadline=float("inf"))
+    cands = decide(ctx, swap_scene.start_state, np.random.default_rng(0), Budget(ClockKind.CPU))  # no bound
     assert cands and cands[0].tier == 2
     moved = swap_scene.index(cands[0].action.object_id)
     other = 1 - moved

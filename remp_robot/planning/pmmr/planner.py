@@ -22,6 +22,7 @@ from remp_robot.config import Config
 from remp_robot.model.plan import Action, Plan
 from remp_robot.model.scene import Scene
 from remp_robot.planning.api import Mode, PlanOptions, RunSettings, register, run_settings
+from remp_robot.planning.clock import Budget
 from remp_robot.planning.context import PlanningContext
 from remp_robot.planning.parallel import JobPool, decide_all
 from remp_robot.planning.pmmr.search import Search
@@ -83,7 +84,7 @@ def run_pmmr(scene: Scene, cfg: Config, opts: PlanOptions) -> Plan:
         scene=scene.name, planner="pmmr", solved=solved, actions=actions,
         plan_time_s=time.monotonic() - t0, robot_time_s=robot_time,
         extra={"status": status, "seed": run.seed, "workers": workers, "mode": run.mode.value,
-               "budget_s": budget, "decisions": decisions},
+               "budget_s": budget, "clock": cfg.planning.clock, "decisions": decisions},
     )
 
 
@@ -91,9 +92,9 @@ def _fallback_child(search: Search, pool: JobPool, run: RunSettings, hard: float
     """A root child made from one parallel HBFS decision, or ``None``."""
     from remp_robot.planning.hbfs import decide
 
-    deadline = min(time.monotonic() + run.budget_s, hard)
+    budget = Budget.of(search.ctx.cfg.planning.clock, run.budget_s, time.time() + (hard - time.monotonic()))
     seeds = np.random.SeedSequence([run.seed, 0xFA11, step]).spawn(pool.workers)
-    answers = decide_all(pool, decide, search.root.state, seeds, deadline)
+    answers = decide_all(pool, decide, search.root.state, seeds, budget)
     ranked = sorted((c for ans in answers for c in ans), key=lambda c: c.key)
     if not ranked:
         return None
@@ -107,12 +108,13 @@ def _warm_start(scene: Scene, cfg: Config, run: RunSettings, pool: JobPool, hard
         return None
     from remp_robot.planning.hbfs import run_hbfs
 
-    limit = min(cfg.pmmr.warm_start_time_s, hard - time.monotonic())
-    if limit <= 0:
+    wall_left = hard - time.monotonic()
+    if wall_left <= 0:
         return None
+    # warm_start_time_s in the planner's clock; the run's wall limit caps it
     plan = run_hbfs(scene, cfg, PlanOptions(seed=run.seed, workers=run.workers, budget_s=run.budget_s,
-                                            time_limit_s=limit, max_actions=run.max_actions),
-                    refine=False, pool=pool)
+                                            time_limit_s=wall_left, max_actions=run.max_actions),
+                    refine=False, pool=pool, limit_s=cfg.pmmr.warm_start_time_s)
     log.info("pmmr: warm start from hbfs: %s, %d actions", "solved" if plan.solved else "unsolved", plan.n_actions)
     return plan if plan.solved else None
 

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from remp_robot.model.plan import Action
+from remp_robot.planning.clock import Budget
 from remp_robot.planning.context import PlanningContext, draw_seed
 from remp_robot.planning.pmmr.reward import (object_rewards, random_action_probability, returned_reward,
                                              state_reward)
@@ -28,7 +29,7 @@ class SimJob:
     max_depth: int
     rollout_len: int
     seed: int
-    deadline_wall: float  # time.time() after which the rollout stops
+    budget: Budget  # the rollout stops when it is spent (planner's clock, started in the worker)
     push_time_s: float  # bound of the child's push-path search
 
 
@@ -38,6 +39,7 @@ class SimResult:
     reward: float
     rollout: list[Action]
     solved: bool  # child state + rollout reach the goal
+    cpu_s: float = 0.0  # CPU seconds the simulation took (in the process that ran it)
 
 
 def _rollout_action(ctx: PlanningContext, state: np.ndarray, at_goal: np.ndarray, depth: int,
@@ -78,12 +80,14 @@ def _rollout_action(ctx: PlanningContext, state: np.ndarray, at_goal: np.ndarray
 
 def simulate(ctx: PlanningContext, job: SimJob) -> SimResult:
     """Make the child ``(object, target)`` of the parent state and roll out from it."""
+    t0 = time.process_time()
+    timer = job.budget.start()
     rng = np.random.default_rng(job.seed)
     cfg = ctx.cfg.pmmr
     i = job.object_index
     action = ctx.make_action(job.parent_state, i, job.target, draw_seed(rng), job.push_time_s)
     if action is None:
-        return SimResult(None, 0.0, [], False)
+        return SimResult(None, 0.0, [], False, time.process_time() - t0)
     per_object = object_rewards(ctx.pushed, cfg)
     state = job.parent_state.copy()
     state[i] = action.end
@@ -93,7 +97,7 @@ def simulate(ctx: PlanningContext, job: SimJob) -> SimResult:
     rewards = [state_reward(at_goal, per_object, cost, job.base, cfg)]
     rollout: list[Action] = []
     for _ in range(job.rollout_len):
-        if at_goal.all() or depth >= job.max_depth or time.time() >= job.deadline_wall:
+        if at_goal.all() or depth >= job.max_depth or timer.expired():
             break
         polys = ctx.model.polygons(state)
         a = _rollout_action(ctx, state, at_goal, depth, rng, polys)
@@ -108,4 +112,5 @@ def simulate(ctx: PlanningContext, job: SimJob) -> SimResult:
         depth += 1
         rollout.append(a)
         rewards.append(state_reward(at_goal, per_object, cost, job.base, cfg))
-    return SimResult(action, returned_reward(rewards, depth, cfg), rollout, bool(at_goal.all()))
+    return SimResult(action, returned_reward(rewards, depth, cfg), rollout, bool(at_goal.all()),
+                     time.process_time() - t0)

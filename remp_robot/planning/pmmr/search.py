@@ -21,9 +21,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from remp_robot.model.plan import Action
+from remp_robot.planning.clock import Budget, ClockKind, RunMeter
 from remp_robot.planning.context import PlanningContext, draw_seed
 from remp_robot.planning.lower_bound import dependency_graph
-from remp_robot.planning.parallel import JobPool
+from remp_robot.planning.parallel import WAIT_FACTOR, JobPool
 from remp_robot.planning.pmmr.reward import object_rewards, returned_reward, state_reward
 from remp_robot.planning.pmmr.rollout import SimJob, SimResult, simulate
 from remp_robot.planning.pmmr.tree import Node, add_virtual, backup, release, reset_stats, ucb
@@ -221,12 +222,20 @@ class Search:
 
     # ------------------------------------------------------------------ search
     def run(self, budget_s: float, hard_deadline: float | None = None) -> SearchStats:
-        """Search for ``budget_s`` seconds (or until an early stop) from the current root."""
+        """Search for ``budget_s`` seconds of the planner's clock (or until an early stop)
+        from the current root; never past ``hard_deadline`` (``time.monotonic()``).
+
+        Under the cpu clock the budget is the CPU time of this process and of the
+        simulations the workers returned, per worker (:class:`RunMeter`)."""
         cfg = self.cfg
         stats = SearchStats()
-        start = time.monotonic()
-        deadline = start + budget_s if hard_deadline is None else min(start + budget_s, hard_deadline)
-        wall_deadline = time.time() + (deadline - time.monotonic())
+        clock = ClockKind(self.ctx.cfg.planning.clock)
+        meter = RunMeter(clock, self.pool.workers)
+        hard_wall = math.inf if hard_deadline is None else time.time() + (hard_deadline - time.monotonic())
+
+        def left() -> float:
+            return min(budget_s - meter.elapsed(), hard_wall - time.time())
+
         in_flight: dict = {}
         # "solution_visits" counts from a solution found in this search (not one inherited
         # from a warm start or an earlier decision).
@@ -234,14 +243,14 @@ class Search:
         first_solution_visits: int | None = None
         workers = self.pool.workers
         while True:
-            if time.monotonic() >= deadline:
+            if left() <= 0:
                 break
             stop = self._early_stop(first_solution_visits)
             if stop:
                 stats.stop = stop
                 break
             spins = 0
-            while len(in_flight) < workers and spins < 64 and time.monotonic() < deadline:
+            while len(in_flight) < workers and spins < 64 and left() > 0:
                 spins += 1
                 path, node, kind = self._select()
                 if kind == "busy":
@@ -257,9 +266,10 @@ class Search:
                     release(path)  # the next selection sees the node as exhausted
                     continue
                 i, target = node.targets.pop(0)
-                push_time = min(self.ctx.cfg.push_path.search_time_s, max(0.01, deadline - time.monotonic()))
+                rest = max(0.01, left())
+                push_time = min(self.ctx.cfg.push_path.search_time_s, rest)
                 job = SimJob(node.state, i, target, node.depth + 1, node.cost, self.base, self.max_depth,
-                             self.rollout_len, draw_seed(self.rng), wall_deadline, push_time)
+                             self.rollout_len, draw_seed(self.rng), Budget.of(clock, rest, hard_wall), push_time)
                 node.pending += 1
                 in_flight[self.pool.submit(simulate, job)] = (path, node)
             if self.root.dead:
@@ -267,7 +277,10 @@ class Search:
                 break
             if not in_flight:
                 continue
-            done = self.pool.wait(list(in_flight), timeout=max(0.0, deadline - time.monotonic()))
+            # under the cpu clock the budget moves on only as results come back: wait
+            # for one (each job is bounded itself), within the wall bound
+            wait_s = left() if clock is ClockKind.WALL else min(hard_wall - time.time(), WAIT_FACTOR * max(0.01, left()))
+            done = self.pool.wait(list(in_flight), timeout=max(0.0, wait_s))
             for fut in done:
                 path, node = in_flight.pop(fut)
                 node.pending -= 1
@@ -278,6 +291,8 @@ class Search:
                     release(path)
                     stats.failed_children += 1
                     continue
+                if not self.pool.in_process:
+                    meter.add_worker(res.cpu_s)
                 self._accept(path, node, res, stats)
             if self.best is not best_at_start and first_solution_visits is None:
                 first_solution_visits = self.root.visits
