@@ -1,6 +1,6 @@
 """Read a session back: steps with their frames, perception, plans and commands.
 
-The reader walks the MCAP records itself (the file has no chunks, see the recorder), so
+The reader takes the MCAP records one by one (the file has no chunks, see the recorder), so
 a file cut off anywhere — a run killed mid-step, a disk that filled up — reads up to its
 last whole record; only steps whose ``/remp/step`` message was written count.  A file
 with nothing usable (missing, not MCAP, no session start record) raises
@@ -12,7 +12,6 @@ import base64
 import io
 import json
 import logging
-import struct
 import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -27,8 +26,6 @@ from remp_robot.session import INDEX_NAME, MCAP_NAME, SESSION_FORMAT, SessionFor
 log = logging.getLogger(__name__)
 
 MAGIC = b"\x89MCAP0\r\n"
-OP_HEADER, OP_FOOTER, OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK = 0x01, 0x02, 0x03, 0x04, 0x05, 0x06
-OP_ATTACHMENT, OP_DATA_END = 0x09, 0x0F
 
 
 def mcap_path(session: str | Path) -> Path:
@@ -238,84 +235,32 @@ class Session:
                 "duration_s": self.duration_s, "truncated": self.truncated, "partial_step": self.partial_step}
 
 
-class _Truncated(Exception):
-    pass
-
-
-def _records(data: bytes) -> Iterator[tuple[int, bytes]]:
-    """(opcode, body) of every whole record after the magic; stops quietly at a cut-off
-    record (raises :class:`_Truncated` then, after yielding what came before)."""
-    pos, n = len(MAGIC), len(data)
-    while pos < n:
-        if pos + 9 > n:
-            raise _Truncated(f"a record header is cut off at byte {pos}")
-        op = data[pos]
-        (length,) = struct.unpack_from("<Q", data, pos + 1)
-        end = pos + 9 + length
-        if end > n:
-            raise _Truncated(f"record 0x{op:02x} at byte {pos} is cut off ({n - pos - 9} of {length} bytes)")
-        yield op, data[pos + 9:end]
-        pos = end
-        if op == OP_FOOTER:
-            return
-    raise _Truncated("the file ends without a footer")
-
-
-def _stream(body: bytes):
-    from mcap.data_stream import ReadDataStream
-
-    return ReadDataStream(io.BytesIO(body))
-
-
 def _messages(data: bytes, notes: list[str], done: dict) -> Iterator[tuple[str, Any, int]]:
     """``(kind, value, log_time)``: ("message", (topic, payload dict)), ("attachment", (name, bytes)).
-    Appends a note and stops at a cut-off or unreadable record."""
-    from mcap.records import Attachment, Channel, Chunk, Message, Schema
-    from mcap.stream_reader import breakup_chunk
+    Appends a note and stops at a cut-off or unreadable record (mcap reads the records one
+    by one, so what came before it is kept)."""
+    from mcap.exceptions import EndOfFile
+    from mcap.records import Attachment, Channel, DataEnd, Footer, Message
+    from mcap.stream_reader import StreamReader
 
     channels: dict[int, str] = {}
-
-    def handle(rec):
-        if isinstance(rec, Channel):
-            channels[rec.id] = rec.topic
-        elif isinstance(rec, Message):
-            topic = channels.get(rec.channel_id)
-            if topic is None:
-                raise ValueError(f"message on unknown channel {rec.channel_id}")
-            return "message", (topic, json.loads(rec.data)), rec.log_time
-        return None
-
     try:
-        for op, body in _records(data):
-            try:
-                if op == OP_CHANNEL:
-                    handle(Channel.read(_stream(body)))
-                elif op == OP_SCHEMA:
-                    Schema.read(_stream(body))
-                elif op == OP_MESSAGE:
-                    out = handle(Message.read(_stream(body), len(body)))
-                    if out:
-                        yield out
-                elif op == OP_ATTACHMENT:
-                    a = Attachment.read(_stream(body))
-                    yield "attachment", (a.name, bytes(a.data)), a.log_time
-                elif op == OP_CHUNK:
-                    for rec in breakup_chunk(Chunk.read(_stream(body))):
-                        out = handle(rec)
-                        if out:
-                            yield out
-                elif op in (OP_DATA_END, OP_FOOTER):
-                    done["finished"] = True
-                    return
-            except (struct.error, ValueError, UnicodeDecodeError, KeyError, IndexError, TypeError,
-                    RecursionError, MemoryError, EOFError, OverflowError) as e:
-                notes.append(f"unreadable record 0x{op:02x}: {type(e).__name__}: {e}")
+        for rec in StreamReader(io.BytesIO(data)).records:
+            if isinstance(rec, Channel):
+                channels[rec.id] = rec.topic
+            elif isinstance(rec, Message):
+                if rec.channel_id not in channels:
+                    raise ValueError(f"message on unknown channel {rec.channel_id}")
+                yield "message", (channels[rec.channel_id], json.loads(rec.data)), rec.log_time
+            elif isinstance(rec, Attachment):
+                yield "attachment", (rec.name, bytes(rec.data)), rec.log_time
+            elif isinstance(rec, (DataEnd, Footer)):
+                done["finished"] = True
                 return
-            except Exception as e:  # mcap's own errors (EndOfFile, unsupported compression)
-                notes.append(f"unreadable record 0x{op:02x}: {type(e).__name__}: {e}")
-                return
-    except _Truncated as e:
-        notes.append(str(e))
+    except EndOfFile:
+        notes.append("the file ends in a record or without a footer")
+    except Exception as e:  # noqa: BLE001 - struct, JSON, mcap's own errors: the record is unreadable
+        notes.append(f"unreadable record: {type(e).__name__}: {e}")
 
 
 def read_session(session: str | Path) -> Session:
@@ -388,14 +333,16 @@ def read_session(session: str | Path) -> Session:
     truncated = not done["finished"]
     if notes:
         log.info("%s: %s", path, "; ".join(notes))
-    index = None
-    idx_path = path.parent / INDEX_NAME
-    if idx_path.exists():
-        try:
-            index = json.loads(idx_path.read_text(encoding="utf-8"))
-        except (OSError, ValueError):
-            index = None
-    return Session(path, start, attachments, steps, summary, scenes, truncated, partial, "; ".join(notes), index)
+    return Session(path, start, attachments, steps, summary, scenes, truncated, partial, "; ".join(notes),
+                   _index(path.parent))
+
+
+def _index(folder: Path) -> Any:
+    """The folder's ``session.json`` parsed, None when there is none or it does not parse."""
+    try:
+        return json.loads((folder / INDEX_NAME).read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return None
 
 
 @dataclass
@@ -426,7 +373,7 @@ def _pid_alive(pid: Any, host: Any) -> bool:
     except ProcessLookupError:
         return False
     except PermissionError:
-        return True
+        pass  # alive, another user's
     return True
 
 
@@ -445,12 +392,7 @@ def list_sessions(root: str | Path) -> list[SessionListing]:
             found.extend(sorted(p for p in d.iterdir() if p.is_dir() and (p / MCAP_NAME).exists()))
     out = []
     for d in found:
-        idx = None
-        if (d / INDEX_NAME).exists():
-            try:
-                idx = json.loads((d / INDEX_NAME).read_text(encoding="utf-8"))
-            except (OSError, ValueError):
-                idx = None
+        idx = _index(d)
         if isinstance(idx, dict) and idx.get("format") == SESSION_FORMAT:
             outcome = str(idx.get("outcome", "?"))
             if outcome == "running" and not _pid_alive(idx.get("pid"), idx.get("host")):
