@@ -477,7 +477,3 @@ def with_overrides(cfg: Config, overrides: dict) -> Config:
         err = e.errors()[0]
         raise ConfigError(f"config key {'.'.join(map(str, err['loc']))!r}: {err['msg']}") from None
 
-
-def default_yaml() -> str:
-    """The defaults as YAML (what ``configs/default.yaml`` holds)."""
-    return yaml.safe_dump(Config().model_dump(mode="json"), sort_keys=False)

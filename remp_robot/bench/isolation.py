@@ -31,7 +31,6 @@ import time
 import traceback
 from dataclasses import dataclass
 from multiprocessing.connection import Connection
-from typing import Protocol
 
 from remp_robot.bench import procs
 from remp_robot.config import Config
@@ -104,37 +103,14 @@ def _forked_main(conn: Connection, life_r: int, life_w: int, scene: Scene, plann
 
 
 # ----------------------------------------------------------------------- in the supervisor
-class _Child(Protocol):
-    pid: int
-
-    def alive(self) -> bool: ...
-
-    def join(self, timeout: float) -> None: ...
-
-    def exitcode(self) -> int | None: ...
-
-
-class _ForkedChild:
-    def __init__(self, proc):
-        self._proc = proc
-        self.pid = proc.pid
-
-    def alive(self) -> bool:
-        return self._proc.is_alive()
-
-    def join(self, timeout: float) -> None:
-        self._proc.join(timeout)
-
-    def exitcode(self) -> int | None:
-        return self._proc.exitcode
-
-
 class _SpawnedChild:
+    """A ``Popen`` with the part of ``multiprocessing.Process`` that :func:`_supervise` uses."""
+
     def __init__(self, popen: subprocess.Popen):
         self._p = popen
         self.pid = popen.pid
 
-    def alive(self) -> bool:
+    def is_alive(self) -> bool:
         return self._p.poll() is None
 
     def join(self, timeout: float) -> None:
@@ -143,11 +119,12 @@ class _SpawnedChild:
         except subprocess.TimeoutExpired:
             pass
 
+    @property
     def exitcode(self) -> int | None:
         return self._p.returncode
 
 
-def _supervise(child: _Child, recv: Connection, kill_after_s: float, t0: float) -> ChildResult:
+def _supervise(child: mp.Process | _SpawnedChild, recv: Connection, kill_after_s: float, t0: float) -> ChildResult:
     msg, timed_out, left = None, False, ""
     try:
         while True:
@@ -161,7 +138,7 @@ def _supervise(child: _Child, recv: Connection, kill_after_s: float, t0: float) 
                 except (EOFError, OSError, pickle.UnpicklingError):
                     msg = None  # the child died without (fully) answering
                 break
-            if not child.alive() and not recv.poll(0):
+            if not child.is_alive() and not recv.poll(0):
                 break
     finally:
         wall = time.monotonic() - t0
@@ -174,7 +151,7 @@ def _supervise(child: _Child, recv: Connection, kill_after_s: float, t0: float) 
         procs.kill_all(child.pid)  # the overrunning run, or what a finished one left
         child.join(5.0)
         recv.close()
-    return ChildResult(msg, wall, child.exitcode(), timed_out, left)
+    return ChildResult(msg, wall, child.exitcode, timed_out, left)
 
 
 def call_forked(scene: Scene, planner: str, cfg: Config, options: PlanOptions, kill_after_s: float) -> ChildResult:
@@ -190,7 +167,7 @@ def call_forked(scene: Scene, planner: str, cfg: Config, options: PlanOptions, k
         send.close()
         os.close(life_r)
     try:
-        return _supervise(_ForkedChild(proc), recv, kill_after_s, t0)
+        return _supervise(proc, recv, kill_after_s, t0)
     finally:
         os.close(life_w)
 

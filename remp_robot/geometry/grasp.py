@@ -8,7 +8,7 @@ candidate centres and angles.
 
 :func:`grasp_candidates` ranks every grasp that fits; :func:`choose_grasps` keeps the
 best few that put the cups on clearly different spots (another try after a cup did not
-seal must not press on the same spot again); :func:`choose_grasp` is the best one.
+seal must not press on the same spot again).
 """
 from __future__ import annotations
 
@@ -101,9 +101,3 @@ def choose_grasps(polygon: np.ndarray, spacing: float, radius: float, n: int = 4
                 break
     return out
 
-
-def choose_grasp(polygon: np.ndarray, spacing: float, radius: float, min_clearance: float = MIN_CLEARANCE_M,
-                 both_cups: bool = True) -> Grasp | None:
-    """The best grasp of footprint ``polygon`` ``(V, 2)``, or ``None`` when none fits."""
-    found = grasp_candidates(polygon, spacing, radius, min_clearance, both_cups)
-    return found[0] if found else None

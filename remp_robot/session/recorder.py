@@ -232,7 +232,7 @@ class SessionRecorder:
         if self.failed:
             doc["recording_error"] = self.failed
         with atomic_path(self.index_path) as tmp, open(tmp, "w", encoding="utf-8") as f:
-            json.dump(doc, f, indent=1, default=_json_default)
+            json.dump(_clean(doc), f, indent=1)
             f.flush()
             if self.fsync:
                 os.fsync(f.fileno())
@@ -434,12 +434,3 @@ def _clean(v: Any) -> Any:
         return str(v)
     return _clean(jsonable(v)) if not isinstance(jsonable(v), type(v)) else str(v)
 
-
-def _json_default(o: Any):
-    if isinstance(o, np.generic):
-        return o.item()
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    if isinstance(o, Path):
-        return str(o)
-    raise TypeError(f"not JSON-able: {type(o).__name__}")

@@ -19,7 +19,7 @@ pytest.importorskip("pybullet")
 from remp_robot.backends.cell import make_cell  # noqa: E402
 from remp_robot.config import load_config  # noqa: E402
 from remp_robot.execution.executor import ActionExecutor  # noqa: E402
-from remp_robot.geometry.grasp import choose_grasp  # noqa: E402
+from remp_robot.geometry.grasp import grasp_candidates  # noqa: E402
 from remp_robot.geometry.pose_error import goal_errors  # noqa: E402
 from remp_robot.geometry.scene_rules import load_scene  # noqa: E402
 from remp_robot.loop.observe import CameraObserver, cell_look, sim_goal_view  # noqa: E402
@@ -42,7 +42,7 @@ def test_the_thin_decagon_of_8_1_is_picked_and_placed_on_its_goal():
         obj = scene.objects[seen]
         assert obj.primitive is Primitive.PICK_PLACE and obj.height == pytest.approx(0.015, abs=0.002)
         # the conditions of the failure: no grasp fits the simplified polygon ...
-        assert choose_grasp(obj.polygon, g.cup_spacing_m, g.cup_radius_m) is None, \
+        assert grasp_candidates(obj.polygon, g.cup_spacing_m, g.cup_radius_m) == [], \
             "the simplified polygon takes the cups now: this no longer reproduces 8.1's conditions"
         ex = ActionExecutor(cell.robot, cell.gripper, scene, cfg, observer.top_outlines())
         assert ex.grasps(obj.id)  # ... one fits the measured outline

@@ -6,7 +6,7 @@ import math
 import numpy as np
 
 from tests.conftest import rect
-from remp_robot.geometry.grasp import choose_grasp, choose_grasps, grasp_candidates
+from remp_robot.geometry.grasp import choose_grasps, grasp_candidates
 
 SPACING, RADIUS = 0.04, 0.01
 
@@ -17,7 +17,7 @@ def _decagon(r: float) -> np.ndarray:
 
 
 def test_the_best_grasp_is_at_the_centroid_along_the_long_side():
-    g = choose_grasp(rect(0.12, 0.08), SPACING, RADIUS)
+    g = grasp_candidates(rect(0.12, 0.08), SPACING, RADIUS)[0]
     assert abs(g.x) < 1e-9 and abs(g.y) < 1e-9 and abs(math.remainder(g.phi, math.pi)) < 1e-9
     assert math.isclose(g.clearance_m, 0.04 - RADIUS, abs_tol=1e-9)  # the sides 40 mm from each cup centre
 
@@ -33,7 +33,7 @@ def test_every_candidate_fits_with_its_clearance_and_they_come_best_first():
 
 def test_alternatives_put_a_cup_at_least_the_separation_elsewhere():
     gs = choose_grasps(rect(0.10, 0.07), SPACING, RADIUS, n=4)
-    assert len(gs) == 4 and gs[0] == choose_grasp(rect(0.10, 0.07), SPACING, RADIUS)
+    assert len(gs) == 4 and gs[0] == grasp_candidates(rect(0.10, 0.07), SPACING, RADIUS)[0]
     for i, a in enumerate(gs):
         for b in gs[:i]:
             assert a.cup_shift(b, SPACING) >= 0.003
@@ -46,5 +46,5 @@ def test_a_face_that_barely_takes_the_cups_has_one_grasp_and_a_smaller_one_none(
     # 8.1's o2: a decagon whose top takes the 60 mm cup span with about 2 mm to spare
     tight = _decagon(0.0335)
     assert len(choose_grasps(tight, SPACING, RADIUS)) >= 1
-    assert choose_grasp(_decagon(0.032), SPACING, RADIUS) is None
+    assert grasp_candidates(_decagon(0.032), SPACING, RADIUS) == []
     assert choose_grasps(_decagon(0.032), SPACING, RADIUS) == []

@@ -9,13 +9,13 @@ flange.
 """
 from __future__ import annotations
 
-import math
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from remp_robot.model.robot import UR5E
-from remp_robot.model.transform import rot_x
 
 DH_A, DH_D, DH_ALPHA = UR5E.dh_a, UR5E.dh_d, UR5E.dh_alpha
 JOINT_LIMIT_RAD, JOINT_SPEED_RAD_S = UR5E.joint_limit_rad, UR5E.joint_speed_rad_s
@@ -44,15 +44,11 @@ def _origin(xyz, rpy=(0.0, 0.0, 0.0)) -> str:
             f'rpy="{rpy[0]:.6f} {rpy[1]:.6f} {rpy[2]:.6f}"/>')
 
 
-def _rpy_of(R: np.ndarray) -> tuple[float, float, float]:
+def _rpy_of(R: np.ndarray) -> np.ndarray:
     """URDF roll-pitch-yaw (fixed axes x, y, z) of a rotation matrix."""
-    pitch = math.asin(max(-1.0, min(1.0, -R[2, 0])))
-    if abs(math.cos(pitch)) > 1e-9:
-        roll = math.atan2(R[2, 1], R[2, 2])
-        yaw = math.atan2(R[1, 0], R[0, 0])
-    else:
-        roll, yaw = math.atan2(-R[1, 2], R[1, 1]), 0.0
-    return roll, pitch, yaw
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)  # gimbal lock (a link along x): yaw 0 is as good
+        return Rotation.from_matrix(R).as_euler("xyz")
 
 
 def _inertial(mass: float, com, r: float = 0.05) -> str:
@@ -67,16 +63,7 @@ def _capsule_along(vec, radius: float) -> str:
     length = float(np.linalg.norm(vec))
     if length < 1e-6:
         return ""
-    z = vec / length
-    # Rotation taking +z onto the segment direction.
-    axis = np.cross([0.0, 0.0, 1.0], z)
-    s, c = float(np.linalg.norm(axis)), float(z[2])
-    if s < 1e-9:
-        R = np.eye(3) if c > 0 else rot_x(math.pi)
-    else:
-        k = axis / s
-        K = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
-        R = np.eye(3) + s * K + (1 - c) * K @ K
+    R = Rotation.align_vectors([vec / length], [[0.0, 0.0, 1.0]])[0].as_matrix()  # +z onto the segment
     o = _origin(vec / 2.0, _rpy_of(R))
     geom = f'<geometry><capsule radius="{radius:.4f}" length="{length:.4f}"/></geometry>'
     return (f"<visual>{o}{geom}<material name=\"ur_grey\"/></visual>"
