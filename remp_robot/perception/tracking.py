@@ -176,22 +176,26 @@ def track(known: Sequence[PerceivedObject], view: OrthoView, expected: np.ndarra
 
 def _search(known: Sequence[PerceivedObject], found: list[Found | None], view: OrthoView, lab: np.ndarray,
             fg: np.ndarray, covered: np.ndarray, cfg: PerceptionConfig) -> list[Found | None]:
-    """Missing known objects among the segments of the whole view that no found object explains."""
+    """Missing known objects among the parts of the whole view that no found object
+    explains: each segment less the cells of the found footprints, split into its
+    connected parts (a missing object pushed against a found one is one segment with it),
+    registered on the foreground that no found object covers."""
     seg = depth_labels(view, cfg)
-    segs = objects_from_labels(view, seg.labels, seg.n, cfg.polygon_tolerance_m)
-    free = [s for s in segs if (s.full_mask(view.grid) & covered).sum() < 0.5 * s.mask.sum()]
+    labels, n = unexplained_parts(seg.labels, seg.n, covered, cfg.min_object_area_m2 / view.grid.resolution_m**2)
+    parts = objects_from_labels(view, labels, n, cfg.polygon_tolerance_m)
+    free_fg = fg & ~covered
     out = list(found)
     for i, f in enumerate(found):
         if f is not None:
             continue
         o = known[i]
         best: Found | None = None
-        for s in free:
+        for s in parts:
             if abs(s.height_m - o.height_m) > max(0.4 * o.height_m, 0.005):
                 continue
             if abs(s.area_m2 - o.area_m2) > 0.3 * o.area_m2:
                 continue
-            f2 = track_one(o, view, lab, fg, _guess(o, s), cfg)
+            f2 = track_one(o, view, lab, free_fg, _guess(o, s), cfg)
             if f2 is not None and (best is None or f2.registration.error_m < best.registration.error_m):
                 best = Found(f2.registration, f2.cover, "searched")
         if best is not None:
@@ -199,6 +203,25 @@ def _search(known: Sequence[PerceivedObject], found: list[Found | None], view: O
             log.info("track: known object %d found away from where it was expected, at %s", i,
                      np.round(best.registration.pose, 3))
     return out
+
+
+def unexplained_parts(labels: np.ndarray, n: int, covered: np.ndarray, min_px: float) -> tuple[np.ndarray, int]:
+    """``(labels, n)``: the connected parts of each segment ``1..n`` outside ``covered``
+    (a 3x3 opening first, so the one-cell rims a footprint leaves along its outline do not
+    join parts), those of at least ``min_px`` cells, numbered from 1."""
+    out = np.zeros_like(labels)
+    m = 0
+    kernel = np.ones((3, 3), np.uint8)
+    for k in range(1, n + 1):
+        part = cv2.morphologyEx(((labels == k) & ~covered).astype(np.uint8), cv2.MORPH_OPEN, kernel)
+        if not part.any():
+            continue
+        nc, cc, stats, _ = cv2.connectedComponentsWithStats(part, connectivity=4)
+        for c in range(1, nc):
+            if stats[c, cv2.CC_STAT_AREA] >= min_px:
+                m += 1
+                out[cc == c] = m
+    return out, m
 
 
 def _guess(known: PerceivedObject, seg: PerceivedObject) -> np.ndarray:

@@ -98,6 +98,25 @@ def test_object_moved_far_is_searched_for():
     assert np.linalg.norm(tr.found[2].registration.pose[:2] - _moved(known, [(0, 0, 0), (0, 0, 0), (0.11, 0.01, 0.8)])[2][:2]) < 0.002
 
 
+def test_object_pushed_far_against_a_found_one_is_searched_for():
+    """r.5.2 in the closed loop: a push dragged a known object 13 cm away until it lay
+    against a found one of the same height; the whole view's segments had the two as one
+    (and as most of it explained), so the search never tried it.  The part of that
+    segment that no found footprint explains is the missing object."""
+    known = _known()
+    c, s = np.cos(0.1), np.sin(0.1)
+    beside = FIRST[0][:2] + np.array([-s, c]) * (0.02 + 0.025 + 0.0005)  # along the box's side, 0.5 mm off
+    moved = [FIRST[0], FIRST[1], np.array([beside[0], beside[1], 0.1])]
+    view = _frame(moved)
+    assert len(objects_of(view)) == 2  # from nothing: the square and the box are one segment
+    tr = track(known, view, _moved(known, [(0, 0, 0)] * 3), CFG)
+    assert tr.missing == () and tr.extras == ()
+    assert [f.how for f in tr.found] == ["tracked", "tracked", "searched"]
+    truth = _moved(known, [(0, 0, 0), (0, 0, 0), (beside[0] - FIRST[2][0], beside[1] - FIRST[2][1], 0.1)])
+    assert np.linalg.norm(tr.found[2].registration.pose[:2] - truth[2][:2]) < 0.002
+    assert np.linalg.norm(tr.found[0].registration.pose[:2] - known[0].pose[:2]) < 0.0015
+
+
 def test_near_symmetric_turn_settled_by_print_between_looks():
     """A printed box turned by pi since the last look: the print says so even though
     the prior (where it was expected) says otherwise."""
