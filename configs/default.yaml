@@ -81,6 +81,7 @@ pmmr:
   solution_visits: 200
   warm_start: hbfs
   warm_start_time_s: 15.0
+  warm_start_attempts: 4
 execution:
   position_tolerance_m: 0.005
   angle_tolerance_rad: 0.05235987755982989

@@ -250,27 +250,27 @@ def _state_key(state: np.ndarray) -> tuple:
 
 
 def run_hbfs(scene: Scene, cfg: Config, opts: PlanOptions, refine: bool = True,
-             pool: JobPool | None = None, limit_s: float | None = None) -> Plan:
+             pool: JobPool | None = None, limit_s: float | None = None, meter: RunMeter | None = None) -> Plan:
     """Plan ``scene`` with receding-horizon parallel HBFS.
 
     ``refine``: re-plan the curved pushes of a solved plan for execution (off when the
     plan only seeds another planner).  ``pool``: workers to use (e.g. PMMR's, for its
     warm start); by default the run starts and ends its own.  ``limit_s``: a bound on
     the whole run in the planner's clock (PMMR's warm start), on top of the wall-clock
-    ``time_limit_s``."""
+    ``time_limit_s``, read from ``meter`` (by default one started here)."""
     t0 = time.monotonic()  # the workers' start counts as planning time
     run = run_settings(opts, cfg)
     if pool is None:
         with JobPool(scene, cfg, run.workers) as own:
-            return _run_hbfs(scene, cfg, run, refine, own, t0, limit_s)
-    return _run_hbfs(scene, cfg, run, refine, pool, t0, limit_s)
+            return _run_hbfs(scene, cfg, run, refine, own, t0, limit_s, meter)
+    return _run_hbfs(scene, cfg, run, refine, pool, t0, limit_s, meter)
 
 
 def _run_hbfs(scene: Scene, cfg: Config, run: RunSettings, refine: bool, pool: JobPool, t0: float,
-              limit_s: float | None) -> Plan:
+              limit_s: float | None, meter: RunMeter | None) -> Plan:
     hard = t0 + run.time_limit_s
     hard_wall = time.time() + (hard - time.monotonic())
-    meter = RunMeter(cfg.planning.clock, pool.workers)
+    meter = meter or RunMeter(cfg.planning.clock, pool.workers)
     ctx = pool.ctx or PlanningContext(scene, cfg)
     state = scene.start_state
     actions: list[Action] = []

@@ -22,7 +22,7 @@ from remp_robot.config import Config
 from remp_robot.model.plan import Action, Plan
 from remp_robot.model.scene import Scene
 from remp_robot.planning.api import Mode, PlanOptions, RunSettings, register, run_settings
-from remp_robot.planning.clock import Budget
+from remp_robot.planning.clock import Budget, RunMeter
 from remp_robot.planning.context import PlanningContext
 from remp_robot.planning.parallel import JobPool, decide_all
 from remp_robot.planning.pmmr.search import Search
@@ -103,20 +103,33 @@ def _fallback_child(search: Search, pool: JobPool, run: RunSettings, hard: float
 
 
 def _warm_start(scene: Scene, cfg: Config, run: RunSettings, pool: JobPool, hard: float) -> Plan | None:
-    """An HBFS solution to start the tree from (``pmmr.warm_start``), or ``None``."""
+    """An HBFS solution to start the tree from (``pmmr.warm_start``), or ``None``.
+
+    HBFS is greedy, so a seed that fails often fails for good (it wanders to
+    ``max_actions``) while another seed solves: unsolved attempts are retried with new
+    seeds (up to ``warm_start_attempts``) while ``warm_start_time_s`` of the planner's
+    clock lasts (counted over all attempts)."""
     if cfg.pmmr.warm_start != "hbfs":
         return None
     from remp_robot.planning.hbfs import run_hbfs
 
-    wall_left = hard - time.monotonic()
-    if wall_left <= 0:
-        return None
-    # warm_start_time_s in the planner's clock; the run's wall limit caps it
-    plan = run_hbfs(scene, cfg, PlanOptions(seed=run.seed, workers=run.workers, budget_s=run.budget_s,
-                                            time_limit_s=wall_left, max_actions=run.max_actions),
-                    refine=False, pool=pool, limit_s=cfg.pmmr.warm_start_time_s)
-    log.info("pmmr: warm start from hbfs: %s, %d actions", "solved" if plan.solved else "unsolved", plan.n_actions)
-    return plan if plan.solved else None
+    meter = RunMeter(cfg.planning.clock, pool.workers)
+    limit = cfg.pmmr.warm_start_time_s
+    seeds = np.random.SeedSequence([run.seed, 0x3A53]).generate_state(cfg.pmmr.warm_start_attempts)
+    for attempt in range(cfg.pmmr.warm_start_attempts):
+        wall_left = hard - time.monotonic()
+        if wall_left <= 0 or meter.elapsed() >= limit:
+            break
+        # the first attempt uses the run's seed, as a plain HBFS run would
+        seed = run.seed if attempt == 0 else int(seeds[attempt])
+        plan = run_hbfs(scene, cfg, PlanOptions(seed=seed, workers=run.workers, budget_s=run.budget_s,
+                                                time_limit_s=wall_left, max_actions=run.max_actions),
+                        refine=False, pool=pool, limit_s=limit, meter=meter)
+        log.info("pmmr: warm start %d from hbfs: %s, %d actions", attempt, "solved" if plan.solved else "unsolved",
+                 plan.n_actions)
+        if plan.solved:
+            return plan
+    return None
 
 
 @register("pmmr")
