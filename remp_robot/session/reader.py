@@ -334,10 +334,10 @@ def read_session(session: str | Path) -> Session:
     if notes:
         log.info("%s: %s", path, "; ".join(notes))
     return Session(path, start, attachments, steps, summary, scenes, truncated, partial, "; ".join(notes),
-                   _index(path.parent))
+                   read_index(path.parent))
 
 
-def _index(folder: Path) -> Any:
+def read_index(folder: Path) -> Any:
     """The folder's ``session.json`` parsed, None when there is none or it does not parse."""
     try:
         return json.loads((folder / INDEX_NAME).read_text(encoding="utf-8"))
@@ -362,7 +362,8 @@ class SessionListing:
                 **({"error": self.error} if self.error else {})}
 
 
-def _pid_alive(pid: Any, host: Any) -> bool:
+def pid_alive(pid: Any, host: Any) -> bool:
+    """Whether the process ``pid`` on ``host`` lives (True when it cannot tell: another host)."""
     import os
     import socket
 
@@ -392,10 +393,10 @@ def list_sessions(root: str | Path) -> list[SessionListing]:
             found.extend(sorted(p for p in d.iterdir() if p.is_dir() and (p / MCAP_NAME).exists()))
     out = []
     for d in found:
-        idx = _index(d)
+        idx = read_index(d)
         if isinstance(idx, dict) and idx.get("format") == SESSION_FORMAT:
             outcome = str(idx.get("outcome", "?"))
-            if outcome == "running" and not _pid_alive(idx.get("pid"), idx.get("host")):
+            if outcome == "running" and not pid_alive(idx.get("pid"), idx.get("host")):
                 outcome = "interrupted"
             out.append(SessionListing(d, str(idx.get("name", d.name)), idx.get("started"), outcome,
                                       int(idx.get("steps", 0)), int(idx.get("actions", 0)), idx.get("duration_s")))

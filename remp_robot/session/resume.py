@@ -19,7 +19,6 @@ temporary folder that lives as long as the returned :class:`ResumeInputs`.
 """
 from __future__ import annotations
 
-import json
 import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -28,7 +27,6 @@ import yaml
 
 from remp_robot.config import load_config
 from remp_robot.errors import InputError
-from remp_robot.session import INDEX_NAME
 
 RESUME_HELP = ("go on with a stopped run's goal photo, config, planner settings, case and seed, from where the "
                "arm and the objects are now (after the stop is unlocked); records a new session beside it "
@@ -70,22 +68,14 @@ def _still_running(session: Path) -> int | None:
     import os
     import socket
 
-    try:
-        idx = json.loads((session / INDEX_NAME).read_text(encoding="utf-8"))
-    except (OSError, ValueError):
+    from remp_robot.session.reader import pid_alive, read_index
+
+    idx = read_index(session)
+    pid = idx.get("pid") if isinstance(idx, dict) else None
+    if (not isinstance(pid, int) or idx.get("outcome") != "running" or idx.get("host") != socket.gethostname()
+            or pid == os.getpid()):
         return None
-    pid = idx.get("pid")
-    if idx.get("outcome") != "running" or not isinstance(pid, int) or idx.get("host") != socket.gethostname():
-        return None
-    if pid == os.getpid():
-        return None
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return None
-    except PermissionError:
-        return pid
-    return pid
+    return pid if pid_alive(pid, idx.get("host")) else None
 
 
 def resume_inputs(session: Path, *, goal: Path | None = None, config: Path | None = None,
