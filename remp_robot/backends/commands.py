@@ -15,6 +15,12 @@ import numpy as np
 from remp_robot.model.jsonable import jsonable
 
 
+class _Record:
+    def to_dict(self) -> dict:
+        """The JSON form (what a session records)."""
+        return jsonable(asdict(self))
+
+
 class Status(str, enum.Enum):
     """How a command ended."""
 
@@ -36,7 +42,7 @@ class Status(str, enum.Enum):
 
 
 @dataclass(frozen=True)
-class MoveJoints:
+class MoveJoints(_Record):
     """``moveJ``: joint-space move to ``q`` (rad) at ``speed_rad_s`` / ``accel_rad_s2``."""
 
     q: tuple[float, ...]
@@ -44,12 +50,9 @@ class MoveJoints:
     accel_rad_s2: float = 1.4
     kind: str = "move_joints"
 
-    def to_dict(self) -> dict:
-        return jsonable(asdict(self))
-
 
 @dataclass(frozen=True)
-class MoveLinear:
+class MoveLinear(_Record):
     """``moveL`` through one or more TCP waypoints (straight Cartesian segments).
 
     ``blend_m`` rounds the corners between waypoints (0: stop at each); the whole path
@@ -71,12 +74,9 @@ class MoveLinear:
             if len(p) != 6 or not all(np.isfinite(p)):
                 raise ValueError(f"a TCP pose is 6 finite numbers, got {p!r}")
 
-    def to_dict(self) -> dict:
-        return jsonable(asdict(self))
-
 
 @dataclass(frozen=True)
-class VacuumCommand:
+class VacuumCommand(_Record):
     """Grip (``on``) or release on the gripper's channels, at ``vacuum_pct`` (0-80 %)."""
 
     on: bool
@@ -84,15 +84,12 @@ class VacuumCommand:
     vacuum_pct: float = 60.0
     kind: str = "vacuum"
 
-    def to_dict(self) -> dict:
-        return jsonable(asdict(self))
-
 
 Command = MoveJoints | MoveLinear | VacuumCommand
 
 
 @dataclass(frozen=True)
-class CommandResult:
+class CommandResult(_Record):
     """What a backend did with a command: status, its duration on the robot's clock,
     a message for the user and backend details (e.g. the measured vacuum)."""
 
@@ -104,6 +101,3 @@ class CommandResult:
     @property
     def ok(self) -> bool:
         return self.status.ok
-
-    def to_dict(self) -> dict:
-        return jsonable(asdict(self))

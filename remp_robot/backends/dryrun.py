@@ -38,12 +38,6 @@ class DryRunRobot(Robot):
         self._tcp = np.asarray(self.tcp_pose0, float)
         self._t0 = time.monotonic()
 
-    def connect(self) -> None:
-        self._connected = True
-
-    def disconnect(self) -> None:
-        self._connected = False
-
     def state(self) -> RobotState:
         self._require()
         return RobotState(q=self._q.copy(), tcp_pose_in_base=self._tcp.copy(),
@@ -76,12 +70,6 @@ class DryRunGripper(Gripper):
 
     def __post_init__(self):
         self._on = False
-
-    def connect(self) -> None:
-        self._connected = True
-
-    def disconnect(self) -> None:
-        self._connected = False
 
     def command(self, cmd: VacuumCommand) -> CommandResult:
         self._require()

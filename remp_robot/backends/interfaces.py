@@ -40,13 +40,15 @@ Watch = Callable[[], "Status | None"]
 
 
 class _Connectable(abc.ABC):
+    """``connect`` opens the device (a driver opens its link, then calls or does this)."""
+
     _connected: bool = False
 
-    @abc.abstractmethod
-    def connect(self) -> None: ...
+    def connect(self) -> None:
+        self._connected = True
 
-    @abc.abstractmethod
-    def disconnect(self) -> None: ...
+    def disconnect(self) -> None:
+        self._connected = False
 
     @property
     def is_connected(self) -> bool:

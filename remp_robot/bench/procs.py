@@ -77,6 +77,16 @@ def left_behind(leader: int, grace_s: float = 1.0) -> list[Proc]:
         time.sleep(0.05)
 
 
+def die_with_parent(sig: int = signal.SIGTERM) -> None:
+    """Linux: ``sig`` to this process when its parent dies (``PR_SET_PDEATHSIG``); else nothing."""
+    try:
+        import ctypes
+
+        ctypes.CDLL(None, use_errno=True).prctl(1, int(sig), 0, 0, 0)
+    except (OSError, AttributeError):
+        pass
+
+
 def describe(procs: list[Proc], limit: int = 4) -> str:
     text = ", ".join(f"{p.pid} {p.name}" for p in procs[:limit])
     return text + (f" (+{len(procs) - limit} more)" if len(procs) > limit else "")

@@ -52,12 +52,7 @@ def free_ports(n: int) -> list[int]:
 def _own_session_ending_with_parent() -> None:
     """In the child before exec: a session of its own, and SIGTERM when its parent dies."""
     os.setsid()
-    try:
-        import ctypes
-
-        ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGTERM, 0, 0, 0)  # PR_SET_PDEATHSIG
-    except (OSError, AttributeError):
-        pass
+    procs.die_with_parent()
 
 
 class LocalRayHead:

@@ -22,13 +22,13 @@ import numpy as np
 from remp_robot.backends.commands import MoveLinear
 from remp_robot.backends.interfaces import Camera, Robot
 from remp_robot.calibration.board import BoardSpec, default_board_pose
-from remp_robot.calibration.hand_eye import (CalibrationFailed, HandEyeData, View, hand_eye_yaml, pose_error, solve,
-                                             write_fragment)
+from remp_robot.calibration.hand_eye import CalibrationFailed, HandEyeData, View, hand_eye_yaml, pose_error, solve
 from remp_robot.calibration.poses import calibration_poses
 from remp_robot.calibration.table import (TableResult, board_in_base_per_view, table_error, table_yaml,
                                           workspace_from_board)
 from remp_robot.config import Config
 from remp_robot.execution.survey import grab_frame
+from remp_robot.model.files import atomic_write
 from remp_robot.model.scene import Scene, Workspace
 from remp_robot.model.transform import pose6_to_T
 
@@ -137,7 +137,7 @@ def hand_eye_run(data: HandEyeData, out: Path, source: str, skipped: Sequence[st
     if truth is not None:
         em, er = pose_error(b.T_camera_in_flange, pose6_to_T(np.asarray(truth, dtype=float)))
         _truth_error(run, em, er, "from the sim's true mounting (sim.camera_in_flange_true)", notes)
-    path = write_fragment(out, hand_eye_yaml(result, source, notes))
+    path = atomic_write(out, hand_eye_yaml(result, source, notes))
     run.payload.update({
         "residual": b.residual_m, "residual_m": b.residual_m, "residual_rad": b.residual_rad, "method": b.method,
         "camera_in_flange": result.camera_in_flange, "methods": {m: r.to_json() for m, r in result.methods.items()},
@@ -178,7 +178,7 @@ def _table_result(run: CalibrationRun, result: TableResult, out: Path, source: s
     if truth is not None:
         em, er = table_error(result.workspace_in_base, truth)
         _truth_error(run, em, er, "(yaw) from the sim's table", notes)
-    path = write_fragment(out, table_yaml(result, source, notes))
+    path = atomic_write(out, table_yaml(result, source, notes))
     run.payload.update(result.to_json(), path=str(path))
     x, y, z, yaw = result.workspace_in_base
     run.summary = (f"table ({result.source}): workspace_in_base [{x:.4f}, {y:.4f}, {z:.4f}, {yaw:.4f}], tilt "

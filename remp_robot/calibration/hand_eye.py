@@ -29,6 +29,7 @@ from pathlib import Path
 from typing import Sequence
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from remp_robot.calibration.board import BoardDetector, BoardPose, BoardSpec
 from remp_robot.errors import InputError
@@ -219,10 +220,7 @@ def solve(data: HandEyeData, methods: Sequence[str] = METHODS) -> HandEyeResult:
         if not (np.all(np.isfinite(R)) and np.all(np.isfinite(t))):
             results[m] = MethodResult(m, None, error="no finite solution")
             continue
-        # Re-orthonormalise (some methods return a slightly non-orthogonal matrix).
-        U, _, Vt = np.linalg.svd(R)
-        R = U @ np.diag([1.0, 1.0, np.linalg.det(U @ Vt)]) @ Vt
-        X = make_T(R, t)
+        X = make_T(Rotation.from_matrix(R).as_matrix(), t)  # orthonormal (some methods' R is not quite)
         rt, rr = ax_xb_residual(F, C, X)
         results[m] = MethodResult(m, X, rt, rr)
     ok = [r for r in results.values() if r.T_camera_in_flange is not None]
@@ -247,10 +245,6 @@ def fragment_yaml(section: str, key: str, values: Sequence[float], comments: Seq
     nums = ", ".join(f"{float(v):.6f}" for v in values)
     lines += [f"{section}:", f"  {key}: [{nums}]", ""]
     return "\n".join(lines)
-
-
-def write_fragment(path: str | Path, text: str) -> Path:
-    return atomic_write(path, text)
 
 
 def hand_eye_yaml(result: HandEyeResult, source: str, notes: Sequence[str] = ()) -> str:

@@ -20,13 +20,9 @@ import numpy as np
 
 from remp_robot.calibration.board import BoardSpec
 from remp_robot.config import Config
-from remp_robot.execution.survey import tcp_in_flange
+from remp_robot.execution.survey import R_DOWN, tcp_pose_for_camera
 from remp_robot.model.frame import Intrinsics
-from remp_robot.model.transform import T_to_pose6, invert, make_T, pose6_to_T, rot_x, rot_y, rot_z, xyzyaw_to_T
-
-# The camera looking straight down with its image x along the workspace x axis (as the survey).
-R_DOWN = np.array([[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0]])
-
+from remp_robot.model.transform import invert, make_T, rot_x, rot_y, rot_z
 
 @dataclass(frozen=True)
 class ViewSpec:
@@ -54,14 +50,6 @@ def board_in_view(corners_ws: np.ndarray, T_camera_in_workspace: np.ndarray, k: 
     u = k.fx * pc[:, 0] / pc[:, 2] + k.cx
     v = k.fy * pc[:, 1] / pc[:, 2] + k.cy
     return bool(np.all((u >= margin_px) & (u <= k.width - margin_px) & (v >= margin_px) & (v <= k.height - margin_px)))
-
-
-def tcp_pose_for_camera(cfg: Config, T_camera_in_workspace: np.ndarray) -> tuple[float, ...]:
-    """The TCP pose (base frame, UR 6-vector) that puts the camera at a workspace pose,
-    by the configured hand-eye and table calibration."""
-    T_flange_ws = T_camera_in_workspace @ invert(pose6_to_T(cfg.cell.camera_in_flange))
-    T_tcp_base = xyzyaw_to_T(*cfg.cell.workspace_in_base) @ T_flange_ws @ tcp_in_flange(cfg)
-    return tuple(float(v) for v in T_to_pose6(T_tcp_base))
 
 
 def view_specs(n: int, seed: int = 0, tilt_deg: tuple[float, float] = (10.0, 30.0),

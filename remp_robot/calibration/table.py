@@ -19,6 +19,7 @@ from dataclasses import dataclass
 from typing import Sequence
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from remp_robot.calibration.hand_eye import fragment_yaml
 from remp_robot.errors import InputError
@@ -92,8 +93,7 @@ def workspace_from_board(T_board_in_base: Sequence[np.ndarray], T_board_in_works
     if not Ts:
         raise InputError("table calibration: no view of the board")
     t = np.mean([T[:3, 3] for T in Ts], axis=0)
-    U, _, Vt = np.linalg.svd(np.sum([T[:3, :3] for T in Ts], axis=0))
-    R = U @ np.diag([1.0, 1.0, np.linalg.det(U @ Vt)]) @ Vt
+    R = Rotation.from_matrix([T[:3, :3] for T in Ts]).mean().as_matrix()  # the chordal mean
     T = make_T(R, t)
     spread_m = float(np.mean([np.linalg.norm(Ti[:3, 3] - t) for Ti in Ts]))
     spread_rad = float(np.mean([rotation_angle_between(Ti[:3, :3], R) for Ti in Ts]))

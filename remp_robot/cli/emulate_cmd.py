@@ -1,16 +1,15 @@
 """``emulate serve|fault|state``: the emulated lab cell (see ``remp_robot.emulator``)."""
 from __future__ import annotations
 
-import ctypes
 import enum
 import signal
-import sys
 import threading
 from pathlib import Path
 from typing import List, Optional
 
 import typer
 
+from remp_robot.bench.procs import die_with_parent
 from remp_robot.cli.common import EXIT_FAILED, EXIT_OK, emit, fail_input, guard, setup_logging, stderr
 from remp_robot.cli.main import app
 from remp_robot.cli.options import State
@@ -29,17 +28,6 @@ class Fault(str, enum.Enum):
     vacuum_leak = "vacuum-leak"
     camera_stop = "camera-stop"
     restart = "restart"
-
-
-def _die_with_parent() -> None:
-    """Linux: SIGTERM this process when its parent dies (no orphaned emulator)."""
-    if not sys.platform.startswith("linux"):
-        return
-    try:
-        libc = ctypes.CDLL("libc.so.6", use_errno=True)
-        libc.prctl(1, signal.SIGTERM, 0, 0, 0)   # PR_SET_PDEATHSIG
-    except OSError:
-        pass
 
 
 @emulate.command("serve")
@@ -62,7 +50,7 @@ def serve(
     verbose: int = typer.Option(0, "--verbose", "-v", count=True),
 ):
     """Serve the emulated cell until SIGINT or SIGTERM (or until the parent process dies)."""
-    _die_with_parent()
+    die_with_parent()  # no orphaned emulator
     setup_logging(verbose)
     from remp_robot.config import load_config
     from remp_robot.emulator.cell import EmulatedCell, EmulatorOptions, check_loopback, write_config

@@ -16,18 +16,26 @@ from remp_robot.model.scene import Workspace
 from remp_robot.model.transform import T_to_pose6, invert, make_T, pose6_to_T, xyzyaw_to_T
 
 
+# The camera looking straight down with its image x along the workspace x axis.
+R_DOWN = np.diag([1.0, -1.0, -1.0])
+
+
 def tcp_in_flange(cfg: Config) -> np.ndarray:
     return make_T(None, [0.0, 0.0, cfg.cell.tcp_length_m])
 
 
-def survey_tcp_pose(cfg: Config, workspace: Workspace) -> tuple[float, ...]:
-    """TCP pose (base frame, UR 6-vector) that puts the camera ``survey_height_m`` over
-    the table centre, looking straight down, image x along the workspace x axis."""
-    R_cam = np.array([[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0]])
-    T_cam_ws = make_T(R_cam, [workspace.width / 2, workspace.depth / 2, cfg.cell.survey_height_m])
-    T_flange_ws = T_cam_ws @ invert(pose6_to_T(cfg.cell.camera_in_flange))
+def tcp_pose_for_camera(cfg: Config, T_camera_in_workspace: np.ndarray) -> tuple[float, ...]:
+    """The TCP pose (base frame, UR 6-vector) that puts the camera at a workspace pose,
+    by the configured hand-eye and table calibration."""
+    T_flange_ws = T_camera_in_workspace @ invert(pose6_to_T(cfg.cell.camera_in_flange))
     T_tcp_base = xyzyaw_to_T(*cfg.cell.workspace_in_base) @ T_flange_ws @ tcp_in_flange(cfg)
     return tuple(float(v) for v in T_to_pose6(T_tcp_base))
+
+
+def survey_tcp_pose(cfg: Config, workspace: Workspace) -> tuple[float, ...]:
+    """The camera ``survey_height_m`` over the table centre, looking straight down."""
+    return tcp_pose_for_camera(cfg, make_T(R_DOWN, [workspace.width / 2, workspace.depth / 2,
+                                                     cfg.cell.survey_height_m]))
 
 
 def camera_in_workspace(cfg: Config, tcp_pose_in_base) -> np.ndarray:

@@ -5,7 +5,7 @@ from pathlib import Path
 
 from remp_robot.errors import SceneFormatError
 from remp_robot.geometry.collision import CollisionModel, Rules
-from remp_robot.model.io import read_scene_structure, scene_from_dict
+from remp_robot.model.io import read_scene_structure
 from remp_robot.model.scene import Scene
 
 
@@ -39,6 +39,3 @@ def load_scene(path: str | Path) -> Scene:
     """
     return validated(read_scene_structure(path), str(path))
 
-
-def scene_from_valid_dict(d: dict, source: str = "<scene>") -> Scene:
-    return validated(scene_from_dict(d, source), source)

@@ -19,8 +19,8 @@ import pytest
 import numpy as np
 
 from remp_robot.geometry.plan_check import check_plan
-from remp_robot.geometry.scene_rules import load_scene, scene_from_valid_dict
-from remp_robot.model.io import plan_from_dict
+from remp_robot.geometry.scene_rules import load_scene, validated
+from remp_robot.model.io import plan_from_dict, scene_from_dict
 from remp_robot.model.plan import Action, Plan
 from remp_robot.model.scene import Primitive
 
@@ -52,7 +52,7 @@ CORRIDOR = {
          "primitive": "pick_place", "start": [0.35, 0.08, 0.0], "goal": [0.35, 0.08, 0.0]},
     ],
 }
-SCENE = scene_from_valid_dict(CORRIDOR, "corridor.json")
+SCENE = validated(scene_from_dict(CORRIDOR, "corridor.json"), "corridor.json")
 AROUND = [[0.1, 0.25, 0.0], [0.1, 0.45, 0.0], [0.9, 0.45, 0.0], [0.9, 0.25, 0.0]]  # above the wall
 
 
@@ -292,7 +292,7 @@ def test_off_centre_symmetric_object_turned_by_pi_is_at_goal():
     doc = {"format": "remp-scene/1", "name": "offset", "workspace": {"width": 1.0, "depth": 0.5},
            "objects": [{"id": "a", "polygon": square(0.03, cx=0.08), "height": 0.03, "primitive": "push",
                         "start": [0.3, 0.25, 0.0], "goal": [0.5, 0.25, 0.0]}]}
-    scene = scene_from_valid_dict(doc)
+    scene = validated(scene_from_dict(doc), "<scene>")
     v = verdict(plan(act("a", "push", [0.3, 0.25, 0.0], [0.66, 0.25, math.pi])), scene)
     assert v.valid
     assert v.reached_goal

@@ -60,9 +60,6 @@ class SimCamera(Camera):
         self.world = self._world_source()
         self._connected = True
 
-    def disconnect(self) -> None:
-        self._connected = False
-
     def render(self, T_camera_in_world: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Noise-free colour (H, W, 3) uint8 and depth along z (H, W) float metres (inf = none)."""
         w = self.world

@@ -49,9 +49,6 @@ class SimRobot(Robot):
         (the arm stands still between motions, as a braked UR does)."""
         self._set_joints(self._q_cmd, self._qd_cmd)
 
-    def disconnect(self) -> None:
-        self._connected = False
-
     # --- state ----------------------------------------------------------------------
     def _q(self) -> np.ndarray:
         w = self.world

@@ -58,9 +58,6 @@ class SimVacuumGripper(Gripper):
         self.world.add_step_hook(self._on_step)
         self._connected = True
 
-    def disconnect(self) -> None:
-        self._connected = False
-
     # --- physics model ------------------------------------------------------------------
     def _object_T(self, body: int) -> np.ndarray:
         return object_T(self.world.client, body)
