@@ -31,11 +31,12 @@ def replay(
 ):
     """Re-run perception and planning on a recorded session; report what differs."""
     from remp_robot.session.reader import read_session
-    from remp_robot.session.replay import replay_config, replay_session
+    from remp_robot.config import load_config
+    from remp_robot.session.replay import replay_session
 
     setup_logging(verbose)
     s = read_session(session)
-    cfg = replay_config(s, config, overrides)
+    cfg = load_config(config, overrides, base=s.config)  # the recorded config, then --config, then --set
 
     def show(row: dict) -> None:
         if not as_json:

@@ -28,12 +28,6 @@ log = logging.getLogger(__name__)
 MAGIC = b"\x89MCAP0\r\n"
 
 
-def mcap_path(session: str | Path) -> Path:
-    """The MCAP file of a session folder (or the file itself)."""
-    p = Path(session)
-    return p / MCAP_NAME if p.is_dir() else p
-
-
 def decode_image(data: bytes, *, unchanged: bool = False) -> np.ndarray:
     """PNG/JPEG bytes to RGB uint8 ``(H, W, 3)``, or with ``unchanged`` the stored array
     (a 16-bit depth or label image)."""
@@ -265,7 +259,7 @@ def _messages(data: bytes, notes: list[str], done: dict) -> Iterator[tuple[str, 
 
 def read_session(session: str | Path) -> Session:
     """Read a session folder (or its ``session.mcap``)."""
-    path = mcap_path(session)
+    path = Path(session) / MCAP_NAME if Path(session).is_dir() else Path(session)
     try:
         data = path.read_bytes()
     except FileNotFoundError:

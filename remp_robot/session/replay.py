@@ -94,13 +94,6 @@ def config_changes(recorded: Config, replay: Config) -> dict[str, list]:
     return {k: [a.get(k), b.get(k)] for k in sorted(set(a) | set(b)) if a.get(k) != b.get(k)}
 
 
-def replay_config(session: Session, config_path=None, overrides: list[str] | tuple[str, ...] = ()) -> Config:
-    """The recorded config, then a YAML file's keys, then ``section.key=value`` overrides."""
-    from remp_robot.config import load_config
-
-    return load_config(config_path, overrides, base=session.config)
-
-
 def _match(a: np.ndarray, b: np.ndarray) -> list[tuple[int, int]]:
     """One-to-one pairs ``(i, j)`` of ``(n, 2+)`` and ``(m, 2+)`` with the least total xy distance."""
     if len(a) == 0 or len(b) == 0:

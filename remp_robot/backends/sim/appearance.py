@@ -72,7 +72,8 @@ def object_seed(object_id: str, index: int) -> int:
     return zlib.crc32(f"{index}:{object_id}".encode()) & 0x7FFFFFFF
 
 
-def _rgb(color: str) -> np.ndarray:
+def hex_rgb(color: str) -> np.ndarray:
+    """``"#rrggbb"`` as uint8 ``(3,)``."""
     c = color.lstrip("#")
     return np.array([int(c[i:i + 2], 16) for i in (0, 2, 4)], dtype=np.uint8)
 
@@ -88,7 +89,7 @@ def cover_texture(size_m: tuple[float, float], base: str, seed: int, px_m: float
     w = max(8, int(round(size_m[0] / px_m)))
     h = max(8, int(round(size_m[1] / px_m)))
     img = np.empty((h, w, 3), np.uint8)
-    img[:] = _rgb(base)
+    img[:] = hex_rgb(base)
     yy, xx = np.mgrid[0:h, 0:w]
     inks = [np.array(c, np.uint8) for c in _INKS]
 

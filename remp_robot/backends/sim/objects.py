@@ -15,7 +15,7 @@ import numpy as np
 import pybullet as p
 from shapely.geometry import Polygon
 
-from remp_robot.backends.sim.appearance import cover_texture, object_seed, top_uv
+from remp_robot.backends.sim.appearance import cover_texture, hex_rgb, object_seed, top_uv
 from remp_robot.geometry.decompose import convex_pieces
 from remp_robot.model.scene import ObjectSpec
 from remp_robot.model.transform import make_T, quat_xyzw_to_matrix
@@ -29,11 +29,6 @@ from remp_robot.model.transform import make_T, quat_xyzw_to_matrix
 COLLISION_MARGIN_M = 0.001
 _PALETTE = ("#e6194b", "#3cb44b", "#4363d8", "#f58231", "#911eb4", "#42d4f4", "#f032e6",
             "#bfef45", "#fabed4", "#469990", "#dcbeff", "#9a6324", "#800000", "#aaffc3", "#000075")
-
-
-def hex_rgba(color: str | None, index: int) -> list[float]:
-    c = (color or _PALETTE[index % len(_PALETTE)]).lstrip("#")
-    return [int(c[i:i + 2], 16) / 255.0 for i in (0, 2, 4)] + [1.0]
 
 
 def _prism(vertices2d: np.ndarray, height: float) -> tuple[list[list[float]], list[int]]:
@@ -108,9 +103,8 @@ def _cover_png(spec: ObjectSpec, index: int, base: str, folder: Path) -> tuple[P
 
     lo, hi = spec.polygon.min(axis=0), spec.polygon.max(axis=0)
     img = cover_texture((float(hi[0] - lo[0]), float(hi[1] - lo[1])), base, object_seed(spec.id, index))
-    rgb = np.array([int(base.lstrip("#")[i:i + 2], 16) for i in (0, 2, 4)], np.uint8)
     full = np.empty((img.shape[0] + 2 * _BORDER_PX, img.shape[1] + 2 * _BORDER_PX, 3), np.uint8)
-    full[:] = rgb
+    full[:] = hex_rgb(base)
     full[_BORDER_PX:-_BORDER_PX, _BORDER_PX:-_BORDER_PX] = img
     path = folder / f"cover-{index}.png"
     cv2.imwrite(str(path), cv2.cvtColor(full, cv2.COLOR_RGB2BGR))
@@ -135,11 +129,11 @@ def create_object(client: int, spec: ObjectSpec, pose: np.ndarray, index: int, m
     (:func:`~remp_robot.backends.sim.appearance.cover_texture`) over the object's colour."""
     pieces = convex_pieces(spec.polygon)
     areas = np.array([Polygon(pc).area for pc in pieces])
-    rgba = hex_rgba(spec.color, index)
+    base = spec.color or _PALETTE[index % len(_PALETTE)]
+    rgba = [*(hex_rgb(base) / 255.0), 1.0]
     col_ids, vis_ids, masses, coms = [], [], [], []
     tex = None
     if printed:
-        base = "#" + "".join(f"{int(round(255 * c)):02x}" for c in rgba[:3])
         with tempfile.TemporaryDirectory(prefix="remp-cover-") as tmp:
             png, tex_shape, lo, hi = _cover_png(spec, index, base, Path(tmp))
             tex = p.loadTexture(str(png), physicsClientId=client)
