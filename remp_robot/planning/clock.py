@@ -1,7 +1,7 @@
 """The clock that planning budgets are counted in (``planning.clock``).
 
 * ``cpu`` (default): CPU seconds of the process that checks the bound
-  (:func:`time.process_time`); every worker counts its own.  A search gets the same
+  (:func:`time.process_time`, read as :data:`cpu_time`); every worker counts its own.  A search gets the same
   amount of computation whatever else the machine runs, so a seed gives the same plan
   on a loaded machine as on an idle one (up to where a bound falls).
 * ``wall``: elapsed seconds (:func:`time.monotonic`), as the paper's planners ran.
@@ -19,9 +19,17 @@ the receiving process :meth:`Budget.start`\\ s it, its wall part is an absolute
 from __future__ import annotations
 
 import enum
+import functools
 import math
 import time
 from dataclasses import dataclass
+
+if hasattr(time, "clock_gettime") and hasattr(time, "CLOCK_PROCESS_CPUTIME_ID"):
+    # The clock of cpu_time() on Linux, read directly: ~0.3 us a call here
+    # against ~3.7 us for process_time (it matters in OMPL's termination condition).
+    cpu_time = functools.partial(time.clock_gettime, time.CLOCK_PROCESS_CPUTIME_ID)
+else:  # pragma: no cover - not Linux
+    cpu_time = time.process_time
 
 
 class ClockKind(str, enum.Enum):
@@ -31,7 +39,7 @@ class ClockKind(str, enum.Enum):
 
 def read(kind: ClockKind | str) -> float:
     """The current reading of ``kind``'s clock (seconds; only differences mean anything)."""
-    return time.process_time() if ClockKind(kind) is ClockKind.CPU else time.monotonic()
+    return cpu_time() if ClockKind(kind) is ClockKind.CPU else time.monotonic()
 
 
 @dataclass(frozen=True)
@@ -65,17 +73,17 @@ class Timer:
     def __init__(self, budget: Budget):
         self.budget = budget
         self.kind = budget.kind
-        self._t0 = time.process_time() if budget.kind is ClockKind.CPU else 0.0
+        self._t0 = cpu_time() if budget.kind is ClockKind.CPU else 0.0
 
     def spent(self) -> float:
         """CPU seconds spent since the start (0 under the wall clock)."""
-        return time.process_time() - self._t0 if self.kind is ClockKind.CPU else 0.0
+        return cpu_time() - self._t0 if self.kind is ClockKind.CPU else 0.0
 
     def left(self) -> float:
         wall = self.budget.wall_end - time.time()
         if self.kind is ClockKind.WALL:
             return wall
-        return min(self.budget.cpu_s - (time.process_time() - self._t0), wall)
+        return min(self.budget.cpu_s - (cpu_time() - self._t0), wall)
 
     def expired(self) -> bool:
         return self.left() <= 0
@@ -90,7 +98,7 @@ class Stopwatch:
 
     def __init__(self, kind: ClockKind | str):
         self.kind = ClockKind(kind)
-        self._read = time.process_time if self.kind is ClockKind.CPU else time.monotonic
+        self._read = cpu_time if self.kind is ClockKind.CPU else time.monotonic
         self._t0 = self._read()
 
     def elapsed(self) -> float:

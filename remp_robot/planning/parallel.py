@@ -54,7 +54,7 @@ import numpy as np
 
 from remp_robot.config import Config
 from remp_robot.model.scene import Scene
-from remp_robot.planning.clock import Budget, ClockKind, RunMeter
+from remp_robot.planning.clock import Budget, ClockKind, RunMeter, cpu_time
 from remp_robot.planning.context import PlanningContext
 
 log = logging.getLogger(__name__)
@@ -420,9 +420,9 @@ def _decide(ctx: PlanningContext, fn: Callable, state: np.ndarray, seed: np.rand
             budget: Budget, kwargs: dict):
     # A budget crosses processes as CPU seconds counted by the worker from its start
     # and an absolute wall end (time.time()).
-    t0 = time.process_time()
+    t0 = cpu_time()
     out = fn(ctx, state, np.random.default_rng(seed), budget, **kwargs)
-    return out, time.process_time() - t0
+    return out, cpu_time() - t0
 
 
 def decide_all(pool: JobPool, fn: Callable, state: np.ndarray, seeds: list[np.random.SeedSequence],

@@ -35,7 +35,7 @@ from ompl import util as ou
 from remp_robot.config import PushPathConfig
 from remp_robot.geometry.collision import CollisionModel
 from remp_robot.model.pose import angle_diff, interpolate_segment, wrap_angle
-from remp_robot.planning.clock import ClockKind
+from remp_robot.planning.clock import ClockKind, cpu_time
 from remp_robot.planning.cspace import CSpaceMaps
 
 log = logging.getLogger(__name__)
@@ -72,7 +72,7 @@ class PushPathPlanner:
         self.model = model
         self.cfg = cfg
         self.clock = ClockKind(clock)
-        self._now = time.process_time if self.clock is ClockKind.CPU else time.perf_counter
+        self._now = cpu_time if self.clock is ClockKind.CPU else time.perf_counter
         self.calls = 0
         self.ompl_calls = 0
         self.maps = CSpaceMaps(model)
@@ -216,8 +216,8 @@ class PushPathPlanner:
         if self.clock is ClockKind.WALL:
             ss.solve(time_s)
             return
-        end = time.process_time() + time_s
-        ss.solve(ob.PlannerTerminationCondition(lambda: time.process_time() >= end))
+        end = cpu_time() + time_s
+        ss.solve(ob.PlannerTerminationCondition(lambda: cpu_time() >= end))
 
     def _answer(self, how: str, t0: float) -> PushResult:
         self.answers[how] = self.answers.get(how, 0) + 1

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from remp_robot.model.plan import Action
-from remp_robot.planning.clock import Budget
+from remp_robot.planning.clock import Budget, cpu_time
 from remp_robot.planning.context import PlanningContext, draw_seed
 from remp_robot.planning.pmmr.reward import (object_rewards, random_action_probability, returned_reward,
                                              state_reward)
@@ -80,14 +80,14 @@ def _rollout_action(ctx: PlanningContext, state: np.ndarray, at_goal: np.ndarray
 
 def simulate(ctx: PlanningContext, job: SimJob) -> SimResult:
     """Make the child ``(object, target)`` of the parent state and roll out from it."""
-    t0 = time.process_time()
+    t0 = cpu_time()
     timer = job.budget.start()
     rng = np.random.default_rng(job.seed)
     cfg = ctx.cfg.pmmr
     i = job.object_index
     action = ctx.make_action(job.parent_state, i, job.target, draw_seed(rng), job.push_time_s)
     if action is None:
-        return SimResult(None, 0.0, [], False, time.process_time() - t0)
+        return SimResult(None, 0.0, [], False, cpu_time() - t0)
     per_object = object_rewards(ctx.pushed, cfg)
     state = job.parent_state.copy()
     state[i] = action.end
@@ -113,4 +113,4 @@ def simulate(ctx: PlanningContext, job: SimJob) -> SimResult:
         rollout.append(a)
         rewards.append(state_reward(at_goal, per_object, cost, job.base, cfg))
     return SimResult(action, returned_reward(rewards, depth, cfg), rollout, bool(at_goal.all()),
-                     time.process_time() - t0)
+                     cpu_time() - t0)
