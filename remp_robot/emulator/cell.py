@@ -158,11 +158,8 @@ class EmulatedCell:
             now = time.monotonic()
             with self.lock:
                 self.vgc.apply(now)
-                took = time.monotonic() - now
-                if took > 0.02:
-                    self.ctrl.excuse_stall(took)
-                    now = time.monotonic()
-                self.ctrl.tick(now)
+                now = time.monotonic()             # a grip may have stepped the world ahead: the
+                self.ctrl.tick(now)                # controller excuses its own stalls
                 due = int((now - origin) / w.dt) - w.steps
                 if self._quiet():                  # nothing can move: keep the clocks together, step nothing
                     origin, due = now - w.time_s, 0

@@ -21,7 +21,12 @@ State changes a real e-Series makes, and how they are emulated:
 * emergency stop: the arm stops, safety mode 7 (robot e-stop), the program halts, the
   arm is powered off; after the release: power on, brake release (dashboard).
 * watchdog (command 35, ``rtde_set_watchdog(..., "stop")``): with no update of
-  ``input_int_register_0`` for ``1/f`` s the program stops and the arm decelerates.
+  ``input_int_register_0`` for ``1/f`` s the program stops and the arm decelerates.  A
+  real controller's real-time loop never stalls; this one's control thread can (a loaded
+  machine, a grip stepping the world ahead), while the client's packets wait unread in
+  the socket: a gap between two ticks over :data:`TICK_STALL_S` is the emulator's own
+  and is not counted as time without input (a silent client is still stopped ``1/f`` s
+  of the controller's running time after its last packet).
 * a lost link does not stop a running program (the move goes on).
 """
 from __future__ import annotations
@@ -55,6 +60,7 @@ WATCHDOG_STOP_DECEL_RAD_S2 = 10.0
 PROGRAM_START_S = 0.02              # upload to PLAYING
 POWER_ON_S = 0.3
 BRAKE_RELEASE_S = 0.3
+TICK_STALL_S = 0.02                 # a gap between two control ticks longer than this: the emulator stalled
 
 _FLOAT = r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?"
 _PATH_LINE = re.compile(rf"^\s*move([jl])\((p?)\[([^\]]*)\],\s*a=({_FLOAT}),\s*v=({_FLOAT}),\s*r=({_FLOAT})\)\s*$")
@@ -120,6 +126,7 @@ class Controller:
         self._pstop_at = 0.0
         self._pending: list[tuple[float, str]] = []       # (when, transition)
         self._wd_last_update = time.monotonic()
+        self._last_tick: float | None = None
         self.payload = (0.0, (0.0, 0.0, 0.0))
         self.tool_out = 0
         self.std_out = 0
@@ -363,11 +370,15 @@ class Controller:
 
     # --- the control tick ------------------------------------------------------------------
     def excuse_stall(self, seconds: float) -> None:
-        """The emulator itself held everything for ``seconds`` (a grip stepped the world ahead):
-        that is not time without input (the packets waited in the socket)."""
+        """The emulator itself held everything for ``seconds`` (its control thread late, a grip
+        stepping the world ahead): that is not time without input (the packets waited in the
+        socket)."""
         self._wd_last_update += seconds
 
     def tick(self, now: float) -> None:
+        last, self._last_tick = self._last_tick, now
+        if last is not None and now - last > TICK_STALL_S:
+            self.excuse_stall(now - last)
         for item in [x for x in self._pending if x[0] <= now]:
             self._pending.remove(item)
             what = item[1]

@@ -83,6 +83,8 @@ class RTDEFactory(Protocol):
 URRtdeFactory = HostedRtdeFactory   # the real ur_rtde interfaces, each in a child process
 
 LINK_TIMEOUT_S = 1.5   # no new RTDE data for this long during a move: the link is lost (ur-rtde: 2.5 s)
+KICKS_PER_PERIOD_S = 0.125   # a watchdog kick every 1/8 of its period
+KICK_LEASE_PERIODS, KICK_LEASE_MIN_S = 2.0, 1.0   # the child kicks this long after the driver's last call
 
 
 def _discard(iface: Any) -> None:
@@ -453,9 +455,9 @@ class URRobot(Robot):
         return "no stop could be sent: the arm may finish its move"
 
     def _set_watchdog(self, hz: float) -> None:
-        """The controller stops the program (and the arm) with no input for 1/hz s; kicked
-        every poll.  Set after the move starts (ur_rtde's moveL(path) re-uploads the script,
-        which drops a watchdog set before) and set to 0 (off) once it ends."""
+        """The controller stops the program (and the arm) with no input for 1/hz s.  Set
+        after the move starts (ur_rtde's moveL(path) re-uploads the script, which drops a
+        watchdog set before) and set to 0 (off) once it ends."""
         if self.settings.watchdog_hz <= 0 or self._control_lost or self._rc is None:
             return
         try:
@@ -463,6 +465,30 @@ class URRobot(Robot):
         except RuntimeError as e:
             log.warning("%s: setWatchdog(%g) failed: %s", self.where, hz, _first_line(e))
             self._watchdog_on = False
+
+    def _child_kicks(self, on: bool) -> bool:
+        """Kicks from the control interface's own process (:meth:`HostedInterface.watchdog_kicks`),
+        8 a watchdog period while this driver keeps polling: then no wait of this loop - a
+        slow poll exchange, a grip read, a late wake-up of this process - delays a kick.  Each
+        call renews a lease of two periods (at least 1 s): a driver hung beyond that is
+        stopped by the controller one period later (a lost link or a dead driver: one period
+        after its last packet, as before).  False when the interface is not hosted or the
+        call failed (this loop then kicks itself)."""
+        kicks = getattr(self._rc, "watchdog_kicks", None)
+        if not callable(kicks) or self._control_lost:
+            return False
+        hz = self.settings.watchdog_hz
+        try:
+            if on:
+                kicks(KICKS_PER_PERIOD_S / hz, max(KICK_LEASE_PERIODS / hz, KICK_LEASE_MIN_S),
+                      timeout_s=self.link_timeout_s)
+            else:
+                kicks(0.0, 0.0, timeout_s=self.link_timeout_s)
+        except RuntimeError as e:
+            log.warning("%s: watchdog kicks in the control process %s: %s", self.where,
+                        "not started" if on else "not ended", _first_line(e))
+            return False
+        return True
 
     def _refused_after_loss(self) -> CommandResult | None:
         if self._control_lost or self._rc is None or self._rr is None:
@@ -478,6 +504,7 @@ class URRobot(Robot):
             return refused
         t0 = time.monotonic()
         self._data_ts = None
+        child_kicks = False
 
         def stop() -> str:  # what the message may say: only a stop that was sent is claimed
             return "arm stopped" if self._send_stop(joint) else self._unsent_stop()
@@ -496,6 +523,7 @@ class URRobot(Robot):
                 return CommandResult(Status.STOPPED, time.monotonic() - t0,
                                      f"{self.where}: the controller refused the {what} (control script not running?)")
             self._set_watchdog(self.settings.watchdog_hz)
+            child_kicks = self._watchdog_on and self._child_kicks(True)
             deadline = t0 + 2.0 * nominal_s + self.settings.move_timeout_margin_s
             started = False
             next_kick = 0.0
@@ -509,11 +537,11 @@ class URRobot(Robot):
                         return CommandResult(status, time.monotonic() - t0,
                                              f"{msg}; {unsent}, {_vacuum_said(watch)}")
                     return CommandResult(status, time.monotonic() - t0, f"{msg}; {stop()}, {_vacuum_said(watch)}")
-                if self._watchdog_on and time.monotonic() >= next_kick:
+                if self._watchdog_on and not child_kicks and time.monotonic() >= next_kick:
                     # each kick spins in ur-rtde until the script is ready (a controller cycle; up to
                     # 3 s on a silent link: bounded here), so 8 per watchdog period, not every poll
                     _bounded(self._rc, "kickWatchdog", self.link_timeout_s)
-                    next_kick = time.monotonic() + 0.125 / self.settings.watchdog_hz
+                    next_kick = time.monotonic() + KICKS_PER_PERIOD_S / self.settings.watchdog_hz
                 if watch is not None:
                     try:
                         w = watch()
@@ -553,6 +581,8 @@ class URRobot(Robot):
                                  f"{unsent}, {_vacuum_said(watch)}")
         finally:
             self._moving = False
+            if child_kicks:
+                self._child_kicks(False)
             if self._watchdog_on:
                 self._set_watchdog(0.0)
                 self._watchdog_on = False

@@ -73,9 +73,14 @@ class HostedInterface:
         self._ended: str | None = None
         mine, theirs = socket.socketpair()
         try:
+            # a process group of its own (the terminal's Ctrl-C is the driver's to handle), in the
+            # driver's session: a session of its own is a scheduling group of its own where the
+            # kernel groups by session (CONFIG_SCHED_AUTOGROUP), and there, on a loaded machine,
+            # the child woke up to 1 s late (missed watchdog kicks); nor would the driver's nice
+            # reach it
             self._proc = subprocess.Popen([sys.executable, "-I", str(CHILD), str(theirs.fileno())],
                                           pass_fds=(theirs.fileno(),), stdin=subprocess.DEVNULL,
-                                          start_new_session=True)
+                                          process_group=0)
         finally:
             theirs.close()
         self._conn = Connection(mine.detach())
@@ -116,6 +121,12 @@ class HostedInterface:
         read microseconds apart); each entry is its value or the exception it raised."""
         out = self.call("__many__", [(n, ()) for n in names], timeout_s=timeout_s)
         return [v[1] if v[0] == "ok" else _exception(v[1], v[2]) for v in out]
+
+    def watchdog_kicks(self, interval_s: float, lease_s: float, timeout_s: float | None = None) -> int:
+        """Kick the controller's watchdog from the child every ``interval_s`` while this
+        side keeps calling (each call renews a lease of ``lease_s``); ``(0, 0)`` ends the
+        kicks.  Returns the number of kicks the child has sent."""
+        return int(self.call("__kick__", float(interval_s), float(lease_s), timeout_s=timeout_s))
 
     def _exchange(self, msg: tuple, seq: int, timeout_s: float, what: str) -> Any:
         deadline = time.monotonic() + timeout_s
