@@ -55,10 +55,6 @@ class RunRow:
     plan_path: str
     error: str
 
-    @staticmethod
-    def field_names() -> list[str]:
-        return [f.name for f in fields(RunRow)]
-
     @property
     def key(self) -> tuple[str, str, int]:
         return (self.case, self.planner, self.seed)
@@ -102,17 +98,16 @@ class RowSink:
         self.path = Path(out_dir) / RUNS_CSV
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self.previous: list[RunRow] = []
-        if resume and self.path.exists() and self.path.stat().st_size > 0:
+        appending = resume and self.path.exists() and self.path.stat().st_size > 0
+        if appending:
             _drop_partial_last_line(self.path)
             try:
                 self.previous = read_runs(self.path)
             except (ValueError, TypeError, KeyError) as e:
                 raise InputError(f"{self.path}: not a runs.csv this bench can resume ({e})") from e
-            self._fh = open(self.path, "a", newline="", encoding="utf-8")
-            self._writer = csv.DictWriter(self._fh, fieldnames=RunRow.field_names())
-        else:
-            self._fh = open(self.path, "w", newline="", encoding="utf-8")
-            self._writer = csv.DictWriter(self._fh, fieldnames=RunRow.field_names())
+        self._fh = open(self.path, "a" if appending else "w", newline="", encoding="utf-8")
+        self._writer = csv.DictWriter(self._fh, fieldnames=[f.name for f in fields(RunRow)])
+        if not appending:
             self._writer.writeheader()
             self._fh.flush()
 

@@ -29,18 +29,19 @@ _SHORT = {"robot time": "robot t", "completion": "done", "plan time": "plan t", 
 def bench(
     cases: list[Path] = typer.Argument(..., metavar="CASES...", help="remp-scene/1 files or folders of them"),
     planners: list[str] = typer.Option(..., "--planner", metavar="P", help="planner name; repeat for several"),
-    trials: int = typer.Option(5, "--trials", metavar="T", help="runs per case and planner (seeds S..S+T-1)"),
+    trials: int = typer.Option(5, "--trials", metavar="T", min=1, help="runs per case and planner (seeds S..S+T-1)"),
     out: Optional[Path] = typer.Option(None, "--out", metavar="DIR",
                                        help="folder for runs.csv, summary.md, fig4.png, plans/"),
     seed: int = typer.Option(0, "--seed", metavar="S", help="seed of the first trial"),
-    workers: Optional[int] = typer.Option(None, "--workers", metavar="K",
+    workers: Optional[int] = typer.Option(None, "--workers", metavar="K", min=0,
                                           help="planner worker processes (0 = every core; default: the "
                                                "config's planning.workers); with --ray-address each run's "
                                                "num_cpus (0: 1)"),
-    budget: Optional[float] = typer.Option(None, "--budget", metavar="S", help="per-decision time budget (s)"),
-    time_limit: Optional[float] = typer.Option(None, "--time-limit", metavar="S",
+    budget: Optional[float] = typer.Option(None, "--budget", metavar="S", min=0.001,
+                                           help="per-decision time budget (s)"),
+    time_limit: Optional[float] = typer.Option(None, "--time-limit", metavar="S", min=0.001,
                                                help="the planner's bound for a whole run (s)"),
-    hard_limit: Optional[float] = typer.Option(None, "--hard-limit", metavar="S",
+    hard_limit: Optional[float] = typer.Option(None, "--hard-limit", metavar="S", min=0.001,
                                                help="kill a run after this wall time (s); default "
                                                     "1.25 × time limit + 10, or 900"),
     config: ConfigFile = None,
@@ -81,13 +82,6 @@ def bench(
     out = out if out is not None else resume
     if resume is not None and not (resume / "runs.csv").is_file():
         fail_input(f"--resume {resume}: no runs.csv there")
-    if trials < 1:
-        fail_input(f"--trials {trials}: must be at least 1")
-    for name, value in (("--budget", budget), ("--time-limit", time_limit), ("--hard-limit", hard_limit)):
-        if value is not None and value <= 0:
-            fail_input(f"{name} {value:g}: must be positive")
-    if workers is not None and workers < 0:
-        fail_input(f"--workers {workers}: must be 0 (every core) or more")
     if out.exists() and not out.is_dir():
         fail_input(f"--out {out}: exists and is not a folder")
     ensure_dir(out)  # a folder that cannot be made or written: exit 2 before any run

@@ -35,10 +35,10 @@ def parse_range(text: str) -> range:
 @guard
 def generate(
     objects: str = typer.Option(..., "--objects", metavar="A..B", help="object counts, e.g. 4..8"),
-    per_size: int = typer.Option(5, "--per-size", metavar="K", help="cases per object count"),
+    per_size: int = typer.Option(5, "--per-size", metavar="K", min=1, help="cases per object count"),
     seed: int = typer.Option(0, "--seed", help="random seed (cases are deterministic per seed)"),
     out: Path = typer.Option(..., "--out", metavar="DIR", help="folder for gen-<n>.<k>.json"),
-    push_fraction: float = typer.Option(1 / 3, "--push-fraction", metavar="F",
+    push_fraction: float = typer.Option(1 / 3, "--push-fraction", metavar="F", min=0.0, max=1.0,
                                         help="share of push-only objects (rounded per case)"),
     coverage: str = typer.Option("0.15..0.30", "--coverage", metavar="LO..HI",
                                  help="total footprint area / table area, drawn per case"),
@@ -59,8 +59,6 @@ def generate(
         sizes = parse_range(objects)
     except ValueError as e:
         fail_input(str(e))
-    if not 0.0 <= push_fraction <= 1.0:
-        fail_input(f"--push-fraction {push_fraction:g}: must be between 0 and 1")
     try:
         lo, hi = (float(v) for v in coverage.split(".."))
     except ValueError:
@@ -68,8 +66,6 @@ def generate(
     if not (0.0 < lo <= hi <= 0.6):
         fail_input(f"--coverage {coverage!r}: expected LO..HI with 0 < LO <= HI <= 0.6")
     cfg = GeneratorConfig(push_fraction=push_fraction, coverage=(lo, hi))
-    if per_size < 1:
-        fail_input(f"--per-size {per_size}: must be at least 1")
     if out.exists() and not out.is_dir():
         fail_input(f"--out {out}: exists and is not a folder")
     ensure_dir(out)

@@ -109,10 +109,6 @@ class ActionExecutor:
         """The object's grasps, best first (the ones to try, in order)."""
         return list(self._grasps[object_id])
 
-    def grasp_index(self, object_id: str) -> int:
-        """Which grasp the next action on the object uses (the number of failed seals on it)."""
-        return self._failed_seals[object_id]
-
     # --- poses ---------------------------------------------------------------------------
     def tcp_pose(self, xy, z: float, yaw: float) -> tuple[float, ...]:
         """UR 6-vector of the TCP at workspace ``(x, y, z)``, tool down, cup axis at ``yaw``."""

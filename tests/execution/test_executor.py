@@ -109,7 +109,7 @@ def test_after_a_seal_that_failed_the_next_try_puts_the_cups_elsewhere():
     robot, gripper, ex = _cell(gripper)
     a = Action("box", Primitive.PICK_PLACE, np.array([SCENE.objects[0].start, SCENE.objects[0].goal]))
     first = ex.execute(a, 0)
-    assert first.status is Status.NO_GRIP and first.grasp == 0 and ex.grasp_index("box") == 1
+    assert first.status is Status.NO_GRIP and first.grasp == 0
     spots0 = _cup_spots(robot)
     robot.commands.clear()
     second = ex.execute(a, 1)
