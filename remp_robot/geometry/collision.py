@@ -309,11 +309,16 @@ class CollisionModel:
         A rectangle turned by pi covers its goal footprint exactly, and so counts as at
         goal under the IoU rule; moving it there may need far less rotation.
         """
-        g, c = self.scene.objects[i].goal, self.centroids[i]
-        a = np.array([0.0, *self.symmetries[i]])
-        # turning by a about the centroid: the frame origin moves by R(g)(c - R(a) c)
-        d = c - place_vertices(c[None], np.column_stack([np.zeros((len(a), 2)), a]))[:, 0]
-        return np.column_stack([place_vertices(d, g), g[2] + a])
+        g = self.scene.objects[i].goal
+        c = self.centroids[i]
+        out = []
+        for a in (0.0, *self.symmetries[i]):
+            # turning by a about the centroid: the frame origin moves by R(g)(c - R(a) c)
+            ca, sa = math.cos(a), math.sin(a)
+            d = c - np.array([ca * c[0] - sa * c[1], sa * c[0] + ca * c[1]])
+            cg, sg = math.cos(g[2]), math.sin(g[2])
+            out.append([g[0] + cg * d[0] - sg * d[1], g[1] + sg * d[0] + cg * d[1], g[2] + a])
+        return np.array(out)
 
     def nearest_goal(self, i: int, pose) -> np.ndarray:
         """The equivalent goal pose needing the least rotation from ``pose``."""
