@@ -219,6 +219,14 @@ class PushPathPlanner:
         end = cpu_time() + time_s
         ss.solve(ob.PlannerTerminationCondition(lambda: cpu_time() >= end))
 
+    def _simplify(self, ss, time_s: float) -> None:
+        """``ss.simplifySolution`` for at most ``time_s`` seconds of this planner's clock."""
+        if self.clock is ClockKind.WALL:
+            ss.simplifySolution(time_s)
+            return
+        end = cpu_time() + time_s
+        ss.simplifySolution(ob.PlannerTerminationCondition(lambda: cpu_time() >= end))
+
     def _answer(self, how: str, t0: float) -> PushResult:
         self.answers[how] = self.answers.get(how, 0) + 1
         return PushResult(None, how, self._now() - t0)
@@ -233,7 +241,7 @@ class PushPathPlanner:
         self._solve(ss, max(1e-3, float(time_s)))
         if not ss.haveExactSolutionPath():
             return None
-        ss.simplifySolution(simplify_s)
+        self._simplify(ss, simplify_s)
         return self._extract(ss, start, goal)
 
     def _optimise(self, state, i, start, goal, polys, seed) -> np.ndarray | None:
@@ -248,7 +256,7 @@ class PushPathPlanner:
         if not ss.haveExactSolutionPath():
             return None
         if self.cfg.simplify_time_s > 0:
-            ss.simplifySolution(self.cfg.simplify_time_s)
+            self._simplify(ss, self.cfg.simplify_time_s)
         path = self._extract(ss, start, goal)
         return path if self._verified(state, i, path, polys) else None
 
