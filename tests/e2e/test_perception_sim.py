@@ -318,3 +318,45 @@ def test_an_8_mm_printed_object_is_found_whole():
     hits = _match_truth(scene, truth, ps)
     assert min(iou for _, iou in hits) > 0.9
     assert sorted(round(o.height_m, 3) for o in ps.objects) == pytest.approx([0.008, 0.015], abs=0.002)
+
+
+def test_tracking_in_the_sim_finds_an_object_dragged_against_another(r52):
+    """Plain r.5.2 after the closed loop's eighth action (benchmarks/loop_bench.py, #11
+    rerun): the push of o4 dragged o3 13 cm from its goal, turned it by 79 deg and left it
+    against o4 and o2 (one segment of the three).  o3 is searched for and found where it
+    lies; every other object is tracked where it is."""
+    from remp_robot.perception.tracking import track
+
+    cfg = Config()
+    scene = r52
+    f0, t0 = _render(scene, cfg, None)
+    ps0 = perceive(f0, scene.workspace, cfg)
+    known = [ps0.objects[j] for j, _ in _match_truth(scene, t0, ps0)]  # in the scene's order
+    before = np.array([[0.241225, 0.471813, 0.080288], [0.632225, 0.455568, 0.251954],
+                       [0.383155, 0.398935, 0.495703], [0.392067, 0.250692, 0.420775],
+                       [0.185051, 0.269541, -0.000287]])  # the truth before the push
+    after = np.array([[0.241046, 0.472142, 0.073864], [0.631962, 0.455354, 0.255466],
+                      [0.378739, 0.400276, 0.451868], [0.493111, 0.335677, 1.801807],
+                      [0.639778, 0.243144, -0.282469]])  # after it
+    f1, t1 = _render(scene, cfg, after)
+    ps1 = perceive(f1, scene.workspace, cfg)
+
+    def frame_at(i, truth_pose):
+        """Known object i's frame when its body is at ``truth_pose``."""
+        d = wrap(known[i].pose[2] - t0[i][2])
+        rel = np.array([[np.cos(-t0[i][2]), -np.sin(-t0[i][2])], [np.sin(-t0[i][2]), np.cos(-t0[i][2])]]) @ (
+            known[i].pose[:2] - t0[i][:2])
+        th = truth_pose[2]
+        return np.array([*(truth_pose[:2] + np.array([[np.cos(th), -np.sin(th)], [np.sin(th), np.cos(th)]]) @ rel),
+                         th + d])
+
+    expected = np.array([frame_at(i, p) for i, p in enumerate(after)])
+    k = [o.id for o in scene.objects].index("o3")
+    expected[k] = frame_at(k, before[k])  # the loop expected o3 at its goal, where it was placed
+    tr = track(known, ps1.view, expected, cfg.perception)
+    assert tr.missing == () and tr.extras == ()
+    assert tr.found[k].how == "searched"
+    for i, f in enumerate(tr.found):
+        want = frame_at(i, t1[i])
+        assert np.linalg.norm(f.registration.pose[:2] - want[:2]) < 0.003, scene.objects[i].id
+        assert abs(wrap(f.registration.pose[2] - want[2])) < np.radians(2.0), scene.objects[i].id
