@@ -87,13 +87,10 @@ class CellParts:
     gripper: Gripper
     camera: Camera
 
-    def _parts(self):
-        return (self.robot, self.gripper, self.camera)
-
     def connect(self):
         opened = []
         try:
-            for part in self._parts():
+            for part in (self.robot, self.gripper, self.camera):
                 part.connect()
                 opened.append(part)
         except BaseException:
@@ -103,7 +100,7 @@ class CellParts:
         return self
 
     def disconnect(self) -> None:
-        for part in reversed(self._parts()):
+        for part in (self.camera, self.gripper, self.robot):
             if part.is_connected:
                 try:
                     part.disconnect()

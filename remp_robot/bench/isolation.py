@@ -20,6 +20,7 @@ Two ways to start the child, with the same protocol:
 """
 from __future__ import annotations
 
+import contextlib
 import logging
 import multiprocessing as mp
 import os
@@ -76,10 +77,8 @@ def plan_and_answer(conn: Connection, scene: Scene, planner: str, cfg: Config, o
     # Whatever the planner prints goes to stderr: the bench's stdout may be one JSON object.
     # The plain streams also sidestep any wrapper the parent had installed (a progress
     # display), whose locks a forked child must not touch.
-    try:
+    with contextlib.suppress(OSError):
         os.dup2(2, 1)
-    except OSError:
-        pass
     sys.stdout = sys.stderr = sys.__stderr__
     t0 = time.perf_counter()
     try:
@@ -93,10 +92,8 @@ def plan_and_answer(conn: Connection, scene: Scene, planner: str, cfg: Config, o
 
 def _forked_main(conn: Connection, life_r: int, life_w: int, scene: Scene, planner: str, cfg: Config,
                  options: PlanOptions) -> None:
-    try:
+    with contextlib.suppress(OSError):
         os.setsid()  # own group and session: a kill on overrun takes the planner's workers too
-    except OSError:
-        pass
     os.close(life_w)
     watch_lifeline(life_r, os.getpid())
     plan_and_answer(conn, scene, planner, cfg, options)
@@ -114,10 +111,8 @@ class _SpawnedChild:
         return self._p.poll() is None
 
     def join(self, timeout: float) -> None:
-        try:
+        with contextlib.suppress(subprocess.TimeoutExpired):
             self._p.wait(timeout)
-        except subprocess.TimeoutExpired:
-            pass
 
     @property
     def exitcode(self) -> int | None:
@@ -203,10 +198,8 @@ def call_spawned(scene: Scene, planner: str, planner_module: str, cfg: Config, o
     try:
         return _supervise(_SpawnedChild(popen), recv, kill_after_s, t0)
     finally:
-        try:
+        with contextlib.suppress(OSError):
             popen.stdin.close()
-        except OSError:
-            pass
         if popen.poll() is None:
             procs.kill_all(popen.pid)
             popen.wait(5.0)

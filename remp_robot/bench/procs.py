@@ -9,6 +9,7 @@ Read from ``/proc`` (Linux).  Zombies are left out: they are dead, awaiting thei
 """
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
 import time
@@ -40,14 +41,8 @@ def _read(pid_dir: Path) -> Proc | None:
 
 def members(leader: int, exclude: int | None = None) -> list[Proc]:
     """Live processes whose process group or session is ``leader`` (``exclude``: one pid to skip)."""
-    out = []
-    for d in Path("/proc").iterdir():
-        if not d.name.isdigit():
-            continue
-        p = _read(d)
-        if p is not None and (p.pgid == leader or p.sid == leader) and p.pid != exclude:
-            out.append(p)
-    return out
+    found = (_read(d) for d in Path("/proc").iterdir() if d.name.isdigit())
+    return [p for p in found if p is not None and (p.pgid == leader or p.sid == leader) and p.pid != exclude]
 
 
 def kill_all(leader: int) -> None:
@@ -57,14 +52,10 @@ def kill_all(leader: int) -> None:
     dies with the group at the end if it is in it.
     """
     for p in members(leader, exclude=os.getpid()):
-        try:
+        with contextlib.suppress(ProcessLookupError, PermissionError):
             os.kill(p.pid, signal.SIGKILL)
-        except (ProcessLookupError, PermissionError):
-            pass
-    try:
+    with contextlib.suppress(ProcessLookupError, PermissionError):
         os.killpg(leader, signal.SIGKILL)
-    except (ProcessLookupError, PermissionError):
-        pass
 
 
 def left_behind(leader: int, grace_s: float = 1.0) -> list[Proc]:
@@ -79,12 +70,10 @@ def left_behind(leader: int, grace_s: float = 1.0) -> list[Proc]:
 
 def die_with_parent(sig: int = signal.SIGTERM) -> None:
     """Linux: ``sig`` to this process when its parent dies (``PR_SET_PDEATHSIG``); else nothing."""
-    try:
-        import ctypes
+    import ctypes
 
+    with contextlib.suppress(OSError, AttributeError):
         ctypes.CDLL(None, use_errno=True).prctl(1, int(sig), 0, 0, 0)
-    except (OSError, AttributeError):
-        pass
 
 
 def describe(procs: list[Proc], limit: int = 4) -> str:

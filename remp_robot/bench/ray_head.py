@@ -15,6 +15,7 @@ keeps it until Ctrl-C or SIGTERM.
 """
 from __future__ import annotations
 
+import contextlib
 import argparse
 import logging
 import os
@@ -133,24 +134,15 @@ class LocalRayHead:
             return
         sid = self._proc.pid
         if self._proc.poll() is None:
-            try:
+            with contextlib.suppress(ProcessLookupError):
                 os.kill(sid, signal.SIGTERM)
-            except ProcessLookupError:
-                pass
-        deadline = time.monotonic() + self.stop_timeout_s
-        while procs.members(sid) and time.monotonic() < deadline:
-            time.sleep(0.2)
-        left = procs.members(sid)
+        left = procs.left_behind(sid, self.stop_timeout_s)
         if left:
             log.warning("Ray head: killing what did not stop: %s", procs.describe(left))
             procs.kill_all(sid)
-        try:
+        with contextlib.suppress(subprocess.TimeoutExpired):
             self._proc.wait(5.0)
-        except subprocess.TimeoutExpired:
-            pass
-        deadline = time.monotonic() + 5.0
-        while procs.members(sid) and time.monotonic() < deadline:
-            time.sleep(0.1)
+        procs.left_behind(sid, 5.0)
         if self.temp_dir is not None:
             shutil.rmtree(self.temp_dir, ignore_errors=True)
         self._proc = None

@@ -18,6 +18,7 @@ given, as in every Ray program.
 """
 from __future__ import annotations
 
+import contextlib
 import logging
 import os
 import socket
@@ -149,8 +150,7 @@ def run_bench_ray(cases: Sequence[BenchCase], options: BenchOptions, cfg: Config
     try:
         _check_room(ray, cpus)
         task = ray.remote(run_task)
-        with RowSink(out, resume) as sink:
-            rows = list(sink.previous)
+        with RowSink(out, resume, on_row) as sink:
             todo = jobs(cases, options, sink.done)
             cfg_ref = ray.put(cfg)
             pending: dict[Any, Job] = {}
@@ -162,14 +162,14 @@ def run_bench_ray(cases: Sequence[BenchCase], options: BenchOptions, cfg: Config
                 pending[ref] = job
             if on_connected is not None:
                 on_connected(len(pending))
-            _collect(ray, pending, options, cfg, out, sink, rows, on_row, cpus)
+            _collect(ray, pending, options, cfg, out, sink, cpus)
     finally:
         ray.shutdown()
-    return rows
+    return sink.rows
 
 
 def _collect(ray, pending: dict[Any, Job], options: BenchOptions, cfg: Config, out: Path, sink: RowSink,
-             rows: list[RunRow], on_row: Callable[[RunRow], None] | None, cpus: int) -> None:
+             cpus: int) -> None:
     stall_s = options.kill_after_s + STALL_GRACE_S
     last = time.monotonic()
     try:
@@ -188,13 +188,8 @@ def _collect(ray, pending: dict[Any, Job], options: BenchOptions, cfg: Config, o
                     last = time.monotonic()
                 continue
             for ref in done:
-                job = pending.pop(ref)
-                row = _row(ray, ref, job, options, cfg, out)
-                sink.write(row)
-                rows.append(row)
+                sink.write(_row(ray, ref, pending.pop(ref), options, cfg, out))
                 last = time.monotonic()
-                if on_row is not None:
-                    on_row(row)
     except BaseException:  # Ctrl-C, a stall: end what is still queued or running
         _cancel(ray, list(pending))
         raise
@@ -203,19 +198,15 @@ def _collect(ray, pending: dict[Any, Job], options: BenchOptions, cfg: Config, o
 def _cancel(ray, refs: list, grace_s: float = 10.0) -> None:
     """Cancel tasks: first as an interrupt (each kills its run's session on the way out), then by force."""
     for ref in refs:
-        try:
+        with contextlib.suppress(Exception):  # noqa: BLE001 - finished meanwhile, or already gone
             ray.cancel(ref, force=False)
-        except Exception:  # noqa: BLE001 - finished meanwhile, or already gone
-            pass
     try:
         _, left = ray.wait(refs, num_returns=len(refs), timeout=grace_s)
     except Exception:  # noqa: BLE001
         left = refs
     for ref in left:
-        try:
+        with contextlib.suppress(Exception):  # noqa: BLE001
             ray.cancel(ref, force=True)
-        except Exception:  # noqa: BLE001
-            pass
 
 
 def _row(ray, ref, job: Job, options: BenchOptions, cfg: Config, out: Path) -> RunRow:

@@ -14,9 +14,10 @@ import logging
 import math
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 from remp_robot.errors import InputError
+from remp_robot.model.jsonable import flat
 
 log = logging.getLogger(__name__)
 
@@ -92,11 +93,13 @@ class RowSink:
 
     ``resume=False`` starts a new file.  ``resume=True`` keeps the rows there (a last line
     cut short by a kill is dropped first) and exposes them in :attr:`previous`.
+    :attr:`rows`: the previous rows, then every row written (each also to ``on_row``).
     """
 
-    def __init__(self, out_dir: str | Path, resume: bool = False):
+    def __init__(self, out_dir: str | Path, resume: bool = False, on_row: Callable[[RunRow], None] | None = None):
         self.path = Path(out_dir) / RUNS_CSV
         self.path.parent.mkdir(parents=True, exist_ok=True)
+        self.on_row = on_row
         self.previous: list[RunRow] = []
         appending = resume and self.path.exists() and self.path.stat().st_size > 0
         if appending:
@@ -110,6 +113,7 @@ class RowSink:
         if not appending:
             self._writer.writeheader()
             self._fh.flush()
+        self.rows = list(self.previous)
 
     @property
     def done(self) -> set[tuple[str, str, int]]:
@@ -118,6 +122,9 @@ class RowSink:
     def write(self, row: RunRow) -> None:
         self._writer.writerow(_csv_dict(row))
         self._fh.flush()
+        self.rows.append(row)
+        if self.on_row is not None:
+            self.on_row(row)
 
     def close(self) -> None:
         self._fh.close()
@@ -146,21 +153,12 @@ def check_settings(out_dir: str | Path, settings: dict[str, Any], resume: bool) 
             before = json.loads(path.read_text(encoding="utf-8"))
         except (OSError, ValueError) as e:
             raise InputError(f"{path}: cannot read ({e})") from e
-        changed = sorted(k for k in set(before) | set(settings) if before.get(k) != settings.get(k))
+        a, b = flat(before), flat(settings)
+        changed = [f"{k}: {a.get(k)!r} then, {b.get(k)!r} now" for k in sorted(set(a) | set(b)) if a.get(k) != b.get(k)]
         if changed:
+            more = [f"+{len(changed) - 3} more"] if len(changed) > 3 else []
             raise InputError(f"--resume {Path(out_dir)}: its rows were made with other settings "
-                             f"({', '.join(_flatten_diff(before, settings, changed))}); use a new --out")
+                             f"({', '.join(changed[:3] + more)}); use a new --out")
     Path(out_dir).mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(settings, indent=1, sort_keys=True, default=str) + "\n", encoding="utf-8")
 
-
-def _flatten_diff(a: dict, b: dict, keys: list[str], prefix: str = "") -> list[str]:
-    out = []
-    for k in keys:
-        x, y = a.get(k), b.get(k)
-        if isinstance(x, dict) and isinstance(y, dict):
-            sub = sorted(j for j in set(x) | set(y) if x.get(j) != y.get(j))
-            out += _flatten_diff(x, y, sub, f"{prefix}{k}.")
-        else:
-            out.append(f"{prefix}{k}: {x!r} then, {y!r} now")
-    return out[:3] + ([f"+{len(out) - 3} more"] if len(out) > 3 else [])

@@ -143,14 +143,9 @@ class Job:
 def jobs(cases: Sequence[BenchCase], options: BenchOptions,
          done: set[tuple[str, str, int]] = frozenset()) -> list[Job]:
     """Every case × trial × planner (planners interleaved per case), less the ``done`` keys."""
-    out = []
-    for case in cases:
-        for trial in range(options.trials):
-            for planner in options.planners:
-                job = Job(case, planner, trial, options.seed + trial)
-                if job.key not in done:
-                    out.append(job)
-    return out
+    every = (Job(case, planner, trial, options.seed + trial)
+             for case in cases for trial in range(options.trials) for planner in options.planners)
+    return [job for job in every if job.key not in done]
 
 
 def settings(options: BenchOptions, cfg: Config) -> dict[str, Any]:
@@ -258,14 +253,9 @@ def run_bench(cases: Sequence[BenchCase], options: BenchOptions, cfg: Config, ou
     """
     out = Path(out_dir)
     check_settings(out, settings(options, cfg), resume)
-    with RowSink(out, resume) as sink:
-        rows = list(sink.previous)
+    with RowSink(out, resume, on_row) as sink:
         for job in jobs(cases, options, sink.done):
             if on_start is not None:
                 on_start(job.case, job.planner, job.trial)
-            row = run_one(job.case, job.planner, job.trial, job.seed, cfg, options, out)
-            sink.write(row)
-            rows.append(row)
-            if on_row is not None:
-                on_row(row)
-    return rows
+            sink.write(run_one(job.case, job.planner, job.trial, job.seed, cfg, options, out))
+    return sink.rows

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import statistics
 from collections.abc import Sequence
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 
 from remp_robot.bench.runner import RunRow, Status, natural_key
 
@@ -35,9 +35,6 @@ class PlannerSummary:
     plan_time_mean_s: float | None
     plan_time_median_s: float | None
     robot_time_mean_s: float | None
-
-    def as_json(self) -> dict:
-        return asdict(self)
 
 
 @dataclass(frozen=True)

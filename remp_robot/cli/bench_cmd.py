@@ -167,8 +167,7 @@ def _run(cases, options, cfg, out: Path, ray_address: str | None, runtime_env: d
     from remp_robot.bench.runner import jobs, read_runs, run_bench
 
     total = len(jobs(cases, options))
-    done = len(jobs(cases, options)) - len(jobs(cases, options, {r.key for r in read_runs(out / "runs.csv")})) \
-        if resume else 0
+    done = total - len(jobs(cases, options, {r.key for r in read_runs(out / "runs.csv")})) if resume else 0
     with Progress(TextColumn("[bold]bench"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
                   TextColumn("{task.fields[now]}"), console=stderr, transient=True,
                   redirect_stdout=False, redirect_stderr=False) as bar:
@@ -199,10 +198,8 @@ def _stdout_to_stderr():
         sys.stdout = sys.stderr
         yield
     finally:
-        try:
+        with contextlib.suppress(OSError, ValueError):
             sys.stdout.flush()
-        except (OSError, ValueError):
-            pass
         os.dup2(saved, 1)
         os.close(saved)
         sys.stdout = saved_obj

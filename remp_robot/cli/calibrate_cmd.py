@@ -57,39 +57,33 @@ def _progress(quiet: bool):
     return None if quiet else stderr.print
 
 
-def _lab_views(cfg: Config, spec, T_board, n_poses: int, robot_ip: Optional[str], yes: bool, seed: int, quiet: bool):
-    """Views of the board on the lab cell, after the operator's confirmation; Ctrl-C,
-    SIGTERM or SIGHUP stop the arm (exit 2: nothing was calibrated)."""
-    from remp_robot.calibration.collect import collect_on_cell
-    from remp_robot.cli.cell import confirm_motion, open_cell
-    from remp_robot.loop.signals import interrupt_on_signals, stopped_by
-
-    cell = open_cell("ur", cfg, host=robot_ip)
-    try:
-        with interrupt_on_signals():
-            return collect_on_cell(cell, cfg, spec, T_board, n_poses, seed, _progress(quiet), before_motion=lambda n:
-                                   confirm_motion(cell, cfg, f"visit {n} calibration poses over the board", yes))
-    except KeyboardInterrupt as e:
-        fail_input(f"stopped by {stopped_by(e)}: the arm was stopped where it was")
-    finally:
-        cell.disconnect()
-
-
 def _views(backend: Backend, cfg: Config, spec, T_board, n_poses: int, robot_ip, yes: bool, seed: Optional[int],
            save_dir: Optional[Path], quiet: bool):
     """The views of the board from the backend (saved to ``save_dir`` when given), the
-    skipped poses and the board's pose in the workspace."""
-    from remp_robot.calibration.collect import collect_in_sim
-    from remp_robot.calibration.hand_eye import save_data
-
+    skipped poses and the board's pose in the workspace.  On the lab cell: after the
+    operator's confirmation; Ctrl-C, SIGTERM or SIGHUP stop the arm (exit 2: nothing was
+    calibrated)."""
     from remp_robot.backends.cell import Table
     from remp_robot.calibration.board import default_board_pose
+    from remp_robot.calibration.collect import collect_in_sim, collect_on_cell
+    from remp_robot.calibration.hand_eye import save_data
+    from remp_robot.cli.cell import confirm_motion, open_cell
+    from remp_robot.loop.signals import interrupt_on_signals, stopped_by
 
     seed = cfg.seed if seed is None else seed
     if backend is Backend.ur:
         if T_board is None:
             T_board = default_board_pose(spec, Table.from_config(cfg).workspace)
-        data, skipped = _lab_views(cfg, spec, T_board, n_poses, robot_ip, yes, seed, quiet)
+        cell = open_cell("ur", cfg, host=robot_ip)
+        try:
+            with interrupt_on_signals():
+                data, skipped = collect_on_cell(cell, cfg, spec, T_board, n_poses, seed, _progress(quiet),
+                                                before_motion=lambda n: confirm_motion(
+                                                    cell, cfg, f"visit {n} calibration poses over the board", yes))
+        except KeyboardInterrupt as e:
+            fail_input(f"stopped by {stopped_by(e)}: the arm was stopped where it was")
+        finally:
+            cell.disconnect()
     else:
         data, skipped, T_board = collect_in_sim(cfg, n_poses, spec, T_board, seed=seed, progress=_progress(quiet))
     if save_dir is not None:

@@ -87,8 +87,6 @@ def _progress(quiet: bool, cfg: Config):
     tol = (cfg.execution.position_tolerance_m, cfg.execution.angle_tolerance_rad)
 
     def show(step) -> None:
-        if quiet:
-            return
         n_ok = sum(e.within(*tol) for e in step.errors.values())
         line = f"step {step.index}: {len(step.perceived.objects)} seen, {n_ok}/{len(step.errors)} at goal"
         if step.plan is not None:
@@ -98,7 +96,7 @@ def _progress(quiet: bool, cfg: Config):
             line += f", {r.object_id} {r.primitive} -> {r.status.value} ({r.robot_time_s:.1f} s)"
         stderr.print(line)
 
-    return show
+    return None if quiet else show
 
 
 def run_loop(goal: Path, backend: Backend, scene_path: Optional[Path], cfg: Config, quiet: bool, seed: int,

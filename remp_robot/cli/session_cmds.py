@@ -39,12 +39,12 @@ def replay(
     cfg = load_config(config, overrides, base=s.config)  # the recorded config, then --config, then --set
 
     def show(row: dict) -> None:
-        if not as_json:
-            stderr.print(f"step {row['step']}: {row.get('objects', ['?', '?'])[1]} objects, perception "
-                         f"{row.get('perceive_s', 0):.2f} s" + (f", planned in {row['plan_s']:.1f} s"
-                                                               if "plan_s" in row else ""))
+        stderr.print(f"step {row['step']}: {row.get('objects', ['?', '?'])[1]} objects, perception "
+                     f"{row.get('perceive_s', 0):.2f} s"
+                     + (f", planned in {row['plan_s']:.1f} s" if "plan_s" in row else ""))
 
-    result = replay_session(s, cfg, plan=not no_plan, tol_m=tol_m, tol_rad=tol_rad, progress=show)
+    result = replay_session(s, cfg, plan=not no_plan, tol_m=tol_m, tol_rad=tol_rad,
+                            progress=None if as_json else show)
     if result.ok:
         human = f"replayed {result.steps} steps: no differences beyond {tol_m * 1e3:g} mm / {tol_rad:g} rad"
     else:

@@ -43,16 +43,14 @@ def sim(
     scene = load_scene(scene_path)
     if report is not None:  # refuse an unwritable report before the run, not after it
         ensure_file_target(report)
-    quiet = as_json
 
-    def progress(done) -> None:
-        if quiet:
-            return
+    def show(done) -> None:
         r = done.report
         stderr.print(f"  action {r.index}: {r.object_id} {r.primitive:<10} {r.status.value:<10} "
                      f"{r.robot_time_s:6.2f} s  error {done.final_error.position_m * 1e3:5.2f} mm "
                      f"{math.degrees(done.final_error.angle_rad):5.2f} deg  {r.message}")
 
+    progress = None if as_json else show
     if plan_path is not None:
         plan = read_plan(plan_path)
         verdict = check_plan(scene, plan)

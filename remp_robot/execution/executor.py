@@ -123,13 +123,7 @@ class ActionExecutor:
     def _yaw_family(self, yaw0: float, turn: float) -> float:
         """The two cups are interchangeable: pick yaw0 or yaw0 + pi, whichever keeps the
         wrist nearest its home orientation over the whole action (joint-range safety)."""
-        best, cost = yaw0, np.inf
-        for k in (0.0, math.pi):
-            y = float(wrap_angle(yaw0 + k))
-            c = max(abs(y), abs(y + turn))
-            if c < cost:
-                best, cost = y, c
-        return best
+        return min((float(wrap_angle(yaw0 + k)) for k in (0.0, math.pi)), key=lambda y: max(abs(y), abs(y + turn)))
 
     # --- running -------------------------------------------------------------------------
     def _send(self, report: ActionReport, cmd, watch=None) -> CommandResult:
@@ -167,13 +161,10 @@ class ActionExecutor:
         report = ActionReport(index, action.object_id, action.primitive.value, Status.OK)
         oid = action.object_id
         tried, fits = self._failed_seals[oid], len(self._grasps[oid])
-        if not fits:
+        if tried >= fits:  # nothing sent
             report.status = Status.NO_GRIP
-            report.message = f"{oid}: the two cups do not fit on its top face"
-            return report
-        if tried >= fits:
-            report.status = Status.NO_GRIP
-            report.message = f"{oid}: the cups did not seal at any of the {fits} grasps that fit its top face"
+            report.message = (f"{oid}: the cups did not seal at any of the {fits} grasps that fit its top face" if fits
+                              else f"{oid}: the two cups do not fit on its top face")
             return report
         report.grasp = tried
         try:

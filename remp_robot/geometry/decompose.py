@@ -6,9 +6,12 @@ of pieces, exact in area, and every piece convex.
 """
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import shapely
 from shapely.geometry import Polygon
+from shapely.geometry.polygon import orient
 
 
 def _is_convex(poly: Polygon, tol: float) -> bool:
@@ -22,24 +25,16 @@ def convex_pieces(polygon: np.ndarray, tol: float = 1e-10) -> list[np.ndarray]:
         return [np.asarray(shapely.get_coordinates(shapely.normalize(poly).exterior)[:-1][::-1])]
     tris = list(shapely.get_parts(shapely.constrained_delaunay_triangles(poly)))
     pieces: list[Polygon] = [t for t in tris if t.area > tol]
-    merged = True
-    while merged:
-        merged = False
-        for i in range(len(pieces)):
-            for j in range(i + 1, len(pieces)):
-                a, b = pieces[i], pieces[j]
-                if a.intersection(b).length <= 1e-12:  # no shared edge
-                    continue
-                u = a.union(b)
-                if u.geom_type == "Polygon" and _is_convex(u, tol):
-                    pieces[i] = shapely.simplify(u, 1e-12)
-                    pieces.pop(j)
-                    merged = True
-                    break
-            if merged:
+    while True:  # merge the first pair sharing an edge whose union is convex, until none is left
+        for i, j in itertools.combinations(range(len(pieces)), 2):
+            a, b = pieces[i], pieces[j]
+            if a.intersection(b).length <= 1e-12:  # no shared edge
+                continue
+            u = a.union(b)
+            if u.geom_type == "Polygon" and _is_convex(u, tol):
+                pieces[i] = shapely.simplify(u, 1e-12)
+                pieces.pop(j)
                 break
-    out = []
-    for pc in pieces:
-        ring = shapely.get_coordinates(shapely.geometry.polygon.orient(pc, 1.0).exterior)[:-1]
-        out.append(np.asarray(ring))
-    return out
+        else:
+            break
+    return [np.asarray(shapely.get_coordinates(orient(pc, 1.0).exterior)[:-1]) for pc in pieces]  # CCW

@@ -79,9 +79,7 @@ def check_plan(scene: Scene, plan: Plan) -> PlanVerdict:
                           f"object is at {np.round(cur, 4).tolist()}")
         length += path_length_xy(path)
         if a.primitive is Primitive.PICK_PLACE:
-            hits = set(np.nonzero(model.conflicts(state, i, path[-1][None])[0])[0].tolist())
-            if not model.inside(i, path[-1][None])[0]:
-                hits.add(-1)
+            hits = model.path_conflicts(state, i, path[-1:])  # the place pose alone
             if hits:
                 errors.append(f"{where}: place pose hits {names(hits)}")
         else:

@@ -1,4 +1,4 @@
-"""Plain JSON values from numpy arrays, enums and nested containers."""
+"""Plain JSON values from numpy arrays, enums and nested containers; nested dicts flattened."""
 from __future__ import annotations
 
 import enum
@@ -20,3 +20,11 @@ def jsonable(v: Any) -> Any:
     if isinstance(v, dict):
         return {k: jsonable(x) for k, x in v.items()}
     return v
+
+
+def flat(d: dict, prefix: str = "") -> dict:
+    """Nested dicts as one level of dotted keys: ``{"a": {"b": 1}}`` -> ``{"a.b": 1}``."""
+    out = {}
+    for k, v in d.items():
+        out.update(flat(v, f"{prefix}{k}.") if isinstance(v, dict) else {f"{prefix}{k}": v})
+    return out

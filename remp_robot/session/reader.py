@@ -223,11 +223,6 @@ class Session:
             view, _, _ = read_goal_photo(Path(tmp) / "goal.png")
         return view
 
-    def to_json(self) -> dict:
-        return {"path": str(self.path), "name": self.name, "started": self.start.get("started"),
-                "outcome": self.outcome, "steps": len(self.steps), "actions": self.actions,
-                "duration_s": self.duration_s, "truncated": self.truncated, "partial_step": self.partial_step}
-
 
 def _messages(data: bytes, notes: list[str], done: dict) -> Iterator[tuple[str, Any, int]]:
     """``(kind, value, log_time)``: ("message", (topic, payload dict)), ("attachment", (name, bytes)).
@@ -255,6 +250,11 @@ def _messages(data: bytes, notes: list[str], done: dict) -> Iterator[tuple[str, 
         notes.append("the file ends in a record or without a footer")
     except Exception as e:  # noqa: BLE001 - struct, JSON, mcap's own errors: the record is unreadable
         notes.append(f"unreadable record: {type(e).__name__}: {e}")
+
+
+# the messages of a step before its /remp/step, by the RecordedStep field they fill
+_STEP_PARTS = {"/camera/info": "frame_info", "/remp/perception": "perception", "/remp/plan": "plan_msg",
+               "/remp/action": "action"}
 
 
 def read_session(session: str | Path) -> Session:
@@ -292,14 +292,8 @@ def read_session(session: str | Path) -> Session:
             except (KeyError, ValueError, TypeError) as e:
                 notes.append(f"{topic}: bad image message: {e}")
                 break
-        elif topic == "/camera/info":
-            pending["frame_info"] = msg
-        elif topic == "/remp/perception":
-            pending["perception"] = msg
-        elif topic == "/remp/plan":
-            pending["plan_msg"] = msg
-        elif topic == "/remp/action":
-            pending["action"] = msg
+        elif topic in _STEP_PARTS:
+            pending[_STEP_PARTS[topic]] = msg
         elif topic == "/remp/command":
             pending["commands"].append(msg)
         elif topic == "/remp/scene":
@@ -311,9 +305,7 @@ def read_session(session: str | Path) -> Session:
                 steps.append(RecordedStep(
                     index=int(msg["step"]), object_ids=list(msg.get("object_ids") or []),
                     state=np.array(msg["state"], dtype=float).reshape(-1, 3), errors=dict(msg.get("errors") or {}),
-                    timings_s=dict(msg.get("timings_s") or {}), step_msg=msg, perception=pending.get("perception"),
-                    plan_msg=pending.get("plan_msg"), action=pending.get("action"), commands=pending["commands"],
-                    frame_info=pending.get("frame_info"), images=pending["images"], log_time_ns=t))
+                    timings_s=dict(msg.get("timings_s") or {}), step_msg=msg, log_time_ns=t, **pending))
             except (KeyError, ValueError, TypeError) as e:
                 notes.append(f"/remp/step: bad step message: {e}")
                 break

@@ -16,6 +16,7 @@ sessions needs no MCAP parsing.  The layout is in ``docs/sessions.md``.
 """
 from __future__ import annotations
 
+import contextlib
 import base64
 import json
 import logging
@@ -109,10 +110,8 @@ def _versions() -> dict:
     out = {"remp-robot": __version__, "python": sys.version.split()[0], "platform": platform.platform()}
     for pkg in ("numpy", "opencv-python-headless", "pybullet", "ompl", "open3d", "mcap", "shapely", "torch",
                 "segment-anything"):
-        try:
+        with contextlib.suppress(metadata.PackageNotFoundError):
             out[pkg] = metadata.version(pkg)
-        except metadata.PackageNotFoundError:
-            pass
     return out
 
 
@@ -419,18 +418,13 @@ class SessionRecorder:
 
 
 def _clean(v: Any) -> Any:
-    """Plain JSON: arrays as lists, NaN and infinities as null (JSON has neither)."""
+    """Plain JSON: :func:`jsonable`, NaN and infinities as null (JSON has neither), anything else as text."""
+    v = jsonable(v)
     if isinstance(v, float):
         return v if math.isfinite(v) else None
-    if isinstance(v, (str, int, bool)) or v is None:
-        return v
     if isinstance(v, dict):
         return {str(k): _clean(x) for k, x in v.items()}
-    if isinstance(v, (list, tuple)):
+    if isinstance(v, list):
         return [_clean(x) for x in v]
-    if isinstance(v, (np.ndarray, np.generic)):
-        return _clean(v.tolist())
-    if isinstance(v, Path):
-        return str(v)
-    return _clean(jsonable(v)) if not isinstance(jsonable(v), type(v)) else str(v)
+    return v if isinstance(v, (str, int, bool)) or v is None else str(v)
 

@@ -37,6 +37,7 @@ from remp_robot.errors import InputError
 from remp_robot.execution.executor import ActionReport
 from remp_robot.loop.engine import LoopStep, Stop, planner_for, run_loop
 from remp_robot.loop.observe import CameraObserver, LoopError
+from remp_robot.model.jsonable import flat
 from remp_robot.model.plan import Action, Plan
 from remp_robot.model.pose import angle_diff
 from remp_robot.session.reader import Session
@@ -77,20 +78,9 @@ class ReplayResult:
                 "truncated": self.truncated, "planned": self.planned}
 
 
-def _flat(d: dict, prefix: str = "") -> dict:
-    out = {}
-    for k, v in d.items():
-        key = f"{prefix}{k}"
-        if isinstance(v, dict):
-            out.update(_flat(v, key + "."))
-        else:
-            out[key] = v
-    return out
-
-
 def config_changes(recorded: Config, replay: Config) -> dict[str, list]:
     """``key: [recorded, replay]`` for every key the replay changes."""
-    a, b = _flat(recorded.model_dump(mode="json")), _flat(replay.model_dump(mode="json"))
+    a, b = flat(recorded.model_dump(mode="json")), flat(replay.model_dump(mode="json"))
     return {k: [a.get(k), b.get(k)] for k in sorted(set(a) | set(b)) if a.get(k) != b.get(k)}
 
 
