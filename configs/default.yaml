@@ -80,8 +80,8 @@ pmmr:
   stop_at_lower_bound: true
   solution_visits: 200
   warm_start: hbfs
-  warm_start_time_s: 15.0
-  warm_start_attempts: 4
+  warm_start_time_s: 30.0
+  warm_start_attempts: 6
 execution:
   position_tolerance_m: 0.005
   angle_tolerance_rad: 0.05235987755982989
