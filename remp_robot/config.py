@@ -462,20 +462,18 @@ def load_config(path: str | Path | None = None, overrides: list[str] | tuple[str
         data = _merge(data, loaded or {})
     for item in overrides:
         data = _merge(data, _parse_set(item))
-    try:
-        return Config.model_validate(data)
-    except ValidationError as e:
-        err = e.errors()[0]
-        where = ".".join(str(p) for p in err["loc"])
-        src = f"{path}: " if path else ""
-        raise ConfigError(f"{src}config key {where!r}: {err['msg']}") from None
+    return _validated(data, f"{path}: " if path else "")
 
 
 def with_overrides(cfg: Config, overrides: dict) -> Config:
     """A copy of ``cfg`` with nested ``overrides`` applied (validated)."""
+    return _validated(_merge(cfg.model_dump(), overrides))
+
+
+def _validated(data: dict, src: str = "") -> Config:
     try:
-        return Config.model_validate(_merge(cfg.model_dump(), overrides))
+        return Config.model_validate(data)
     except ValidationError as e:
         err = e.errors()[0]
-        raise ConfigError(f"config key {'.'.join(map(str, err['loc']))!r}: {err['msg']}") from None
+        raise ConfigError(f"{src}config key {'.'.join(map(str, err['loc']))!r}: {err['msg']}") from None
 

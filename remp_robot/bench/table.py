@@ -95,19 +95,17 @@ def per_case(rows: Sequence[RunRow]) -> list[CaseSummary]:
     out = []
     for case in sorted({r.case for r in rows}, key=natural_key):
         rs = [r for r in rows if r.case == case]
-        cells = {}
-        for p in planners:
-            mine = [r for r in rs if r.planner == p]
-            ok = [r for r in mine if r.status == Status.SOLVED.value]
-            cells[p] = CaseCell(
-                trials=len(mine),
-                solved=len(ok),
-                actions_mean=_mean([r.actions for r in ok if r.actions is not None]),
-                robot_time_mean_s=_mean([r.robot_time_s for r in ok if r.robot_time_s is not None]),
-                plan_time_mean_s=_mean([r.plan_time_s for r in mine]),
-            )
-        out.append(CaseSummary(case, rs[0].n_objects, rs[0].lower_bound, cells))
+        out.append(CaseSummary(case, rs[0].n_objects, rs[0].lower_bound,
+                               {p: _case_cell([r for r in rs if r.planner == p]) for p in planners}))
     return out
+
+
+def _case_cell(mine: Sequence[RunRow]) -> CaseCell:
+    ok = [r for r in mine if r.status == Status.SOLVED.value]
+    return CaseCell(trials=len(mine), solved=len(ok),
+                    actions_mean=_mean([r.actions for r in ok if r.actions is not None]),
+                    robot_time_mean_s=_mean([r.robot_time_s for r in ok if r.robot_time_s is not None]),
+                    plan_time_mean_s=_mean([r.plan_time_s for r in mine]))
 
 
 # ----------------------------------------------------------------------- text

@@ -2,7 +2,7 @@
 from __future__ import annotations
 
 import enum
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -96,8 +96,4 @@ class Scene:
     def with_start(self, state: np.ndarray) -> "Scene":
         """The same case starting from ``state`` (e.g. the state after some actions)."""
         state = np.asarray(state, dtype=float)
-        objs = tuple(
-            ObjectSpec(o.id, o.polygon, o.height, o.primitive, state[i].copy(), o.goal, o.color, o.mass, o.label, o.extra)
-            for i, o in enumerate(self.objects)
-        )
-        return Scene(self.name, self.workspace, objs, self.extra)
+        return replace(self, objects=tuple(replace(o, start=state[i].copy()) for i, o in enumerate(self.objects)))

@@ -59,9 +59,6 @@ class SimVacuumGripper(Gripper):
         self._connected = True
 
     # --- physics model ------------------------------------------------------------------
-    def _object_T(self, body: int) -> np.ndarray:
-        return object_T(self.world.client, body)
-
     def seal_of(self, channel: str) -> str | None:
         """The object whose top face cup ``channel`` seals on, if any."""
         w = self.world
@@ -70,7 +67,7 @@ class SimVacuumGripper(Gripper):
         for oid, so in w.objects.items():
             if object_tilt(w.client, so.body) > math.radians(2.0):
                 continue
-            T = self._object_T(so.body)
+            T = object_T(w.client, so.body)
             top = T[2, 3] + so.spec.height
             if abs(tip[2] - (top - self.cfg.press_m)) > SEAL_TOLERANCE_M:
                 continue
@@ -92,7 +89,7 @@ class SimVacuumGripper(Gripper):
     def _check_slip(self) -> None:
         w = self.world
         T_tcp = w.link_T("tcp")
-        T_obj = self._object_T(w.objects[self.held].body)
+        T_obj = object_T(w.client, w.objects[self.held].body)
         T_rel = invert(T_tcp) @ T_obj
         drift = float(np.linalg.norm(T_rel[:3, 3] - self._T_obj_in_tcp[:3, 3]))
         turn = rotation_angle_between(T_rel[:3, :3], self._T_obj_in_tcp[:3, :3])
@@ -160,7 +157,7 @@ class SimVacuumGripper(Gripper):
         oid = targets.pop()
         so = w.objects[oid]
         T_tcp = w.link_T("tcp")
-        T_obj = self._object_T(so.body)
+        T_obj = object_T(w.client, so.body)
         self._T_obj_in_tcp = invert(T_tcp) @ T_obj
         # The suction: a fixed constraint from the TCP link to the object, limited to
         # the cups' holding force.  Frames are relative to each link's centre of mass
