@@ -26,7 +26,7 @@ import pybullet as p
 from remp_robot.backends.sim.trajectory import CartesianPath, joint_profile
 from remp_robot.backends.sim.ur5e import JOINT_SPEED_RAD_S
 from remp_robot.backends.sim.world import SimWorld
-from remp_robot.model.transform import T_to_pose6, invert, make_T, matrix_to_quat_xyzw, pose6_to_T
+from remp_robot.model.transform import invert, make_T, matrix_to_quat_xyzw, pose6_to_T
 
 log = logging.getLogger(__name__)
 
@@ -69,6 +69,16 @@ class Motion:
             self.why_stop = why
 
 
+def quat_xyzw_to_rotvec(q) -> np.ndarray:
+    """A unit quaternion (x, y, z, w) as a rotation vector, angle in [0, pi]."""
+    x, y, z, qw = (float(v) for v in q)
+    if qw < 0.0:
+        x, y, z, qw = -x, -y, -z, -qw
+    s = math.sqrt(x * x + y * y + z * z)
+    k = 2.0 * math.atan2(s, qw) / s if s > 1e-12 else 2.0
+    return np.array([x * k, y * k, z * k])
+
+
 class EmulatedArm:
     """The world's arm under controller command (joints, TCP offset, the running motion)."""
 
@@ -81,6 +91,13 @@ class EmulatedArm:
         self.qd_cmd = np.zeros(6)
         self._steps = 0
         self._flange = world.links["flange"]
+        self._pose_key: tuple | None = None     # (joint positions and speeds, TCP offset) of the cached values
+        T = world.T_workspace_in_base
+        self._ws_in_base = (T[:3, 3].tolist(), matrix_to_quat_xyzw(T[:3, :3]).tolist())
+        self._off_key: tuple | None = None
+        self._off: tuple = ([0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0])
+        self._pose = np.zeros(6)
+        self._speed = np.zeros(6)
         world.add_pre_step_hook(self._drive)
 
     # --- state -------------------------------------------------------------------
@@ -96,15 +113,37 @@ class EmulatedArm:
     def flange_T_in_base(self) -> np.ndarray:
         return self.world.T_workspace_in_base @ self.world.link_T("flange")
 
+    def _tcp_cache(self) -> None:
+        """Pose and speed of the TCP, recomputed only when the joints or the TCP offset changed
+        (read every control tick; the physics steps at about half that rate, not at all at rest).
+        Composed as pybullet (position, quaternion) pairs: a rotation matrix to rotation vector
+        per tick through scipy was a third of the control thread's time."""
+        w = self.world
+        offset = tuple(self.tcp_offset.tolist())
+        key = (tuple(s[:2] for s in p.getJointStates(w.robot, w.arm_joints, physicsClientId=w.client)), offset)
+        if key == self._pose_key:
+            return
+        if self._off_key != offset:
+            T_off = pose6_to_T(self.tcp_offset)
+            self._off = (T_off[:3, 3].tolist(), matrix_to_quat_xyzw(T_off[:3, :3]).tolist())
+            self._off_key = offset
+        ls = p.getLinkState(w.robot, self._flange, computeLinkVelocity=1, computeForwardKinematics=True,
+                            physicsClientId=w.client)
+        pos, quat = p.multiplyTransforms(*self._ws_in_base, ls[4], ls[5])
+        pos, quat = p.multiplyTransforms(pos, quat, *self._off)
+        self._pose = np.concatenate([pos, quat_xyzw_to_rotvec(quat)])
+        R = w.T_workspace_in_base[:3, :3]
+        self._speed = np.concatenate([R @ np.asarray(ls[6]), R @ np.asarray(ls[7])])
+        self._pose_key = key
+
     def tcp_pose(self) -> np.ndarray:
         """``actual_TCP_pose``: the flange with the TCP offset set by ``setTcp``, base frame."""
-        return T_to_pose6(self.flange_T_in_base() @ pose6_to_T(self.tcp_offset))
+        self._tcp_cache()
+        return self._pose.copy()
 
     def tcp_speed(self) -> np.ndarray:
-        w = self.world
-        ls = p.getLinkState(w.robot, self._flange, computeLinkVelocity=1, physicsClientId=w.client)
-        R = w.T_workspace_in_base[:3, :3]
-        return np.concatenate([R @ np.asarray(ls[6]), R @ np.asarray(ls[7])])
+        self._tcp_cache()
+        return self._speed.copy()
 
     @property
     def moving(self) -> bool:

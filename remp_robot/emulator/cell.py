@@ -20,7 +20,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-import pybullet as p
 
 from remp_robot.backends.sim.camera import SimCamera
 from remp_robot.backends.sim.world import SimWorld
@@ -40,6 +39,8 @@ log = logging.getLogger(__name__)
 CONTROL_PORT = 50099
 MAX_CATCH_UP_STEPS = 48      # physics steps one tick may take to catch up with the wall clock (0.2 s)
 MODBUS_PORT = 5020
+REST_M, REST_RAD = 1e-4, 2e-3     # net motion over a second of physics below which the world rests
+CPU_READ_TICKS = 100         # the control thread's CPU time (``emulate state``'s cpu_s) read every 100 ticks
 FAULTS = ("pstop", "estop", "release", "drop", "silent", "vacuum-leak", "camera-stop", "restart")
 DEFAULT_FAULT_S = {"drop": 3.0, "silent": 5.0, "restart": 3.0, "camera-stop": 0.0}
 
@@ -106,7 +107,8 @@ class EmulatedCell:
         self.modbus = ModbusServer(self.vgc, h, opts.modbus_port)
         self._thread = threading.Thread(target=self._loop, name="control-loop", daemon=True)
         self.cpu_s = 0.0
-        self._rest_steps = 0
+        self._rest_ref: tuple[int, np.ndarray] | None = None     # (physics step, object poses)
+        self._resting = False
         self._rest_needed = int(round(1.0 / self.world.dt))
 
     # --- life cycle ------------------------------------------------------------------------
@@ -154,6 +156,7 @@ class EmulatedCell:
         origin = time.monotonic() - w.time_s
         next_t = time.monotonic()
         cpu0 = time.thread_time()
+        ticks = 0
         while not self.stop_event.is_set():
             now = time.monotonic()
             with self.lock:
@@ -172,7 +175,9 @@ class EmulatedCell:
                     if fault is not None:
                         self.ctrl.on_arm_fault(*fault)
                 self._snap = self.ctrl.snapshot(now)
-            self.cpu_s = time.thread_time() - cpu0
+            ticks += 1
+            if ticks % CPU_READ_TICKS == 0:        # a system call on some VMs: not every tick
+                self.cpu_s = time.thread_time() - cpu0
             next_t += period
             delay = next_t - time.monotonic()
             if delay > 0:
@@ -181,18 +186,29 @@ class EmulatedCell:
                 next_t = time.monotonic()
 
     def _quiet(self) -> bool:
-        """Nothing can move: the arm stands, nothing is held, the vacuum has settled and every
-        object has rested for a second (then the physics is not stepped: it would not change)."""
+        """Nothing can move: the arm stands, nothing is held, the vacuum has settled and no
+        object has moved (net) more than :data:`REST_M` / :data:`REST_RAD` over the last second
+        of physics (then the physics is not stepped: it would not change; contact jitter keeps
+        the objects' instantaneous speeds above any small threshold, and their slow creep is
+        the solver's, not the table's)."""
         g = self.gripper
         if self.arm.motion is not None or g.held is not None or not g.settled():
-            self._rest_steps = 0
+            self._rest_ref, self._resting = None, False
             return False
-        if self._rest_steps < self._rest_needed:
-            speeds = [np.abs(p.getBaseVelocity(so.body, physicsClientId=self.world.client)).max()
-                      for so in self.world.objects.values()]
-            self._rest_steps = self._rest_steps + 1 if max(speeds, default=0.0) < 1e-3 else 0
-            return False
-        return True
+        if self._resting:
+            return True
+        w = self.world
+        ref = self._rest_ref
+        if ref is None or w.steps - ref[0] >= self._rest_needed:
+            poses = np.array(list(w.object_poses().values())).reshape(-1, 3)
+            if ref is not None and poses.shape == ref[1].shape:
+                d = np.abs(poses - ref[1])
+                d[:, 2] = np.abs((d[:, 2] + np.pi) % (2 * np.pi) - np.pi)
+                if not d.size or (d[:, :2].max() <= REST_M and d[:, 2].max() <= REST_RAD):
+                    self._resting = True
+                    return True
+            self._rest_ref = (w.steps, poses)
+        return False
 
     # --- fault / state channel -------------------------------------------------------------
     def fault(self, kind: str, seconds: float | None = None) -> str:

@@ -62,6 +62,10 @@ POWER_ON_S = 0.3
 BRAKE_RELEASE_S = 0.3
 TICK_STALL_S = 0.02                 # a gap between two control ticks longer than this: the emulator stalled
 
+_OUT_INT_NAMES = tuple(f"output_int_register_{i}" for i in range(3))
+_OUT_DOUBLE_NAMES = tuple(f"output_double_register_{i}" for i in range(6))
+_TEMPERATURES, _VOLTAGES, _GRAVITY = [32.0] * 6, [47.5] * 6, [0.0, 0.0, -9.81]
+
 _FLOAT = r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?"
 _PATH_LINE = re.compile(rf"^\s*move([jl])\((p?)\[([^\]]*)\],\s*a=({_FLOAT}),\s*v=({_FLOAT}),\s*r=({_FLOAT})\)\s*$")
 
@@ -418,29 +422,27 @@ class Controller:
         return bits
 
     def snapshot(self, now: float) -> dict:
-        """The output values that change (everything else reads as zeros)."""
+        """The output values that change (everything else reads as zeros); vectors as lists."""
         arm = self.arm
-        q = arm.q_cmd
-        qd = arm.qd_cmd
-        tcp = arm.tcp_pose()
+        q = arm.q_cmd.tolist()
+        qd = arm.qd_cmd.tolist()
+        tcp = arm.tcp_pose().tolist()
         jm = 253 if self.robot_mode == RUNNING else (250 if self.robot_mode == IDLE else 239)
         out = {
             "timestamp": now - self.t0, "actual_q": q, "target_q": q, "actual_qd": qd, "target_qd": qd,
-            "actual_TCP_pose": tcp, "target_TCP_pose": tcp, "actual_TCP_speed": arm.tcp_speed(),
+            "actual_TCP_pose": tcp, "target_TCP_pose": tcp, "actual_TCP_speed": arm.tcp_speed().tolist(),
             "robot_mode": self.robot_mode, "safety_mode": self.safety_mode, "safety_status": self.safety_mode,
             "joint_mode": [jm] * 6, "runtime_state": RT_PLAYING if self.program_running else RT_STOPPED,
             "robot_status_bits": self.robot_status_bits(), "safety_status_bits": self.safety_status_bits(),
             "speed_scaling": 1.0, "target_speed_fraction": 1.0, "actual_main_voltage": 48.0,
             "actual_robot_voltage": 48.0 if self.robot_mode >= POWER_ON else 0.0, "actual_robot_current": 0.6,
-            "joint_temperatures": [32.0] * 6, "actual_joint_voltage": [47.5] * 6,
-            "payload": self.payload[0], "payload_cog": self.payload[1],
+            "joint_temperatures": _TEMPERATURES, "actual_joint_voltage": _VOLTAGES,
+            "payload": self.payload[0], "payload_cog": list(self.payload[1]),
             "actual_digital_output_bits": self.std_out | (self.tool_out << 16),
-            "actual_tool_accelerometer": [0.0, 0.0, -9.81], "actual_execution_time": 0.3,
+            "actual_tool_accelerometer": _GRAVITY, "actual_execution_time": 0.3,
         }
-        for i in range(3):
-            out[f"output_int_register_{i}"] = self.regs.out_int[i]
-        for i in range(6):
-            out[f"output_double_register_{i}"] = self.regs.out_double[i]
+        out.update(zip(_OUT_INT_NAMES, self.regs.out_int))
+        out.update(zip(_OUT_DOUBLE_NAMES, self.regs.out_double))
         return out
 
     def state_dict(self) -> dict:

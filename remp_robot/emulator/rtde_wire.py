@@ -10,6 +10,7 @@ from __future__ import annotations
 import re
 import struct
 from dataclasses import dataclass
+from functools import cached_property
 
 REQUEST_PROTOCOL_VERSION = 86   # 'V'
 GET_URCONTROL_VERSION = 118     # 'v'
@@ -100,13 +101,35 @@ class Recipe:
     names: tuple[str, ...]
     types: tuple[str | None, ...]
 
-    @property
+    @cached_property
     def valid(self) -> bool:
         return all(t is not None for t in self.types)
 
-    @property
+    @cached_property
     def struct(self) -> struct.Struct:
         return struct.Struct(">" + "".join(TYPE_FORMATS[t] for t in self.types))  # type: ignore[index]
+
+    @cached_property
+    def fields(self) -> tuple[tuple[str, int], ...]:
+        """``(name, vector length or 0 for a scalar)`` per name, for :meth:`pack`."""
+        return tuple((n, int(TYPE_FORMATS[t][:-1]) if TYPE_FORMATS[t][0].isdigit() else 0)  # type: ignore[index]
+                     for n, t in zip(self.names, self.types))
+
+    def pack(self, values: dict) -> bytes:
+        """A data package's payload (recipe id + values) from ``values`` by name; a missing
+        name is zeros, a vector is cut or padded to its length."""
+        vals: list = []
+        for name, n in self.fields:
+            x = values.get(name)
+            if not n:
+                vals.append(0 if x is None else x)
+            elif x is None:
+                vals.extend([0] * n)
+            elif len(x) == n:
+                vals.extend(x)
+            else:
+                vals.extend(values_of_vector(n, x))
+        return bytes([self.rid]) + self.struct.pack(*vals)
 
     def reply_types(self, in_use: set[str] = frozenset()) -> str:
         return ",".join("IN_USE" if n in in_use else (t or "NOT_FOUND") for n, t in zip(self.names, self.types))
@@ -118,6 +141,11 @@ def packet(kind: int, payload: bytes = b"") -> bytes:
 
 def split_names(payload: bytes) -> tuple[str, ...]:
     return tuple(n.strip() for n in payload.decode("ascii", errors="replace").split(",") if n.strip())
+
+
+def values_of_vector(n: int, value) -> list:
+    vals = list(value)[:n]
+    return vals + [0] * (n - len(vals))
 
 
 def values_of(rtype: str, value) -> list:

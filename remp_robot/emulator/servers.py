@@ -209,6 +209,8 @@ class RTDEServer:
         period = 1.0 / self.rate_hz
         started = False
         next_send = time.monotonic()
+        sent_snap: dict | None = None
+        data = b""
         try:
             while not self.stop.is_set():
                 if self.links.generation != gen:
@@ -234,7 +236,7 @@ class RTDEServer:
                         reply = self._packet(cid, kind, body, inputs)
                         if kind == w.SETUP_OUTPUTS and reply is not None:
                             output, period = reply[1], reply[2]
-                            reply = reply[0]
+                            reply, sent_snap = reply[0], None
                         elif kind == w.START:
                             started = True
                             next_send = time.monotonic()
@@ -243,7 +245,10 @@ class RTDEServer:
                         if reply:
                             conn.sendall(reply)
                 if started and output is not None and output.valid and time.monotonic() >= next_send:
-                    conn.sendall(self._data(output))
+                    snap = self.snapshot()
+                    if snap is not sent_snap:     # packed once per snapshot (the control tick's)
+                        sent_snap, data = snap, self._data(output, snap)
+                    conn.sendall(data)
                     next_send += period
                     if next_send < time.monotonic() - period:
                         next_send = time.monotonic() + period
@@ -299,15 +304,8 @@ class RTDEServer:
         log.debug("RTDE packet type %d ignored", kind)
         return None
 
-    def _data(self, recipe: w.Recipe) -> bytes:
-        snap = self.snapshot()
-        vals: list = []
-        for name, t in zip(recipe.names, recipe.types):
-            x = snap.get(name)
-            if x is None:
-                x = [0] * 6 if w.TYPE_FORMATS[t][0].isdigit() else 0
-            vals += w.values_of(t, x)
-        return w.packet(w.DATA_PACKAGE, bytes([recipe.rid]) + recipe.struct.pack(*vals))
+    def _data(self, recipe: w.Recipe, snap: dict) -> bytes:
+        return w.packet(w.DATA_PACKAGE, recipe.pack(snap))
 
 
 class DashboardServer:

@@ -6,7 +6,6 @@ and closes its own interfaces.  Addresses are never 127.0.0.1, so ur-rtde takes 
 robot's remote-control check."""
 from __future__ import annotations
 
-import math
 import re
 import time
 

@@ -21,7 +21,10 @@ connections, the ``watch`` callable (the gripper's grip check), the stop flag, t
 async-operation progress (end of move), and a time bound (twice the move's nominal
 duration plus ``move_timeout_margin_s``).  Whatever ends it early, the arm is sent
 ``stopL``/``stopJ`` (when the control connection still lives) and the matching status
-comes back with a one-line message.  **The vacuum is never touched here**: an arm that
+comes back with a one-line message.  With ``watchdog_hz`` set, the controller's RTDE
+watchdog is set for the move and kicked from the control interface's own process (8 a
+period, for as long as this loop keeps polling it: a lease of two periods), so no wait
+of this loop starves it; a fake interface without that is kicked from the loop.  **The vacuum is never touched here**: an arm that
 stops holding an object keeps holding it.
 
 The real interfaces live in child processes (:mod:`.rtde_host`: ur-rtde 1.6.5 holds the
