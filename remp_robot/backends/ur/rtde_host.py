@@ -32,6 +32,7 @@ from __future__ import annotations
 import builtins
 import functools
 import logging
+import os
 import socket
 import subprocess
 import sys
@@ -44,6 +45,9 @@ from typing import Any
 log = logging.getLogger(__name__)
 
 CHILD = Path(__file__).with_name("rtde_child.py")
+#: a process group of its own, in the caller's session (``process_group`` is Python 3.11's)
+_OWN_PROCESS_GROUP: dict[str, Any] = ({"process_group": 0} if sys.version_info >= (3, 11)
+                                      else {"preexec_fn": os.setpgrp})
 #: how long a broken pipe waits for the child to be reaped before blaming the pipe itself
 PIPE_FAILURE_REAP_S = 1.0
 
@@ -80,7 +84,7 @@ class HostedInterface:
             # reach it
             self._proc = subprocess.Popen([sys.executable, "-I", str(CHILD), str(theirs.fileno())],
                                           pass_fds=(theirs.fileno(),), stdin=subprocess.DEVNULL,
-                                          process_group=0)
+                                          **_OWN_PROCESS_GROUP)
         finally:
             theirs.close()
         self._conn = Connection(mine.detach())
