@@ -10,7 +10,7 @@ from typing import List, Optional
 import typer
 
 from remp_robot.bench.procs import die_with_parent
-from remp_robot.cli.common import EXIT_FAILED, EXIT_OK, emit, fail_input, guard, setup_logging, stderr
+from remp_robot.cli.common import EXIT_OK, fail_input, finish, guard, setup_logging, stderr
 from remp_robot.cli.main import app
 from remp_robot.cli.options import State
 
@@ -97,8 +97,7 @@ def fault(
     from remp_robot.emulator.cell import ask
 
     ans = ask(host, {"op": "fault", "kind": kind.value, "seconds": seconds})
-    emit(ans, as_json, ans.get("message", ""))
-    raise typer.Exit(EXIT_OK if ans.get("ok") else EXIT_FAILED)
+    finish(ans, as_json, ans.get("message", ""), bool(ans.get("ok")))
 
 
 @emulate.command("state")
@@ -115,7 +114,6 @@ def state_cmd(
         fail_input(ans.get("message", "the emulator refused"))
     st = ans["state"]
     worst = max((o["position_error_m"] for o in st["objects"].values()), default=0.0)
-    emit(st, as_json, f"{'SUCCESS' if st['success'] else 'not at goal'}: worst object {worst * 1e3:.1f} mm; "
+    finish(st, as_json, f"{'SUCCESS' if st['success'] else 'not at goal'}: worst object {worst * 1e3:.1f} mm; "
                       f"safety {st['safety_mode']}, robot {st['robot_mode']}, program "
                       f"{'running' if st['program_running'] else 'stopped'}")
-    raise typer.Exit(EXIT_OK)

@@ -9,7 +9,7 @@ from typing import Annotated, Optional
 
 import typer
 
-from remp_robot.cli.common import EXIT_FAILED, EXIT_OK, check_planners, emit, fail_input, guard, stderr
+from remp_robot.cli.common import EXIT_FAILED, check_planners, emit, fail_input, finish, guard, stderr
 from remp_robot.cli.main import app
 from remp_robot.cli.options import (Backend, BackendOpt, Budget, ConfigFile, Json, Overrides, Planner, RobotIp,
                                     Scene, Seed, Segmenter, State, Verbose, Workers, Yes, setup)
@@ -79,8 +79,7 @@ def capture(
     else:
         cell = _sim_at(_case(scene_path), cfg, state)
     path = capture_goal(cell, cfg, out, frame_dir)
-    emit({"path": str(path)}, as_json, f"goal photo -> {path}")
-    raise typer.Exit(EXIT_OK)
+    finish({"path": str(path)}, as_json, f"goal photo -> {path}")
 
 
 def _progress(quiet: bool, cfg: Config):
@@ -149,14 +148,13 @@ def _finish(result, session: Optional[Path], as_json: bool, dry_run: bool = Fals
     payload = {**result.to_json(), "session": str(session) if session else None}
     if dry_run:
         payload["dry_run_commands"] = result.dry_run_commands
-        emit(payload, as_json, "\n".join(json.dumps(c) for c in result.dry_run_commands) + f"\n{result.stopped}")
-        raise typer.Exit(EXIT_OK if result.dry_run_commands else EXIT_FAILED)
+        finish(payload, as_json, "\n".join(json.dumps(c) for c in result.dry_run_commands) + f"\n{result.stopped}",
+               bool(result.dry_run_commands))
     worst = max((e.position_m for e in result.final_errors().values()), default=0.0)
     human = (f"{'SUCCESS' if result.success else 'FAILED'}: {result.actions} actions, worst object error "
              f"{worst * 1e3:.1f} mm" + (f"; {result.stopped}" if result.stopped else "")
              + (f"\nsession: {session}" if session else ""))
-    emit(payload, as_json, human)
-    raise typer.Exit(EXIT_OK if result.success else EXIT_FAILED)
+    finish(payload, as_json, human, result.success)
 
 
 def _loop_cfg(verbose, config, overrides, planner=None, budget=None, segmenter=None, push_rule=None,

@@ -77,6 +77,13 @@ def _require(d: dict, key: str, where: str, error: type[Exception]) -> Any:
     return d[key]
 
 
+def _primitive(value: Any, where: str, error: type[Exception]) -> Primitive:
+    try:
+        return Primitive.parse(value if isinstance(value, str) else repr(value))
+    except ValueError as e:
+        raise error(f"{where}: {e}") from None
+
+
 def _polygon(value: Any, where: str) -> np.ndarray:
     if (
         not isinstance(value, list)
@@ -139,11 +146,7 @@ def scene_from_dict(d: Any, source: str = "<scene>") -> Scene:
         height = _require(o, "height", where, SceneFormatError)
         if not _finite(height) or height <= 0:
             raise SceneFormatError(f"{where}: 'height' must be a positive number (m), got {_short(height)}")
-        prim_raw = _require(o, "primitive", where, SceneFormatError)
-        try:
-            primitive = Primitive.parse(prim_raw if isinstance(prim_raw, str) else repr(prim_raw))
-        except ValueError as e:
-            raise SceneFormatError(f"{where}: {e}") from None
+        primitive = _primitive(_require(o, "primitive", where, SceneFormatError), where, SceneFormatError)
         start = _pose(_require(o, "start", where, SceneFormatError), f"{where}: start", SceneFormatError, True)
         goal = _pose(_require(o, "goal", where, SceneFormatError), f"{where}: goal", SceneFormatError, True)
         color = o.get("color")
@@ -216,11 +219,7 @@ def plan_from_dict(d: Any, source: str = "<plan>") -> Plan:
         if not isinstance(oid, (str, int)) or isinstance(oid, bool):
             raise PlanFormatError(f"{where}: 'object' must be an object id string")
         label = _label(oid)
-        prim_raw = _require(a, "primitive", where, PlanFormatError)
-        try:
-            primitive = Primitive.parse(prim_raw if isinstance(prim_raw, str) else repr(prim_raw))
-        except ValueError as e:
-            raise PlanFormatError(f"{where} ({label}): {e}") from None
+        primitive = _primitive(_require(a, "primitive", where, PlanFormatError), f"{where} ({label})", PlanFormatError)
         path = _require(a, "path", where, PlanFormatError)
         if not isinstance(path, list) or len(path) < 2:
             raise PlanFormatError(f"{where} ({label}): 'path' must be a list of at least two poses")

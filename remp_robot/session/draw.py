@@ -189,28 +189,21 @@ def timeline_figure(steps: Sequence[dict], out: str | Path) -> Path:
     """Per step, on one wall-clock axis: looking (survey move + grab + perception),
     planning and acting; ``steps``: dicts with ``look_s``, ``perceive_s``, ``plan_s``,
     ``act_s`` (missing = 0) and ``robot_time_s``."""
-    rows = [("look", "#9ecae1"), ("perceive", "#3182bd"), ("plan", "#fd8d3c"), ("act", "#31a354")]
+    colors = ("#9ecae1", "#3182bd", "#fd8d3c", "#31a354")  # the rows: survey move, perception, planning, motion
     fig, ax = plt.subplots(figsize=(9.0, 2.2))
     t = 0.0
     for s in steps:
-        look = float(s.get("look_s") or 0.0)
-        per = float(s.get("perceive_s") or 0.0)
-        plan = float(s.get("plan_s") or 0.0)
-        act = float(s.get("act_s") or 0.0)
-        # the look includes perception: draw its move/grab part and its perception part
-        segs = [("look", t, max(look - per, 0.0)), ("perceive", t + max(look - per, 0.0), per),
-                ("plan", t + look, plan), ("act", t + look + plan, act)]
-        for name, x0, dx in segs:
-            if dx <= 0:
-                continue
-            y = [r[0] for r in rows].index(name)
-            ax.broken_barh([(x0, dx)], (y - 0.4, 0.8), facecolors=dict(rows)[name], edgecolor="white", lw=0.5)
+        look, per, plan, act = (float(s.get(k) or 0.0) for k in ("look_s", "perceive_s", "plan_s", "act_s"))
+        move = max(look - per, 0.0)  # the look includes perception: its move/grab part, then perception
+        for y, (x0, dx) in enumerate([(t, move), (t + move, per), (t + look, plan), (t + look + plan, act)]):
+            if dx > 0:
+                ax.broken_barh([(x0, dx)], (y - 0.4, 0.8), facecolors=colors[y], edgecolor="white", lw=0.5)
         ax.axvline(t, color="0.8", lw=0.6, zorder=0)
-        ax.text(t, len(rows) - 0.45, f"{s.get('step', '')}", fontsize=7, color="0.4", va="bottom")
+        ax.text(t, len(colors) - 0.45, f"{s.get('step', '')}", fontsize=7, color="0.4", va="bottom")
         t += look + plan + act
-    ax.set_yticks(range(len(rows)))
+    ax.set_yticks(range(len(colors)))
     ax.set_yticklabels(["survey move", "perception", "planning", "motion"], fontsize=8)
-    ax.set_ylim(-0.6, len(rows) + 0.1)
+    ax.set_ylim(-0.6, len(colors) + 0.1)
     ax.set_xlim(0, max(t, 1e-3) * 1.01)
     ax.set_xlabel("wall-clock seconds (step numbers on top)", fontsize=8)
     ax.tick_params(axis="x", labelsize=7)

@@ -146,25 +146,19 @@ class _ReplayObserver:
     def __init__(self, inner: CameraObserver, diffs: list[Difference]):
         self.inner, self.diffs = inner, diffs
 
-    def _fail(self, k: int, e: InputError, kind: str):
-        self.diffs.append(Difference(k, kind, str(e)))
-        raise Stop(f"step {k}: {e}") from None
+    def _call(self, k: int, lost: str, fn, *args):
+        """``fn(*args)``; a :class:`LoopError` is a ``lost`` difference, any other input error a ``perception`` one."""
+        try:
+            return fn(*args)
+        except InputError as e:
+            self.diffs.append(Difference(k, lost if isinstance(e, LoopError) else "perception", str(e)))
+            raise Stop(f"step {k}: {e}") from None
 
     def start(self):
-        try:
-            return self.inner.start()
-        except LoopError as e:
-            self._fail(0, e, "scene")
-        except InputError as e:
-            self._fail(0, e, "perception")
+        return self._call(0, "scene", self.inner.start)
 
     def observe(self, index: int, expected: np.ndarray):
-        try:
-            return self.inner.observe(index, expected)
-        except LoopError as e:
-            self._fail(index, e, "state")
-        except InputError as e:
-            self._fail(index, e, "perception")
+        return self._call(index, "state", self.inner.observe, index, expected)
 
 
 class _Differ:
