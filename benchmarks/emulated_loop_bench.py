@@ -6,6 +6,12 @@ goal photo from the sim (``capture --backend sim --state goal``), ``run --backen
 failed and timed-out runs included.  Also the emulator's CPU use over the run
 (``/proc/<pid>/stat``, user+system over wall time).
 
+The emulator and the run each get a session of their own (``start_new_session``): they
+stand for two machines, and where the kernel shares the CPU by session
+(``CONFIG_SCHED_AUTOGROUP``) one session would make the controller, the driver, its
+ur-rtde processes and the planner compete for one share (and ``nice`` does not act
+across sessions there).  The emulator still dies with this process (PR_SET_PDEATHSIG).
+
     nice -n 10 python benchmarks/emulated_loop_bench.py --cases benchmarks/inputs/emulated/*.json \\
         --out docs/bench/emulated --timeout 900
 """
@@ -37,7 +43,8 @@ def run_case(case: Path, out: Path, host: str, args: argparse.Namespace) -> dict
     cfg.unlink(missing_ok=True)
     log = open(d / "emulator.log", "wb")
     emu = subprocess.Popen(CLI + ["emulate", "serve", "--host", host, "--scene", str(case), "--config-out", str(cfg),
-                                  "--rate", str(args.rate)], stdout=log, stderr=subprocess.STDOUT)
+                                  "--rate", str(args.rate)], stdout=log, stderr=subprocess.STDOUT,
+                           start_new_session=True)
     row = {"case": case.stem, "rate_hz": args.rate}
     try:
         t_wait = time.monotonic() + 180
@@ -52,7 +59,7 @@ def run_case(case: Path, out: Path, host: str, args: argparse.Namespace) -> dict
                      "--scene", str(case), "--record", str(d / "session"), "--json", "--seed", str(args.seed),
                      "--set", f"ur.watchdog_hz={args.watchdog_hz}", *args.run_args]
         try:
-            r = subprocess.run(cmd, capture_output=True, text=True, timeout=args.timeout)
+            r = subprocess.run(cmd, capture_output=True, text=True, timeout=args.timeout, start_new_session=True)
             row["exit"] = r.returncode
             res = json.loads(r.stdout) if r.stdout.strip().startswith("{") else {}
             (d / "run.stderr").write_text(r.stderr)
