@@ -42,23 +42,17 @@ def interpolate_segment(a, b, step_m: float, step_rad: float, include_start: boo
 def interpolate_path(path: np.ndarray, step_m: float, step_rad: float) -> np.ndarray:
     """All checked poses of a multi-segment path, including its first pose."""
     path = np.asarray(path, dtype=float)
-    parts = [path[:1]]
-    for a, b in zip(path[:-1], path[1:]):
-        parts.append(interpolate_segment(a, b, step_m, step_rad))
-    return np.concatenate(parts, axis=0)
+    segments = (interpolate_segment(a, b, step_m, step_rad) for a, b in zip(path[:-1], path[1:]))
+    return np.concatenate([path[:1], *segments])
 
 
 def path_length_xy(path: np.ndarray) -> float:
     """Translation length of a polyline of poses (m)."""
     path = np.asarray(path, dtype=float)
-    if len(path) < 2:
-        return 0.0
-    return float(np.hypot(*np.diff(path[:, :2], axis=0).T).sum())
+    return float(np.hypot(*np.diff(path[:, :2], axis=0).T).sum())  # 0 for fewer than two poses
 
 
 def path_rotation(path: np.ndarray) -> float:
     """Total absolute rotation along a polyline of poses, shorter arc per segment (rad)."""
     path = np.asarray(path, dtype=float)
-    if len(path) < 2:
-        return 0.0
-    return float(np.abs(angle_diff(path[:-1, 2], path[1:, 2])).sum())
+    return float(np.abs(angle_diff(path[:-1, 2], path[1:, 2])).sum())  # 0 for fewer than two poses

@@ -111,16 +111,14 @@ class RecordedStep:
     @property
     def ortho_color(self) -> np.ndarray | None:
         """The top-down colour view the loop perceived on (RGB, rows x cols)."""
-        if "/perception/ortho" not in self.images:
-            return None
-        return decode_image(self.images["/perception/ortho"][1])
+        return decode_image(self.images["/perception/ortho"][1]) if "/perception/ortho" in self.images else None
 
     @property
     def labels(self) -> np.ndarray | None:
         """The segmenter's labels over the ortho grid (0 = no object)."""
-        if "/perception/labels" not in self.images:
-            return None
-        return decode_image(self.images["/perception/labels"][1], unchanged=True).astype(np.int32)
+        if "/perception/labels" in self.images:
+            return decode_image(self.images["/perception/labels"][1], unchanged=True).astype(np.int32)
+        return None
 
 
 @dataclass
