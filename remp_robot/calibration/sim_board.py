@@ -45,20 +45,16 @@ def add_board(world, spec: BoardSpec, T_board_in_workspace: np.ndarray, px_per_s
     # (checked: the other way mirrors the markers and the board is not detected).
     uvs = np.stack([gu, 1.0 - gv], axis=1)
     up = -T[:3, 2]  # the board's z axis points into the table: the printed side faces -z
+    # Counter-clockwise seen from the printed side (the grid is an affine image: one winding for all).
+    flip = np.cross(verts[1] - verts[0], verts[nx + 2] - verts[0]) @ up < 0
     indices = []
     for j in range(ny):
         for i in range(nx):
             a = j * (nx + 1) + i
             b, c_, d = a + 1, a + nx + 2, a + nx + 1
-            tri = [a, b, c_, a, c_, d]
-            # Counter-clockwise seen from the printed side.
-            n = np.cross(verts[b] - verts[a], verts[c_] - verts[a])
-            if n @ up < 0:
-                tri = [a, c_, b, a, d, c_]
-            indices += tri
-    normal = up
+            indices += [a, c_, b, a, d, c_] if flip else [a, b, c_, a, c_, d]
     vis = p.createVisualShape(p.GEOM_MESH, vertices=verts.tolist(), indices=indices, uvs=uvs.tolist(),
-                              normals=[normal.tolist()] * len(verts), rgbaColor=[1, 1, 1, 1], physicsClientId=c)
+                              normals=[up.tolist()] * len(verts), rgbaColor=[1, 1, 1, 1], physicsClientId=c)
     body = p.createMultiBody(baseMass=0, baseCollisionShapeIndex=-1, baseVisualShapeIndex=vis,
                              basePosition=[0, 0, 0], physicsClientId=c)
     with tempfile.TemporaryDirectory(prefix="remp-board-") as tmp:
