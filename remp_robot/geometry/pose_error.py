@@ -30,14 +30,8 @@ def _centroid(c: np.ndarray, pose) -> np.ndarray:
 def goal_errors(scene: Scene, state: np.ndarray) -> dict[str, PoseError]:
     """Every object's error against its goal, for the ``(n, 3)`` ``state``."""
     model = CollisionModel(scene, Rules.formats())
-    out = {}
-    for i, o in enumerate(scene.objects):
-        pose = state[i]
-        g = model.nearest_goal(i, pose)
-        c = model.centroids[i]
-        d = float(np.linalg.norm(_centroid(c, pose) - _centroid(c, g)))
-        out[o.id] = PoseError(d, abs(float(angle_diff(pose[2], g[2]))))
-    return out
+    return {o.id: pose_error(model.centroids[i], state[i], model.nearest_goal(i, state[i]))
+            for i, o in enumerate(scene.objects)}
 
 
 def pose_error(centroid_local: np.ndarray, pose, target) -> PoseError:
