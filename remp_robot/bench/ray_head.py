@@ -25,6 +25,7 @@ import socket
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from pathlib import Path
 
@@ -159,18 +160,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--num-cpus", type=int, default=os.cpu_count() or 1)
     args = ap.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(message)s")
-    stop = {"now": False}
-
-    def on_signal(signum, frame):  # noqa: ARG001
-        stop["now"] = True
-
-    signal.signal(signal.SIGTERM, on_signal)
-    signal.signal(signal.SIGINT, on_signal)
+    stop = threading.Event()
+    for sig in (signal.SIGTERM, signal.SIGINT):
+        signal.signal(sig, lambda *_: stop.set())
     with LocalRayHead(args.num_cpus) as head:
         print(f"Ray head at {head.address} ({args.num_cpus} CPUs); drivers need "
               + " ".join(f"{k}={v}" for k, v in head.env().items()), flush=True)
-        while not stop["now"]:
-            time.sleep(0.5)
+        while not stop.wait(0.5):
+            pass
     return 0
 
 
