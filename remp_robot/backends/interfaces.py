@@ -40,7 +40,7 @@ Watch = Callable[[], "Status | None"]
 
 
 class _Connectable(abc.ABC):
-    """``connect`` opens the device (a driver opens its link, then calls or does this)."""
+    """The connected flag :meth:`_require` checks; a driver's ``connect`` opens its link before setting it."""
 
     _connected: bool = False
 
