@@ -79,7 +79,9 @@ class EmulatedCell:
         self.lock = threading.RLock()
         self.world = SimWorld(scene, np.asarray(state, float), cfg)
         self.arm = EmulatedArm(self.world, cfg.robot_time.wrist_speed_rad_s)
-        self.ctrl = Controller(self.arm, opts.version, opts.unlock_delay_s)
+        # the watchdog counts a gap between ticks as far as the physics catches up (the arm moves then)
+        self.ctrl = Controller(self.arm, opts.version, opts.unlock_delay_s,
+                               stall_after_s=MAX_CATCH_UP_STEPS * self.world.dt)
         self.ctrl.lock = self.lock
         self.gripper = EmulatedVacuum(lambda: self.world, cfg.gripper, cfg.sim)
         self.gripper.connect()
@@ -175,6 +177,7 @@ class EmulatedCell:
                     if fault is not None:
                         self.ctrl.on_arm_fault(*fault)
                 self._snap = self.ctrl.snapshot(now)
+                self.vgc.publish()
             ticks += 1
             if ticks % CPU_READ_TICKS == 0:        # a system call on some VMs: not every tick
                 self.cpu_s = time.thread_time() - cpu0

@@ -24,9 +24,10 @@ State changes a real e-Series makes, and how they are emulated:
   ``input_int_register_0`` for ``1/f`` s the program stops and the arm decelerates.  A
   real controller's real-time loop never stalls; this one's control thread can (a loaded
   machine, a grip stepping the world ahead), while the client's packets wait unread in
-  the socket: a gap between two ticks over :data:`TICK_STALL_S` is the emulator's own
-  and is not counted as time without input (a silent client is still stopped ``1/f`` s
-  of the controller's running time after its last packet).
+  the socket.  Up to ``stall_after_s`` (the physics' catch-up window: the arm moves that
+  time too) a gap between two ticks counts; beyond it, the rest is time the emulated
+  world lost as well and is not counted as time without input (a silent client is still
+  stopped ``1/f`` s of the controller's running time after its last packet).
 * a lost link does not stop a running program (the move goes on).
 """
 from __future__ import annotations
@@ -60,7 +61,7 @@ WATCHDOG_STOP_DECEL_RAD_S2 = 10.0
 PROGRAM_START_S = 0.02              # upload to PLAYING
 POWER_ON_S = 0.3
 BRAKE_RELEASE_S = 0.3
-TICK_STALL_S = 0.02                 # a gap between two control ticks longer than this: the emulator stalled
+TICK_STALL_S = 0.2                  # the default catch-up window: a longer gap between ticks is the emulator's stall
 
 _OUT_INT_NAMES = tuple(f"output_int_register_{i}" for i in range(3))
 _OUT_DOUBLE_NAMES = tuple(f"output_double_register_{i}" for i in range(6))
@@ -114,7 +115,7 @@ class Registers:
 
 class Controller:
     def __init__(self, arm: EmulatedArm, version: tuple[int, int, int, int], unlock_delay_s: float = 5.0,
-                 serial: str = "20235500042"):
+                 serial: str = "20235500042", stall_after_s: float = TICK_STALL_S):
         self.lock = threading.RLock()
         self.arm = arm
         self.version = version
@@ -131,6 +132,7 @@ class Controller:
         self._pending: list[tuple[float, str]] = []       # (when, transition)
         self._wd_last_update = time.monotonic()
         self._last_tick: float | None = None
+        self.stall_after_s = float(stall_after_s)
         self.payload = (0.0, (0.0, 0.0, 0.0))
         self.tool_out = 0
         self.std_out = 0
@@ -381,8 +383,8 @@ class Controller:
 
     def tick(self, now: float) -> None:
         last, self._last_tick = self._last_tick, now
-        if last is not None and now - last > TICK_STALL_S:
-            self.excuse_stall(now - last)
+        if last is not None and now - last > self.stall_after_s:
+            self.excuse_stall(now - last - self.stall_after_s)
         for item in [x for x in self._pending if x[0] <= now]:
             self._pending.remove(item)
             what = item[1]

@@ -60,6 +60,8 @@ class VGC10Device:
         self.current_ma = 500
         self._applied = {"A": 0, "B": 0}
         self._last_write = 0.0
+        self._published = (0, 0)
+        self.publish()
 
     def write(self, address: int, value: int) -> None:
         with self.lock:
@@ -72,9 +74,15 @@ class VGC10Device:
             self._last_write = time.monotonic()
 
     def vacuum_per_mille(self) -> tuple[int, int]:
-        with self.lock:
-            v = self.gripper.vacuum_pct()
-        return int(round(v["A"] * 10)), int(round(v["B"] * 10))
+        """The vacuum the control thread published at its last tick: a Modbus read never waits
+        for the world's lock (a tick catching up on physics holds it for tens of ms; on a
+        starved machine grip reads then missed their 1 s timeout)."""
+        return self._published
+
+    def publish(self) -> None:
+        """Called by the control thread (lock held) after each tick's physics."""
+        v = self.gripper.vacuum_pct()
+        self._published = (int(round(v["A"] * 10)), int(round(v["B"] * 10)))
 
     def apply(self, now: float) -> None:
         """Called by the control thread (lock held): turn settled writes into a grip/release."""
