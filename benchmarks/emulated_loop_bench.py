@@ -69,6 +69,7 @@ def run_case(case: Path, out: Path, host: str, args: argparse.Namespace) -> dict
         wall = time.monotonic() - t0
         row.update(wall_s=round(wall, 1), emulator_cpu_pct=round(100 * (cpu_s(emu.pid) - c0) / wall, 1))
         st = ask(host, {"op": "state"}, timeout_s=60)["state"]
+        (d / "emulator_state.json").write_text(json.dumps(st, indent=1))   # its events say why a program stopped
         errs = st["objects"].values()
         row.update(success=st["success"], worst_mm=round(1e3 * max(e["position_error_m"] for e in errs), 2),
                    worst_deg=round(max(e["angle_error_rad"] for e in errs) * 57.2958, 2),
