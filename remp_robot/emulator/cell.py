@@ -79,9 +79,7 @@ class EmulatedCell:
         self.lock = threading.RLock()
         self.world = SimWorld(scene, np.asarray(state, float), cfg)
         self.arm = EmulatedArm(self.world, cfg.robot_time.wrist_speed_rad_s)
-        # the watchdog counts a gap between ticks as far as the physics catches up (the arm moves then)
-        self.ctrl = Controller(self.arm, opts.version, opts.unlock_delay_s,
-                               stall_after_s=MAX_CATCH_UP_STEPS * self.world.dt)
+        self.ctrl = Controller(self.arm, opts.version, opts.unlock_delay_s)
         self.ctrl.lock = self.lock
         self.gripper = EmulatedVacuum(lambda: self.world, cfg.gripper, cfg.sim)
         self.gripper.connect()
@@ -95,6 +93,7 @@ class EmulatedCell:
         with self.lock:
             self._snap = self.ctrl.snapshot(time.monotonic())
         self.rtde = RTDEServer(self.ctrl, self.links, self.stop_event, opts.rate_hz, lambda: self._snap)
+        self.ctrl.input_pending = self.rtde.input_pending
         self.dashboard = DashboardServer(self.ctrl, self.links, self.stop_event, opts.remote_control)
         self.script = ScriptServer(self.ctrl, self.links, self.stop_event)
         h, p = opts.host, opts.ports
@@ -163,8 +162,8 @@ class EmulatedCell:
             now = time.monotonic()
             with self.lock:
                 self.vgc.apply(now)
-                now = time.monotonic()             # a grip may have stepped the world ahead: the
-                self.ctrl.tick(now)                # controller excuses its own stalls
+                now = time.monotonic()             # a grip may have stepped the world ahead
+                self.ctrl.tick(now)
                 due = int((now - origin) / w.dt) - w.steps
                 if self._quiet():                  # nothing can move: keep the clocks together, step nothing
                     origin, due = now - w.time_s, 0

@@ -24,10 +24,12 @@ State changes a real e-Series makes, and how they are emulated:
   ``input_int_register_0`` for ``1/f`` s the program stops and the arm decelerates.  A
   real controller's real-time loop never stalls; this one's control thread can (a loaded
   machine, a grip stepping the world ahead), while the client's packets wait unread in
-  the socket.  Up to ``stall_after_s`` (the physics' catch-up window: the arm moves that
-  time too) a gap between two ticks counts; beyond it, the rest is time the emulated
-  world lost as well and is not counted as time without input (a silent client is still
-  stopped ``1/f`` s of the controller's running time after its last packet).
+  the socket or a read package waits for the lock.  So the watchdog is measured against
+  the arrival of the packages: it counts from the last one read (:meth:`input_arrived`,
+  stamped by the RTDE thread before it takes the lock) and does not fire while one has
+  arrived and waits unread (``input_pending``, the RTDE server's: bytes in a control
+  connection's socket; never during a link's silence).  A silent client is still stopped
+  ``1/f`` s (wall clock, plus a tick) after its last packet.
 * a lost link does not stop a running program (the move goes on).
 """
 from __future__ import annotations
@@ -37,6 +39,7 @@ import re
 import threading
 import time
 from dataclasses import dataclass, field
+from typing import Callable
 
 import numpy as np
 
@@ -61,7 +64,6 @@ WATCHDOG_STOP_DECEL_RAD_S2 = 10.0
 PROGRAM_START_S = 0.02              # upload to PLAYING
 POWER_ON_S = 0.3
 BRAKE_RELEASE_S = 0.3
-TICK_STALL_S = 0.2                  # the default catch-up window: a longer gap between ticks is the emulator's stall
 
 _OUT_INT_NAMES = tuple(f"output_int_register_{i}" for i in range(3))
 _OUT_DOUBLE_NAMES = tuple(f"output_double_register_{i}" for i in range(6))
@@ -115,7 +117,7 @@ class Registers:
 
 class Controller:
     def __init__(self, arm: EmulatedArm, version: tuple[int, int, int, int], unlock_delay_s: float = 5.0,
-                 serial: str = "20235500042", stall_after_s: float = TICK_STALL_S):
+                 serial: str = "20235500042"):
         self.lock = threading.RLock()
         self.arm = arm
         self.version = version
@@ -131,14 +133,19 @@ class Controller:
         self._pstop_at = 0.0
         self._pending: list[tuple[float, str]] = []       # (when, transition)
         self._wd_last_update = time.monotonic()
-        self._last_tick: float | None = None
-        self.stall_after_s = float(stall_after_s)
+        self._wd_arrival = float("-inf")             # the last watchdog input read off a socket
+        self.input_pending: Callable[[], bool] = lambda: False   # a watchdog input arrived, not yet applied
         self.payload = (0.0, (0.0, 0.0, 0.0))
         self.tool_out = 0
         self.std_out = 0
         self.log: list[str] = []                           # what happened, for `emulate state`
 
     # --- inputs from RTDE ------------------------------------------------------------------
+    def input_arrived(self, t: float) -> None:
+        """A package for ``input_int_register_0`` was read at ``t`` (called without the lock,
+        before the package waits for it: its arrival counts for the watchdog)."""
+        self._wd_arrival = t
+
     def apply_inputs(self, values: dict, now: float) -> None:
         r = self.regs
         for name, v in values.items():
@@ -342,8 +349,9 @@ class Controller:
                 self.regs.out_int[0] = 1           # signal_ready()
         if not prog.is_rtde:
             return
-        if prog.watchdog_hz > 0 and now - self._wd_last_update > 1.0 / prog.watchdog_hz:
-            self._end_program(f"RTDE watchdog: no input for {now - self._wd_last_update:.3f} s "
+        last = max(self._wd_last_update, self._wd_arrival)
+        if prog.watchdog_hz > 0 and now - last > 1.0 / prog.watchdog_hz and not self.input_pending():
+            self._end_program(f"RTDE watchdog: no input for {now - last:.3f} s "
                               f"(minimum {prog.watchdog_hz:g} Hz)", now)
             return
         m = prog.move_thread
@@ -375,16 +383,7 @@ class Controller:
             self._process(prog, cmd, now)
 
     # --- the control tick ------------------------------------------------------------------
-    def excuse_stall(self, seconds: float) -> None:
-        """The emulator itself held everything for ``seconds`` (its control thread late, a grip
-        stepping the world ahead): that is not time without input (the packets waited in the
-        socket)."""
-        self._wd_last_update += seconds
-
     def tick(self, now: float) -> None:
-        last, self._last_tick = self._last_tick, now
-        if last is not None and now - last > self.stall_after_s:
-            self.excuse_stall(now - last - self.stall_after_s)
         for item in [x for x in self._pending if x[0] <= now]:
             self._pending.remove(item)
             what = item[1]

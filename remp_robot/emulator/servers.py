@@ -196,6 +196,23 @@ class RTDEServer:
         self._inputs_lock = threading.Lock()
         self._inputs_in_use: dict[str, tuple[int, int]] = {}   # input name -> (connection id, link generation)
         self._next_conn = 0
+        self._watched: set[socket.socket] = set()   # connections whose inputs carry input_int_register_0
+
+    def input_pending(self) -> bool:
+        """A package for the watchdog's register has arrived and waits unread in a socket (the
+        connection's thread has not run yet): for the controller it has arrived.  Never while
+        the link is silent (a pulled cable: nothing that was sent arrives)."""
+        if self.links.silent():
+            return False
+        with self._inputs_lock:
+            socks = [c for c in self._watched if c.fileno() >= 0]
+        if not socks:
+            return False
+        try:
+            ready, _, _ = select.select(socks, [], [], 0)
+        except (OSError, ValueError):
+            return False
+        return bool(ready)
 
     def handle(self, conn: socket.socket) -> None:
         with self._inputs_lock:
@@ -234,6 +251,9 @@ class RTDEServer:
                             break
                         body, buf = buf[3:size], buf[size:]
                         reply = self._packet(cid, kind, body, inputs)
+                        if kind == w.SETUP_INPUTS and any("input_int_register_0" in r.names for r in inputs.values()):
+                            with self._inputs_lock:
+                                self._watched.add(conn)
                         if kind == w.SETUP_OUTPUTS and reply is not None:
                             output, period = reply[1], reply[2]
                             reply, sent_snap = reply[0], None
@@ -256,6 +276,7 @@ class RTDEServer:
             return
         finally:
             with self._inputs_lock:
+                self._watched.discard(conn)
                 for n in [n for n, c in self._inputs_in_use.items() if c[0] == cid]:
                     del self._inputs_in_use[n]
 
@@ -294,6 +315,8 @@ class RTDEServer:
             recipe = inputs.get(body[0])
             if recipe is not None:
                 values = w.unpack_inputs(recipe, body[1:])
+                if "input_int_register_0" in values:
+                    self.ctrl.input_arrived(time.monotonic())   # arrived, whatever holds the lock now
                 if values.get("input_int_register_0") == 255:
                     log.info("RTDE connection %d: stop script command", cid)
                 with self.ctrl.lock:
