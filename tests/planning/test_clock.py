@@ -91,12 +91,12 @@ def test_cpu_clock_push_query_is_not_cut_by_sleep(monkeypatch, wall_scene):
         def f(x, y, t):
             calls["n"] += 1
             if calls["n"] <= 12:
-                time.sleep(0.1)  # 1.2 s of wall time, more than the bound, ~0 CPU
+                time.sleep(0.3)  # 3.6 s of wall time, more than the bound, ~0 CPU
             return check(x, y, t)
         return f
 
     monkeypatch.setattr(ctx.model, "point_checker", slow_checker)
-    res = pp.plan(wall_scene.start_state, 0, wall_scene.goal_state[0], time_s=1.0, seed=3)
+    res = pp.plan(wall_scene.start_state, 0, wall_scene.goal_state[0], time_s=3.0, seed=3)
     assert res.ok  # under the wall clock the bound would be gone before the 13th check
     assert calls["n"] > 12
 

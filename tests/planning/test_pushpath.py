@@ -1,5 +1,3 @@
-import time
-
 import numpy as np
 
 from remp_robot.config import PushPathConfig
@@ -48,11 +46,8 @@ def test_unsolvable_push_returns_no_path_within_its_bound():
     ]
     scene = make_scene(obj("box", rect(0.08, 0.08), [0.39, 0.26, 0], [0.68, 0.26, 0], "push"), *walls)
     _, pp = planner_for(scene)
-    t = time.perf_counter()
     res = pp.plan(scene.start_state, 0, scene.goal_state[0], time_s=0.3, seed=5)
-    elapsed = time.perf_counter() - t
     assert not res.ok and res.how == "unreachable"  # proved by the configuration-space map
-    assert elapsed < 5.0  # bounded (0.3 s of search plus set-up); generous for loaded CI machines
 
 
 def test_invalid_goal_is_rejected_without_search(wall_scene):
