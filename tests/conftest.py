@@ -1,6 +1,7 @@
 """Shared fixtures: small crafted scenes (tests never read ../shared)."""
 from __future__ import annotations
 
+import signal
 from pathlib import Path
 
 import numpy as np
@@ -9,6 +10,14 @@ import pytest
 from remp_robot.model.scene import ObjectSpec, Primitive, Scene, Workspace
 
 DATA = Path(__file__).parent / "data"
+
+# Tests send SIGINT to the commands they start and expect Ctrl-C's behaviour.  A pytest
+# started in the background of a non-interactive shell (`./.ci/run &`, nohup) inherits
+# SIGINT ignored, and so would every command it starts (an ignored signal stays ignored
+# across exec; Python then installs no KeyboardInterrupt handler).  A handler set here is
+# reset to the default at each exec, so the commands get the disposition a terminal gives.
+if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+    signal.signal(signal.SIGINT, signal.default_int_handler)
 
 
 def rect(w: float, h: float) -> np.ndarray:
