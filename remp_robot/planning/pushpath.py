@@ -211,21 +211,14 @@ class PushPathPlanner:
                 path, how = better, "optimised"
         return PushResult(path, how, self._now() - t0)
 
-    def _solve(self, ss, time_s: float) -> None:
-        """``ss.solve`` for ``time_s`` seconds of this planner's clock."""
+    def _bound(self, time_s: float):
+        """What OMPL's ``solve`` and ``simplifySolution`` take for ``time_s`` seconds of this
+        planner's clock: the seconds themselves (wall), or a termination condition that
+        reads this process's CPU clock."""
         if self.clock is ClockKind.WALL:
-            ss.solve(time_s)
-            return
+            return time_s
         end = cpu_time() + time_s
-        ss.solve(ob.PlannerTerminationCondition(lambda: cpu_time() >= end))
-
-    def _simplify(self, ss, time_s: float) -> None:
-        """``ss.simplifySolution`` for at most ``time_s`` seconds of this planner's clock."""
-        if self.clock is ClockKind.WALL:
-            ss.simplifySolution(time_s)
-            return
-        end = cpu_time() + time_s
-        ss.simplifySolution(ob.PlannerTerminationCondition(lambda: cpu_time() >= end))
+        return ob.PlannerTerminationCondition(lambda: cpu_time() >= end)
 
     def _answer(self, how: str, t0: float) -> PushResult:
         self.answers[how] = self.answers.get(how, 0) + 1
@@ -238,10 +231,10 @@ class PushPathPlanner:
         planner = og.RRTConnect(si)
         planner.setRange(self.cfg.range_m)
         ss.setPlanner(planner)
-        self._solve(ss, max(1e-3, float(time_s)))
+        ss.solve(self._bound(max(1e-3, float(time_s))))
         if not ss.haveExactSolutionPath():
             return None
-        self._simplify(ss, simplify_s)
+        ss.simplifySolution(self._bound(simplify_s))
         return self._extract(ss, start, goal)
 
     def _optimise(self, state, i, start, goal, polys, seed) -> np.ndarray | None:
@@ -252,11 +245,11 @@ class PushPathPlanner:
         if hasattr(planner, "setRange"):
             planner.setRange(self.cfg.range_m)
         ss.setPlanner(planner)
-        self._solve(ss, self.cfg.execute_time_s)
+        ss.solve(self._bound(self.cfg.execute_time_s))
         if not ss.haveExactSolutionPath():
             return None
         if self.cfg.simplify_time_s > 0:
-            self._simplify(ss, self.cfg.simplify_time_s)
+            ss.simplifySolution(self._bound(self.cfg.simplify_time_s))
         path = self._extract(ss, start, goal)
         return path if self._verified(state, i, path, polys) else None
 
