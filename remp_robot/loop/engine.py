@@ -51,22 +51,24 @@ MAX_GRASP_FAILURES = GRASPS_PER_OBJECT
 
 
 # --- when the table counts as done, the state to plan from, the kept-plan rule ------------------
-def _tolerance(cfg: Config) -> tuple[float, float]:
-    return cfg.execution.position_tolerance_m, cfg.execution.angle_tolerance_rad
+def _tolerance(cfg: Config, fraction: float = 1.0) -> tuple[float, float]:
+    return fraction * cfg.execution.position_tolerance_m, fraction * cfg.execution.angle_tolerance_rad
 
 
-def all_within(errors: dict[str, PoseError], cfg: Config) -> bool:
-    """Every object within the execution tolerance of its goal."""
-    tol_m, tol_rad = _tolerance(cfg)
+def all_within(errors: dict[str, PoseError], cfg: Config, fraction: float = 1.0) -> bool:
+    """Every object within ``fraction`` of the execution tolerance of its goal."""
+    tol_m, tol_rad = _tolerance(cfg, fraction)
     return all(e.within(tol_m, tol_rad) for e in errors.values())
 
 
-def snap_to_goal(scene: Scene, state: np.ndarray, errors: dict[str, PoseError], cfg: Config) -> np.ndarray:
-    """The state to plan from: objects within the execution tolerance of their goal are
-    put exactly on it, so the planner (whose at-goal test is IoU >= 0.99, sub-millimetre
-    for small objects) does not spend actions polishing what the robot cannot improve.
-    An object is left where it is if snapping it would touch another object."""
-    tol_m, tol_rad = _tolerance(cfg)
+def snap_to_goal(scene: Scene, state: np.ndarray, errors: dict[str, PoseError], cfg: Config,
+                 fraction: float = 1.0) -> np.ndarray:
+    """The state to plan from: objects within ``fraction`` of the execution tolerance of
+    their goal (the settled ones) are put exactly on it, so the planner (whose at-goal
+    test is IoU >= 0.99, sub-millimetre for small objects) does not spend actions
+    polishing what the robot cannot improve.  An object is left where it is if snapping
+    it would touch another object."""
+    tol_m, tol_rad = _tolerance(cfg, fraction)
     model = CollisionModel(scene, Rules.formats())
     out = np.array(state, dtype=float, copy=True)
     for i, o in enumerate(scene.objects):
@@ -212,12 +214,19 @@ def _describe(scene: Scene, object_id: str) -> str:
 
 def run_loop(observer: Observer, make_executor: Callable[[Scene], Executor], planner: Planner, cfg: Config, *,
              seed: int, max_actions: int, on_step: Iterable[Callable[[LoopStep], None]] = (),
-             dry_run: bool = False, max_grasp_failures: int = MAX_GRASP_FAILURES) -> LoopResult:
-    """Run the loop until every object is within the execution tolerance of its goal, at
-    most ``max_actions`` actions.  ``dry_run``: plan once and send the whole plan to the
-    executor (a recording cell), then stop.  ``max_grasp_failures``: after that many
-    failed grips in a row on the same object (no seal, or the grip lost) the loop stops
-    and names the object."""
+             dry_run: bool = False, max_grasp_failures: int = MAX_GRASP_FAILURES,
+             settle_fraction: float = 1.0) -> LoopResult:
+    """Run the loop until every object is settled, at most ``max_actions`` actions.
+
+    An object is settled when it is seen within ``settle_fraction`` of the execution
+    tolerance of its goal: an observer that measures with an error (a camera:
+    ``loop.settle_fraction``) keeps the rest of the tolerance for it, so an object seen
+    just inside the tolerance, and in truth just outside, is placed again.  When the
+    actions run out, or the planner has nothing to do, the loop is at goal if every
+    object is within the whole tolerance.  ``dry_run``: plan once and send the whole plan
+    to the executor (a recording cell), then stop.  ``max_grasp_failures``: after that
+    many failed grips in a row on the same object (no seal, or the grip lost) the loop
+    stops and names the object."""
     callbacks = [c for c in on_step if c is not None]
     result = LoopResult(None)
     try:
@@ -246,7 +255,7 @@ def run_loop(observer: Observer, make_executor: Callable[[Scene], Executor], pla
         errors = goal_errors(scene, obs.state)
         step = LoopStep(k, obs.state, errors, obs.frame, obs.perceived, dict(obs.timings_s), scene=scene)
         result.steps.append(step)
-        if all_within(errors, cfg):
+        if all_within(errors, cfg, settle_fraction) or (k == max_actions and all_within(errors, cfg)):
             result.at_goal = True
             emit(step)
             break
@@ -254,7 +263,7 @@ def run_loop(observer: Observer, make_executor: Callable[[Scene], Executor], pla
             result.stopped = f"not at goal after {max_actions} actions"
             emit(step)
             break
-        plan_state = snap_to_goal(scene, obs.state, errors, cfg)
+        plan_state = snap_to_goal(scene, obs.state, errors, cfg, settle_fraction)
         if model.state_conflicts(plan_state):
             result.stopped = "the observed state has overlapping objects (perception error?)"
             emit(step)
@@ -269,7 +278,8 @@ def run_loop(observer: Observer, make_executor: Callable[[Scene], Executor], pla
             result.replans += 1
             pending = list(step.plan.actions)
             if not pending:
-                result.stopped = "the planner found no action from the observed state"
+                result.at_goal = all_within(errors, cfg)  # the unsettled rest could not be improved
+                result.stopped = "" if result.at_goal else "the planner found no action from the observed state"
                 emit(step)
                 break
             if dry_run:

@@ -184,7 +184,8 @@ def run_on_cell(cell, cfg: Config, goal_view: OrthoView, *, declared: Scene | No
             result = run_loop(observer, lambda scene: ActionExecutor(cell.robot, cell.gripper, scene, cfg,
                                                                      observer.top_outlines()),
                               planner_for(cfg), cfg, seed=seed, max_actions=cfg.planning.max_actions,
-                              on_step=[recorder.on_step if recorder else None, progress], dry_run=cell.dry_run)
+                              on_step=[recorder.on_step if recorder else None, progress], dry_run=cell.dry_run,
+                              settle_fraction=cfg.loop.settle_fraction)
         except KeyboardInterrupt as e:
             cell.robot.stop()
             if recorder is not None:

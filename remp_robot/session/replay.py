@@ -338,8 +338,10 @@ def replay_session(session: Session, cfg: Config | None = None, *, plan: bool = 
         return rec.plan(scene, seed, n)
 
     differ = _Differ(session, rec, cfg, out, plan, tol_m, tol_rad, progress)
+    # a session recorded before loop.settle_fraction existed settled objects on the whole tolerance
+    settle = cfg.loop.settle_fraction if "settle_fraction" in cfg.loop.model_fields_set else 1.0
     result = run_loop(observer, lambda scene: rec, planned, cfg, seed=int(session.start.get("seed") or 0),
-                      max_actions=cfg.planning.max_actions, on_step=[differ])
+                      max_actions=cfg.planning.max_actions, on_step=[differ], settle_fraction=settle)
     if len(result.steps) != len(session.steps):
         out.differences.append(Difference(len(result.steps), "steps", f"the replay ended after {len(result.steps)} "
                                           f"steps ({result.stopped or 'at goal'}), the recording has "

@@ -124,6 +124,57 @@ def test_grip_failures_count_per_object_and_a_grip_that_holds_resets_them():
     assert result.stopped == "not at goal after 4 actions" and [oid for _, oid in world.executed] == ["a"] * 4
 
 
+class Drifting(World):
+    """``drifts``: the drift of each object's placements, by object id (none for the
+    others); ``once``: only its first placement drifts."""
+
+    def __init__(self, drifts, once=False, **kw):
+        super().__init__(**kw)
+        self.drifts, self.once = {k: np.asarray(v) for k, v in drifts.items()}, once
+
+    def execute(self, action, index):
+        self.drift = self.drifts.get(action.object_id, np.zeros(3))
+        if self.once:
+            self.drifts.pop(action.object_id, None)
+        return super().execute(action, index)
+
+
+def test_an_object_seen_outside_the_settle_fraction_is_placed_again():
+    # a lands 4 mm off its goal once: inside the 5 mm tolerance, outside 0.7 of it
+    world = Drifting({"a": (0.004, 0.0, 0.0)}, once=True)
+    result, _ = run(world, settle_fraction=0.7)
+    assert result.at_goal and world.executed == [(0, "a"), (1, "a"), (2, "b")] and world.plans == [7, 8]
+    world = Drifting({"a": (0.004, 0.0, 0.0)})
+    result, _ = run(world)  # settled on the whole tolerance: 4 mm is done
+    assert result.at_goal and world.executed == [(0, "a"), (1, "b")] and world.plans == [7]
+
+
+def test_when_the_actions_run_out_the_whole_tolerance_decides():
+    # b never lands closer than 4 mm: placed again until the actions run out, then at goal
+    world = Drifting({"b": (0.004, 0.0, 0.0)})
+    result, _ = run(world, settle_fraction=0.7, max_actions=4)
+    assert result.at_goal and result.stopped == "" and [oid for _, oid in world.executed] == ["a", "b", "b", "b"]
+    world = Drifting({"b": (0.006, 0.0, 0.0)})  # outside the tolerance: not at goal
+    result, _ = run(world, settle_fraction=0.7, max_actions=4)
+    assert not result.at_goal and result.stopped == "not at goal after 4 actions"
+
+
+def test_a_planner_with_nothing_to_do_for_an_unsettled_object_ends_at_goal_within_the_tolerance():
+    world = Drifting({"b": (0.004, 0.0, 0.0)})
+    plans = []
+
+    def planner(scene, seed, n):
+        plans.append(seed)
+        return straight_plan(scene, seed, n) if len(plans) == 1 else Plan(scene.name, "fake", True, [])
+
+    result = run_loop(world, lambda scene: world, planner, Config(), seed=7, max_actions=10, settle_fraction=0.7)
+    assert result.at_goal and result.stopped == "" and result.actions == 2 and plans == [7, 8]
+    world = Drifting({"b": (0.006, 0.0, 0.0)})
+    plans.clear()
+    result = run_loop(world, lambda scene: world, planner, Config(), seed=7, max_actions=10, settle_fraction=0.7)
+    assert not result.at_goal and result.stopped == "the planner found no action from the observed state"
+
+
 def test_a_dry_run_sends_the_whole_first_plan_and_stops():
     world = World()
     result, steps = run(world, dry_run=True)
