@@ -193,6 +193,7 @@ loop:
   push_min_height_m: 0.06
   record_dir: recordings
   record_color: png
+  settle_fraction: 0.7
 ur:
   host: null
   timeout_s: 5.0
