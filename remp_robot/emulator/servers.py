@@ -9,7 +9,6 @@ them).
 """
 from __future__ import annotations
 
-import json
 import logging
 import re
 import select
@@ -17,7 +16,7 @@ import socket
 import struct
 import threading
 import time
-from typing import Callable
+from typing import Callable, Iterator
 
 from remp_robot.emulator import rtde_wire as w
 from remp_robot.emulator.controller import ROBOT_MODE_NAMES, SAFETY_NAMES, Controller
@@ -182,8 +181,25 @@ class Listener:
                 pass
 
 
-class _Gone(Exception):
-    pass
+def chunks(conn: socket.socket, links: Links, stop: threading.Event, gen: int,
+           timeout: Callable[[], float], size: int) -> Iterator[bytes]:
+    """What arrives on ``conn``: each chunk read, ``b""`` for a wait of ``timeout()`` s
+    that ended with nothing.  Ends when the peer closes, the emulator stops, or the link
+    generation moves on from ``gen`` (a drop, the end of a silence); while the link is
+    silent nothing is read."""
+    while not stop.is_set() and links.generation == gen:
+        if links.silent():
+            time.sleep(0.01)
+            continue
+        r, _, _ = select.select([conn], [], [], timeout())
+        if not r:
+            yield b""
+            continue
+        chunk = conn.recv(size)
+        if not chunk:
+            return
+        quickack(conn)
+        yield chunk
 
 
 class RTDEServer:
@@ -229,51 +245,38 @@ class RTDEServer:
         sent_snap: dict | None = None
         data = b""
         try:
-            while not self.stop.is_set():
-                if self.links.generation != gen:
-                    raise _Gone()
-                if self.links.silent():
-                    time.sleep(0.01)
-                    continue
-                timeout = max(0.0, next_send - time.monotonic()) if started and output else 0.1
-                r, _, _ = select.select([conn], [], [], timeout)
-                if r:
-                    chunk = conn.recv(65536)
-                    if not chunk:
+            for chunk in chunks(conn, self.links, self.stop, gen,
+                                lambda: max(0.0, next_send - time.monotonic()) if started and output else 0.1, 65536):
+                buf += chunk
+                while len(buf) >= 3:
+                    size, kind = w.HEADER.unpack_from(buf)
+                    if size < 3:
                         return
-                    quickack(conn)
-                    buf += chunk
-                    while len(buf) >= 3:
-                        size, kind = w.HEADER.unpack_from(buf)
-                        if size < 3:
-                            return
-                        if len(buf) < size:
-                            break
-                        body, buf = buf[3:size], buf[size:]
-                        reply = self._packet(cid, kind, body, inputs)
-                        if kind == w.SETUP_INPUTS and any("input_int_register_0" in r.names for r in inputs.values()):
-                            with self._inputs_lock:
-                                self._watched.add(conn)
-                        if kind == w.SETUP_OUTPUTS and reply is not None:
-                            output, period = reply[1], reply[2]
-                            reply, sent_snap = reply[0], None
-                        elif kind == w.START:
-                            started = True
-                            next_send = time.monotonic()
-                        elif kind == w.PAUSE:
-                            started = False
-                        if reply:
-                            conn.sendall(reply)
+                    if len(buf) < size:
+                        break
+                    body, buf = buf[3:size], buf[size:]
+                    reply = self._packet(cid, kind, body, inputs)
+                    if kind == w.SETUP_INPUTS and any("input_int_register_0" in r.names for r in inputs.values()):
+                        with self._inputs_lock:
+                            self._watched.add(conn)
+                    if kind == w.SETUP_OUTPUTS and reply is not None:
+                        output, period = reply[1], reply[2]
+                        reply, sent_snap = reply[0], None
+                    elif kind == w.START:
+                        started = True
+                        next_send = time.monotonic()
+                    elif kind == w.PAUSE:
+                        started = False
+                    if reply:
+                        conn.sendall(reply)
                 if started and output is not None and output.valid and time.monotonic() >= next_send:
                     snap = self.snapshot()
                     if snap is not sent_snap:     # packed once per snapshot (the control tick's)
-                        sent_snap, data = snap, self._data(output, snap)
+                        sent_snap, data = snap, w.packet(w.DATA_PACKAGE, output.pack(snap))
                     conn.sendall(data)
                     next_send += period
                     if next_send < time.monotonic() - period:
                         next_send = time.monotonic() + period
-        except _Gone:
-            return
         finally:
             with self._inputs_lock:
                 self._watched.discard(conn)
@@ -327,9 +330,6 @@ class RTDEServer:
         log.debug("RTDE packet type %d ignored", kind)
         return None
 
-    def _data(self, recipe: w.Recipe, snap: dict) -> bytes:
-        return w.packet(w.DATA_PACKAGE, recipe.pack(snap))
-
 
 class DashboardServer:
     """The dashboard's line protocol: a greeting, then one reply line per command."""
@@ -343,19 +343,7 @@ class DashboardServer:
         gen = self.links.generation
         conn.sendall((self.GREETING + "\n").encode())
         buf = b""
-        while not self.stop.is_set():
-            if self.links.generation != gen:
-                return
-            if self.links.silent():
-                time.sleep(0.01)
-                continue
-            r, _, _ = select.select([conn], [], [], 0.1)
-            if not r:
-                continue
-            chunk = conn.recv(4096)
-            if not chunk:
-                return
-            quickack(conn)
+        for chunk in chunks(conn, self.links, self.stop, gen, lambda: 0.1, 4096):
             buf += chunk
             while b"\n" in buf:
                 line, buf = buf.split(b"\n", 1)
@@ -369,59 +357,32 @@ class DashboardServer:
         c = self.ctrl
         low = cmd.lower()
         major, minor, bugfix, build = c.version
+        version = f"{major}.{minor}.{bugfix}.{build or 12345}"
+        safety = lambda: SAFETY_NAMES.get(c.safety_mode, c.safety_mode)  # noqa: E731
+        replies: dict[str, Callable[[], str]] = {
+            "polyscopeversion": lambda: f"URSoftware {version} (emulated)", "version": lambda: version,
+            "get serial number": lambda: c.serial, "get robot model": lambda: "UR5",
+            "is in remote control": lambda: "true" if self.remote else "false",
+            "robotmode": lambda: f"Robotmode: {ROBOT_MODE_NAMES.get(c.robot_mode, c.robot_mode)}",
+            "safetymode": lambda: f"Safetymode: {safety()}", "safetystatus": lambda: f"Safetystatus: {safety()}",
+            "programstate": lambda: f"{'PLAYING' if c.program_running else 'STOPPED'} {c.last_program}",
+            "running": lambda: f"Program running: {'true' if c.program_running else 'false'}",
+            "get loaded program": lambda: "No program loaded",
+            "stop": lambda: c.stop_program("dashboard stop") or "Stopped",
+            "pause": lambda: "Pausing program", "play": lambda: "Failed to execute: play",
+            "unlock protective stop": c.unlock_protective_stop, "power on": c.power_on, "power off": c.power_off,
+            "brake release": c.brake_release, "close safety popup": lambda: "closing safety popup",
+            "close popup": lambda: "closing popup", "restart safety": lambda: c.release_estop() and "Restarting safety",
+            "quit": lambda: "Disconnected", "shutdown": lambda: "Shutting down", "clear operational mode": lambda: "Done",
+        }
         with c.lock:
-            if low == "polyscopeversion":
-                return f"URSoftware {major}.{minor}.{bugfix}.{build or 12345} (emulated)"
-            if low == "version":
-                return f"{major}.{minor}.{bugfix}.{build or 12345}"
-            if low == "get serial number":
-                return c.serial
-            if low == "get robot model":
-                return "UR5"
-            if low == "is in remote control":
-                return "true" if self.remote else "false"
-            if low == "robotmode":
-                return f"Robotmode: {ROBOT_MODE_NAMES.get(c.robot_mode, c.robot_mode)}"
-            if low == "safetymode":
-                return f"Safetymode: {SAFETY_NAMES.get(c.safety_mode, c.safety_mode)}"
-            if low == "safetystatus":
-                return f"Safetystatus: {SAFETY_NAMES.get(c.safety_mode, c.safety_mode)}"
-            if low == "programstate":
-                return f"{'PLAYING' if c.program_running else 'STOPPED'} {c.last_program}"
-            if low == "running":
-                return f"Program running: {'true' if c.program_running else 'false'}"
-            if low == "get loaded program":
-                return "No program loaded"
-            if low == "stop":
-                c.stop_program("dashboard stop")
-                return "Stopped"
-            if low == "pause":
-                return "Pausing program"
-            if low == "play":
-                return "Failed to execute: play"
+            if low in replies:
+                return replies[low]()
             if low.startswith("load "):
                 return f"File not found: {cmd[5:]}"
-            if low == "unlock protective stop":
-                return c.unlock_protective_stop()
-            if low == "power on":
-                return c.power_on()
-            if low == "power off":
-                return c.power_off()
-            if low == "brake release":
-                return c.brake_release()
-            if low == "close safety popup":
-                return "closing safety popup"
-            if low == "close popup":
-                return "closing popup"
             if low.startswith("popup "):
                 return "showing popup"
-            if low == "restart safety":
-                return c.release_estop() and "Restarting safety"
-            if low == "quit":
-                return "Disconnected"
-            if low == "shutdown":
-                return "Shutting down"
-            if low.startswith("setuserrole") or low.startswith("set operational mode") or low == "clear operational mode":
+            if low.startswith("setuserrole") or low.startswith("set operational mode"):
                 return "Done"
         return f"could not understand: '{cmd}'"
 
@@ -438,21 +399,9 @@ class ScriptServer:
         self.uploads = 0
 
     def handle(self, conn: socket.socket) -> None:
-        gen = self.links.generation
         buf = b""
-        while not self.stop.is_set():
-            if self.links.generation != gen:
-                return
-            if self.links.silent():
-                time.sleep(0.01)
-                continue
-            r, _, _ = select.select([conn], [], [], 0.05)
-            if r:
-                chunk = conn.recv(1 << 20)
-                if not chunk:
-                    return
-                quickack(conn)
-                buf += chunk
+        for chunk in chunks(conn, self.links, self.stop, self.links.generation, lambda: 0.05, 1 << 20):
+            buf += chunk
             while buf.strip():
                 text = buf = buf.lstrip()
                 if text.startswith(b"def "):
@@ -460,7 +409,7 @@ class ScriptServer:
                     if m is None:
                         break
                     prog, buf = text[:m.end()], text[m.end():]
-                elif not r and buf.endswith(b"\n"):
+                elif not chunk and buf.endswith(b"\n"):
                     prog, buf = buf, b""
                 else:
                     break
@@ -470,7 +419,3 @@ class ScriptServer:
                 log.info("script upload %d (%d bytes) from %s", self.uploads, len(prog), conn.getpeername())
                 with self.ctrl.lock:
                     self.ctrl.upload(prog.decode(errors="replace"), time.monotonic())
-
-
-def json_line(obj) -> bytes:
-    return (json.dumps(obj) + "\n").encode()
