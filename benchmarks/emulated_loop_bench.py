@@ -10,7 +10,9 @@ The emulator and the run each get a session of their own (``start_new_session``)
 stand for two machines, and where the kernel shares the CPU by session
 (``CONFIG_SCHED_AUTOGROUP``) one session would make the controller, the driver, its
 ur-rtde processes and the planner compete for one share (and ``nice`` does not act
-across sessions there).  The emulator still dies with this process (PR_SET_PDEATHSIG).
+across sessions there).  Every child (the emulator, the capture, the run) gets SIGTERM when
+this process dies, however it ends (``PR_SET_PDEATHSIG``): a run stops its arm and closes
+its session on SIGTERM.
 
     nice -n 10 python benchmarks/emulated_loop_bench.py --cases benchmarks/inputs/emulated/*.json \\
         --out docs/bench/emulated --timeout 900
@@ -26,6 +28,7 @@ import sys
 import time
 from pathlib import Path
 
+from remp_robot.bench.procs import die_with_parent
 from remp_robot.emulator.cell import ask
 
 CLI = [sys.executable, "-m", "remp_robot"]
@@ -44,7 +47,7 @@ def run_case(case: Path, out: Path, host: str, args: argparse.Namespace) -> dict
     log = open(d / "emulator.log", "wb")
     emu = subprocess.Popen(CLI + ["emulate", "serve", "--host", host, "--scene", str(case), "--config-out", str(cfg),
                                   "--rate", str(args.rate)], stdout=log, stderr=subprocess.STDOUT,
-                           start_new_session=True)
+                           start_new_session=True, preexec_fn=die_with_parent)
     row = {"case": case.stem, "rate_hz": args.rate}
     try:
         t_wait = time.monotonic() + 180
@@ -53,13 +56,15 @@ def run_case(case: Path, out: Path, host: str, args: argparse.Namespace) -> dict
         if not cfg.exists():
             raise RuntimeError(f"the emulator did not start: {(d / 'emulator.log').read_text()[-500:]}")
         subprocess.run(CLI + ["capture", "--backend", "sim", "--scene", str(case), "--state", "goal",
-                              "--out", str(d / "goal.png")], check=True, capture_output=True, timeout=300)
+                              "--out", str(d / "goal.png")], check=True, capture_output=True, timeout=300,
+                       preexec_fn=die_with_parent)
         c0, t0 = cpu_s(emu.pid), time.monotonic()
         cmd = CLI + ["run", "--backend", "ur", "--config", str(cfg), "--goal", str(d / "goal.png"), "--yes",
                      "--scene", str(case), "--record", str(d / "session"), "--json", "--seed", str(args.seed),
                      "--set", f"ur.watchdog_hz={args.watchdog_hz}", *args.run_args]
         try:
-            r = subprocess.run(cmd, capture_output=True, text=True, timeout=args.timeout, start_new_session=True)
+            r = subprocess.run(cmd, capture_output=True, text=True, timeout=args.timeout, start_new_session=True,
+                               preexec_fn=die_with_parent)
             row["exit"] = r.returncode
             res = json.loads(r.stdout) if r.stdout.strip().startswith("{") else {}
             (d / "run.stderr").write_text(r.stderr)
