@@ -26,6 +26,12 @@ def place_polygons(local: np.ndarray, poses: np.ndarray) -> np.ndarray:
     return shapely.polygons(place_vertices(local, np.atleast_2d(poses)))
 
 
+def valid_polygon(points) -> shapely.Polygon:
+    """The polygon of ``points`` ``(V, 2)``, repaired with ``buffer(0)`` when it is not valid."""
+    poly = shapely.Polygon(points)
+    return poly if poly.is_valid else poly.buffer(0)
+
+
 def iou(a, b) -> np.ndarray:
     """Intersection over union of two (arrays of) polygons, elementwise."""
     inter = shapely.area(shapely.intersection(a, b))

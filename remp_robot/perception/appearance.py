@@ -18,6 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 import shapely
 
+from remp_robot.geometry.footprint import place_vertices, valid_polygon
 from remp_robot.perception.ortho import OrthoGrid
 
 CAP = 40.0
@@ -33,13 +34,6 @@ class TopAppearance:
     lab: np.ndarray
     contrast: float
 
-    def _detrend(self, lab: np.ndarray) -> np.ndarray:
-        """``(..., K, 3)`` minus its least-squares fit ``a + b x + c y`` over the points."""
-        A = _design(self.points_local)
-        coef = np.linalg.lstsq(A, np.moveaxis(lab, -2, 0).reshape(len(A), -1), rcond=None)[0]
-        fit = (A @ coef).reshape((len(A),) + lab.shape[:-2] + lab.shape[-1:])
-        return lab - np.moveaxis(fit, 0, -2)
-
     def costs(self, poses: np.ndarray, lab_img: np.ndarray, grid: OrthoGrid, offset_px: tuple[int, int] = (0, 0)
               ) -> np.ndarray:
         """``(M,)``: mean capped Lab difference (mean-free) between these samples and
@@ -48,42 +42,43 @@ class TopAppearance:
         poses = np.atleast_2d(poses)
         if len(self.points_local) == 0:
             return np.zeros(len(poses))
-        b = self._detrend(sample_lab(lab_img, place_many(self.points_local, poses), grid, offset_px))  # (M, K, 3)
+        b = _detrend(self.points_local, sample_lab(lab_img, place_vertices(self.points_local, poses), grid,
+                                                   offset_px))  # (M, K, 3)
         d = np.minimum(np.linalg.norm(b - self.lab[None], axis=-1), CAP)
         return d.mean(axis=1)
 
 
-def _design(pts: np.ndarray) -> np.ndarray:
-    return np.column_stack([np.ones(len(pts)), pts[:, 0], pts[:, 1]])
+def _detrend(points: np.ndarray, lab: np.ndarray) -> np.ndarray:
+    """``(..., K, 3)`` minus its least-squares fit ``a + b x + c y`` over the ``(K, 2)`` points."""
+    A = np.column_stack([np.ones(len(points)), points[:, 0], points[:, 1]])
+    coef = np.linalg.lstsq(A, np.moveaxis(lab, -2, 0).reshape(len(A), -1), rcond=None)[0]
+    fit = (A @ coef).reshape((len(A),) + lab.shape[:-2] + lab.shape[-1:])
+    return lab - np.moveaxis(fit, 0, -2)
 
 
-def place_many(pts: np.ndarray, poses: np.ndarray) -> np.ndarray:
-    """``(K, 2)`` object-frame points placed at each of ``(M, 3)`` poses: ``(M, K, 2)``."""
-    c, s = np.cos(poses[:, 2])[:, None], np.sin(poses[:, 2])[:, None]
-    x = pts[None, :, 0] * c - pts[None, :, 1] * s + poses[:, 0:1]
-    y = pts[None, :, 0] * s + pts[None, :, 1] * c + poses[:, 1:2]
-    return np.stack([x, y], axis=-1)
+def bilinear(img: np.ndarray, uv: np.ndarray) -> np.ndarray:
+    """Sample ``img`` ``(H, W)`` or ``(H, W, C)`` at continuous ``(..., 2)`` ``(u, v)`` (clamped to the image)."""
+    h, w = img.shape[:2]
+    u = np.clip(uv[..., 0], 0.0, w - 1.001)
+    v = np.clip(uv[..., 1], 0.0, h - 1.001)
+    u0, v0 = np.floor(u).astype(np.intp), np.floor(v).astype(np.intp)
+    fu, fv = u - u0, v - v0
+    if img.ndim == 3:
+        fu, fv = fu[..., None], fv[..., None]
+    return ((img[v0, u0] * (1 - fu) + img[v0, u0 + 1] * fu) * (1 - fv)
+            + (img[v0 + 1, u0] * (1 - fu) + img[v0 + 1, u0 + 1] * fu) * fv)
 
 
 def sample_lab(lab_img: np.ndarray, xy: np.ndarray, grid: OrthoGrid, offset_px: tuple[int, int]) -> np.ndarray:
     """Bilinear samples ``(..., 3)`` of ``lab_img`` at workspace points ``(..., 2)``."""
-    uv = grid.to_image(xy) - np.asarray(offset_px, dtype=float)
-    h, w = lab_img.shape[:2]
-    u = np.clip(uv[..., 0], 0.0, w - 1.001)
-    v = np.clip(uv[..., 1], 0.0, h - 1.001)
-    u0, v0 = np.floor(u).astype(np.intp), np.floor(v).astype(np.intp)
-    fu, fv = (u - u0)[..., None], (v - v0)[..., None]
-    return ((lab_img[v0, u0] * (1 - fu) + lab_img[v0, u0 + 1] * fu) * (1 - fv)
-            + (lab_img[v0 + 1, u0] * (1 - fu) + lab_img[v0 + 1, u0 + 1] * fu) * fv)
+    return bilinear(lab_img, grid.to_image(xy) - np.asarray(offset_px, dtype=float))
 
 
 def inner_points(polygon_local: np.ndarray, spacing_m: float, inset_m: float, max_points: int = MAX_SAMPLES
                  ) -> np.ndarray:
     """A regular grid of points ``(K, 2)`` inside ``polygon_local`` shrunk by ``inset_m``
     (thinned evenly to at most ``max_points``)."""
-    P = shapely.Polygon(polygon_local)
-    if not P.is_valid:
-        P = P.buffer(0)
+    P = valid_polygon(polygon_local)
     inner = P.buffer(-inset_m)
     if inner.is_empty:
         inner = P
@@ -103,9 +98,7 @@ def sample_top(polygon_local: np.ndarray, pose: np.ndarray, lab_img: np.ndarray,
     pts = inner_points(np.asarray(polygon_local, float), res, 2.0 * res if inset_m is None else inset_m)
     if len(pts) == 0:
         return TopAppearance(pts, np.zeros((0, 3)), 0.0)
-    lab = sample_lab(lab_img, place_many(pts, np.asarray(pose, float)[None])[0], grid, offset_px)
-    app = TopAppearance(pts, np.zeros_like(lab), 0.0)
-    lab = app._detrend(lab)
+    lab = _detrend(pts, sample_lab(lab_img, place_vertices(pts, np.asarray(pose, float)), grid, offset_px))
     return TopAppearance(pts, lab, float(np.linalg.norm(lab, axis=1).mean()))
 
 

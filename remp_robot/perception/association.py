@@ -165,10 +165,10 @@ def lookalike(a: PerceivedObject, b: PerceivedObject, grid: OrthoGrid, cfg: Perc
     t, _ = pair_terms(a, b, grid, cfg, register=False)
     if max(t[:3]) > 0.5:
         return False
-    t, reg = pair_terms(a, b, grid, cfg, register=True, appearance=appearance_of(a, grid))
+    app = appearance_of(a, grid)
+    t, reg = pair_terms(a, b, grid, cfg, register=True, appearance=app)
     if max(t) > 0.5:
         return False
-    app = appearance_of(a, grid)
     if app is None or b.top_lab is None or app.contrast < APPEARANCE_MIN_CONTRAST:
         return True  # plain tops: nothing more to compare
     cost = float(app.costs(reg.pose[None], b.top_lab, grid, (b.bbox_px[0], b.bbox_px[1]))[0])

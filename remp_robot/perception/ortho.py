@@ -17,6 +17,8 @@ import numpy as np
 
 log = logging.getLogger(__name__)
 
+TABLE_BAND_M = 0.0015  # cells whose mean height is within this of z = 0 are the table
+
 
 @dataclass(frozen=True)
 class OrthoGrid:
@@ -70,6 +72,10 @@ class OrthoView:
     color: np.ndarray
     valid: np.ndarray
     count: np.ndarray
+
+    def table_cells(self) -> np.ndarray:
+        """``(rows, cols)`` bool: the cells seen at table height (within :data:`TABLE_BAND_M`)."""
+        return self.valid & (np.abs(np.nan_to_num(self.mean_height, nan=1.0)) < TABLE_BAND_M)
 
 
 def make_ortho(points: np.ndarray, colors: np.ndarray, grid: OrthoGrid, top_band_m: float = 0.003) -> OrthoView:

@@ -10,8 +10,6 @@ import logging
 import time
 from dataclasses import dataclass
 
-
-
 from remp_robot.config import Config, PerceptionConfig
 from remp_robot.model.frame import Frame
 from remp_robot.model.scene import Workspace
@@ -41,10 +39,6 @@ class PerceivedScene:
                 "timings_s": {k: round(v, 4) for k, v in self.timings_s.items()}}
 
 
-def _pcfg(cfg: Config | PerceptionConfig) -> PerceptionConfig:
-    return cfg.perception if isinstance(cfg, Config) else cfg
-
-
 def perceive(frame: Frame, workspace: Workspace | tuple[float, float], cfg: Config | PerceptionConfig,
              segmenter: Segmenter | None = None) -> PerceivedScene:
     """The objects in ``frame`` over a ``workspace`` (or ``(width, depth)`` metres).
@@ -53,7 +47,7 @@ def perceive(frame: Frame, workspace: Workspace | tuple[float, float], cfg: Conf
     default: ``make_segmenter(cfg.segmenter)``.  Raises :class:`BadFrameError` (an
     InputError) for a frame without pose, depth or table.
     """
-    pc = _pcfg(cfg)
+    pc = cfg.perception if isinstance(cfg, Config) else cfg
     w, d = (workspace.width, workspace.depth) if isinstance(workspace, Workspace) else workspace
     if segmenter is None:
         segmenter = make_segmenter(pc.segmenter, pc)
@@ -81,6 +75,3 @@ def perceive(frame: Frame, workspace: Workspace | tuple[float, float], cfg: Conf
     log.info("perceived %d objects in %.3f s (%s)", len(objs), times["total"],
              ", ".join(f"{k} {v:.3f}" for k, v in times.items() if k != "total"))
     return PerceivedScene(tuple(objs), view, seg, table, times)
-
-
-

@@ -64,13 +64,6 @@ class PerceivedObject:
                 "height_m": round(float(self.height_m), 5), "color": self.color,
                 "area_m2": round(float(self.area_m2), 7)}
 
-    def full_mask(self, grid: OrthoGrid) -> np.ndarray:
-        """The mask on the whole grid, ``(rows, cols)`` bool."""
-        out = np.zeros(grid.shape, dtype=bool)
-        c0, r0, c1, r1 = self.bbox_px
-        out[r0:r1, c0:c1] = self.mask
-        return out
-
 
 def signed_area(poly: np.ndarray) -> float:
     """Shoelace area of ``(V, 2)``; positive when counter-clockwise."""
@@ -153,14 +146,12 @@ def hex_color(rgb: np.ndarray) -> str:
 
 
 TABLE_GREY = 150.0
-TABLE_BAND_M = 0.0015
 
 
 def table_gain(view: OrthoView, labels: np.ndarray | None = None) -> np.ndarray:
     """``(3,)`` per-channel gains that make the table's median colour a neutral grey
     (:data:`TABLE_GREY`): cells at table height outside every label.  Ones when too few."""
-    h = np.nan_to_num(view.mean_height, nan=1.0)
-    tab = view.valid & (np.abs(h) < TABLE_BAND_M)
+    tab = view.table_cells()
     if labels is not None:
         tab &= labels == 0
     if tab.sum() < 50:

@@ -29,11 +29,11 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
-import shapely
 from shapely import affinity
 
+from remp_robot.geometry.footprint import place_vertices, valid_polygon
 from remp_robot.model.pose import wrap_angle
-from remp_robot.perception.appearance import TopAppearance
+from remp_robot.perception.appearance import TopAppearance, bilinear
 from remp_robot.perception.ortho import OrthoGrid
 from remp_robot.perception.polygons import PerceivedObject, area_centroid, ccw, mask_polygon
 
@@ -68,9 +68,7 @@ class Registration:
 def rotational_symmetry(poly: np.ndarray, tol: float = 0.01, max_order: int = 12) -> int:
     """Largest ``n <= max_order`` such that rotating ``poly`` ``(V, 2)`` by ``2 pi / n``
     about its centroid changes at most ``tol`` of its area (symmetric difference)."""
-    P = shapely.Polygon(poly)
-    if not P.is_valid:
-        P = P.buffer(0)
+    P = valid_polygon(poly)
     c = area_centroid(np.asarray(poly, dtype=float))
     a = P.area
     for n in range(max_order, 1, -1):
@@ -100,18 +98,11 @@ def signed_distance(mask: np.ndarray) -> np.ndarray:
     return np.where(m > 0, 1.0 - d_in, d_out).astype(np.float32)
 
 
-def bilinear(img: np.ndarray, uv: np.ndarray) -> np.ndarray:
-    """Sample ``img`` ``(H, W)`` at continuous ``(..., 2)`` ``(u, v)`` (clamped to the image)."""
-    h, w = img.shape
-    u = np.clip(uv[..., 0], 0.0, w - 1.001)
-    v = np.clip(uv[..., 1], 0.0, h - 1.001)
-    u0, v0 = np.floor(u).astype(np.intp), np.floor(v).astype(np.intp)
-    fu, fv = u - u0, v - v0
-    i00 = img[v0, u0]
-    i01 = img[v0, u0 + 1]
-    i10 = img[v0 + 1, u0]
-    i11 = img[v0 + 1, u0 + 1]
-    return (i00 * (1 - fu) + i01 * fu) * (1 - fv) + (i10 * (1 - fu) + i11 * fu) * fv
+def frame_pose(C: np.ndarray, th: float, c_local: np.ndarray) -> np.ndarray:
+    """``[x, y, th]`` of the frame that puts the object-frame point ``c_local`` at ``C``, turned by ``th``."""
+    R = np.array([[np.cos(th), -np.sin(th)], [np.sin(th), np.cos(th)]])
+    t = C - R @ c_local
+    return np.array([t[0], t[1], th])
 
 
 class _Scorer:
@@ -126,10 +117,7 @@ class _Scorer:
         self.cap = np.inf if truncate_px is None else float(truncate_px)
 
     def __call__(self, C: np.ndarray, th: np.ndarray) -> np.ndarray:
-        c, s = np.cos(th)[:, None], np.sin(th)[:, None]
-        x = self.s[None, :, 0] * c - self.s[None, :, 1] * s + C[:, 0:1]
-        y = self.s[None, :, 0] * s + self.s[None, :, 1] * c + C[:, 1:2]
-        uv = np.stack([x, y], axis=-1) / self.res - 0.5 - self.origin
+        uv = place_vertices(self.s, np.column_stack([C, th])) / self.res - 0.5 - self.origin
         return np.minimum(np.abs(bilinear(self.sdf, uv)), self.cap).mean(axis=1)
 
 
@@ -200,22 +188,13 @@ def register_mask(known_local: np.ndarray, mask: np.ndarray, grid: OrthoGrid, of
     cand = cand[np.argsort(sc[cand])][:top_k]
     refined = [_refine(score, C0.copy(), float(ths[k]), res, step_rad, 0.01 * res, 1e-4) for k in cand]
     for st in starts:  # from a given pose of the known frame: its centroid and turn
-        R0 = np.array([[np.cos(st[2]), -np.sin(st[2])], [np.sin(st[2]), np.cos(st[2])]])
-        refined.append(_refine(score, np.asarray(st[:2], float) + R0 @ c_t, float(st[2]), res, step_rad,
-                               0.01 * res, 1e-4))
+        refined.append(_refine(score, place_vertices(c_t[None], st)[0], float(st[2]), res, step_rad, 0.01 * res, 1e-4))
     best = min(refined, key=lambda r: r[2])
     settled, app_cost = "shape", float("nan")
-
-    def pose_of(r) -> np.ndarray:
-        C, th, _ = r
-        R = np.array([[np.cos(th), -np.sin(th)], [np.sin(th), np.cos(th)]])
-        t = C - R @ c_t
-        return np.array([t[0], t[1], th])
-
     close = [r for r in refined if r[2] <= best[2] + flip_tie_px]
     rivals = [r for r in close if _angle_gap(r[1], best[1], period) > 0.2]
     if rivals and use_app:
-        costs = appearance.costs(np.array([pose_of(r) for r in close]), target_lab, grid, offset_px)
+        costs = appearance.costs(np.array([frame_pose(C, th, c_t) for C, th, _ in close]), target_lab, grid, offset_px)
         k = int(np.argmin(costs))
         others = [costs[j] for j, r in enumerate(close) if _angle_gap(r[1], close[k][1], period) > 0.2]
         if others and min(others) - costs[k] > APPEARANCE_MARGIN:
@@ -233,26 +212,17 @@ def register_mask(known_local: np.ndarray, mask: np.ndarray, grid: OrthoGrid, of
     if n_sym > 1 and settled != "appearance":
         period = TWO_PI / n_sym
         th = ref + float((th - ref + period / 2) % period - period / 2)
-    th = float(wrap_angle(th))
-    R = np.array([[np.cos(th), -np.sin(th)], [np.sin(th), np.cos(th)]])
-    t = C - R @ c_t
-    pose = np.array([t[0], t[1], th])
+    pose = frame_pose(C, float(wrap_angle(th)), c_t)
     iou = _outline_iou(poly, pose, m, origin, grid)
     return Registration(pose, float(s) * res, iou, n_sym, settled, app_cost)
 
 
 def _outline_iou(poly: np.ndarray, pose: np.ndarray, m: np.ndarray, origin: np.ndarray, grid: OrthoGrid) -> float:
     """IoU of the placed polygon with the mask's outline (through its boundary cells' centres)."""
-    c, s = np.cos(pose[2]), np.sin(pose[2])
-    placed = shapely.Polygon(poly @ np.array([[c, s], [-s, c]]) + pose[:2])
     outline = mask_polygon(m, grid, 0.0, (int(origin[0]), int(origin[1])))
     if outline is None:
         return 0.0
-    seen = shapely.Polygon(outline)
-    if not seen.is_valid:
-        seen = seen.buffer(0)
-    if not placed.is_valid:
-        placed = placed.buffer(0)
+    placed, seen = valid_polygon(place_vertices(poly, pose)), valid_polygon(outline)
     union = placed.union(seen).area
     return float(placed.intersection(seen).area / union) if union > 0 else 0.0
 

@@ -34,9 +34,6 @@ from remp_robot.perception.segment import Segmentation, register_segmenter, rela
 
 log = logging.getLogger(__name__)
 
-TABLE_BAND_M = 0.0015  # cells within this of z = 0 are the table for its colour model
-
-
 def lab_image(rgb: np.ndarray) -> np.ndarray:
     """``(H, W, 3)`` uint8 RGB to float32 CIE Lab (L in 0..100)."""
     return cv2.cvtColor(rgb.astype(np.float32) / 255.0, cv2.COLOR_RGB2LAB)
@@ -54,8 +51,7 @@ class TableColour:
 
 
 def table_colour(view: OrthoView, lab: np.ndarray) -> TableColour:
-    h = view.mean_height
-    tab = view.valid & np.isfinite(h) & (np.abs(np.nan_to_num(h, nan=1.0)) < TABLE_BAND_M)
+    tab = view.table_cells()
     if tab.sum() < 50:
         return TableColour(np.array([50.0, 0.0, 0.0]), 1e9)  # no table in view: colour never decides
     px = lab[tab]
@@ -91,15 +87,7 @@ def foreground(view: OrthoView, cfg: PerceptionConfig, lab: np.ndarray | None = 
 def cut_cells(view: OrthoView, fg: np.ndarray, cfg: PerceptionConfig) -> np.ndarray:
     """Foreground cells on a height step between 4-neighbours or on a steep slope."""
     h = smooth_height(view)
-    cut = np.zeros_like(fg)
-    for axis in (0, 1):
-        a = [slice(None)] * 2
-        b = [slice(None)] * 2
-        a[axis], b[axis] = slice(1, None), slice(None, -1)
-        a, b = tuple(a), tuple(b)
-        step = fg[a] & fg[b] & (np.abs(h[a] - h[b]) > cfg.height_edge_threshold_m)
-        cut[a] |= step
-        cut[b] |= step
+    cut = neighbour_steps(h, fg, cfg.height_edge_threshold_m)
     res = view.grid.resolution_m
     gx = cv2.Sobel(h, cv2.CV_32F, 1, 0, ksize=3) / (8.0 * res)
     gy = cv2.Sobel(h, cv2.CV_32F, 0, 1, ksize=3) / (8.0 * res)
@@ -123,17 +111,16 @@ def grow(labels: np.ndarray, allowed: np.ndarray, max_iter: int = 20) -> np.ndar
     return labels
 
 
-def colour_edges(lab: np.ndarray, mask: np.ndarray, threshold: float) -> np.ndarray:
-    """Cells of ``mask`` on a CIE Lab step larger than ``threshold`` to a 4-neighbour in it."""
+def neighbour_steps(values: np.ndarray, mask: np.ndarray, threshold: float) -> np.ndarray:
+    """Cells of ``mask`` on a step larger than ``threshold`` to a 4-neighbour in it: the
+    difference of ``(H, W)`` values (heights), or the distance of ``(H, W, C)`` ones (CIE Lab)."""
     edge = np.zeros_like(mask)
-    for axis in (0, 1):
-        a = [slice(None)] * 2
-        b = [slice(None)] * 2
-        a[axis], b[axis] = slice(1, None), slice(None, -1)
-        a, b = tuple(a), tuple(b)
-        cut = mask[a] & mask[b] & (np.linalg.norm(lab[a] - lab[b], axis=-1) > threshold)
-        edge[a] |= cut
-        edge[b] |= cut
+    after, before, every = slice(1, None), slice(None, -1), slice(None)
+    for a, b in (((after,), (before,)), ((every, after), (every, before))):  # rows, then columns
+        d = values[a] - values[b]
+        step = mask[a] & mask[b] & ((np.abs(d) if d.ndim == 2 else np.linalg.norm(d, axis=-1)) > threshold)
+        edge[a] |= step
+        edge[b] |= step
     return edge
 
 
@@ -154,7 +141,7 @@ def _uniform(lab_px: np.ndarray, cfg: PerceptionConfig) -> bool:
 def colour_split(patch: np.ndarray, lab: np.ndarray, cfg: PerceptionConfig, min_px: int) -> list[np.ndarray]:
     """``patch`` (bool, a crop) as one mask, or as the masks of the objects it holds when
     its colour edges separate it into parts that look like objects (module docstring, 5)."""
-    edge = colour_edges(lab, patch, cfg.color_edge_threshold)
+    edge = neighbour_steps(lab, patch, cfg.color_edge_threshold)
     if not edge.any():
         return [patch]
     n, cc = cv2.connectedComponents((patch & ~edge).astype(np.uint8), connectivity=4)
@@ -205,6 +192,7 @@ def depth_labels(view: OrthoView, cfg: PerceptionConfig) -> Segmentation:
                                           "table_spread": round(table.spread, 2)})
 
 
+@register_segmenter("depth")
 class DepthSegmenter:
     """Planar patches + colour against the table; needs no weights."""
 
@@ -215,8 +203,3 @@ class DepthSegmenter:
 
     def segment(self, view: OrthoView) -> Segmentation:
         return depth_labels(view, self.cfg)
-
-
-@register_segmenter("depth")
-def _make(cfg: PerceptionConfig) -> DepthSegmenter:
-    return DepthSegmenter(cfg)

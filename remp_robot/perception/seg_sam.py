@@ -40,6 +40,7 @@ def _import_sam():
     return torch, SamPredictor, sam_model_registry
 
 
+@register_segmenter("sam")
 class SamSegmenter:
     """SAM refinement of the depth clusters (see the module docstring)."""
 
@@ -84,8 +85,3 @@ class SamSegmenter:
         res = view.grid.resolution_m
         labels, n = relabel(out, max(1, int(round(self.cfg.min_object_area_m2 / res**2))))
         return Segmentation(labels, n, "sam", {"kept_clusters": kept, "clusters": base.n})
-
-
-@register_segmenter("sam")
-def _make(cfg: PerceptionConfig) -> SamSegmenter:
-    return SamSegmenter(cfg)

@@ -27,12 +27,13 @@ import numpy as np
 import shapely
 
 from remp_robot.config import PerceptionConfig
+from remp_robot.geometry.footprint import place_vertices, valid_polygon
 from remp_robot.perception.appearance import appearance_of
 from remp_robot.perception.errors import MissingObjectError
 from remp_robot.perception.ortho import OrthoView
 from remp_robot.perception.polygons import (PerceivedObject, area_centroid, balanced_lab, objects_from_labels,
                                             table_gain)
-from remp_robot.perception.registration import Registration, register_mask
+from remp_robot.perception.registration import Registration, frame_pose, register_mask
 from remp_robot.perception.seg_depth import depth_labels, foreground
 
 log = logging.getLogger(__name__)
@@ -83,15 +84,10 @@ class Track:
         return np.array([f.registration.pose for f in self.found], dtype=float)
 
 
-def _placed(poly: np.ndarray, pose: np.ndarray) -> np.ndarray:
-    c, s = np.cos(pose[2]), np.sin(pose[2])
-    return poly @ np.array([[c, s], [-s, c]]) + pose[:2]
-
-
 def footprint_cells(view: OrthoView, poly_local: np.ndarray, pose: np.ndarray) -> np.ndarray:
     """``(rows, cols)`` bool: the grid cells whose centres the placed footprint covers."""
     g = view.grid
-    poly = _placed(np.asarray(poly_local, float), np.asarray(pose, float))
+    poly = place_vertices(poly_local, pose)
     out = np.zeros(g.shape, bool)
     uv = g.to_image(poly)
     c0, r0 = np.maximum(np.floor(uv.min(axis=0)).astype(int), 0)
@@ -100,8 +96,7 @@ def footprint_cells(view: OrthoView, poly_local: np.ndarray, pose: np.ndarray) -
         return out
     cu, rv = np.meshgrid(np.arange(c0, c1), np.arange(r0, r1))
     xy = g.to_workspace(np.stack([cu.ravel(), rv.ravel()], axis=1))
-    P = shapely.Polygon(poly)
-    out[r0:r1, c0:c1] = shapely.contains_xy(P if P.is_valid else P.buffer(0), xy[:, 0], xy[:, 1]).reshape(cu.shape)
+    out[r0:r1, c0:c1] = shapely.contains_xy(valid_polygon(poly), xy[:, 0], xy[:, 1]).reshape(cu.shape)
     return out
 
 
@@ -113,7 +108,7 @@ def _at_height(view: OrthoView, fg: np.ndarray, height_m: float) -> np.ndarray:
 
 
 def _window(view: OrthoView, poly_local: np.ndarray, pose: np.ndarray, margin_m: float) -> tuple[slice, slice]:
-    uv = view.grid.to_image(_placed(np.asarray(poly_local, float), np.asarray(pose, float)))
+    uv = view.grid.to_image(place_vertices(poly_local, pose))
     m = margin_m / view.grid.resolution_m
     c0, r0 = np.floor(uv.min(axis=0) - m).astype(int)
     c1, r1 = np.ceil(uv.max(axis=0) + m).astype(int) + 1
@@ -158,20 +153,23 @@ def track(known: Sequence[PerceivedObject], view: OrthoView, expected: np.ndarra
     lab = balanced_lab(view.color, gain)
     fg = foreground(view, cfg)
     found: list[Found | None] = [track_one(o, view, lab, fg, expected[i], cfg) for i, o in enumerate(known)]
-    covered = np.zeros(view.grid.shape, bool)
-    for i, f in enumerate(found):
-        if f is not None:
-            covered |= footprint_cells(view, known[i].polygon_local, f.registration.pose)
+    covered = _covered(view, known, found)
     if any(f is None for f in found):
         found = _search(known, found, view, lab, fg, covered, cfg)
-        covered = np.zeros(view.grid.shape, bool)
-        for i, f in enumerate(found):
-            if f is not None:
-                covered |= footprint_cells(view, known[i].polygon_local, f.registration.pose)
+        covered = _covered(view, known, found)
     extras = _extras(view, fg, covered, cfg)
     if extras:
         log.debug("track: %d extra regions", len(extras))
     return Track(tuple(found), tuple(extras))
+
+
+def _covered(view: OrthoView, known: Sequence[PerceivedObject], found: Sequence[Found | None]) -> np.ndarray:
+    """The cells of the found objects' placed footprints."""
+    covered = np.zeros(view.grid.shape, bool)
+    for o, f in zip(known, found):
+        if f is not None:
+            covered |= footprint_cells(view, o.polygon_local, f.registration.pose)
+    return covered
 
 
 def _search(known: Sequence[PerceivedObject], found: list[Found | None], view: OrthoView, lab: np.ndarray,
@@ -195,7 +193,9 @@ def _search(known: Sequence[PerceivedObject], found: list[Found | None], view: O
                 continue
             if abs(s.area_m2 - o.area_m2) > 0.3 * o.area_m2:
                 continue
-            f2 = track_one(o, view, lab, free_fg, _guess(o, s), cfg)
+            # from the pose of the known frame that puts the known outline's centroid on the segment's
+            guess = frame_pose(area_centroid(s.polygon), float(s.pose[2]), area_centroid(o.polygon_local))
+            f2 = track_one(o, view, lab, free_fg, guess, cfg)
             if f2 is not None and (best is None or f2.registration.error_m < best.registration.error_m):
                 best = Found(f2.registration, f2.cover, "searched")
         if best is not None:
@@ -222,15 +222,6 @@ def unexplained_parts(labels: np.ndarray, n: int, covered: np.ndarray, min_px: f
                 m += 1
                 out[cc == c] = m
     return out, m
-
-
-def _guess(known: PerceivedObject, seg: PerceivedObject) -> np.ndarray:
-    """A pose of the known frame that puts the known outline's centroid on the segment's."""
-    c = area_centroid(known.polygon_local)
-    th = float(seg.pose[2])
-    R = np.array([[np.cos(th), -np.sin(th)], [np.sin(th), np.cos(th)]])
-    t = area_centroid(seg.polygon) - R @ c
-    return np.array([t[0], t[1], th])
 
 
 def _extras(view: OrthoView, fg: np.ndarray, covered: np.ndarray, cfg: PerceptionConfig) -> list[Extra]:
