@@ -13,7 +13,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 from rich import box
 from rich.table import Table
 
-from remp_robot.cli.common import EXIT_FAILED, check_planners, fail_input, finish, guard, stderr
+from remp_robot.cli.common import EXIT_FAILED, check_planners, fail_input, finish, stderr
 from remp_robot.cli.main import app
 from remp_robot.cli.options import ConfigFile, Json, Overrides, Verbose, setup
 from remp_robot.errors import InputError
@@ -25,7 +25,6 @@ _SHORT = {"robot time": "robot t", "completion": "done", "plan time": "plan t", 
 
 
 @app.command("bench")
-@guard
 def bench(
     cases: list[Path] = typer.Argument(..., metavar="CASES...", help="remp-scene/1 files or folders of them"),
     planners: list[str] = typer.Option(..., "--planner", metavar="P", help="planner name; repeat for several"),
@@ -111,10 +110,9 @@ def bench(
     summaries = summarize(rows)
     invalid = [r for r in rows if r.status == Status.INVALID.value]
     crashed = [r for r in rows if r.status == Status.CRASHED.value]
-    for r in invalid:
-        stderr.print(f"[bold red]INVALID PLAN[/] {r.planner} on {r.case} (seed {r.seed}): {r.error}")
-    for r in crashed:
-        stderr.print(f"[bold red]CRASHED[/] {r.planner} on {r.case} (seed {r.seed}): {r.error}")
+    for r in invalid + crashed:
+        what = "INVALID PLAN" if r.status == Status.INVALID.value else "CRASHED"
+        stderr.print(f"[bold red]{what}[/] {r.planner} on {r.case} (seed {r.seed}): {r.error}")
 
     keys = ("completion", "actions_mean", "actions_over_bound", "plan_time_mean_s", "plan_time_median_s",
             "robot_time_mean_s", "runs", "solved", "unsolved", "timeout", "crashed", "invalid")

@@ -17,13 +17,13 @@ from typing import Annotated, List, NoReturn, Optional
 import numpy as np
 import typer
 
-from remp_robot.cli.common import fail_input, finish, guard, stderr
+from remp_robot.cli.common import Typer, fail_input, finish, stderr
 from remp_robot.cli.main import app
 from remp_robot.cli.options import (Backend, BackendOpt, ConfigFile, FromDir, Json, Overrides, RobotIp, SaveDir,
                                     Seed, Verbose, Yes, setup)
 from remp_robot.config import Config
 
-calibrate_app = typer.Typer(name="calibrate", help="Hand-eye and table calibration of the cell.",
+calibrate_app = Typer(name="calibrate", help="Hand-eye and table calibration of the cell.",
                             no_args_is_help=True)
 app.add_typer(calibrate_app, name="calibrate")
 
@@ -119,7 +119,6 @@ def _emit(run, as_json: bool) -> NoReturn:
 
 
 @calibrate_app.command("hand-eye")
-@guard
 def hand_eye_cmd(
     backend: BackendOpt = Backend.sim,
     n_poses: int = typer.Option(12, "--poses", min=3, help="robot poses to visit"),
@@ -163,7 +162,6 @@ def hand_eye_cmd(
 
 
 @calibrate_app.command("table")
-@guard
 def table_cmd(
     backend: BackendOpt = Backend.sim,
     points: List[str] = typer.Option([], "--point", metavar="X,Y,Z",
@@ -226,7 +224,6 @@ def table_cmd(
 
 
 @calibrate_app.command("board")
-@guard
 def board_cmd(
     out: Path = typer.Option(..., "--out", help="PNG to write"),
     px_per_square: int = typer.Option(200, "--px-per-square", min=16),

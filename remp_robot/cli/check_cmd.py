@@ -6,7 +6,7 @@ from typing import Optional
 
 import typer
 
-from remp_robot.cli.common import finish, guard
+from remp_robot.cli.common import finish
 from remp_robot.cli.main import app
 from remp_robot.cli.options import Json
 from remp_robot.errors import PlanFormatError, SceneFormatError
@@ -16,14 +16,13 @@ from remp_robot.model.io import plan_from_dict, read_json, scene_from_dict
 
 
 @app.command("check")
-@guard
 def check(
     scene_path: Path = typer.Argument(..., metavar="SCENE", help="remp-scene/1 file"),
     plan_path: Optional[Path] = typer.Argument(None, metavar="PLAN", help="remp-plan/1 file"),
     as_json: Json = False,
 ):
     """Validate a case, and a plan against it (the rules of formats.md)."""
-    # A file that cannot be read as JSON is bad input (exit 2, by @guard); a document that
+    # A file that cannot be read as JSON is bad input (exit 2, by common.guard); a document that
     # breaks a rule of the format is the verdict this command exists for (valid: false, exit 1).
     doc = read_json(scene_path, SceneFormatError)
     try:

@@ -73,3 +73,11 @@ def guard(fn):
             fail_input(str(e))
 
     return wrapper
+
+
+class Typer(typer.Typer):
+    """A typer app whose every command is :func:`guard` ed."""
+
+    def command(self, *args, **kwargs):
+        register = super().command(*args, **kwargs)
+        return lambda fn: register(guard(fn))

@@ -5,16 +5,16 @@ import enum
 import signal
 import threading
 from pathlib import Path
-from typing import List, Optional
+from typing import Optional
 
 import typer
 
 from remp_robot.bench.procs import die_with_parent
-from remp_robot.cli.common import EXIT_OK, fail_input, finish, guard, setup_logging, stderr
+from remp_robot.cli.common import EXIT_OK, Typer, fail_input, finish, stderr
 from remp_robot.cli.main import app
-from remp_robot.cli.options import State
+from remp_robot.cli.options import ConfigFile, Json, Overrides, State, Verbose, setup
 
-emulate = typer.Typer(help="An emulated UR5e + VGC-10 + D455 cell on a loopback address (for the lab path).",
+emulate = Typer(help="An emulated UR5e + VGC-10 + D455 cell on a loopback address (for the lab path).",
                       no_args_is_help=True)
 app.add_typer(emulate, name="emulate")
 
@@ -31,7 +31,6 @@ class Fault(str, enum.Enum):
 
 
 @emulate.command("serve")
-@guard
 def serve(
     host: str = typer.Option(..., "--host", help="a loopback address other than 127.0.0.1, e.g. 127.0.0.5"),
     scene_path: Path = typer.Option(..., "--scene", help="the case that sets the emulated table"),
@@ -45,14 +44,12 @@ def serve(
     modbus_port: int = typer.Option(5020, "--modbus-port", min=1, max=65535),
     frames_port: int = typer.Option(50010, "--frames-port", min=1, max=65535),
     seed: int = typer.Option(0, "--seed"),
-    config: Optional[Path] = typer.Option(None, "--config"),
-    overrides: List[str] = typer.Option([], "--set"),
-    verbose: int = typer.Option(0, "--verbose", "-v", count=True),
+    config: ConfigFile = None,
+    overrides: Overrides = [],
+    verbose: Verbose = 0,
 ):
     """Serve the emulated cell until SIGINT or SIGTERM (or until the parent process dies)."""
     die_with_parent()  # no orphaned emulator
-    setup_logging(verbose)
-    from remp_robot.config import load_config
     from remp_robot.emulator.cell import EmulatedCell, EmulatorOptions, check_loopback, write_config
     from remp_robot.emulator.rtde_wire import parse_version
     from remp_robot.geometry.scene_rules import load_scene
@@ -64,7 +61,7 @@ def serve(
         ver = parse_version(version)
     except ValueError as e:
         fail_input(str(e))
-    cfg = load_config(config, overrides)
+    cfg = setup(verbose, config, overrides)
     scene = load_scene(scene_path)
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
@@ -85,13 +82,12 @@ def serve(
 
 
 @emulate.command("fault")
-@guard
 def fault(
     kind: Fault = typer.Argument(..., help="pstop, estop, release, drop, silent, vacuum-leak, camera-stop, restart"),
     host: str = typer.Option(..., "--host"),
     seconds: Optional[float] = typer.Option(None, "--seconds", min=0.0,
                                             help="drop/silent/restart/camera-stop: how long"),
-    as_json: bool = typer.Option(False, "--json"),
+    as_json: Json = False,
 ):
     """Inject a fault into a running emulator."""
     from remp_robot.emulator.cell import ask
@@ -101,10 +97,9 @@ def fault(
 
 
 @emulate.command("state")
-@guard
 def state_cmd(
     host: str = typer.Option(..., "--host"),
-    as_json: bool = typer.Option(False, "--json"),
+    as_json: Json = False,
 ):
     """The emulated world's truth: objects against the case's goal, safety and program state."""
     from remp_robot.emulator.cell import ask

@@ -8,7 +8,7 @@ from pathlib import Path
 import typer
 from rich.progress import Progress, TextColumn
 
-from remp_robot.cli.common import fail_input, finish, guard, setup_logging, stderr
+from remp_robot.cli.common import fail_input, finish, setup_logging, stderr
 from remp_robot.cli.main import app
 from remp_robot.cli.options import Json, Verbose
 from remp_robot.model.files import ensure_dir
@@ -32,7 +32,6 @@ def parse_range(text: str) -> range:
 
 
 @app.command("generate")
-@guard
 def generate(
     objects: str = typer.Option(..., "--objects", metavar="A..B", help="object counts, e.g. 4..8"),
     per_size: int = typer.Option(5, "--per-size", metavar="K", min=1, help="cases per object count"),

@@ -9,7 +9,7 @@ from typing import Annotated, Optional
 
 import typer
 
-from remp_robot.cli.common import EXIT_FAILED, check_planners, emit, fail_input, finish, guard, stderr
+from remp_robot.cli.common import EXIT_FAILED, check_planners, emit, fail_input, finish, stderr
 from remp_robot.cli.main import app
 from remp_robot.cli.options import (Backend, BackendOpt, Budget, ConfigFile, Json, Overrides, Planner, RobotIp,
                                     Scene, Seed, Segmenter, State, Verbose, Workers, Yes, setup)
@@ -47,7 +47,6 @@ def _sim_at(scene, cfg: Config, state: State):
 
 
 @app.command("capture")
-@guard
 def capture(
     backend: BackendOpt = Backend.sim,
     scene_path: Scene = None,
@@ -171,7 +170,6 @@ def _loop_cfg(verbose, config, overrides, planner=None, budget=None, segmenter=N
 
 
 @app.command("run")
-@guard
 def run(
     goal: Optional[Path] = typer.Option(None, "--goal", help="goal photo (from `capture`); not with --resume"),
     backend: BackendOpt = Backend.sim,
@@ -221,7 +219,6 @@ DEMO_CASE = "scene-demo.json"
 
 
 @app.command("demo")
-@guard
 def demo(
     planner: Planner = None,
     budget: Budget = None,

@@ -7,8 +7,9 @@ import sys
 import typer
 
 from remp_robot import __version__
+from remp_robot.cli.common import Typer
 
-app = typer.Typer(
+app = Typer(
     name="remp-robot",
     help="Tabletop rearrangement with pick-n-place and push: plan, check, benchmark.",
     no_args_is_help=True,

@@ -6,13 +6,12 @@ from typing import Optional, Tuple
 
 import typer
 
-from remp_robot.cli.common import fail_input, finish, guard
+from remp_robot.cli.common import fail_input, finish
 from remp_robot.cli.main import app
 from remp_robot.cli.options import ConfigFile, Json, Overrides, Segmenter, Verbose, setup
 
 
 @app.command("perceive")
-@guard
 def perceive_cmd(
     frame_dir: Path = typer.Argument(..., metavar="FRAME_DIR", help="remp-frame/1 folder"),
     segmenter: Segmenter = None,

@@ -6,7 +6,7 @@ from typing import Optional
 
 import typer
 
-from remp_robot.cli.common import check_planners, finish, guard
+from remp_robot.cli.common import check_planners, finish
 from remp_robot.cli.main import app
 from remp_robot.cli.options import Budget, ConfigFile, Json, Overrides, Seed, Verbose, Workers, setup
 from remp_robot.geometry.plan_check import check_plan
@@ -17,7 +17,6 @@ from remp_robot.planning.api import Mode, PlanOptions, plan_scene
 
 
 @app.command("plan")
-@guard
 def plan(
     scene_path: Path = typer.Argument(..., metavar="SCENE", help="remp-scene/1 case"),
     planner: str = typer.Option("hbfs", "--planner", "-p", help="hbfs or pmmr"),

@@ -12,13 +12,12 @@ from typing import List, Optional
 
 import typer
 
-from remp_robot.cli.common import finish, guard, setup_logging, stderr
+from remp_robot.cli.common import finish, setup_logging, stderr
 from remp_robot.cli.main import app
 from remp_robot.cli.options import Json, Session, Verbose
 
 
 @app.command("replay")
-@guard
 def replay(
     session: Session,
     config: Optional[Path] = typer.Option(None, "--config", help="YAML keys to change from the recorded config"),
@@ -58,7 +57,6 @@ def replay(
 
 
 @app.command("report")
-@guard
 def report(
     session: Session,
     out: Path = typer.Option(..., "--out", help="folder for index.html and its PNGs"),
@@ -76,7 +74,6 @@ def report(
 
 
 @app.command("sessions")
-@guard
 def sessions(
     root: Path = typer.Argument(Path("recordings"), metavar="[DIR]", help="where the recordings are"),
     as_json: Json = False,

@@ -7,7 +7,7 @@ from typing import Optional
 
 import typer
 
-from remp_robot.cli.common import check_planners, fail_input, finish, guard, stderr
+from remp_robot.cli.common import check_planners, fail_input, finish, stderr
 from remp_robot.cli.main import app
 from remp_robot.cli.options import Budget, ConfigFile, Json, Overrides, Planner, Seed, Verbose, Workers, setup
 from remp_robot.geometry.plan_check import check_plan
@@ -18,7 +18,6 @@ from remp_robot.planning.api import Mode, PlanOptions
 
 
 @app.command("sim")
-@guard
 def sim(
     scene_path: Path = typer.Argument(..., metavar="SCENE", help="remp-scene/1 case"),
     plan_path: Optional[Path] = typer.Option(None, "--plan", help="execute this remp-plan/1 file"),
