@@ -53,6 +53,10 @@ SAFETY_NORMAL, SAFETY_PROTECTIVE, SAFETY_ROBOT_ESTOP = 1, 3, 7
 RT_STOPPED, RT_PLAYING = 1, 2
 ROBOT_MODE_NAMES = {3: "POWER_OFF", 4: "POWER_ON", 5: "IDLE", 7: "RUNNING"}
 SAFETY_NAMES = {1: "NORMAL", 3: "PROTECTIVE_STOP", 7: "ROBOT_EMERGENCY_STOP"}
+# safety_status_bits per safety mode: normal; protective stopped, stopped due to safety; emergency stopped
+# (robot), emergency stopped, stopped due to safety
+_SAFETY_BITS = {SAFETY_NORMAL: 1, SAFETY_PROTECTIVE: (1 << 2) | (1 << 10),
+                SAFETY_ROBOT_ESTOP: (1 << 6) | (1 << 7) | (1 << 10)}
 
 CMD_MOVEJ, CMD_MOVEL, CMD_SET_PAYLOAD, CMD_SET_TCP, CMD_PSTOP = 1, 3, 17, 29, 31
 CMD_STOPL, CMD_STOPJ, CMD_WATCHDOG, CMD_MOVE_PATH, CMD_STOP_SCRIPT = 33, 34, 35, 45, 255
@@ -156,12 +160,10 @@ class Controller:
                     self._wd_last_update = now
             elif name.startswith("input_double_register_"):
                 r.in_double[int(name.rsplit("_", 1)[1])] = float(v)
-        if "tool_digital_output_mask" in values:
-            m, o = int(values["tool_digital_output_mask"]), int(values.get("tool_digital_output", 0))
-            self.tool_out = (self.tool_out & ~m) | (o & m)
-        if "standard_digital_output_mask" in values:
-            m, o = int(values["standard_digital_output_mask"]), int(values.get("standard_digital_output", 0))
-            self.std_out = (self.std_out & ~m) | (o & m)
+        for prefix, attr in (("tool", "tool_out"), ("standard", "std_out")):
+            if f"{prefix}_digital_output_mask" in values:
+                m, o = int(values[f"{prefix}_digital_output_mask"]), int(values.get(f"{prefix}_digital_output", 0))
+                setattr(self, attr, (getattr(self, attr) & ~m) | (o & m))
 
     # --- programs ------------------------------------------------------------------------
     def upload(self, text: str, now: float) -> None:
@@ -304,10 +306,9 @@ class Controller:
     def _process(self, prog: Program, cmd: int, now: float) -> bool:
         r = self.regs
         d = r.in_double
-        if cmd == CMD_MOVEJ:
-            self._start_move(prog, [Waypoint("j", tuple(d[0:6]), d[6], d[7])], r.in_int[1] == 1)
-        elif cmd == CMD_MOVEL:
-            self._start_move(prog, [Waypoint("l", tuple(d[0:6]), d[6], d[7])], r.in_int[1] == 1)
+        if cmd in (CMD_MOVEJ, CMD_MOVEL):
+            self._start_move(prog, [Waypoint("j" if cmd == CMD_MOVEJ else "l", tuple(d[0:6]), d[6], d[7])],
+                             r.in_int[1] == 1)
         elif cmd == CMD_MOVE_PATH:
             self._start_move(prog, prog.path, r.in_int[1] == 1, is_path=True)
         elif cmd in (CMD_STOPL, CMD_STOPJ):
@@ -404,23 +405,10 @@ class Controller:
 
     # --- outputs ------------------------------------------------------------------------
     def safety_status_bits(self) -> int:
-        sm = self.safety_mode
-        bits = 0
-        if sm == SAFETY_NORMAL:
-            bits |= 1
-        if sm == SAFETY_PROTECTIVE:
-            bits |= (1 << 2) | (1 << 10)
-        if sm == SAFETY_ROBOT_ESTOP:
-            bits |= (1 << 6) | (1 << 7) | (1 << 10)
-        return bits
+        return _SAFETY_BITS.get(self.safety_mode, 0)
 
     def robot_status_bits(self) -> int:
-        bits = 0
-        if self.robot_mode >= POWER_ON:
-            bits |= 1
-        if self.program_running:
-            bits |= 2
-        return bits
+        return (1 if self.robot_mode >= POWER_ON else 0) | (2 if self.program_running else 0)
 
     def snapshot(self, now: float) -> dict:
         """The output values that change (everything else reads as zeros); vectors as lists."""

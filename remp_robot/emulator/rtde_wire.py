@@ -125,10 +125,8 @@ class Recipe:
                 vals.append(0 if x is None else x)
             elif x is None:
                 vals.extend([0] * n)
-            elif len(x) == n:
-                vals.extend(x)
             else:
-                vals.extend(values_of_vector(n, x))
+                vals.extend(x if len(x) == n else list(x)[:n] + [0] * (n - len(x)))
         return bytes([self.rid]) + self.struct.pack(*vals)
 
     def reply_types(self, in_use: set[str] = frozenset()) -> str:
@@ -141,21 +139,6 @@ def packet(kind: int, payload: bytes = b"") -> bytes:
 
 def split_names(payload: bytes) -> tuple[str, ...]:
     return tuple(n.strip() for n in payload.decode("ascii", errors="replace").split(",") if n.strip())
-
-
-def values_of_vector(n: int, value) -> list:
-    vals = list(value)[:n]
-    return vals + [0] * (n - len(vals))
-
-
-def values_of(rtype: str, value) -> list:
-    """A value flattened for ``struct.pack`` (vectors to their components)."""
-    fmt = TYPE_FORMATS[rtype]
-    if fmt[0].isdigit():
-        n = int(fmt[:-1])
-        vals = list(value)[:n]
-        return vals + [0] * (n - len(vals))
-    return [value]
 
 
 def unpack_inputs(recipe: Recipe, body: bytes) -> dict[str, object]:
