@@ -25,13 +25,10 @@ import pybullet as p
 
 from remp_robot.backends.sim.trajectory import CartesianPath, joint_profile
 from remp_robot.backends.sim.ur5e import JOINT_SPEED_RAD_S
-from remp_robot.backends.sim.world import SimWorld
+from remp_robot.backends.sim.world import IK_TOLERANCE_M, IK_TOLERANCE_RAD, SimWorld
 from remp_robot.model.transform import invert, make_T, matrix_to_quat_xyzw, pose6_to_T
 
 log = logging.getLogger(__name__)
-
-IK_TOLERANCE_M = 0.5e-3
-IK_TOLERANCE_RAD = 0.01
 
 
 @dataclass(frozen=True)
@@ -87,7 +84,7 @@ class EmulatedArm:
         self.omega = wrist_speed_rad_s
         self.tcp_offset = np.zeros(6)
         self.motion: Motion | None = None
-        self.q_cmd = self._q()
+        self.q_cmd = world.arm_q()
         self.qd_cmd = np.zeros(6)
         self._steps = 0
         self._flange = world.links["flange"]
@@ -101,15 +98,6 @@ class EmulatedArm:
         world.add_pre_step_hook(self._drive)
 
     # --- state -------------------------------------------------------------------
-    def _q(self) -> np.ndarray:
-        w = self.world
-        return np.array([p.getJointState(w.robot, j, physicsClientId=w.client)[0] for j in w.arm_joints])
-
-    def _set(self, q: np.ndarray, qd: np.ndarray) -> None:
-        w = self.world
-        for j, qj, vj in zip(w.arm_joints, q, qd):
-            p.resetJointState(w.robot, j, float(qj), float(vj), physicsClientId=w.client)
-
     def flange_T_in_base(self) -> np.ndarray:
         return self.world.T_workspace_in_base @ self.world.link_T("flange")
 
@@ -151,7 +139,7 @@ class EmulatedArm:
 
     # --- motions -------------------------------------------------------------------
     def move_joints(self, waypoints: list[Waypoint]) -> Motion:
-        q0 = self._q()
+        q0 = self.world.arm_q()
         segs = []
         for wp in waypoints:
             q1 = np.asarray(wp.target, float)
@@ -207,25 +195,10 @@ class EmulatedArm:
     def halt(self) -> None:
         """Stand still now (no ramp)."""
         self.motion = None
-        self.q_cmd, self.qd_cmd = self._q(), np.zeros(6)
+        self.q_cmd, self.qd_cmd = self.world.arm_q(), np.zeros(6)
 
     def _ik(self, T_flange_in_world: np.ndarray):
-        w = self.world
-        q_seed = self.q_cmd
-        pos = T_flange_in_world[:3, 3].tolist()
-        orn = matrix_to_quat_xyzw(T_flange_in_world[:3, :3]).tolist()
-        q, err_p, err_r = q_seed, math.inf, math.inf
-        for _ in range(3):
-            q = np.array(p.calculateInverseKinematics(w.robot, self._flange, pos, orn, maxNumIterations=100,
-                                                      residualThreshold=1e-7, physicsClientId=w.client))[:6]
-            self._set(q, np.zeros(6))
-            T = w.link_T("flange")
-            err_p = float(np.linalg.norm(T[:3, 3] - T_flange_in_world[:3, 3]))
-            Rerr = T[:3, :3].T @ T_flange_in_world[:3, :3]
-            err_r = float(np.arccos(np.clip((np.trace(Rerr) - 1) / 2, -1, 1)))
-            if err_p < IK_TOLERANCE_M / 5 and err_r < IK_TOLERANCE_RAD / 5:
-                break
-        self._set(self.q_cmd, self.qd_cmd)
+        q, err_p, err_r = self.world.ik("flange", T_flange_in_world, (self.q_cmd, self.qd_cmd))
         if err_p > IK_TOLERANCE_M or err_r > IK_TOLERANCE_RAD:
             return f"no inverse kinematics solution on the path ({err_p * 1e3:.1f} mm off)"
         return q
@@ -253,7 +226,7 @@ class EmulatedArm:
                     self.q_cmd, self.qd_cmd = target, qd
                     if m.done:
                         self.qd_cmd = np.zeros(6)
-        self._set(self.q_cmd, self.qd_cmd)
+        self.world.set_arm(self.q_cmd, self.qd_cmd)
 
     def after_step(self) -> tuple[str, str] | None:
         """After a physics step: ``("collision", why)``, ``("program", why)`` or None; a

@@ -53,8 +53,7 @@ def _render_worker(conn, scene_doc: dict, cfg_doc: dict) -> None:
         if req is None:
             break
         q, bodies, T_cam = req
-        for j, qj in zip(world.arm_joints, q):
-            pb.resetJointState(world.robot, j, float(qj), physicsClientId=world.client)
+        world.set_arm(q, np.zeros(6))
         for oid, (pos, orn) in bodies.items():
             pb.resetBasePositionAndOrientation(world.objects[oid].body, pos, orn, physicsClientId=world.client)
         color, z = cam.render(np.asarray(T_cam))
@@ -119,8 +118,7 @@ class FrameSource:
                 self._cache_key = key
             elif fresh:
                 T_cam = self.world.link_T("camera_optical")
-                q = [p.getJointState(self.world.robot, j, physicsClientId=self.world.client)[0]
-                     for j in self.world.arm_joints]
+                q = self.world.arm_q().tolist()
                 bodies = {oid: p.getBasePositionAndOrientation(so.body, physicsClientId=self.world.client)
                           for oid, so in self.world.objects.items()}
         if fresh and self.renderer is not None:       # outside the lock: the controller runs on

@@ -17,7 +17,7 @@ import threading
 import time
 
 from remp_robot.backends.commands import VacuumCommand
-from remp_robot.backends.sim.vacuum import LEAK_PCT, SimVacuumGripper
+from remp_robot.backends.sim.vacuum import SimVacuumGripper
 
 log = logging.getLogger(__name__)
 
@@ -32,11 +32,7 @@ class EmulatedVacuum(SimVacuumGripper):
     def settled(self) -> bool:
         """Every channel's vacuum at its goal (the sim model's: the target on a seal, a leak
         level on an open cup, 0 when released)."""
-        for ch in self.channels:
-            goal = self._target[ch] if self._sealed_on[ch] else (LEAK_PCT if self._target[ch] > 0 else 0.0)
-            if abs(self._level[ch] - goal) > 0.05:
-                return False
-        return True
+        return all(abs(self._level[ch] - self._goal(ch)) <= 0.05 for ch in self.channels)
 
     def leak(self) -> str | None:
         """A seal gives way: the held object drops and the vacuum falls.  Returns its id."""
@@ -44,9 +40,7 @@ class EmulatedVacuum(SimVacuumGripper):
         if held is None and not any(self._sealed_on.values()):
             return None
         self.lost_reason = f"vacuum leak on {held or 'the cups'} (emulated fault)"
-        self._drop()
-        for ch in self.channels:
-            self._sealed_on[ch] = None
+        self._drop(unseal=True)
         log.info(self.lost_reason)
         return held or ""
 

@@ -81,10 +81,13 @@ class SimVacuumGripper(Gripper):
         dt = self.world.dt
         k = 1.0 - math.exp(-dt / self.sim.vacuum_rise_s)
         for ch in self.channels:
-            goal = self._target[ch] if self._sealed_on[ch] else (LEAK_PCT if self._target[ch] > 0 else 0.0)
-            self._level[ch] += (goal - self._level[ch]) * k
+            self._level[ch] += (self._goal(ch) - self._level[ch]) * k
         if self._constraint is not None:
             self._check_slip()
+
+    def _goal(self, ch: str) -> float:
+        """The level channel ``ch``'s vacuum tends to: the target on a seal, a leak on an open cup."""
+        return self._target[ch] if self._sealed_on[ch] else (LEAK_PCT if self._target[ch] > 0 else 0.0)
 
     def _check_slip(self) -> None:
         w = self.world
@@ -97,19 +100,20 @@ class SimVacuumGripper(Gripper):
             self.lost_reason = (f"grip lost on {self.held}: it slipped {drift * 1e3:.1f} mm / "
                                 f"{math.degrees(turn):.1f} deg under the cups")
             log.warning(self.lost_reason)
-            self._drop()
-            for ch in self.channels:
-                self._sealed_on[ch] = None
+            self._drop(unseal=True)
 
     def _holding_force_n(self, channels) -> float:
         area = math.pi * self.cfg.cup_radius_m ** 2
         return sum(self._target[ch] / 100.0 * ATMOSPHERE_PA * area for ch in channels) * self.cfg.shear_coefficient
 
-    def _drop(self) -> None:
+    def _drop(self, unseal: bool = False) -> None:
+        """Let go of the held object; ``unseal``: every cup's seal is broken too."""
         if self._constraint is not None:
             p.removeConstraint(self._constraint, physicsClientId=self.world.client)
         self._constraint = None
         self.held = None
+        if unseal:
+            self._sealed_on = dict.fromkeys(self.channels)
 
     # --- interface ------------------------------------------------------------------------
     def vacuum_pct(self) -> dict[str, float]:

@@ -24,6 +24,8 @@ from remp_robot.model.transform import invert, pose6_to_T, quat_xyzw_to_matrix, 
 log = logging.getLogger(__name__)
 
 CONTACT_DEPTH_M = 1e-3  # penetration that counts as an arm collision (below: touching)
+IK_TOLERANCE_M = 0.5e-3  # an IK solution farther than this from its target is none
+IK_TOLERANCE_RAD = 0.01
 
 TABLE_COLOR = (0.62, 0.60, 0.56, 1.0)
 
@@ -82,8 +84,7 @@ class SimWorld:
         # so an object held by the suction feels the arm's real motion.
         p.setJointMotorControlArray(self.robot, self.arm_joints, p.VELOCITY_CONTROL, forces=[0.0] * 6,
                                     physicsClientId=c)
-        for j, q in zip(self.arm_joints, cfg.cell.home_q):
-            p.resetJointState(self.robot, j, q, physicsClientId=c)
+        self.set_arm(cfg.cell.home_q, np.zeros(6))
         self.settle(0.2)
 
     def _make_table(self) -> None:
@@ -143,6 +144,33 @@ class SimWorld:
         """World pose (4x4) of a robot link frame."""
         ls = p.getLinkState(self.robot, self.links[name], computeForwardKinematics=True, physicsClientId=self.client)
         return make_T(quat_xyzw_to_matrix(ls[5]), ls[4])
+
+    def arm_q(self) -> np.ndarray:
+        """The arm's joint positions (rad)."""
+        return np.array([p.getJointState(self.robot, j, physicsClientId=self.client)[0] for j in self.arm_joints])
+
+    def set_arm(self, q, qd) -> None:
+        """Joint positions and speeds set at once (kinematically)."""
+        for j, qj, vj in zip(self.arm_joints, q, qd):
+            p.resetJointState(self.robot, j, float(qj), float(vj), physicsClientId=self.client)
+
+    def ik(self, link: str, T_in_world: np.ndarray, restore: tuple[np.ndarray, np.ndarray]
+           ) -> tuple[np.ndarray, float, float]:
+        """Joints putting ``link`` at ``T_in_world`` (PyBullet's IK from the joints as they are,
+        up to three rounds) and the solution's residual (m, rad); the joints are then set back to
+        ``restore`` (positions, speeds)."""
+        pos, orn = T_in_world[:3, 3].tolist(), matrix_to_quat_xyzw(T_in_world[:3, :3]).tolist()
+        for _ in range(3):
+            q = np.array(p.calculateInverseKinematics(self.robot, self.links[link], pos, orn, maxNumIterations=100,
+                                                      residualThreshold=1e-7, physicsClientId=self.client))[:6]
+            self.set_arm(q, np.zeros(6))
+            T = self.link_T(link)
+            err_p = float(np.linalg.norm(T[:3, 3] - T_in_world[:3, 3]))
+            err_r = float(np.arccos(np.clip((np.trace(T[:3, :3].T @ T_in_world[:3, :3]) - 1) / 2, -1, 1)))
+            if err_p < IK_TOLERANCE_M / 5 and err_r < IK_TOLERANCE_RAD / 5:
+                break
+        self.set_arm(*restore)
+        return q, err_p, err_r
 
     def object_poses(self) -> dict[str, np.ndarray]:
         """SE(2) poses of every object in the workspace frame."""
