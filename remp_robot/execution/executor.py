@@ -149,13 +149,17 @@ class ActionExecutor:
                  oid, report.grasp, g.x * 1e3, g.y * 1e3, math.degrees(g.phi),
                  f"the next try uses grasp {report.grasp + 1}" if left else "no other grasp fits its top face")
 
+    def _move(self, report: ActionReport, xy, z: float, yaw: float, speed: float | None = None, watch=None) -> None:
+        """One straight TCP move to workspace ``(x, y, z)`` at ``yaw`` (default: at the approach speed)."""
+        rt = self.cfg.robot_time
+        self._send(report, MoveLinear((self.tcp_pose(xy, z, yaw),), rt.approach_speed_m_s if speed is None else speed,
+                                      rt.accel_m_s2), watch)
+
     def _up_to(self, report: ActionReport, z: float) -> None:
         tcp = self.robot.state().tcp_pose_in_base
         T = np.linalg.inv(self.T_ws_in_base) @ pose6_to_T(tcp)
         if T[2, 3] < z - 1e-4:
-            yaw = math.atan2(T[1, 0], T[0, 0])
-            rt = self.cfg.robot_time
-            self._send(report, MoveLinear((self.tcp_pose(T[:2, 3], z, yaw),), rt.approach_speed_m_s, rt.accel_m_s2))
+            self._move(report, T[:2, 3], z, math.atan2(T[1, 0], T[0, 0]))
 
     def execute(self, action: Action, index: int = 0) -> ActionReport:
         report = ActionReport(index, action.object_id, action.primitive.value, Status.OK)
@@ -188,17 +192,15 @@ class ActionExecutor:
                 pass
 
     def _approach(self, report: ActionReport, action: Action, yaw: float, xy) -> float:
-        rt, g = self.cfg.robot_time, self.cfg.gripper
-        h = self.heights[action.object_id]
+        g = self.cfg.gripper
         self._up_to(report, self.travel_z)
-        self._send(report, MoveLinear((self.tcp_pose(xy, self.travel_z, yaw),), rt.speed_m_s, rt.accel_m_s2))
-        grip_z = h - g.press_m
-        self._send(report, MoveLinear((self.tcp_pose(xy, grip_z, yaw),), rt.approach_speed_m_s, rt.accel_m_s2))
+        self._move(report, xy, self.travel_z, yaw, self.cfg.robot_time.speed_m_s)
+        grip_z = self.heights[action.object_id] - g.press_m
+        self._move(report, xy, grip_z, yaw)
         self._send(report, VacuumCommand(True, ("A", "B"), g.vacuum_pct))
         return grip_z
 
     def _pick_place(self, action: Action, report: ActionReport) -> None:
-        rt = self.cfg.robot_time
         p0, p1 = action.path[0], action.path[-1]
         turn = float(angle_diff(p0[2], p1[2]))
         xy0, yaw0 = self.grasp_point(action.object_id, p0)
@@ -209,14 +211,11 @@ class ActionExecutor:
         grip_z = self._approach(report, action, yaw0, xy0)
         watch = self.gripper.grip_watch
         carry_z = self.travel_z + h
-        self._send(report, MoveLinear((self.tcp_pose(xy0, carry_z, yaw0),), rt.approach_speed_m_s, rt.accel_m_s2),
-                   watch)
-        self._send(report, MoveLinear((self.tcp_pose(xy1, carry_z, yaw1),), rt.speed_m_s, rt.accel_m_s2), watch)
-        self._send(report, MoveLinear((self.tcp_pose(xy1, grip_z + PLACE_DROP_M, yaw1),), rt.approach_speed_m_s,
-                                      rt.accel_m_s2), watch)
+        self._move(report, xy0, carry_z, yaw0, watch=watch)
+        self._move(report, xy1, carry_z, yaw1, self.cfg.robot_time.speed_m_s, watch)
+        self._move(report, xy1, grip_z + PLACE_DROP_M, yaw1, watch=watch)
         self._send(report, VacuumCommand(False))
-        self._send(report, MoveLinear((self.tcp_pose(xy1, self.travel_z, yaw1),), rt.approach_speed_m_s,
-                                      rt.accel_m_s2))
+        self._move(report, xy1, self.travel_z, yaw1)
 
     def _push(self, action: Action, report: ActionReport) -> None:
         rt = self.cfg.robot_time
@@ -233,8 +232,7 @@ class ActionExecutor:
         self._send(report, MoveLinear(tuple(poses), rt.push_speed_m_s, rt.push_accel_m_s2, blend_m=0.005),
                    self.gripper.grip_watch)
         self._send(report, VacuumCommand(False))
-        self._send(report, MoveLinear((self.tcp_pose(xy, self.travel_z, yaw),),
-                                      rt.approach_speed_m_s, rt.accel_m_s2))
+        self._move(report, xy, self.travel_z, yaw)
 
     def go_home(self) -> CommandResult:
         return self.robot.move_joints(MoveJoints(tuple(self.cfg.cell.home_q)))
