@@ -90,30 +90,21 @@ KICKS_PER_PERIOD_S = 0.125   # a watchdog kick every 1/8 of its period
 KICK_LEASE_PERIODS, KICK_LEASE_MIN_S = 2.0, 1.0   # the child kicks this long after the driver's last call
 
 
-def _discard(iface: Any) -> None:
-    """Drop an interface whose link is lost, in bounded time: a hosted one is killed (its
-    reconnects end with it); another (a test's fake) is asked to disconnect."""
+def _discard(iface: Any, lost: bool = True) -> None:
+    """End an interface.  Its link lost: in bounded time, a hosted one killed (its reconnects
+    end with it), another (a test's fake) asked to disconnect; else ``disconnect()`` (bounded
+    for a hosted interface), then its process ended."""
     if iface is None:
         return
-    kill = getattr(iface, "kill", None)
+    kill = getattr(iface, "kill", None) if lost else None
     try:
         if callable(kill):
             kill("the link was lost")
         else:
             iface.disconnect()
-    except Exception as e:  # noqa: BLE001 - dropping a dead link must not hide the real error
-        log.debug("discard: %s", e)
-
-
-def _close(iface: Any) -> None:
-    """``disconnect()`` (bounded for a hosted interface), then end its process."""
-    if iface is None:
-        return
-    try:
-        iface.disconnect()
-    except Exception as e:  # noqa: BLE001 - closing a dead link must not hide the real error
-        log.debug("disconnect: %s", e)
-    close = getattr(iface, "close", None)
+    except Exception as e:  # noqa: BLE001 - dropping or closing a dead link must not hide the real error
+        log.debug("%s: %s", "discard" if lost else "disconnect", e)
+    close = None if lost else getattr(iface, "close", None)
     if callable(close):
         close()
 
@@ -291,10 +282,7 @@ class URRobot(Robot):
 
     def _close_all(self) -> None:
         for iface in (self._rc, self._rr):
-            if self._control_lost:
-                _discard(iface)
-            else:
-                _close(iface)
+            _discard(iface, self._control_lost)
         self._rc = self._rr = None
 
     def _lose_link(self) -> None:
@@ -499,12 +487,14 @@ class URRobot(Robot):
                                  f"{self.where}: the control connection was lost earlier: connect() again first")
         return None
 
-    def _run(self, start: Callable[[], bool], nominal_s: float, watch: Watch | None, joint: bool,
+    def _run(self, start: Callable[[], bool], nominal: Callable[[], float], watch: Watch | None, joint: bool,
              what: str) -> CommandResult:
+        """Send the move (``start``) and watch it; ``nominal()``: its nominal duration (s)."""
         self._require()
         refused = self._refused_after_loss()
         if refused is not None:
             return refused
+        nominal_s = nominal()
         t0 = time.monotonic()
         self._data_ts = None
         child_kicks = False
@@ -591,29 +581,23 @@ class URRobot(Robot):
                 self._watchdog_on = False
 
     def move_linear(self, cmd: MoveLinear, watch: Watch | None = None) -> CommandResult:
-        self._require()
-        refused = self._refused_after_loss()
-        if refused is not None:
-            return refused
         n = len(cmd.poses)
         path = [list(map(float, p)) + [cmd.speed_m_s, cmd.accel_m_s2, cmd.blend_m if i < n - 1 else 0.0]
                 for i, p in enumerate(cmd.poses)]
-        nominal = self._nominal_linear_s(cmd)
-        return self._run(lambda: bool(self._rc.moveL(path, True)), nominal, watch, joint=False, what="moveL")
+        return self._run(lambda: bool(self._rc.moveL(path, True)), lambda: self._nominal_linear_s(cmd), watch,
+                         joint=False, what="moveL")
 
     def move_joints(self, cmd: MoveJoints) -> CommandResult:
-        self._require()
-        refused = self._refused_after_loss()
-        if refused is not None:
-            return refused
         q = [float(v) for v in cmd.q]
+        return self._run(lambda: bool(self._rc.moveJ(q, cmd.speed_rad_s, cmd.accel_rad_s2, True)),
+                         lambda: self._nominal_joint_s(q, cmd), None, joint=True, what="moveJ")
+
+    def _nominal_joint_s(self, q: list[float], cmd: MoveJoints) -> float:
         try:
             dq = float(np.abs(np.asarray(q) - np.asarray(self._rr.getActualQ(), float)).max())
         except (RuntimeError, ValueError):
             dq = 2.0 * math.pi
-        nominal = dq / cmd.speed_rad_s + cmd.speed_rad_s / cmd.accel_rad_s2
-        return self._run(lambda: bool(self._rc.moveJ(q, cmd.speed_rad_s, cmd.accel_rad_s2, True)), nominal, None,
-                         joint=True, what="moveJ")
+        return dq / cmd.speed_rad_s + cmd.speed_rad_s / cmd.accel_rad_s2
 
     def _nominal_linear_s(self, cmd: MoveLinear) -> float:
         try:
