@@ -58,6 +58,13 @@ def main() -> None:
                     final = cell.world.state()
                     truth = goal_errors(scene, final)
                 errs = list(truth.values())
+                worst = max(truth, key=lambda oid: truth[oid].angle_rad / cfg.execution.angle_tolerance_rad
+                            + truth[oid].position_m / cfg.execution.position_tolerance_m)
+                seen = None  # the loop numbers objects as it sees them: its object with the nearest goal
+                if result.scene is not None and result.steps:
+                    goal = scene.objects[scene.index(worst)].goal[:2]
+                    mine = min(result.scene.objects, key=lambda o: float(np.hypot(*(o.goal[:2] - goal))))
+                    seen = result.final_errors().get(mine.id)
                 perceive_s = [s.timings_s.get("total", 0.0) for s in result.steps]
                 row.update(
                     success=all_within(truth, cfg), loop_says_at_goal=result.at_goal, actions=result.actions,
@@ -68,6 +75,11 @@ def main() -> None:
                     pos_err_max_mm=round(1e3 * float(np.max([e.position_m for e in errs])), 3),
                     ang_err_max_deg=round(math.degrees(float(np.max([e.angle_rad for e in errs]))), 3),
                     perceive_mean_s=round(float(np.mean(perceive_s)), 3), error="",
+                    # the worst object (by its share of the tolerance), in truth and as the last look saw it
+                    worst_object=worst, worst_true_mm_deg=[round(1e3 * truth[worst].position_m, 3),
+                                                           round(math.degrees(truth[worst].angle_rad), 3)],
+                    worst_seen_mm_deg=None if seen is None else [round(1e3 * seen.position_m, 3),
+                                                                 round(math.degrees(seen.angle_rad), 3)],
                     trace=" ".join(f"{s.report.object_id}:{'push' if s.report.primitive == 'push' else 'pick'}{'' if s.report.ok else '!' + s.report.status.value}"
                                    + ("*" if s.plan is not None else "") for s in result.steps if s.report is not None))
             except Exception as e:  # a row, never a missing case
