@@ -51,12 +51,6 @@ def free_ports(n: int) -> list[int]:
     return ports
 
 
-def _own_session_ending_with_parent() -> None:
-    """In the child before exec: a session of its own, and SIGTERM when its parent dies."""
-    os.setsid()
-    procs.die_with_parent()
-
-
 class LocalRayHead:
     """``with LocalRayHead(num_cpus=2) as head: ... head.address ...``."""
 
@@ -97,7 +91,8 @@ class LocalRayHead:
         self._log = self.temp_dir / "ray-start.log"
         with open(self._log, "wb") as fh:
             self._proc = subprocess.Popen(cmd, stdout=fh, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
-                                          env=env, preexec_fn=_own_session_ending_with_parent)
+                                          env=env, start_new_session=True,
+                                          preexec_fn=procs.die_with_parent)  # SIGTERM when we die
         try:
             self._wait_ready()
         except BaseException:

@@ -53,10 +53,6 @@ def _board_spec(squares: str, square_m: float, marker_m: float, dictionary: str)
     return BoardSpec((int(sq[0]), int(sq[1])), square_m, marker_m, dictionary)
 
 
-def _progress(quiet: bool):
-    return None if quiet else stderr.print
-
-
 def _views(backend: Backend, cfg: Config, spec, T_board, n_poses: int, robot_ip, yes: bool, seed: Optional[int],
            save_dir: Optional[Path], quiet: bool):
     """The views of the board from the backend (saved to ``save_dir`` when given), the
@@ -70,14 +66,14 @@ def _views(backend: Backend, cfg: Config, spec, T_board, n_poses: int, robot_ip,
     from remp_robot.cli.cell import confirm_motion, open_cell
     from remp_robot.loop.signals import interrupt_on_signals, stopped_by
 
-    seed = cfg.seed if seed is None else seed
+    seed, progress = cfg.seed if seed is None else seed, None if quiet else stderr.print
     if backend is Backend.ur:
         if T_board is None:
             T_board = default_board_pose(spec, Table.from_config(cfg).workspace)
         cell = open_cell("ur", cfg, host=robot_ip)
         try:
             with interrupt_on_signals():
-                data, skipped = collect_on_cell(cell, cfg, spec, T_board, n_poses, seed, _progress(quiet),
+                data, skipped = collect_on_cell(cell, cfg, spec, T_board, n_poses, seed, progress,
                                                 before_motion=lambda n: confirm_motion(
                                                     cell, cfg, f"visit {n} calibration poses over the board", yes))
         except KeyboardInterrupt as e:
@@ -85,7 +81,7 @@ def _views(backend: Backend, cfg: Config, spec, T_board, n_poses: int, robot_ip,
         finally:
             cell.disconnect()
     else:
-        data, skipped, T_board = collect_in_sim(cfg, n_poses, spec, T_board, seed=seed, progress=_progress(quiet))
+        data, skipped, T_board = collect_in_sim(cfg, n_poses, spec, T_board, seed=seed, progress=progress)
     if save_dir is not None:
         save_data(data, save_dir)
     return data, skipped, T_board

@@ -11,6 +11,7 @@ import logging
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from remp_robot.config import PerceptionConfig
 from remp_robot.perception.errors import BadFrameError, MissingDependencyError
@@ -46,15 +47,10 @@ def _open3d():
 
 
 def _align_to_z(n: np.ndarray) -> np.ndarray:
-    """Rotation (3x3) taking unit vector ``n`` to +z (Rodrigues)."""
-    z = np.array([0.0, 0.0, 1.0])
-    v = np.cross(n, z)
-    s, c = np.linalg.norm(v), float(n @ z)
-    if s < 1e-12:
-        return np.eye(3)
-    K = np.array([[0, -v[2], v[1]], [v[2], 0, -v[0]], [-v[1], v[0], 0]]) / s
-    a = np.arctan2(s, c)
-    return np.eye(3) + np.sin(a) * K + (1 - np.cos(a)) * (K @ K)
+    """Rotation (3x3) taking unit vector ``n`` to +z, about the axis ``n x z``."""
+    v = np.cross(n, [0.0, 0.0, 1.0])
+    s = np.linalg.norm(v)
+    return np.eye(3) if s < 1e-12 else Rotation.from_rotvec(v / s * np.arctan2(s, n[2])).as_matrix()
 
 
 def fit_table(points: np.ndarray, cfg: PerceptionConfig, seed: int = 0) -> TablePlane:
