@@ -15,7 +15,7 @@ from rich.table import Table
 
 from remp_robot.cli.common import EXIT_FAILED, check_planners, fail_input, finish, stderr
 from remp_robot.cli.main import app
-from remp_robot.cli.options import ConfigFile, Json, Overrides, Verbose, setup
+from remp_robot.cli.options import Budget, ConfigFile, Json, Overrides, Verbose, setup
 from remp_robot.errors import InputError
 from remp_robot.loop.signals import Terminated, interrupt_on_signals
 from remp_robot.model.files import ensure_dir
@@ -36,8 +36,7 @@ def bench(
                                           help="planner worker processes (0 = every core; default: the "
                                                "config's planning.workers); with --ray-address each run's "
                                                "num_cpus (0: 1)"),
-    budget: Optional[float] = typer.Option(None, "--budget", metavar="S", min=0.001,
-                                           help="per-decision time budget (s)"),
+    budget: Budget = None,
     time_limit: Optional[float] = typer.Option(None, "--time-limit", metavar="S", min=0.001,
                                                help="the planner's bound for a whole run (s)"),
     hard_limit: Optional[float] = typer.Option(None, "--hard-limit", metavar="S", min=0.001,

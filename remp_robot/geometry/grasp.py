@@ -17,7 +17,8 @@ from dataclasses import dataclass
 
 import numpy as np
 import shapely
-from shapely.geometry import Polygon
+
+from remp_robot.geometry.footprint import valid_polygon
 
 MIN_CLEARANCE_M = 0.002  # cup rim to footprint edge: pose error of perception and arm
 ALTERNATIVE_SEPARATION_M = 0.003  # an alternative grasp moves a cup at least this far
@@ -53,9 +54,7 @@ def grasp_candidates(polygon: np.ndarray, spacing: float, radius: float, min_cle
                      both_cups: bool = True) -> list[Grasp]:
     """Every grasp of footprint ``polygon`` ``(V, 2)`` that fits, best first (nearest the
     centroid, then widest); ``[]`` when none fits."""
-    poly = Polygon(np.asarray(polygon, dtype=float))
-    if not poly.is_valid:
-        poly = poly.buffer(0)
+    poly = valid_polygon(np.asarray(polygon, dtype=float))
     if poly.is_empty or poly.geom_type != "Polygon":
         return []
     boundary = poly.exterior

@@ -30,9 +30,6 @@ class Segmentation:
     segmenter: str
     info: dict = field(default_factory=dict)
 
-    def mask(self, label: int) -> np.ndarray:
-        return self.labels == label
-
 
 class Segmenter(Protocol):
     """What every segmenter offers."""
