@@ -125,9 +125,7 @@ def scene_from_dict(d: Any, source: str = "<scene>") -> Scene:
     raw_objects = _require(d, "objects", source, SceneFormatError)
     if not isinstance(raw_objects, list) or not raw_objects:
         raise SceneFormatError(f"{source}: 'objects' must be a non-empty list")
-    name = d.get("name", Path(source).stem)
-    if not isinstance(name, str):
-        name = str(name)
+    name = str(d.get("name", Path(source).stem))
     objects: list[ObjectSpec] = []
     seen: set[str] = set()
     for k, o in enumerate(raw_objects):
@@ -229,12 +227,11 @@ def plan_from_dict(d: Any, source: str = "<plan>") -> Plan:
         cost = a.get("cost", 0.0)
         extra = {k2: v for k2, v in a.items() if k2 not in _ACTION_KEYS}
         actions.append(Action(str(oid), primitive, poses, float(cost) if _finite(cost) else 0.0, extra))
-    solved = d.get("solved", False)
     extra = {k: v for k, v in d.items() if k not in _PLAN_KEYS}
     return Plan(
         scene=str(d.get("scene", "")),
         planner=str(d.get("planner", "")),
-        solved=bool(solved) if isinstance(solved, bool) else False,
+        solved=d.get("solved") is True,  # a bool true, nothing else
         actions=actions,
         plan_time_s=float(d["plan_time_s"]) if _finite(d.get("plan_time_s")) else 0.0,
         robot_time_s=float(d["robot_time_s"]) if _finite(d.get("robot_time_s")) else 0.0,
