@@ -52,18 +52,16 @@ class Motion:
         self.t = 0.0
         self.rate = 1.0
         self.decel_per_s: float | None = None   # set when stopping: rate drops by this per second
-        self.why_stop = ""
 
     @property
     def done(self) -> bool:
         return self.t >= self.duration or self.rate <= 0.0
 
-    def stop(self, decel: float, why: str) -> None:
+    def stop(self, decel: float) -> None:
         """Slow down to a standstill at ``decel`` (m/s^2 or rad/s^2) along the path."""
         per_s = decel / max(self.v, 1e-6)
         if self.decel_per_s is None or per_s > self.decel_per_s:
             self.decel_per_s = per_s
-            self.why_stop = why
 
 
 def quat_xyzw_to_rotvec(q) -> np.ndarray:
@@ -188,9 +186,9 @@ class EmulatedArm:
         self.motion = m
         return m
 
-    def stop(self, decel: float, why: str) -> None:
+    def stop(self, decel: float) -> None:
         if self.motion is not None:
-            self.motion.stop(decel, why)
+            self.motion.stop(decel)
 
     def halt(self) -> None:
         """Stand still now (no ramp)."""

@@ -133,7 +133,6 @@ class Controller:
         self.safety_mode = SAFETY_NORMAL
         self.program: Program | None = None
         self.last_program = "<unnamed>"
-        self.stop_reason = ""
         self._pstop_at = 0.0
         self._pending: list[tuple[float, str]] = []       # (when, transition)
         self._wd_last_update = time.monotonic()
@@ -185,7 +184,7 @@ class Controller:
             return
         self.program = None
         if self.arm.moving:
-            self.arm.stop(decel or WATCHDOG_STOP_DECEL_RAD_S2, why)
+            self.arm.stop(decel or WATCHDOG_STOP_DECEL_RAD_S2)
         self._note(f"program {prog.name} stopped: {why}")
 
     @property
@@ -202,7 +201,6 @@ class Controller:
         now = time.monotonic()
         self.safety_mode = SAFETY_PROTECTIVE
         self._pstop_at = now
-        self.stop_reason = why
         self._safety_stop()
         self._end_program(f"protective stop ({why})", now, SAFETY_STOP_DECEL_RAD_S2)
         self._note(f"protective stop: {why}")
@@ -210,7 +208,6 @@ class Controller:
     def emergency_stop(self, why: str = "e-stop pressed") -> None:
         now = time.monotonic()
         self.safety_mode = SAFETY_ROBOT_ESTOP
-        self.stop_reason = why
         self._safety_stop()
         self._end_program(f"emergency stop ({why})", now, SAFETY_STOP_DECEL_RAD_S2)
         self._pending.append((now + 0.1, "power_off"))
@@ -219,7 +216,7 @@ class Controller:
     def _safety_stop(self) -> None:
         if self.arm.motion is not None:
             decel = SAFETY_STOP_DECEL_M_S2 if self.arm.motion.kind == "moveL" else SAFETY_STOP_DECEL_RAD_S2
-            self.arm.stop(decel, "safety stop")
+            self.arm.stop(decel)
 
     def unlock_protective_stop(self) -> str:
         if self.safety_mode == SAFETY_PROTECTIVE:
@@ -313,7 +310,7 @@ class Controller:
             self._start_move(prog, prog.path, r.in_int[1] == 1, is_path=True)
         elif cmd in (CMD_STOPL, CMD_STOPJ):
             self._stop_async_move(prog)
-            self.arm.stop(max(d[0], 1e-3), "stopL" if cmd == CMD_STOPL else "stopJ")
+            self.arm.stop(max(d[0], 1e-3))
             if r.in_int[1] != 1 and self.arm.motion is not None:
                 prog.blocking = self.arm.motion           # a synchronous stop is done at standstill
         elif cmd == CMD_SET_TCP:

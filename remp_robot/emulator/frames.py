@@ -91,10 +91,9 @@ class RenderProcess:
 
 class FrameSource:
     """Renders frames of the world from the camera link (poses read with the world's lock
-    held; the render itself in :class:`RenderProcess` when given)."""
+    held; the render itself in the :class:`RenderProcess`)."""
 
-    def __init__(self, world: SimWorld, camera: SimCamera, lock: threading.RLock,
-                 renderer: "RenderProcess | None" = None):
+    def __init__(self, world: SimWorld, camera: SimCamera, lock: threading.RLock, renderer: RenderProcess):
         self.world, self.camera, self.lock = world, camera, lock
         self.renderer = renderer
         self._cache_key: tuple | None = None
@@ -113,15 +112,12 @@ class FrameSource:
         with self.lock:
             key = self._key()
             fresh = key != self._cache_key or self._cache is None
-            if fresh and self.renderer is None:
-                self._cache = self.camera.render(self.world.link_T("camera_optical"))
-                self._cache_key = key
-            elif fresh:
+            if fresh:
                 T_cam = self.world.link_T("camera_optical")
                 q = self.world.arm_q().tolist()
                 bodies = {oid: p.getBasePositionAndOrientation(so.body, physicsClientId=self.world.client)
                           for oid, so in self.world.objects.items()}
-        if fresh and self.renderer is not None:       # outside the lock: the controller runs on
+        if fresh:       # outside the lock: the controller runs on
             self.renderer.conn.send((q, bodies, T_cam))
             if not self.renderer.conn.poll(60.0):
                 raise RuntimeError("the render process did not answer")

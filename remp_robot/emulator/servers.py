@@ -373,7 +373,8 @@ class DashboardServer:
             "unlock protective stop": c.unlock_protective_stop, "power on": c.power_on, "power off": c.power_off,
             "brake release": c.brake_release, "close safety popup": lambda: "closing safety popup",
             "close popup": lambda: "closing popup", "restart safety": lambda: c.release_estop() and "Restarting safety",
-            "quit": lambda: "Disconnected", "shutdown": lambda: "Shutting down", "clear operational mode": lambda: "Done",
+            "quit": lambda: "Disconnected", "shutdown": lambda: "Shutting down",
+            "clear operational mode": lambda: "Done",
         }
         with c.lock:
             if low in replies:

@@ -51,7 +51,6 @@ class VGC10Device:
     def __init__(self, gripper: EmulatedVacuum, lock: threading.RLock, unit_id: int = 65):
         self.gripper, self.lock, self.unit_id = gripper, lock, unit_id
         self.words = {"A": 0, "B": 0}
-        self.current_ma = 500
         self._applied = {"A": 0, "B": 0}
         self._last_write = 0.0
         self._published = (0, 0)
@@ -63,8 +62,6 @@ class VGC10Device:
                 self.words["A"] = value
             elif address == REG_B:
                 self.words["B"] = value
-            elif address == REG_CURRENT:
-                self.current_ma = value
             self._last_write = time.monotonic()
 
     def vacuum_per_mille(self) -> tuple[int, int]:

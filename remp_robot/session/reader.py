@@ -55,7 +55,6 @@ class RecordedStep:
     commands: list[dict] = field(default_factory=list)
     frame_info: dict | None = None
     images: dict[str, tuple[str, bytes]] = field(default_factory=dict)  # topic -> (format, bytes)
-    log_time_ns: int = 0
     _cache: dict = field(default_factory=dict, repr=False)
 
     @property
@@ -303,7 +302,7 @@ def read_session(session: str | Path) -> Session:
                 steps.append(RecordedStep(
                     index=int(msg["step"]), object_ids=list(msg.get("object_ids") or []),
                     state=np.array(msg["state"], dtype=float).reshape(-1, 3), errors=dict(msg.get("errors") or {}),
-                    timings_s=dict(msg.get("timings_s") or {}), step_msg=msg, log_time_ns=t, **pending))
+                    timings_s=dict(msg.get("timings_s") or {}), step_msg=msg, **pending))
             except (KeyError, ValueError, TypeError) as e:
                 notes.append(f"/remp/step: bad step message: {e}")
                 break
