@@ -58,6 +58,12 @@ class PlanningContext:
         return Action(self.scene.objects[i].id, Primitive.PUSH, res.path,
                       action_cost(Primitive.PUSH, res.path, self.cfg.costs))
 
+    def straight_push(self, state: np.ndarray, i: int, target: np.ndarray) -> Action:
+        """The straight push of ``i`` to ``target``, for a caller that has checked it
+        (:meth:`PushPathPlanner.straight_valid`): what :meth:`make_action` returns then."""
+        path = np.array([np.asarray(state[i], dtype=float), np.asarray(target, dtype=float)])
+        return Action(self.scene.objects[i].id, Primitive.PUSH, path, action_cost(Primitive.PUSH, path, self.cfg.costs))
+
     def swept(self, i: int, path: np.ndarray):
         """The area object ``i``'s footprint sweeps along ``path`` (sampled every 1 cm / 5°)."""
         poses = np.concatenate([interpolate_segment(a, b, 0.01, math.radians(5), include_start=True)

@@ -96,6 +96,35 @@ class PushPathPlanner:
                 return False
         return bool(m.valid_poses(state, i, poses, polys=polys).all())
 
+    def straight_valid_many(self, state: np.ndarray, i: int, a: np.ndarray, targets: np.ndarray,
+                            polys: np.ndarray | None = None) -> np.ndarray:
+        """``(k,)`` bool: :meth:`straight_valid` from ``a`` to each of ``targets``.
+
+        The same answers, checked together: one coarse batch for all segments, then one
+        dense batch for the segments that passed it (a handful of calls into the exact
+        checker instead of one or two per segment)."""
+        targets = np.atleast_2d(np.asarray(targets, dtype=float))
+        k = len(targets)
+        alive = np.ones(k, dtype=bool)
+        if k == 0:
+            return alive
+        m = self.model
+        polys = m.polygons(state) if polys is None else polys
+        segs = [interpolate_segment(a, b, m.rules.step_m, m.rules.step_rad, include_start=True) for b in targets]
+        omap = self.maps.cached(state, i)
+        if omap is not None:
+            alive &= np.array([not omap.blocked_many(p).any() for p in segs], dtype=bool)
+        for coarse in (True, False):
+            idx = [t for t in range(k) if alive[t] and (not coarse or len(segs[t]) > 2 * COARSE_STRIDE)]
+            if not idx:
+                continue
+            parts = [segs[t][COARSE_STRIDE // 2::COARSE_STRIDE] if coarse else segs[t] for t in idx]
+            ok = m.valid_poses(state, i, np.concatenate(parts), polys=polys)
+            ends = np.cumsum([len(p) for p in parts])
+            for t, o in zip(idx, np.split(ok, ends[:-1])):
+                alive[t] = bool(o.all())
+        return alive
+
     def _setup(self, state: np.ndarray, i: int, start: np.ndarray, goal: np.ndarray, polys: np.ndarray,
                fine: bool = False):
         m = self.model

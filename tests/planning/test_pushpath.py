@@ -72,3 +72,26 @@ def test_refined_path_is_valid_and_not_longer(wall_scene):
     assert fine.ok and model.path_valid(state, 0, fine.path)
     length = lambda p: np.hypot(*np.diff(p[:, :2], axis=0).T).sum()  # noqa: E731
     assert length(fine.path) <= length(rough.path) + 0.05
+
+
+def test_straight_checks_in_a_batch_answer_as_one_by_one():
+    # a paper case's start (six objects, two of them push objects among the others):
+    # random targets, valid and not, short and long, with and without a cached map
+    from remp_robot.geometry.scene_rules import load_scene
+    from tests.conftest import DATA
+    scene = load_scene(DATA / "paper40-4.1.json")
+    model, pp = planner_for(scene)
+    state = scene.start_state
+    polys = model.polygons(state)
+    rng = np.random.default_rng(5)
+    for i in range(scene.n):
+        targets = np.column_stack([rng.uniform(0, 0.78, 40), rng.uniform(0, 0.52, 40), rng.uniform(-3, 3, 40)])
+        targets[:5] = state[i] + rng.normal(0, 0.02, (5, 3))  # short ones too
+        for with_map in (False, True):
+            if with_map:
+                pp.maps.get(state, i, polys)
+            one = np.array([pp.straight_valid(state, i, state[i], t, polys) for t in targets])
+            many = pp.straight_valid_many(state, i, state[i], targets, polys)
+            assert many.dtype == bool and many.tolist() == one.tolist()
+        assert one.any()  # the case tested something that passes
+    assert pp.straight_valid_many(state, 0, state[0], np.zeros((0, 3)), polys).shape == (0,)

@@ -49,9 +49,17 @@ def _rollout_action(ctx: PlanningContext, state: np.ndarray, at_goal: np.ndarray
     t_push = ctx.cfg.push_path.rollout_time_s
     search = ctx.cfg.pmmr.rollout_push_search
 
-    def move(i: int, target: np.ndarray) -> Action | None:
-        if ctx.pushed[i] and not search and not ctx.pushes.straight_valid(state, i, state[i], target, polys):
-            return None
+    def move(i: int, target: np.ndarray, straight: bool | None = None) -> Action | None:
+        """``straight``: whether the straight push to ``target`` is known to be valid."""
+        if ctx.pushed[i] and not search:
+            if straight is None:
+                straight = ctx.pushes.straight_valid(state, i, state[i], target, polys)
+            if not straight:
+                return None
+            seed = draw_seed(rng)  # as make_action's path search would: the same stream either way
+            if ctx.cfg.push_path.try_straight_first:  # what the path search would answer at once
+                return ctx.straight_push(state, i, target)
+            return ctx.make_action(state, i, target, seed, t_push)
         return ctx.make_action(state, i, target, draw_seed(rng), t_push)
 
     if rng.random() >= random_action_probability(depth):
@@ -68,9 +76,9 @@ def _rollout_action(ctx: PlanningContext, state: np.ndarray, at_goal: np.ndarray
             continue
         poses = poses[rng.permutation(len(poses))]
         if ctx.pushed[j]:
-            # the first straight push among a few (stop at the first: each is a dense check)
-            straight = next((p for p in poses[:8] if ctx.pushes.straight_valid(state, j, state[j], p, polys)), None)
-            a = move(j, poses[0] if straight is None else straight)
+            # the first straight push among a few (checked together)
+            ok = ctx.pushes.straight_valid_many(state, j, state[j], poses[:8], polys)
+            a = move(j, poses[int(np.argmax(ok))], True) if ok.any() else move(j, poses[0], False)
         else:
             a = ctx.make_action(state, j, poses[0], 0, 0.0)
         if a is not None:

@@ -107,8 +107,7 @@ class Search:
             if not ctx.pushed[i]:
                 cheap.extend((i, p) for p in others)
                 continue
-            straight = np.array([ctx.pushes.straight_valid(node.state, i, node.state[i], p, polys) for p in others],
-                                dtype=bool)
+            straight = ctx.pushes.straight_valid_many(node.state, i, node.state[i], others, polys)
             cheap.extend((i, p) for p in others[straight])
             rest = others[~straight]
             rest = rest[self.rng.permutation(len(rest))][: self.cfg.max_push_targets]
