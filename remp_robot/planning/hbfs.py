@@ -21,6 +21,12 @@ goal footprint of an unfinished object they would cover (so displaced objects ar
 parked on someone else's goal), and the receding loop never returns to a state it has
 already visited (so greedy choices cannot oscillate).
 
+A push object whose goal is free but unreachable keeps its straight corridor clear:
+tier-1 moves onto it wait (they are taken only when tier 2 has nothing).  ``plan``
+retries an unsolved run with new seeds (:func:`run_hbfs_retrying`), and every second
+attempt also keeps clear the corridors of push objects whose goal is taken for the
+moment (``hold_waiting``).
+
 Several searches run in parallel in worker processes, each with its own seed drawn
 from the run's seed (never a shared seed), and the cheapest answer is taken; the
 chosen action is applied and the search repeats from the new state, up to
@@ -43,6 +49,7 @@ from remp_robot.planning.api import PlanOptions, RunSettings, register, run_sett
 from remp_robot.planning.clock import Budget, RunMeter, Timer
 from remp_robot.planning.context import PlanningContext, draw_seed
 from remp_robot.planning.costs import straight_move_costs
+from remp_robot.planning.lower_bound import dependency_graph
 from remp_robot.planning.refine import refine_pushes
 from remp_robot.planning.parallel import JobPool, decide_all
 
@@ -54,6 +61,10 @@ TRAP_PENALTY = 3.0  # a parked push object that could not get back to its goal
 MAX_TRAP_CHECKS = 3  # way-back checks per blocker and decision
 TRAP_CHECK_S = 0.2
 FAR_AWAY = 1e3  # where ignored objects are put when planning a corridor (never in reach)
+RETRY_ATTEMPTS = 10  # HBFS runs (new seeds) a plan tries until one solves
+RETRY_TIME_S = 60.0  # their bound together, in the planner's clock
+RETRY_SALT = 0x48424653
+HELD_TIER = 2.5  # a tier-1 move held back (it would block a stuck push), taken when tier 2 has none
 MAX_PUSH_TRIES = 6  # push-path calls per blocker before giving up on it (unreachable ones are cheap)
 
 
@@ -61,22 +72,24 @@ MAX_PUSH_TRIES = 6  # push-path calls per blocker before giving up on it (unreac
 class Candidate:
     """A ranked action: lower ``(tier, score)`` is better; ``score`` = cost + penalties."""
 
-    tier: int
+    tier: float  # 1, 2, HELD_TIER or 3
     score: float
     action: Action
 
     @property
-    def key(self) -> tuple[int, float]:
+    def key(self) -> tuple[float, float]:
         return (self.tier, self.score)
 
 
 def decide(ctx: PlanningContext, state: np.ndarray, rng: np.random.Generator, budget: Budget,
-           keep: int = 6, random_only: bool = False) -> list[Candidate]:
+           keep: int = 6, random_only: bool = False, hold_waiting: bool = False) -> list[Candidate]:
     """One HBFS decision within ``budget`` (in the planner's clock, started here): the
     best few candidates of the first tier that has any.
 
     ``random_only`` skips to tier 3 and returns up to ``keep`` random actions (used when
-    every better candidate leads back to a visited state)."""
+    every better candidate leads back to a visited state).  ``hold_waiting``: the
+    corridors tier 1 keeps clear include those of push objects whose goal another
+    object stands on for the moment (not only of those whose free goal is unreachable)."""
     clock = budget.start()
     model = ctx.model
     polys = model.polygons(state)
@@ -89,10 +102,14 @@ def decide(ctx: PlanningContext, state: np.ndarray, rng: np.random.Generator, bu
 
     # Tier 1: straight to goal.
     tier1: list[Candidate] = []
-    stuck_corridors = []  # swept straight corridors of pushes whose free goal is unreachable
+    # Swept straight corridors of the unfinished pushes that cannot reach their goal now:
+    # the goal is free but unreachable (or, with hold_waiting, another object stands on it).
+    stuck_corridors = []
     for i in todo:
         goal = model.nearest_goal(i, state[i])  # the symmetric equivalent needing least turn
         if not model.valid_poses(state, i, goal[None], polys=polys)[0]:
+            if hold_waiting and ctx.pushed[i]:
+                stuck_corridors.append(_swept(ctx, i, np.array([state[i], goal])))
             continue
         if clock.left() <= 0:
             break
@@ -102,11 +119,13 @@ def decide(ctx: PlanningContext, state: np.ndarray, rng: np.random.Generator, bu
             tier1.append(Candidate(1, a.cost, a))
         elif ctx.pushed[i] and full_search:
             stuck_corridors.append(_swept(ctx, i, np.array([state[i], goal])))
+    held: list[Candidate] = []  # tier-1 moves onto a stuck push's way: a last resort before tier 3
     if tier1 and stuck_corridors:
         # Do not put an object back on the way of a push that is waiting for it to clear.
         way = shapely.union_all(stuck_corridors)
-        tier1 = [c for c in tier1
-                 if not shapely.intersects(way, ctx.goal_polys[ctx.scene.index(c.action.object_id)])]
+        on_way = [bool(shapely.intersects(way, ctx.goal_polys[ctx.scene.index(c.action.object_id)])) for c in tier1]
+        held = [c for c, w in zip(tier1, on_way) if w]
+        tier1 = [c for c, w in zip(tier1, on_way) if not w]
     if tier1:
         return sorted(tier1, key=lambda c: c.key)[:keep]
 
@@ -130,6 +149,8 @@ def decide(ctx: PlanningContext, state: np.ndarray, rng: np.random.Generator, bu
             tier2.extend(_displace(ctx, state, polys, i, j, region, unfinished, rng, clock, hbfs, extra))
     if tier2:
         return sorted(tier2, key=lambda c: c.key)[:keep]
+    if held:
+        return sorted((Candidate(HELD_TIER, c.score, c.action) for c in held), key=lambda c: c.key)[:keep]
 
     # Tier 3: a random valid action.
     return _random_actions(ctx, state, polys, rng, clock, 1)
@@ -212,7 +233,8 @@ def _try_poses(ctx: PlanningContext, state, polys, i: int, j: int, poses: np.nda
     if ctx.pushed[j]:
         # Straight pushes need no OMPL call: take the best candidate reachable in a
         # straight line if there is one, and spend push-path calls on the best few else.
-        straight = [k for k in order[:16] if ctx.pushes.straight_valid(state, j, state[j], poses[k], polys)]
+        ok = ctx.pushes.straight_valid_many(state, j, state[j], poses[order[:16]], polys)
+        straight = [k for k, good in zip(order[:16], ok) if good]
         order = straight[:1] + [k for k in order if k not in straight[:1]][: MAX_PUSH_TRIES - 1]
     out: list[Candidate] = []
     for k in order:
@@ -250,24 +272,26 @@ def _state_key(state: np.ndarray) -> tuple:
 
 
 def run_hbfs(scene: Scene, cfg: Config, opts: PlanOptions, refine: bool = True,
-             pool: JobPool | None = None, limit_s: float | None = None, meter: RunMeter | None = None) -> Plan:
-    """Plan ``scene`` with receding-horizon parallel HBFS.
+             pool: JobPool | None = None, limit_s: float | None = None, meter: RunMeter | None = None,
+             hold_waiting: bool = False) -> Plan:
+    """Plan ``scene`` with receding-horizon parallel HBFS (one attempt: one seed).
 
     ``refine``: re-plan the curved pushes of a solved plan for execution (off when the
     plan only seeds another planner).  ``pool``: workers to use (e.g. PMMR's, for its
     warm start); by default the run starts and ends its own.  ``limit_s``: a bound on
     the whole run in the planner's clock (PMMR's warm start), on top of the wall-clock
-    ``time_limit_s``, read from ``meter`` (by default one started here)."""
+    ``time_limit_s``, read from ``meter`` (by default one started here).  ``hold_waiting``:
+    see :func:`decide`."""
     t0 = time.monotonic()  # the workers' start counts as planning time
     run = run_settings(opts, cfg)
     if pool is None:
         with JobPool(scene, cfg, run.workers) as own:
-            return _run_hbfs(scene, cfg, run, refine, own, t0, limit_s, meter)
-    return _run_hbfs(scene, cfg, run, refine, pool, t0, limit_s, meter)
+            return _run_hbfs(scene, cfg, run, refine, own, t0, limit_s, meter, hold_waiting)
+    return _run_hbfs(scene, cfg, run, refine, pool, t0, limit_s, meter, hold_waiting)
 
 
 def _run_hbfs(scene: Scene, cfg: Config, run: RunSettings, refine: bool, pool: JobPool, t0: float,
-              limit_s: float | None, meter: RunMeter | None) -> Plan:
+              limit_s: float | None, meter: RunMeter | None, hold_waiting: bool = False) -> Plan:
     hard = t0 + run.time_limit_s
     hard_wall = time.time() + (hard - time.monotonic())
     meter = meter or RunMeter(cfg.planning.clock, pool.workers)
@@ -281,6 +305,10 @@ def _run_hbfs(scene: Scene, cfg: Config, run: RunSettings, refine: bool, pool: J
     for step in range(run.max_actions):
         if ctx.model.at_goal_mask(state).all():
             break
+        if step + dependency_graph(scene, state).lower_bound > run.max_actions:
+            # even the best continuation ends unsolved: stop early (a retry gets the time)
+            status = "bound"
+            break
         if time.monotonic() >= hard or (limit_s is not None and meter.elapsed() >= limit_s):
             status = "time_limit"
             break
@@ -290,7 +318,8 @@ def _run_hbfs(scene: Scene, cfg: Config, run: RunSettings, refine: bool, pool: J
             seconds = run.budget_s if limit_s is None else max(0.01, min(run.budget_s, limit_s - meter.elapsed()))
             budget = Budget.of(cfg.planning.clock, seconds, hard_wall)
             seeds = root_seq.spawn(1)[0].spawn(workers)
-            answers = decide_all(pool, decide, state, seeds, budget, meter, random_only=random_only)
+            answers = decide_all(pool, decide, state, seeds, budget, meter, random_only=random_only,
+                                 hold_waiting=hold_waiting)
             ranked = sorted((c for ans in answers for c in ans), key=lambda c: c.key)
             for c in ranked:
                 nxt = state.copy()
@@ -306,7 +335,7 @@ def _run_hbfs(scene: Scene, cfg: Config, run: RunSettings, refine: bool, pool: J
             break
         visited.add(_state_key(state))
         actions.append(chosen.action)
-        log.debug("hbfs step %d: tier %d %s %s", step, chosen.tier, chosen.action.object_id,
+        log.debug("hbfs step %d: tier %g %s %s", step, chosen.tier, chosen.action.object_id,
                   chosen.action.primitive.value)
     solved = bool(ctx.model.at_goal_mask(state).all())
     if solved and refine:
@@ -321,7 +350,54 @@ def _run_hbfs(scene: Scene, cfg: Config, run: RunSettings, refine: bool, pool: J
     )
 
 
+def alternate_hold(attempt: int) -> bool:
+    """``hold_waiting`` for retry ``attempt`` (0 = the first): off, on, off, ...
+
+    The two policies fail on different cases (holding the moves onto a waiting push's
+    corridor solves r.6.1 for more seeds and r.7.3 for fewer), so retries alternate
+    them; a case the first attempt solves gets the plain HBFS plan, as before."""
+    return attempt % 2 == 1
+
+
+def run_hbfs_retrying(scene: Scene, cfg: Config, opts: PlanOptions, attempts: int = RETRY_ATTEMPTS,
+                      retry_time_s: float = RETRY_TIME_S) -> Plan:
+    """HBFS runs with new seeds until one solves: the first with the run's seed, then up
+    to ``attempts`` in all while ``retry_time_s`` of the planner's clock lasts (counted
+    over all of them, so a case the first seed solves costs nothing more) and the
+    run's wall-clock limit allows.
+
+    HBFS is greedy: a seed that fails usually fails for good (it wanders to
+    ``max_actions``) while another seed solves; the attempts alternate the tier-1
+    policy too (:func:`alternate_hold`).  The answer is the first solved plan;
+    when none solves, the first attempt's plan.  Reproducible for a seed with one
+    worker, as each attempt is."""
+    t0 = time.monotonic()
+    run = run_settings(opts, cfg)
+    seeds = np.random.SeedSequence([run.seed, RETRY_SALT]).generate_state(max(1, attempts))
+    first: Plan | None = None
+    with JobPool(scene, cfg, run.workers) as pool:
+        meter = RunMeter(cfg.planning.clock, pool.workers)
+        for k in range(max(1, attempts)):
+            wall_left = run.time_limit_s - (time.monotonic() - t0)
+            if k > 0 and (wall_left <= 0 or meter.elapsed() >= retry_time_s):
+                break
+            seed = run.seed if k == 0 else int(seeds[k])
+            limit = None if k == 0 else retry_time_s  # read from the meter shared by the attempts
+            attempt = RunSettings(seed, run.workers, run.budget_s, run.mode, run.max_actions, wall_left)
+            plan = _run_hbfs(scene, cfg, attempt, True, pool, time.monotonic(), limit, meter, alternate_hold(k))
+            plan.extra["attempt"] = k
+            log.info("hbfs: attempt %d (seed %d): %s, %d actions", k, seed, "solved" if plan.solved else "unsolved",
+                     plan.n_actions)
+            if first is None or plan.solved:
+                first = plan
+            if plan.solved:
+                break
+    first.plan_time_s = time.monotonic() - t0
+    first.extra["seed"] = run.seed
+    return first
+
+
 @register("hbfs")
 def _plan_hbfs(scene: Scene, cfg: Config, opts: PlanOptions) -> Plan:
     # HBFS decides one action at a time, so offline both modes give the same plan.
-    return run_hbfs(scene, cfg, opts)
+    return run_hbfs_retrying(scene, cfg, opts)

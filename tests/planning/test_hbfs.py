@@ -95,3 +95,38 @@ def test_plan_cli_rejects_bad_input(tmp_path):
     r = subprocess.run([sys.executable, "-m", "remp_robot.cli.main", "plan", str(DATA / "scene-5.1.json"),
                         "--planner", "nope"], capture_output=True, text=True, timeout=60)
     assert r.returncode == 2 and "unknown planner" in r.stderr
+
+
+def test_tier_one_keeps_a_waiting_push_corridor_clear():
+    # The box's goal is taken by a, a's goal by b, and b's goal lies in the only corridor
+    # to the box's goal.  Putting b at its goal first (a free tier-1 move) closes the
+    # corridor for good: b must leave again and come back (5 actions).  Tier 1 holds that
+    # move back while the box waits (hold_waiting: a retry's policy), so a steps aside
+    # first and the plan takes 4.
+    from tests.conftest import make_scene, obj, rect
+    from remp_robot.planning.hbfs import run_hbfs
+    scene = make_scene(
+        obj("box", rect(0.08, 0.08), [0.07, 0.26, 0.0], [0.71, 0.26, 0.0], "push"),
+        obj("top", rect(0.38, 0.20), [0.40, 0.415, 0.0], [0.40, 0.415, 0.0], "push"),
+        obj("bot", rect(0.38, 0.20), [0.40, 0.105, 0.0], [0.40, 0.105, 0.0], "push"),
+        obj("a", rect(0.06, 0.06), [0.71, 0.26, 0.0], [0.70, 0.45, 0.0]),
+        obj("b", rect(0.06, 0.06), [0.70, 0.45, 0.0], [0.40, 0.26, 0.0]),
+    )
+    for seed in (0, 1):
+        plan = run_hbfs(scene, Config(), PlanOptions(seed=seed, workers=1), hold_waiting=True)
+        verdict = check_plan(scene, plan)
+        assert plan.solved and verdict.valid and verdict.reached_goal
+        assert plan.n_actions == 4
+        assert plan.actions[0].object_id != "b"
+    plain = run_hbfs(scene, Config(), PlanOptions(seed=0, workers=1))  # the first attempt's policy
+    assert plain.solved and plain.n_actions == 5 and plain.actions[0].object_id == "b"
+
+
+def test_a_run_that_cannot_finish_within_max_actions_stops_at_once(swap_scene):
+    # the swap needs 3 actions (its lower bound): with 2 allowed no continuation solves,
+    # so the attempt ends before spending any search on it
+    from remp_robot.planning.hbfs import run_hbfs
+    plan = run_hbfs(swap_scene, Config(), PlanOptions(seed=0, workers=1, max_actions=2))
+    assert not plan.solved and plan.n_actions == 0 and plan.extra["status"] == "bound"
+    plan = run_hbfs(swap_scene, Config(), PlanOptions(seed=0, workers=1, max_actions=3))
+    assert plan.solved and plan.n_actions == 3

@@ -40,3 +40,37 @@ def test_warm_start_attempts_are_bounded(monkeypatch, swap_scene):
     plan = plan_scene(swap_scene, "pmmr", cfg, PlanOptions(seed=0, workers=1, budget_s=1.0))
     assert len(calls) == 2
     assert plan.solved  # PMMR's own search still solves the swap
+
+
+def test_an_unsolved_hbfs_plan_is_retried_with_new_seeds(monkeypatch, swap_scene):
+    seeds = []
+    real = hbfs._run_hbfs
+
+    def flaky(scene, cfg, run, *args):
+        seeds.append(run.seed)
+        plan = real(scene, cfg, run, *args)
+        if len(seeds) < 3:  # the first two attempts "fail"
+            plan.solved = False
+        return plan
+
+    monkeypatch.setattr(hbfs, "_run_hbfs", flaky)
+    plan = plan_scene(swap_scene, "hbfs", load_config(None, []), PlanOptions(seed=5, workers=1))
+    assert plan.solved and plan.extra["attempt"] == 2 and plan.extra["seed"] == 5
+    assert len(seeds) == 3  # stops at the first solved attempt
+    assert seeds[0] == 5 and len(set(seeds)) == 3  # the run's seed first, then new ones
+
+
+def test_hbfs_retries_are_bounded_and_keep_the_first_answer(monkeypatch, swap_scene):
+    seeds = []
+    real = hbfs._run_hbfs
+
+    def never(scene, cfg, run, *args):
+        seeds.append(run.seed)
+        plan = real(scene, cfg, run, *args)
+        plan.solved = False
+        return plan
+
+    monkeypatch.setattr(hbfs, "_run_hbfs", never)
+    plan = plan_scene(swap_scene, "hbfs", load_config(None, []), PlanOptions(seed=0, workers=1))
+    assert len(seeds) == hbfs.RETRY_ATTEMPTS
+    assert not plan.solved and plan.extra["attempt"] == 0

@@ -98,7 +98,7 @@ def _fallback_child(search: Search, pool: JobPool, run: RunSettings, hard: float
     ranked = sorted((c for ans in answers for c in ans), key=lambda c: c.key)
     if not ranked:
         return None
-    log.info("pmmr: no searched move at step %d; taking HBFS's (tier %d)", step, ranked[0].tier)
+    log.info("pmmr: no searched move at step %d; taking HBFS's (tier %g)", step, ranked[0].tier)
     return search.add_child(ranked[0].action)
 
 
@@ -108,10 +108,11 @@ def _warm_start(scene: Scene, cfg: Config, run: RunSettings, pool: JobPool, hard
     HBFS is greedy, so a seed that fails often fails for good (it wanders to
     ``max_actions``) while another seed solves: unsolved attempts are retried with new
     seeds (up to ``warm_start_attempts``) while ``warm_start_time_s`` of the planner's
-    clock lasts (counted over all attempts)."""
+    clock lasts (counted over all attempts); the attempts alternate HBFS's tier-1 policy
+    as a plain HBFS plan's retries do (:func:`~remp_robot.planning.hbfs.alternate_hold`)."""
     if cfg.pmmr.warm_start != "hbfs":
         return None
-    from remp_robot.planning.hbfs import run_hbfs
+    from remp_robot.planning.hbfs import alternate_hold, run_hbfs
 
     meter = RunMeter(cfg.planning.clock, pool.workers)
     limit = cfg.pmmr.warm_start_time_s
@@ -124,7 +125,7 @@ def _warm_start(scene: Scene, cfg: Config, run: RunSettings, pool: JobPool, hard
         seed = run.seed if attempt == 0 else int(seeds[attempt])
         plan = run_hbfs(scene, cfg, PlanOptions(seed=seed, workers=run.workers, budget_s=run.budget_s,
                                                 time_limit_s=wall_left, max_actions=run.max_actions),
-                        refine=False, pool=pool, limit_s=limit, meter=meter)
+                        refine=False, pool=pool, limit_s=limit, meter=meter, hold_waiting=alternate_hold(attempt))
         log.info("pmmr: warm start %d from hbfs: %s, %d actions", attempt, "solved" if plan.solved else "unsolved",
                  plan.n_actions)
         if plan.solved:
