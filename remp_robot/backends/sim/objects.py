@@ -67,21 +67,12 @@ def _textured_prism(piece: np.ndarray, height: float, lo: np.ndarray, hi: np.nda
     uv_top = np.stack([(_BORDER_PX + uv_top[:, 0] * (tw - 2 * _BORDER_PX)) / tw,
                        (_BORDER_PX + uv_top[:, 1] * (th - 2 * _BORDER_PX)) / th], axis=1)
     edge_uv = [0.5 / tw, 0.5 / th]
-    verts, uvs, normals, idx = [], [], [], []
-    top0 = 0
-    for (x, y), uv in zip(piece, uv_top):
-        verts.append([float(x), float(y), height])
-        uvs.append([float(uv[0]), float(uv[1])])
-        normals.append([0.0, 0.0, 1.0])
-    for i in range(1, k - 1):
-        idx += [top0, top0 + i, top0 + i + 1]
-    bot0 = len(verts)
-    for x, y in piece:
-        verts.append([float(x), float(y), 0.0])
-        uvs.append(edge_uv)
-        normals.append([0.0, 0.0, -1.0])
-    for i in range(1, k - 1):
-        idx += [bot0, bot0 + i + 1, bot0 + i]
+    # the top (facing up) then the bottom (facing down), k vertices each
+    verts = [[float(x), float(y), height] for x, y in piece] + [[float(x), float(y), 0.0] for x, y in piece]
+    uvs = uv_top.tolist() + [edge_uv] * k
+    normals = [[0.0, 0.0, 1.0]] * k + [[0.0, 0.0, -1.0]] * k
+    idx = ([v for i in range(1, k - 1) for v in (0, i, i + 1)]
+           + [v for i in range(1, k - 1) for v in (k, k + i + 1, k + i)])
     for i in range(k):
         j = (i + 1) % k
         a, b = piece[i], piece[j]

@@ -57,6 +57,18 @@ def _inertial(mass: float, com, r: float = 0.05) -> str:
             f'<inertia ixx="{i:.6f}" ixy="0" ixz="0" iyy="{i:.6f}" iyz="0" izz="{i:.6f}"/></inertial>')
 
 
+def _shape(origin: str, geom: str, material: str | None) -> str:
+    """A visual (with ``material``) and the same collision shape; ``material`` None: visual only."""
+    visual = f'<visual>{origin}{geom}<material name="{material or "tool_black"}"/></visual>'
+    return visual if material is None else visual + f"<collision>{origin}{geom}</collision>"
+
+
+def _fixed(name: str, parent: str, origin: str, child: str | None = None) -> str:
+    """The fixed joint ``<name>_joint`` from ``parent`` to ``child`` (default: the link ``name``)."""
+    return (f'<joint name="{name}_joint" type="fixed"><parent link="{parent}"/><child link="{child or name}"/>'
+            f'{origin}</joint>')
+
+
 def _capsule_along(vec, radius: float) -> str:
     """Visual + collision capsule from the link origin to ``vec``."""
     vec = np.asarray(vec, dtype=float)
@@ -64,10 +76,8 @@ def _capsule_along(vec, radius: float) -> str:
     if length < 1e-6:
         return ""
     R = Rotation.align_vectors([vec / length], [[0.0, 0.0, 1.0]])[0].as_matrix()  # +z onto the segment
-    o = _origin(vec / 2.0, _rpy_of(R))
-    geom = f'<geometry><capsule radius="{radius:.4f}" length="{length:.4f}"/></geometry>'
-    return (f"<visual>{o}{geom}<material name=\"ur_grey\"/></visual>"
-            f"<collision>{o}{geom}</collision>")
+    return _shape(_origin(vec / 2.0, _rpy_of(R)),
+                  f'<geometry><capsule radius="{radius:.4f}" length="{length:.4f}"/></geometry>', "ur_grey")
 
 
 def urdf_text(tool: ToolGeometry, T_camera_in_flange: np.ndarray) -> str:
@@ -81,10 +91,8 @@ def urdf_text(tool: ToolGeometry, T_camera_in_flange: np.ndarray) -> str:
              '<material name="ur_grey"><color rgba="0.6 0.62 0.65 1"/></material>',
              '<material name="tool_black"><color rgba="0.15 0.15 0.15 1"/></material>',
              '<link name="base_link">' + _inertial(4.0, (0, 0, 0.03))
-             + '<visual><origin xyz="0 0 0.045"/><geometry><cylinder radius="0.075" length="0.09"/></geometry>'
-               '<material name="ur_grey"/></visual>'
-               '<collision><origin xyz="0 0 0.045"/><geometry><cylinder radius="0.075" length="0.09"/></geometry>'
-               '</collision></link>']
+             + _shape('<origin xyz="0 0 0.045"/>', '<geometry><cylinder radius="0.075" length="0.09"/></geometry>',
+                      "ur_grey") + '</link>']
     parent = "base_link"
     for i in range(6):
         name = f"{JOINT_NAMES[i]}_link"
@@ -104,33 +112,26 @@ def urdf_text(tool: ToolGeometry, T_camera_in_flange: np.ndarray) -> str:
         parent = name
     # Flange: the fixed part of the last DH transform.
     parts.append('<link name="flange">' + _inertial(0.01, (0, 0, 0)) + "</link>")
-    parts.append(f'<joint name="flange_joint" type="fixed"><parent link="wrist_3_link"/><child link="flange"/>'
-                 f'{_origin((DH_A[5], 0.0, DH_D[5]), (DH_ALPHA[5], 0.0, 0.0))}</joint>')
+    parts.append(_fixed("flange", "wrist_3_link", _origin((DH_A[5], 0.0, DH_D[5]), (DH_ALPHA[5], 0.0, 0.0))))
     bx, by, bz = tool.body_size_m
     body = f'<geometry><box size="{bx:.4f} {by:.4f} {bz:.4f}"/></geometry>'
-    parts.append('<link name="vgc10">' + _inertial(0.814, (0, 0, bz / 2))
-                 + f'<visual>{_origin((0, 0, bz / 2))}{body}<material name="tool_black"/></visual>'
-                 + f'<collision>{_origin((0, 0, bz / 2))}{body}</collision></link>')
-    parts.append('<joint name="vgc10_joint" type="fixed"><parent link="flange"/><child link="vgc10"/>'
-                 f'{_origin((0, 0, 0))}</joint>')
+    parts.append('<link name="vgc10">' + _inertial(0.814, (0, 0, bz / 2)) + _shape(_origin((0, 0, bz / 2)), body,
+                                                                                  "tool_black") + "</link>")
+    parts.append(_fixed("vgc10", "flange", _origin((0, 0, 0))))
     cup_len = tool.tcp_length_m - bz
     for side, sign in (("a", 1.0), ("b", -1.0)):
         x = sign * tool.cup_spacing_m / 2.0
         geom = f'<geometry><cylinder radius="{tool.cup_radius_m:.4f}" length="{cup_len:.4f}"/></geometry>'
         parts.append(f'<link name="cup_{side}">' + _inertial(0.02, (0, 0, 0))
-                     + f'<visual>{_origin((0, 0, -cup_len / 2))}{geom}<material name="tool_black"/></visual>'
-                     + f'<collision>{_origin((0, 0, -cup_len / 2))}{geom}</collision></link>')
+                     + _shape(_origin((0, 0, -cup_len / 2)), geom, "tool_black") + "</link>")
         # cup_<side> frame: at the cup tip, z along the tool axis.
-        parts.append(f'<joint name="cup_{side}_joint" type="fixed"><parent link="flange"/><child link="cup_{side}"/>'
-                     f'{_origin((x, 0.0, tool.tcp_length_m))}</joint>')
+        parts.append(_fixed(f"cup_{side}", "flange", _origin((x, 0.0, tool.tcp_length_m))))
     parts.append('<link name="tcp">' + _inertial(0.001, (0, 0, 0)) + "</link>")
-    parts.append('<joint name="tcp_joint" type="fixed"><parent link="flange"/><child link="tcp"/>'
-                 f'{_origin((0, 0, tool.tcp_length_m))}</joint>')
+    parts.append(_fixed("tcp", "flange", _origin((0, 0, tool.tcp_length_m))))
     T = np.asarray(T_camera_in_flange, dtype=float)
     cam_box = '<geometry><box size="0.124 0.029 0.026"/></geometry>'  # D455 body
     parts.append('<link name="camera_optical">' + _inertial(0.4, (0, 0, 0))
-                 + f'<visual>{_origin((0, 0, -0.013))}{cam_box}<material name="tool_black"/></visual></link>')
-    parts.append('<joint name="camera_joint" type="fixed"><parent link="flange"/><child link="camera_optical"/>'
-                 f'{_origin(T[:3, 3], _rpy_of(T[:3, :3]))}</joint>')
+                 + _shape(_origin((0, 0, -0.013)), cam_box, None) + "</link>")
+    parts.append(_fixed("camera", "flange", _origin(T[:3, 3], _rpy_of(T[:3, :3])), "camera_optical"))
     parts.append("</robot>")
     return "\n".join(parts)
