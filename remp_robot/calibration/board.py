@@ -54,9 +54,7 @@ class BoardSpec:
         return self.squares[0] * self.square_m, self.squares[1] * self.square_m
 
     def to_dict(self) -> dict:
-        d = asdict(self)
-        d["squares"] = list(self.squares)
-        return d
+        return {**asdict(self), "squares": list(self.squares)}
 
     @classmethod
     def from_dict(cls, d: dict) -> "BoardSpec":
