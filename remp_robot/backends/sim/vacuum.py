@@ -129,6 +129,7 @@ class SimVacuumGripper(Gripper):
         self._require()
         w = self.world
         t0 = w.time_s
+        deadline = t0 + self.cfg.confirm_timeout_s
         unknown = [ch for ch in cmd.channels if ch not in self.channels]
         if unknown:
             return CommandResult(Status.NO_GRIP, 0.0, f"unknown vacuum channel(s) {unknown} (valid: A, B)")
@@ -137,7 +138,6 @@ class SimVacuumGripper(Gripper):
             for ch in cmd.channels:
                 self._target[ch] = 0.0
                 self._sealed_on[ch] = None
-            deadline = t0 + self.cfg.confirm_timeout_s
             while w.time_s < deadline and any(self._level[ch] > 0.1 * self.cfg.vacuum_pct for ch in cmd.channels):
                 w.step()
             return CommandResult(Status.OK, w.time_s - t0, details={"vacuum_pct": self.vacuum_pct()})
@@ -148,7 +148,6 @@ class SimVacuumGripper(Gripper):
             self._sealed_on[ch] = self.seal_of(ch)
         sealed = {ch: self._sealed_on[ch] for ch in cmd.channels}
         need = list(cmd.channels) if self.cfg.require_both_cups else [ch for ch in cmd.channels if sealed[ch]]
-        deadline = t0 + self.cfg.confirm_timeout_s
         while w.time_s < deadline and not (need and all(self._level[ch] >= self.cfg.confirm_pct for ch in need)):
             w.step()
         targets = {sealed[ch] for ch in need}

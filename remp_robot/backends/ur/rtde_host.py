@@ -139,7 +139,7 @@ class HostedInterface:
             while True:   # answers to calls cut short (a KeyboardInterrupt mid-wait) are skipped
                 left = deadline - time.monotonic()
                 if left <= 0 or not self._conn.poll(left):
-                    self._end(f"{what} did not answer within {timeout_s:g} s")
+                    self.kill(f"{what} did not answer within {timeout_s:g} s")
                     raise RuntimeError(f"{self.what}: {what} did not answer within {timeout_s:g} s (ended it)")
                 reply = self._conn.recv()
                 if reply[0] == seq:
@@ -153,13 +153,15 @@ class HostedInterface:
                 code = None
             why = (f"its process ended (signal {-code})" if code is not None and code < 0 else
                    f"its process ended (exit {code})" if code is not None else f"its pipe failed: {e}")
-            self._end(why)
+            self.kill(why)
             raise RuntimeError(f"{self.what}: {what}: {why}") from None
         if reply[1] == "ok":
             return reply[2]
         raise _exception(reply[2], reply[3])
 
-    def _end(self, why: str) -> None:
+    def kill(self, why: str = "ended by the driver") -> None:
+        """End the child now (``SIGKILL``): its links close, its reconnects stop.  Takes no
+        lock: a call waiting in another thread then fails at once."""
         if self._ended is None:
             self._ended = why
         if self._proc.poll() is None:
@@ -173,11 +175,6 @@ class HostedInterface:
         except OSError:
             pass
 
-    def kill(self, why: str = "ended by the driver") -> None:
-        """End the child now (``SIGKILL``): its links close, its reconnects stop.  Takes no
-        lock: a call waiting in another thread then fails at once."""
-        self._end(why)
-
     def close(self, timeout_s: float = 2.0) -> None:
         """Let the child end by itself within ``timeout_s`` (after ``disconnect()``), else kill it."""
         if self._ended is not None:
@@ -187,7 +184,7 @@ class HostedInterface:
             self._proc.wait(timeout=timeout_s)
         except (RuntimeError, subprocess.TimeoutExpired):
             pass
-        self._end("closed")
+        self.kill("closed")
 
 
 class HostedRtdeFactory:

@@ -101,12 +101,11 @@ class VGC10Gripper(Gripper):
                                      reconnect_delay=0.0)
         else:
             client = self._client_factory(s.host, s.port, s.timeout_s)
+        err = None
         try:
             ok = client.connect()
         except Exception as e:  # pymodbus wraps socket errors differently across versions
             ok, err = False, e
-        else:
-            err = None
         if not ok:
             client.close()
             raise BackendError(f"{self.where}: no Modbus TCP connection within {s.timeout_s:g} s"
