@@ -14,6 +14,7 @@ import json
 import logging
 import tempfile
 from dataclasses import dataclass, field
+from functools import cached_property
 from pathlib import Path
 from typing import Any, Iterator
 
@@ -55,22 +56,17 @@ class RecordedStep:
     commands: list[dict] = field(default_factory=list)
     frame_info: dict | None = None
     images: dict[str, tuple[str, bytes]] = field(default_factory=dict)  # topic -> (format, bytes)
-    _cache: dict = field(default_factory=dict, repr=False)
 
     @property
     def plan_doc(self) -> dict | None:
         return self.plan_msg["plan"] if self.plan_msg else None
 
-    @property
+    @cached_property
     def plan(self):
         """The :class:`~remp_robot.model.plan.Plan` made at this step, or None."""
-        if self.plan_msg is None:
-            return None
-        if "plan" not in self._cache:
-            from remp_robot.model.io import plan_from_dict
+        from remp_robot.model.io import plan_from_dict
 
-            self._cache["plan"] = plan_from_dict(self.plan_msg["plan"], f"step {self.index} plan")
-        return self._cache["plan"]
+        return None if self.plan_msg is None else plan_from_dict(self.plan_msg["plan"], f"step {self.index} plan")
 
     @property
     def perceived_poses(self) -> np.ndarray:
@@ -78,14 +74,9 @@ class RecordedStep:
         objs = (self.perception or {}).get("objects", [])
         return np.array([o["pose"] for o in objs], dtype=float).reshape(-1, 3)
 
-    @property
+    @cached_property
     def frame(self):
         """The camera frame as a :class:`~remp_robot.model.frame.Frame`."""
-        if "frame" not in self._cache:
-            self._cache["frame"] = self._decode_frame()
-        return self._cache["frame"]
-
-    def _decode_frame(self):
         from remp_robot.model.frame import Frame, Intrinsics
 
         if self.frame_info is None or "/camera/color" not in self.images or "/camera/depth" not in self.images:

@@ -51,7 +51,11 @@ def session_dir(root: str | Path, name: str, when: datetime | None = None) -> Pa
     ``-2``, ``-3`` ... suffix when it exists already)."""
     when = when or datetime.now()
     slug = re.sub(r"[^A-Za-z0-9._-]+", "-", name).strip("-.") or "run"
-    base = Path(root) / f"{when:%Y%m%d-%H%M%S}-{slug}"
+    return free_path(Path(root) / f"{when:%Y%m%d-%H%M%S}-{slug}")
+
+
+def free_path(base: Path) -> Path:
+    """``base``, or ``base-2``, ``base-3`` ... when it exists."""
     path, k = base, 1
     while path.exists():
         k += 1
@@ -368,16 +372,8 @@ class SessionRecorder:
             return self.dir
         self.closed = True
         if outcome is None:
-            if error is not None:
-                outcome = "error"
-            elif result is None:
-                outcome = "aborted"
-            elif result.success:
-                outcome = "success"
-            elif result.stopped:
-                outcome = "stopped"
-            else:
-                outcome = "failed"
+            outcome = ("error" if error is not None else "aborted" if result is None else
+                       "success" if result.success else "stopped" if result.stopped else "failed")
         err = None if error is None else (f"{type(error).__name__}: {error}" if isinstance(error, BaseException)
                                           else str(error))
         summary: dict[str, Any] = {"outcome": outcome, "steps": self.steps, "actions": self.actions,

@@ -55,12 +55,9 @@ class ResumeInputs:
 
 def resume_folder(session: Path) -> Path:
     """``<SESSION>-resume``, or ``-resume-2``, ``-resume-3`` ... when it exists."""
-    base = session.with_name(f"{session.name}-resume")
-    path, k = base, 1
-    while path.exists():
-        k += 1
-        path = base.with_name(f"{base.name}-{k}")
-    return path
+    from remp_robot.session.recorder import free_path
+
+    return free_path(session.with_name(f"{session.name}-resume"))
 
 
 def _still_running(session: Path) -> int | None:
