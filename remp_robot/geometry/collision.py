@@ -127,12 +127,7 @@ class CollisionModel:
         """
         v = place_vertices(self.local[i], np.atleast_2d(poses))
         tol = self.rules.contain_tol_m
-        return (
-            (v[..., 0] >= -tol).all(-1)
-            & (v[..., 0] <= self.width + tol).all(-1)
-            & (v[..., 1] >= -tol).all(-1)
-            & (v[..., 1] <= self.depth + tol).all(-1)
-        )
+        return ((v >= -tol) & (v <= np.array([self.width + tol, self.depth + tol]))).all(axis=(1, 2))
 
     def conflicts(self, state: np.ndarray, i: int, poses: np.ndarray, others=None,
                   polys: np.ndarray | None = None) -> np.ndarray:
