@@ -76,9 +76,10 @@ def _rollout_action(ctx: PlanningContext, state: np.ndarray, at_goal: np.ndarray
             continue
         poses = poses[rng.permutation(len(poses))]
         if ctx.pushed[j]:
-            # the first straight push among a few (checked together)
-            ok = ctx.pushes.straight_valid_many(state, j, state[j], poses[:8], polys)
-            a = move(j, poses[int(np.argmax(ok))], True) if ok.any() else move(j, poses[0], False)
+            # the first straight push among a few (one by one: the first is often valid,
+            # and each is a dense check)
+            straight = next((p for p in poses[:8] if ctx.pushes.straight_valid(state, j, state[j], p, polys)), None)
+            a = move(j, poses[0], False) if straight is None else move(j, straight, True)
         else:
             a = ctx.make_action(state, j, poses[0], 0, 0.0)
         if a is not None:
