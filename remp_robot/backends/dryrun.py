@@ -67,9 +67,7 @@ class DryRunGripper(Gripper):
     confirmed (so a dry run shows a whole plan's commands)."""
 
     commands: list = field(default_factory=list)
-
-    def __post_init__(self):
-        self._on = False
+    _on: bool = field(default=False, init=False, repr=False, compare=False)
 
     def command(self, cmd: VacuumCommand) -> CommandResult:
         self._require()

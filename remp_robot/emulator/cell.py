@@ -89,7 +89,6 @@ class EmulatedCell:
         self.frames = FrameSource(self.world, self.camera, self.lock, self.renderer)
         self.vgc = VGC10Device(self.gripper, self.lock, unit_id=cfg.vgc10.unit_id)
         self.links = Links()
-        self._snap: dict = {}
         with self.lock:
             self._snap = self.ctrl.snapshot(time.monotonic())
         self.rtde = RTDEServer(self.ctrl, self.links, self.stop_event, opts.rate_hz, lambda: self._snap)

@@ -261,14 +261,10 @@ class SessionRecorder:
             if self.strict:
                 raise
 
-    def _scene_at_start(self, step) -> None:
-        if self.scene is None and getattr(step, "scene", None) is not None:
-            self.set_scene(step.scene, step=int(step.index))
-
     def _record(self, step) -> None:
         k = int(step.index)
-        if k == 0:
-            self._scene_at_start(step)
+        if k == 0 and self.scene is None and getattr(step, "scene", None) is not None:
+            self.set_scene(step.scene, step=k)
         t = time.time_ns()
         self._record_frame(k, step.frame, t)
         self._record_perception(k, step.perceived, t)
