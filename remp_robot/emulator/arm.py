@@ -155,8 +155,8 @@ class EmulatedArm:
             L = max(prof.length, 1e-12)
             return qa + dq * (prof.s(t - starts[k]) / L)
 
-        return self._start(Motion(q_of_t, float(starts[-1]), max(w.v for w in waypoints), seg_of, "moveJ",
-                                  len(waypoints)))
+        self.motion = Motion(q_of_t, float(starts[-1]), max(w.v for w in waypoints), seg_of, "moveJ", len(waypoints))
+        return self.motion
 
     def move_linear(self, waypoints: list[Waypoint]) -> Motion:
         w = self.world
@@ -180,11 +180,8 @@ class EmulatedArm:
             pos, R = path.at(t)
             return self._ik(make_T(R, pos) @ T_off_inv)
 
-        return self._start(Motion(q_of_t, path.duration, waypoints[0].v, progress, "moveL", len(waypoints)))
-
-    def _start(self, m: Motion) -> Motion:
-        self.motion = m
-        return m
+        self.motion = Motion(q_of_t, path.duration, waypoints[0].v, progress, "moveL", len(waypoints))
+        return self.motion
 
     def stop(self, decel: float) -> None:
         if self.motion is not None:
