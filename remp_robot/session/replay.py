@@ -255,13 +255,34 @@ class _Differ:
         if replayed and st.plan_msg is not None and st.plan_msg.get("seed") not in (None, step.seed):
             self._diff(k, "seed", f"planned with seed {step.seed}, the loop with {st.plan_msg['seed']}",
                        recorded=st.plan_msg["seed"], replayed=step.seed)
-        new = self.rec.replanned.get(k)
-        if not (recorded and new is not None):
+        new_plan = self.rec.replanned.get(k)
+        if not (recorded and new_plan is not None):
             return
-        row["recorded_first"] = _first(st.plan_doc)
+        rec = row["recorded_first"] = _first(st.plan_doc)
         row["plan_s"] = round(step.timings_s.get("plan_s", 0.0), 3)
-        row["replayed_actions"], row["recorded_actions"] = new.n_actions, len(st.plan_doc["actions"])
-        _compare_first(k, st.plan_doc, new, self.rec.ids_map, self.tol_m, self.tol_rad, self.out.differences, row)
+        row["replayed_actions"], row["recorded_actions"] = new_plan.n_actions, len(st.plan_doc["actions"])
+        if not new_plan.actions:
+            row["replayed_first"] = None
+            if rec is not None:
+                self._diff(k, "plan", "the replay found no action; the loop did", recorded=rec)
+            return
+        a = new_plan.actions[0]
+        new = {"object": self.rec.ids_map.get(a.object_id, a.object_id), "primitive": a.primitive.value,
+               "end": np.round(a.end, 6).tolist()}
+        row["replayed_first"] = new
+        if rec is None:
+            self._diff(k, "plan", "the replay found an action; the loop did not", replayed=new)
+            return
+        if (rec["object"], rec["primitive"]) != (new["object"], new["primitive"]):
+            self._diff(k, "first_action", f"first action: {new['primitive']} {new['object']} instead of "
+                       f"{rec['primitive']} {rec['object']}", object=rec["object"], recorded=rec, replayed=new)
+            return
+        dm = float(np.linalg.norm(np.subtract(rec["end"][:2], new["end"][:2])))
+        dr = abs(float(angle_diff(rec["end"][2], new["end"][2])))
+        if dm > self.tol_m or dr > self.tol_rad:
+            self._diff(k, "first_action", f"first action: {rec['primitive']} {rec['object']} ends {dm * 1e3:.1f} "
+                       f"mm, {math.degrees(dr):.1f} deg from the recorded target", object=rec["object"],
+                       recorded=rec, replayed=new)
 
     def _action(self, k, st, step) -> None:
         if step.action is None or st.action is None:
@@ -277,34 +298,6 @@ def _first(plan_doc: dict | None) -> dict | None:
         return None
     a = plan_doc["actions"][0]
     return {"object": a["object"], "primitive": a["primitive"], "end": a["path"][-1]}
-
-
-def _compare_first(k: int, rec_doc: dict, new_plan, ids_map: dict, tol_m: float, tol_rad: float,
-                   diffs: list[Difference], row: dict) -> None:
-    rec = _first(rec_doc)
-    if not new_plan.actions:
-        row["replayed_first"] = None
-        if rec is not None:
-            diffs.append(Difference(k, "plan", "the replay found no action; the loop did", recorded=rec))
-        return
-    a = new_plan.actions[0]
-    new = {"object": ids_map.get(a.object_id, a.object_id), "primitive": a.primitive.value,
-           "end": np.round(a.end, 6).tolist()}
-    row["replayed_first"] = new
-    if rec is None:
-        diffs.append(Difference(k, "plan", "the replay found an action; the loop did not", replayed=new))
-        return
-    if (rec["object"], rec["primitive"]) != (new["object"], new["primitive"]):
-        diffs.append(Difference(k, "first_action", f"first action: {new['primitive']} {new['object']} instead of "
-                                f"{rec['primitive']} {rec['object']}", object=rec["object"], recorded=rec,
-                                replayed=new))
-        return
-    dm = float(np.linalg.norm(np.subtract(rec["end"][:2], new["end"][:2])))
-    dr = abs(float(angle_diff(rec["end"][2], new["end"][2])))
-    if dm > tol_m or dr > tol_rad:
-        diffs.append(Difference(k, "first_action", f"first action: {rec['primitive']} {rec['object']} ends "
-                                f"{dm * 1e3:.1f} mm, {math.degrees(dr):.1f} deg from the recorded target",
-                                object=rec["object"], recorded=rec, replayed=new))
 
 
 def replay_session(session: Session, cfg: Config | None = None, *, plan: bool = True, tol_m: float = 0.002,
