@@ -533,7 +533,10 @@ class URRobot(Robot):
                 if self._watchdog_on and not child_kicks and time.monotonic() >= next_kick:
                     # each kick spins in ur-rtde until the script is ready (a controller cycle; up to
                     # 3 s on a silent link: bounded here), so 8 per watchdog period, not every poll
-                    _bounded(self._rc, "kickWatchdog", self.link_timeout_s)
+                    if isinstance(self._rc, HostedInterface):   # answered in time, else RuntimeError (ended)
+                        self._rc.call("kickWatchdog", timeout_s=self.link_timeout_s)
+                    else:
+                        self._rc.kickWatchdog()
                     next_kick = time.monotonic() + KICKS_PER_PERIOD_S / self.settings.watchdog_hz
                 if watch is not None:
                     try:
@@ -655,14 +658,6 @@ def _vacuum_said(watch: Watch | None) -> str:
     if w is None:
         return "vacuum left on, still holding the object"
     return f"vacuum left on, {w.value.replace('_', ' ')}"
-
-
-def _bounded(iface: Any, name: str, timeout_s: float, *args: Any) -> Any:
-    """``iface.name(*args)``, answered within ``timeout_s`` when the interface is hosted
-    (else ``RuntimeError`` and the interface ended); a plain call otherwise."""
-    if isinstance(iface, HostedInterface):
-        return iface.call(name, *args, timeout_s=timeout_s)
-    return getattr(iface, name)(*args)
 
 
 def _safe_bool(fn: Callable[[], Any]) -> bool:
