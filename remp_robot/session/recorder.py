@@ -67,12 +67,6 @@ def _stamp(ns: int) -> dict:
     return {"sec": ns // 1_000_000_000, "nsec": ns % 1_000_000_000}
 
 
-def _quaternion(R: np.ndarray) -> dict:
-    """The foxglove ``Quaternion`` of a rotation matrix."""
-    x, y, z, w = (float(v) for v in matrix_to_quat_xyzw(R))
-    return {"x": x, "y": y, "z": z, "w": w}
-
-
 def encode_image(img: np.ndarray, fmt: str = "png", jpeg_quality: int = 90) -> bytes:
     """``img``: RGB uint8 ``(H, W, 3)``, or one channel uint8/uint16 ``(H, W)`` (PNG only)."""
     import cv2
@@ -316,7 +310,7 @@ class SessionRecorder:
         T = np.asarray(frame.T_camera_in_workspace if frame.T_camera_in_workspace is not None else np.eye(4), float)
         self._publish("/tf", {"timestamp": _stamp(t), "parent_frame_id": "workspace", "child_frame_id": "camera",
                               "translation": {"x": T[0, 3], "y": T[1, 3], "z": T[2, 3]},
-                              "rotation": _quaternion(T[:3, :3])}, t)
+                              "rotation": dict(zip("xyzw", map(float, matrix_to_quat_xyzw(T[:3, :3]))))}, t)
         self._publish("/camera/info", {
             "step": k, "depth_scale_m": frame.depth_scale_m, "camera": frame.camera, "timestamp": frame.timestamp,
             "intrinsics": {"width": ki.width, "height": ki.height, "fx": ki.fx, "fy": ki.fy, "cx": ki.cx, "cy": ki.cy},

@@ -102,10 +102,6 @@ class SimVacuumGripper(Gripper):
             log.warning(self.lost_reason)
             self._drop(unseal=True)
 
-    def _holding_force_n(self, channels) -> float:
-        area = math.pi * self.cfg.cup_radius_m ** 2
-        return sum(self._target[ch] / 100.0 * ATMOSPHERE_PA * area for ch in channels) * self.cfg.shear_coefficient
-
     def _drop(self, unseal: bool = False) -> None:
         """Let go of the held object; ``unseal``: every cup's seal is broken too."""
         if self._constraint is not None:
@@ -173,7 +169,8 @@ class SimVacuumGripper(Gripper):
             parentFramePosition=rel[:3, 3].tolist(), childFramePosition=list(obj_in_com[0]),
             parentFrameOrientation=matrix_to_quat_xyzw(rel[:3, :3]).tolist(),
             childFrameOrientation=list(obj_in_com[1]), physicsClientId=w.client)
-        p.changeConstraint(self._constraint, maxForce=self._holding_force_n(need), erp=0.8,
-                           physicsClientId=w.client)
+        area = math.pi * self.cfg.cup_radius_m ** 2          # the cups' holding force: vacuum x area x shear
+        force = sum(self._target[ch] / 100.0 * ATMOSPHERE_PA * area for ch in need) * self.cfg.shear_coefficient
+        p.changeConstraint(self._constraint, maxForce=force, erp=0.8, physicsClientId=w.client)
         self.held = oid
         return CommandResult(Status.OK, w.time_s - t0, details={"vacuum_pct": self.vacuum_pct(), "object": oid})
