@@ -32,19 +32,15 @@ log = logging.getLogger(__name__)
 SERIAL = "EMULATED-D455"
 
 
-def parse_address(text: str) -> tuple[str, int]:
-    host, _, port = text.rpartition(":")
-    if not host or not port.isdigit():
-        raise BackendError(f"realsense.frame_server {text!r}: expected HOST:PORT, e.g. 127.0.0.5:50010")
-    return host, int(port)
-
-
 class FrameServerClient:
     """One TCP connection to the frame server, reopened after any failure."""
 
     def __init__(self, address: str, timeout_s: float):
         self.address = address
-        self.host, self.port = parse_address(address)
+        host, _, port = address.rpartition(":")
+        if not host or not port.isdigit():
+            raise BackendError(f"realsense.frame_server {address!r}: expected HOST:PORT, e.g. 127.0.0.5:50010")
+        self.host, self.port = host, int(port)
         self.timeout_s = timeout_s
         self._sock: socket.socket | None = None
         self._buf = b""
