@@ -36,12 +36,6 @@ class ViewSpec:
         return make_T(R, np.asarray(target_ws, dtype=float) - R[:, 2] * self.distance_m)
 
 
-def board_corners_in_workspace(spec: BoardSpec, T_board_in_workspace: np.ndarray) -> np.ndarray:
-    w, h = spec.size_m
-    pts = np.array([[0, 0, 0, 1], [w, 0, 0, 1], [w, h, 0, 1], [0, h, 0, 1]], dtype=float)
-    return (T_board_in_workspace @ pts.T).T[:, :3]
-
-
 def board_in_view(corners_ws: np.ndarray, T_camera_in_workspace: np.ndarray, k: Intrinsics,
                   margin_px: float) -> bool:
     pc = (invert(T_camera_in_workspace) @ np.c_[corners_ws, np.ones(len(corners_ws))].T).T[:, :3]
@@ -76,7 +70,8 @@ def calibration_poses(cfg: Config, spec: BoardSpec, T_board_in_workspace: np.nda
     are replaced (at most 20 n tries)."""
     w, h = spec.size_m
     target = (T_board_in_workspace @ np.array([w / 2, h / 2, 0.0, 1.0]))[:3]
-    corners = board_corners_in_workspace(spec, T_board_in_workspace)
+    board_box = np.array([[0, 0, 0, 1], [w, 0, 0, 1], [w, h, 0, 1], [0, h, 0, 1]], dtype=float)
+    corners = (T_board_in_workspace @ board_box.T).T[:, :3]
     k = Intrinsics(cfg.camera.width, cfg.camera.height, cfg.camera.fx, cfg.camera.fy, cfg.camera.cx, cfg.camera.cy)
     out: list[tuple[tuple[float, ...], ViewSpec]] = []
     tries = 0
