@@ -98,14 +98,6 @@ class HostedInterface:
     def what(self) -> str:
         return f"ur-rtde's {self.kind} interface"
 
-    @property
-    def pid(self) -> int:
-        return self._proc.pid
-
-    @property
-    def alive(self) -> bool:
-        return self._ended is None and self._proc.poll() is None
-
     def __getattr__(self, name: str):
         if name.startswith("_"):
             raise AttributeError(name)
