@@ -151,7 +151,8 @@ def test_move_joints_ends_ok():
 @pytest.fixture
 def vgc10():
     with VGC10Server() as srv:
-        g = VGC10Gripper(VGC10Config(host="127.0.0.1", port=srv.port), GripperConfig(confirm_timeout_s=1.0))
+        # 2 s a Modbus request: the server is a Python thread on a possibly busy test machine
+        g = VGC10Gripper(VGC10Config(host="127.0.0.1", port=srv.port, timeout_s=2.0), GripperConfig(confirm_timeout_s=1.0))
         g.connect()
         yield srv, g
         g.disconnect()

@@ -21,7 +21,10 @@ def server():
 
 
 def gripper_for(srv, confirm_timeout_s: float = 1.0, **kw) -> VGC10Gripper:
-    """The gripper from its config sections, as the cell makes it."""
+    """The gripper from its config sections, as the cell makes it.  Each Modbus request
+    may take 2 s (the production 0.3 s, meant for a Compute Box on a cable, is a flaky
+    bound for a Python server thread on a busy 2-core test machine)."""
+    kw.setdefault("timeout_s", 2.0)
     return VGC10Gripper(VGC10Config(host="127.0.0.1", port=srv.port, **kw), GripperConfig(confirm_timeout_s=confirm_timeout_s))
 
 
