@@ -71,7 +71,7 @@ def test_a_whole_case_on_the_emulated_cell(emulator, tmp_path):
     assert not emu.state()["success"]
     cmd, session = run_cmd(emu, goal, tmp_path, "--json")
     r = subprocess.run(cmd, capture_output=True, text=True, timeout=400)
-    assert r.returncode == 0, r.stderr[-3000:]
+    assert r.returncode == 0, r.stdout[-1500:] + r.stderr[-3000:]  # stdout: the result, with why it stopped
     out = json.loads(r.stdout)
     assert out["success"] and out["actions"] >= 2
     assert out["session"] == str(session) and (session / "session.mcap").exists()
