@@ -84,17 +84,8 @@ class PushPathPlanner:
         """Every pose of the straight push from ``a`` to ``b`` is valid (checked densely).
 
         Poses in blocked cells of a cached map, then a coarse subsample, reject most
-        invalid segments before the dense check."""
-        m = self.model
-        poses = interpolate_segment(a, b, m.rules.step_m, m.rules.step_rad, include_start=True)
-        omap = self.maps.cached(state, i)
-        if omap is not None and omap.blocked_many(poses).any():
-            return False
-        if len(poses) > 2 * COARSE_STRIDE:
-            coarse = poses[COARSE_STRIDE // 2::COARSE_STRIDE]
-            if not m.valid_poses(state, i, coarse, polys=polys).all():
-                return False
-        return bool(m.valid_poses(state, i, poses, polys=polys).all())
+        invalid segments before the dense check (:meth:`straight_valid_many` with one target)."""
+        return bool(self.straight_valid_many(state, i, a, np.asarray(b, dtype=float)[None], polys)[0])
 
     def straight_valid_many(self, state: np.ndarray, i: int, a: np.ndarray, targets: np.ndarray,
                             polys: np.ndarray | None = None) -> np.ndarray:
