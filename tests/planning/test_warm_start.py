@@ -6,18 +6,25 @@ from remp_robot.planning import hbfs
 from remp_robot.planning.api import PlanOptions, plan_scene
 
 
-def test_unsolved_warm_start_is_retried_with_new_seeds(monkeypatch, swap_scene):
+def fail_first(monkeypatch, name: str, fails: int | None = None) -> list[int]:
+    """Wrap ``hbfs.<name>`` (``run_hbfs`` or ``_run_hbfs``) so that its first ``fails``
+    attempts (all when None) come back unsolved; returns the list of the attempts' seeds."""
     seeds = []
-    real = hbfs.run_hbfs
+    real = getattr(hbfs, name)
 
-    def flaky(scene, cfg, opts, **kw):
-        seeds.append(opts.seed)
-        plan = real(scene, cfg, opts, **kw)
-        if len(seeds) < 3:  # the first two attempts "fail"
+    def wrapped(scene, cfg, settings, *args, **kw):
+        seeds.append(settings.seed)
+        plan = real(scene, cfg, settings, *args, **kw)
+        if fails is None or len(seeds) <= fails:
             plan.solved = False
         return plan
 
-    monkeypatch.setattr(hbfs, "run_hbfs", flaky)
+    monkeypatch.setattr(hbfs, name, wrapped)
+    return seeds
+
+
+def test_unsolved_warm_start_is_retried_with_new_seeds(monkeypatch, swap_scene):
+    seeds = fail_first(monkeypatch, "run_hbfs", 2)  # the first two attempts "fail"
     cfg = load_config(None, ["pmmr.warm_start_attempts=4"])
     plan = plan_scene(swap_scene, "pmmr", cfg, PlanOptions(seed=5, workers=1, budget_s=1.0))
     assert plan.solved
@@ -26,16 +33,7 @@ def test_unsolved_warm_start_is_retried_with_new_seeds(monkeypatch, swap_scene):
 
 
 def test_warm_start_attempts_are_bounded(monkeypatch, swap_scene):
-    calls = []
-    real = hbfs.run_hbfs
-
-    def never(scene, cfg, opts, **kw):
-        calls.append(opts.seed)
-        plan = real(scene, cfg, opts, **kw)
-        plan.solved = False
-        return plan
-
-    monkeypatch.setattr(hbfs, "run_hbfs", never)
+    calls = fail_first(monkeypatch, "run_hbfs")
     cfg = load_config(None, ["pmmr.warm_start_attempts=2"])
     plan = plan_scene(swap_scene, "pmmr", cfg, PlanOptions(seed=0, workers=1, budget_s=1.0))
     assert len(calls) == 2
@@ -43,17 +41,7 @@ def test_warm_start_attempts_are_bounded(monkeypatch, swap_scene):
 
 
 def test_an_unsolved_hbfs_plan_is_retried_with_new_seeds(monkeypatch, swap_scene):
-    seeds = []
-    real = hbfs._run_hbfs
-
-    def flaky(scene, cfg, run, *args):
-        seeds.append(run.seed)
-        plan = real(scene, cfg, run, *args)
-        if len(seeds) < 3:  # the first two attempts "fail"
-            plan.solved = False
-        return plan
-
-    monkeypatch.setattr(hbfs, "_run_hbfs", flaky)
+    seeds = fail_first(monkeypatch, "_run_hbfs", 2)  # the first two attempts "fail"
     plan = plan_scene(swap_scene, "hbfs", load_config(None, []), PlanOptions(seed=5, workers=1))
     assert plan.solved and plan.extra["attempt"] == 2 and plan.extra["seed"] == 5
     assert len(seeds) == 3  # stops at the first solved attempt
@@ -61,16 +49,7 @@ def test_an_unsolved_hbfs_plan_is_retried_with_new_seeds(monkeypatch, swap_scene
 
 
 def test_hbfs_retries_are_bounded_and_keep_the_first_answer(monkeypatch, swap_scene):
-    seeds = []
-    real = hbfs._run_hbfs
-
-    def never(scene, cfg, run, *args):
-        seeds.append(run.seed)
-        plan = real(scene, cfg, run, *args)
-        plan.solved = False
-        return plan
-
-    monkeypatch.setattr(hbfs, "_run_hbfs", never)
+    seeds = fail_first(monkeypatch, "_run_hbfs")
     plan = plan_scene(swap_scene, "hbfs", load_config(None, []), PlanOptions(seed=0, workers=1))
     assert len(seeds) == hbfs.RETRY_ATTEMPTS
     assert not plan.solved and plan.extra["attempt"] == 0
