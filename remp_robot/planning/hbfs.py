@@ -355,7 +355,8 @@ def alternate_hold(attempt: int) -> bool:
 
     The two policies fail on different cases (holding the moves onto a waiting push's
     corridor solves r.6.1 for more seeds and r.7.3 for fewer), so retries alternate
-    them; a case the first attempt solves gets the plain HBFS plan, as before."""
+    them; the first attempt holds only the moves onto the corridor of a push whose free
+    goal is unreachable (and, since the held tier, takes them before a random move)."""
     return attempt % 2 == 1
 
 
