@@ -54,6 +54,7 @@ planning:
   max_actions: 20
   time_limit_s: 300.0
   clock: cpu
+  merge_moves: true
 hbfs:
   blocker_step_m: 0.02
   blocker_step_rad: 0.17453292519943295

@@ -105,6 +105,8 @@ class PlanningConfig(_Section):
     clock: Literal["cpu", "wall"] = Field("cpu", description="what budgets count: CPU seconds of each "
                                           "process (cpu: a loaded machine does not shorten the search) "
                                           "or elapsed seconds (wall); planning/clock.py")
+    merge_moves: bool = Field(True, description="merge a solved plan's needless moves: two moves of one "
+                              "object become one where the actions between allow it (planning/refine.py)")
 
 
 class HBFSConfig(_Section):

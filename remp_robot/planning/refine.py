@@ -1,4 +1,4 @@
-"""Post-processing of a finished plan: shorter push paths for execution."""
+"""Post-processing of a finished plan: needless moves merged away, shorter push paths."""
 from __future__ import annotations
 
 import time
@@ -6,9 +6,12 @@ import time
 import numpy as np
 
 from remp_robot.model.plan import Action
+from remp_robot.model.pose import angle_diff
 from remp_robot.model.scene import Primitive, Scene
 from remp_robot.planning.context import PlanningContext, draw_seed
 from remp_robot.planning.costs import action_cost
+
+MERGE_TIME_S = 30.0  # wall bound on merging a finished plan's needless moves (it takes < 1 s)
 
 
 def refine_pushes(ctx: PlanningContext, scene: Scene, actions: list[Action], seed: int,
@@ -35,3 +38,108 @@ def refine_pushes(ctx: PlanningContext, scene: Scene, actions: list[Action], see
         state = state.copy()
         state[i] = a.end
     return out
+
+
+def _states(scene: Scene, actions: list[Action]) -> list[np.ndarray]:
+    """``states[k]``: the state before action ``k`` (``states[-1]``: after the last)."""
+    state = scene.start_state
+    out = [state]
+    for a in actions:
+        state = state.copy()
+        state[scene.index(a.object_id)] = a.end
+        out.append(state)
+    return out
+
+
+def _valid_with(ctx: PlanningContext, scene: Scene, a: Action, state: np.ndarray, i: int, pose: np.ndarray) -> bool:
+    """Action ``a`` (not moving object ``i``) is valid from ``state`` with ``i`` at ``pose``."""
+    state = state.copy()
+    state[i] = pose
+    j = scene.index(a.object_id)
+    if a.primitive is Primitive.PUSH:
+        return ctx.model.path_valid(state, j, a.path)
+    return ctx.model.pose_valid(state, j, a.end)
+
+
+def _same_pose(a: np.ndarray, b: np.ndarray) -> bool:
+    return bool(np.abs(a[:2] - b[:2]).max() < 1e-9 and abs(float(angle_diff(a[2], b[2]))) < 1e-9)
+
+
+def drop_needless_moves(ctx: PlanningContext, scene: Scene, actions: list[Action], seed: int,
+                        deadline: float | None = None, push_time_s: float = 0.3,
+                        push_tries: int = 3) -> list[Action]:
+    """A solved plan with moves that hindsight shows were not needed merged away.
+
+    Two consecutive moves of one object (``A -> B`` at step ``i``, ``B -> C`` at step
+    ``j``) become one move ``A -> C`` made at some step in between: before it the object
+    waits at ``A``, after it at ``C``.  The latest such step is tried first; a move back
+    to where it came from drops both.  A merge is kept only when every action in between
+    stays valid with the object where it now waits and the merged move is valid (a push
+    gets a new path, at most ``push_tries`` queries a pair), so the plan stays valid
+    and ends in the same state with one or two actions fewer.  Greedy, first merge
+    first, until none applies or ``deadline`` (``time.monotonic()``) passes.
+    """
+    rng = np.random.default_rng(np.random.SeedSequence([seed, 11]))
+    changed = True
+    while changed and (deadline is None or time.monotonic() < deadline):
+        changed = False
+        states = _states(scene, actions)
+        last: dict[str, int] = {}
+        pairs = []
+        for k, a in enumerate(actions):
+            if a.object_id in last:
+                pairs.append((last[a.object_id], k))
+            last[a.object_id] = k
+        for i, j in pairs:
+            if deadline is not None and time.monotonic() >= deadline:
+                break
+            merged = _merge(ctx, scene, actions, states, i, j, rng, push_time_s, push_tries)
+            if merged is not None:
+                actions = merged
+                changed = True
+                break
+    return actions
+
+
+def _merge(ctx: PlanningContext, scene: Scene, actions: list[Action], states: list[np.ndarray], i: int, j: int,
+           rng: np.random.Generator, push_time_s: float, push_tries: int) -> list[Action] | None:
+    """``actions`` with moves ``i`` and ``j`` of one object merged (see
+    :func:`drop_needless_moves`), or ``None`` where no merge is valid."""
+    o = scene.index(actions[i].object_id)
+    start, end = actions[i].path[0], actions[j].end
+    between = range(i + 1, j)
+    waits = [_valid_with(ctx, scene, actions[k], states[k], o, start) for k in between]
+    if _same_pose(start, end):
+        return actions[:i] + actions[i + 1:j] + actions[j + 1:] if all(waits) else None
+    ahead = [None] * len(waits)  # valid with the object already at ``end``: computed as needed
+    for t in range(j, i, -1):  # the merged move goes just before original action t
+        if not all(waits[:t - i - 1]):
+            continue
+        if any(not _ahead(ctx, scene, actions, states, ahead, i, k, o, end) for k in range(t, j)):
+            break  # an earlier step would need these too
+        before = states[t].copy()
+        before[o] = start
+        if not ctx.model.pose_valid(before, o, end):
+            continue
+        if ctx.pushed[o]:
+            if push_tries <= 0:
+                return None
+            push_tries -= 1
+        move = _move(ctx, before, o, end, draw_seed(rng), push_time_s)
+        if move is not None:
+            return actions[:i] + actions[i + 1:t] + [move] + actions[t:j] + actions[j + 1:]
+    return None
+
+
+def _ahead(ctx, scene, actions, states, memo, i, k, o, end) -> bool:
+    if memo[k - i - 1] is None:
+        memo[k - i - 1] = _valid_with(ctx, scene, actions[k], states[k], o, end)
+    return memo[k - i - 1]
+
+
+def _move(ctx: PlanningContext, state: np.ndarray, i: int, target: np.ndarray, seed: int,
+          push_time_s: float) -> Action | None:
+    """The move of ``i`` from ``state[i]`` to a valid ``target``, or ``None`` (no push path)."""
+    if ctx.pushed[i] and ctx.pushes.straight_valid(state, i, state[i], target):
+        return ctx.straight_push(state, i, target)
+    return ctx.make_action(state, i, target, seed, push_time_s)

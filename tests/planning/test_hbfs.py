@@ -118,8 +118,11 @@ def test_tier_one_keeps_a_waiting_push_corridor_clear():
         assert plan.solved and verdict.valid and verdict.reached_goal
         assert plan.n_actions == 4
         assert plan.actions[0].object_id != "b"
-    plain = run_hbfs(scene, Config(), PlanOptions(seed=0, workers=1))  # the first attempt's policy
+    unmerged = load_config(None, ["planning.merge_moves=false"])  # the policy's own plan (merged: 4)
+    plain = run_hbfs(scene, unmerged, PlanOptions(seed=0, workers=1))  # the first attempt's policy
     assert plain.solved and plain.n_actions == 5 and plain.actions[0].object_id == "b"
+    merged = run_hbfs(scene, Config(), PlanOptions(seed=0, workers=1))
+    assert merged.n_actions == 4 and merged.extra["merged_actions"] == 1 and check_plan(scene, merged).valid
 
 
 def test_a_run_that_cannot_finish_within_max_actions_stops_at_once(swap_scene):

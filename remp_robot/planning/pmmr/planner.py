@@ -26,7 +26,7 @@ from remp_robot.planning.clock import Budget, RunMeter
 from remp_robot.planning.context import PlanningContext
 from remp_robot.planning.parallel import JobPool, decide_all
 from remp_robot.planning.pmmr.search import Search
-from remp_robot.planning.refine import refine_pushes
+from remp_robot.planning.refine import MERGE_TIME_S, drop_needless_moves, refine_pushes
 
 log = logging.getLogger(__name__)
 
@@ -76,15 +76,22 @@ def run_pmmr(scene: Scene, cfg: Config, opts: PlanOptions) -> Plan:
         for a in actions:
             state[scene.index(a.object_id)] = a.end
         solved = bool(ctx.model.at_goal_mask(state).all()) and len(actions) <= max_actions
+        merged = 0
         if solved:
             status = "solved"
+            if cfg.planning.merge_moves:
+                found = len(actions)
+                actions = drop_needless_moves(ctx, scene, actions, run.seed,
+                                              deadline=min(hard, time.monotonic() + MERGE_TIME_S))
+                merged = found - len(actions)
             actions = refine_pushes(ctx, scene, actions, run.seed, deadline=hard)
         robot_time = ctx.robot_time.plan_time(actions)
     return Plan(
         scene=scene.name, planner="pmmr", solved=solved, actions=actions,
         plan_time_s=time.monotonic() - t0, robot_time_s=robot_time,
         extra={"status": status, "seed": run.seed, "workers": workers, "mode": run.mode.value,
-               "budget_s": budget, "clock": cfg.planning.clock, "decisions": decisions},
+               "budget_s": budget, "clock": cfg.planning.clock, "decisions": decisions,
+               "merged_actions": merged},
     )
 
 
