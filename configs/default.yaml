@@ -81,8 +81,8 @@ pmmr:
   stop_at_lower_bound: true
   solution_visits: 200
   warm_start: hbfs
-  warm_start_time_s: 30.0
-  warm_start_attempts: 6
+  warm_start_time_s: 60.0
+  warm_start_attempts: 10
 execution:
   position_tolerance_m: 0.005
   angle_tolerance_rad: 0.05235987755982989

@@ -141,9 +141,10 @@ class PMMRConfig(_Section):
     stop_at_lower_bound: bool = Field(True, description="stop when a found solution has the lower-bound length")
     solution_visits: int = Field(200, ge=0, description="root visits to keep searching after a first solution")
     warm_start: Literal["hbfs", "none"] = Field("hbfs", description="seed the tree with an HBFS solution")
-    warm_start_time_s: float = Field(30.0, gt=0, description="time bound of the warm-start HBFS runs "
-                                     "(all attempts; planning.clock)")
-    warm_start_attempts: int = Field(6, ge=1, description="HBFS seeds tried for the warm start until one solves")
+    warm_start_time_s: float = Field(60.0, gt=0, description="time bound of the warm-start HBFS retries "
+                                     "(after the first attempt; planning.clock); as an HBFS plan's")
+    warm_start_attempts: int = Field(10, ge=1, description="HBFS seeds tried for the warm start until one "
+                                     "solves; as an HBFS plan's")
 
 
 class CellConfig(_Section):

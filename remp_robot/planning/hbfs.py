@@ -368,6 +368,17 @@ def alternate_hold(attempt: int) -> bool:
 
 def run_hbfs_retrying(scene: Scene, cfg: Config, opts: PlanOptions, attempts: int = RETRY_ATTEMPTS,
                       retry_time_s: float = RETRY_TIME_S) -> Plan:
+    """HBFS as ``plan`` runs it: :func:`run_hbfs_attempts` on a pool of its own."""
+    t0 = time.monotonic()
+    run = run_settings(opts, cfg)
+    with JobPool(scene, cfg, run.workers) as pool:
+        plan = run_hbfs_attempts(scene, cfg, run, pool, attempts, retry_time_s)
+    plan.plan_time_s = time.monotonic() - t0
+    return plan
+
+
+def run_hbfs_attempts(scene: Scene, cfg: Config, run: RunSettings, pool: JobPool, attempts: int,
+                      retry_time_s: float, refine: bool = True) -> Plan:
     """HBFS runs with new seeds until one solves: the first with the run's seed, then up
     to ``attempts`` in all while ``retry_time_s`` of the planner's clock lasts (counted
     over all of them, so a case the first seed solves costs nothing more) and the
@@ -377,28 +388,27 @@ def run_hbfs_retrying(scene: Scene, cfg: Config, opts: PlanOptions, attempts: in
     ``max_actions``) while another seed solves; the attempts alternate the tier-1
     policy too (:func:`alternate_hold`).  The answer is the first solved plan;
     when none solves, the first attempt's plan.  Reproducible for a seed with one
-    worker, as each attempt is."""
+    worker, as each attempt is; PMMR's warm start is this with its pool, so it starts
+    from the plan HBFS itself would give."""
     t0 = time.monotonic()
-    run = run_settings(opts, cfg)
     seeds = np.random.SeedSequence([run.seed, RETRY_SALT]).generate_state(max(1, attempts))
     first: Plan | None = None
-    with JobPool(scene, cfg, run.workers) as pool:
-        meter = RunMeter(cfg.planning.clock, pool.workers)
-        for k in range(max(1, attempts)):
-            wall_left = run.time_limit_s - (time.monotonic() - t0)
-            if k > 0 and (wall_left <= 0 or meter.elapsed() >= retry_time_s):
-                break
-            seed = run.seed if k == 0 else int(seeds[k])
-            limit = None if k == 0 else retry_time_s  # read from the meter shared by the attempts
-            attempt = RunSettings(seed, run.workers, run.budget_s, run.mode, run.max_actions, wall_left)
-            plan = _run_hbfs(scene, cfg, attempt, True, pool, time.monotonic(), limit, meter, alternate_hold(k))
-            plan.extra["attempt"] = k
-            log.info("hbfs: attempt %d (seed %d): %s, %d actions", k, seed, "solved" if plan.solved else "unsolved",
-                     plan.n_actions)
-            if first is None or plan.solved:
-                first = plan
-            if plan.solved:
-                break
+    meter = RunMeter(cfg.planning.clock, pool.workers)
+    for k in range(max(1, attempts)):
+        wall_left = run.time_limit_s - (time.monotonic() - t0)
+        if k > 0 and (wall_left <= 0 or meter.elapsed() >= retry_time_s):
+            break
+        seed = run.seed if k == 0 else int(seeds[k])
+        limit = None if k == 0 else retry_time_s  # read from the meter shared by the attempts
+        attempt = RunSettings(seed, run.workers, run.budget_s, run.mode, run.max_actions, wall_left)
+        plan = _run_hbfs(scene, cfg, attempt, refine, pool, time.monotonic(), limit, meter, alternate_hold(k))
+        plan.extra["attempt"] = k
+        log.info("hbfs: attempt %d (seed %d): %s, %d actions", k, seed, "solved" if plan.solved else "unsolved",
+                 plan.n_actions)
+        if first is None or plan.solved:
+            first = plan
+        if plan.solved:
+            break
     first.plan_time_s = time.monotonic() - t0
     first.extra["seed"] = run.seed
     return first

@@ -7,7 +7,7 @@ from remp_robot.planning.api import PlanOptions, plan_scene
 
 
 def fail_first(monkeypatch, name: str, fails: int | None = None) -> list[int]:
-    """Wrap ``hbfs.<name>`` (``run_hbfs`` or ``_run_hbfs``) so that its first ``fails``
+    """Wrap ``hbfs.<name>`` so that its first ``fails``
     attempts (all when None) come back unsolved; returns the list of the attempts' seeds."""
     seeds = []
     real = getattr(hbfs, name)
@@ -24,7 +24,7 @@ def fail_first(monkeypatch, name: str, fails: int | None = None) -> list[int]:
 
 
 def test_unsolved_warm_start_is_retried_with_new_seeds(monkeypatch, swap_scene):
-    seeds = fail_first(monkeypatch, "run_hbfs", 2)  # the first two attempts "fail"
+    seeds = fail_first(monkeypatch, "_run_hbfs", 2)  # the first two attempts "fail"
     cfg = load_config(None, ["pmmr.warm_start_attempts=4"])
     plan = plan_scene(swap_scene, "pmmr", cfg, PlanOptions(seed=5, workers=1, budget_s=1.0))
     assert plan.solved
@@ -33,7 +33,7 @@ def test_unsolved_warm_start_is_retried_with_new_seeds(monkeypatch, swap_scene):
 
 
 def test_warm_start_attempts_are_bounded(monkeypatch, swap_scene):
-    calls = fail_first(monkeypatch, "run_hbfs")
+    calls = fail_first(monkeypatch, "_run_hbfs")
     cfg = load_config(None, ["pmmr.warm_start_attempts=2"])
     plan = plan_scene(swap_scene, "pmmr", cfg, PlanOptions(seed=0, workers=1, budget_s=1.0))
     assert len(calls) == 2

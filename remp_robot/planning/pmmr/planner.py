@@ -22,7 +22,7 @@ from remp_robot.config import Config
 from remp_robot.model.plan import Action, Plan
 from remp_robot.model.scene import Scene
 from remp_robot.planning.api import Mode, PlanOptions, RunSettings, register, run_settings
-from remp_robot.planning.clock import Budget, RunMeter
+from remp_robot.planning.clock import Budget
 from remp_robot.planning.context import PlanningContext
 from remp_robot.planning.parallel import JobPool, decide_all
 from remp_robot.planning.pmmr.search import Search
@@ -112,32 +112,22 @@ def _fallback_child(search: Search, pool: JobPool, run: RunSettings, hard: float
 def _warm_start(scene: Scene, cfg: Config, run: RunSettings, pool: JobPool, hard: float) -> Plan | None:
     """An HBFS solution to start the tree from (``pmmr.warm_start``), or ``None``.
 
-    HBFS is greedy, so a seed that fails often fails for good (it wanders to
-    ``max_actions``) while another seed solves: unsolved attempts are retried with new
-    seeds (up to ``warm_start_attempts``) while ``warm_start_time_s`` of the planner's
-    clock lasts (counted over all attempts); the attempts alternate HBFS's tier-1 policy
-    as a plain HBFS plan's retries do (:func:`~remp_robot.planning.hbfs.alternate_hold`)."""
+    HBFS's own retries (:func:`~remp_robot.planning.hbfs.run_hbfs_attempts`) with
+    ``pmmr.warm_start_attempts`` and ``warm_start_time_s``; with the defaults (those
+    of an HBFS plan) the tree starts from the plan ``plan --planner hbfs`` gives."""
     if cfg.pmmr.warm_start != "hbfs":
         return None
-    from remp_robot.planning.hbfs import alternate_hold, run_hbfs
+    from remp_robot.planning.hbfs import run_hbfs_attempts
 
-    meter = RunMeter(cfg.planning.clock, pool.workers)
-    limit = cfg.pmmr.warm_start_time_s
-    seeds = np.random.SeedSequence([run.seed, 0x3A53]).generate_state(cfg.pmmr.warm_start_attempts)
-    for attempt in range(cfg.pmmr.warm_start_attempts):
-        wall_left = hard - time.monotonic()
-        if wall_left <= 0 or meter.elapsed() >= limit:
-            break
-        # the first attempt uses the run's seed, as a plain HBFS run would
-        seed = run.seed if attempt == 0 else int(seeds[attempt])
-        plan = run_hbfs(scene, cfg, PlanOptions(seed=seed, workers=run.workers, budget_s=run.budget_s,
-                                                time_limit_s=wall_left, max_actions=run.max_actions),
-                        refine=False, pool=pool, limit_s=limit, meter=meter, hold_waiting=alternate_hold(attempt))
-        log.info("pmmr: warm start %d from hbfs: %s, %d actions", attempt, "solved" if plan.solved else "unsolved",
-                 plan.n_actions)
-        if plan.solved:
-            return plan
-    return None
+    wall_left = hard - time.monotonic()
+    if wall_left <= 0:
+        return None
+    settings = RunSettings(run.seed, run.workers, run.budget_s, run.mode, run.max_actions, wall_left)
+    plan = run_hbfs_attempts(scene, cfg, settings, pool, cfg.pmmr.warm_start_attempts, cfg.pmmr.warm_start_time_s,
+                             refine=False)
+    log.info("pmmr: warm start from hbfs (%d attempts): %s, %d actions", plan.extra["attempt"] + 1,
+             "solved" if plan.solved else "unsolved", plan.n_actions)
+    return plan if plan.solved else None
 
 
 @register("pmmr")
