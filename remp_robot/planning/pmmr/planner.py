@@ -55,9 +55,10 @@ def run_pmmr(scene: Scene, cfg: Config, opts: PlanOptions) -> Plan:
                 break
             search.max_solution = max_actions - len(actions)
             stats = search.run(budget, hard)
-            decisions.append({"simulations": stats.simulations, "stop": stats.stop,
-                              "root_visits": search.root.visits})
             best = search.best
+            decisions.append({"simulations": stats.simulations, "stop": stats.stop,
+                              "root_visits": search.root.visits,
+                              "best_actions": None if best is None else len(actions) + len(best.actions)})
             if best is not None and (run.mode is Mode.ONCE or len(best.actions) <= search.lower_bound):
                 actions.extend(best.actions)
                 break
