@@ -80,6 +80,7 @@ pmmr:
   goal_child_visits: 500
   stop_at_lower_bound: true
   solution_visits: 200
+  commit_when_stale: 1
   warm_start: hbfs
   warm_start_time_s: 60.0
   warm_start_attempts: 10

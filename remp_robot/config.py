@@ -140,6 +140,8 @@ class PMMRConfig(_Section):
     goal_child_visits: int = Field(500, ge=1, description="stop once a depth-1 goal child has this many root visits")
     stop_at_lower_bound: bool = Field(True, description="stop when a found solution has the lower-bound length")
     solution_visits: int = Field(200, ge=0, description="root visits to keep searching after a first solution")
+    commit_when_stale: int = Field(1, ge=0, description="receding: commit the best solution whole after this "
+                                   "many decisions in a row that did not shorten it (0: decide every action)")
     warm_start: Literal["hbfs", "none"] = Field("hbfs", description="seed the tree with an HBFS solution")
     warm_start_time_s: float = Field(60.0, gt=0, description="time bound of the warm-start HBFS retries "
                                      "(after the first attempt; planning.clock); as an HBFS plan's")

@@ -3,7 +3,9 @@
 * ``receding``: search ``budget`` seconds (PMMR-X, early stops aside), commit the best
   root child (top-k mean), re-root the tree on it (subtree kept), repeat.  When a found
   solution already has the action lower bound's length it is committed whole: no
-  further search could shorten it.
+  further search could shorten it; so it is after ``pmmr.commit_when_stale`` decisions
+  in a row that did not shorten it (the later decisions seldom do, and each costs a
+  whole budget).
 * ``once``: search until a solution is found (then ``solution_visits`` more root
   visits, or the lower bound), and return the whole sequence from that one search — as
   the paper's real-robot runs planned everything up front.  If a budget passes without
@@ -47,6 +49,8 @@ def run_pmmr(scene: Scene, cfg: Config, opts: PlanOptions) -> Plan:
         warm = _warm_start(scene, cfg, run, pool, hard)
         if warm is not None:
             search.inject(warm.actions)
+        known = None if warm is None else len(warm.actions)  # the best solution's length so far
+        stale = 0  # decisions in a row that did not shorten it
         while not search.root.terminal:
             if len(actions) >= max_actions:
                 break
@@ -56,10 +60,13 @@ def run_pmmr(scene: Scene, cfg: Config, opts: PlanOptions) -> Plan:
             search.max_solution = max_actions - len(actions)
             stats = search.run(budget, hard)
             best = search.best
+            now = None if best is None else len(actions) + len(best.actions)
+            stale = stale + 1 if now is not None and known is not None and now >= known else 0
+            known = now
             decisions.append({"simulations": stats.simulations, "stop": stats.stop,
-                              "root_visits": search.root.visits,
-                              "best_actions": None if best is None else len(actions) + len(best.actions)})
-            if best is not None and (run.mode is Mode.ONCE or len(best.actions) <= search.lower_bound):
+                              "root_visits": search.root.visits, "best_actions": now})
+            if best is not None and (run.mode is Mode.ONCE or len(best.actions) <= search.lower_bound
+                                     or 0 < cfg.pmmr.commit_when_stale <= stale):
                 actions.extend(best.actions)
                 break
             # With a complete solution in hand, follow it (searching on only improves it);
@@ -92,6 +99,7 @@ def run_pmmr(scene: Scene, cfg: Config, opts: PlanOptions) -> Plan:
         plan_time_s=time.monotonic() - t0, robot_time_s=robot_time,
         extra={"status": status, "seed": run.seed, "workers": workers, "mode": run.mode.value,
                "budget_s": budget, "clock": cfg.planning.clock, "decisions": decisions,
+               "warm_start_actions": None if warm is None else warm.n_actions,
                "merged_actions": merged},
     )
 
