@@ -40,9 +40,9 @@ def refine_pushes(ctx: PlanningContext, scene: Scene, actions: list[Action], see
     return out
 
 
-def _states(scene: Scene, actions: list[Action]) -> list[np.ndarray]:
+def _states(scene: Scene, actions: list[Action], start: np.ndarray | None) -> list[np.ndarray]:
     """``states[k]``: the state before action ``k`` (``states[-1]``: after the last)."""
-    state = scene.start_state
+    state = scene.start_state if start is None else np.array(start, dtype=float)
     out = [state]
     for a in actions:
         state = state.copy()
@@ -67,7 +67,7 @@ def _same_pose(a: np.ndarray, b: np.ndarray) -> bool:
 
 def drop_needless_moves(ctx: PlanningContext, scene: Scene, actions: list[Action], seed: int,
                         deadline: float | None = None, push_time_s: float = 0.3,
-                        push_tries: int = 3) -> list[Action]:
+                        push_tries: int = 3, start: np.ndarray | None = None) -> list[Action]:
     """A solved plan with moves that hindsight shows were not needed merged away.
 
     Two consecutive moves of one object (``A -> B`` at step ``i``, ``B -> C`` at step
@@ -77,13 +77,14 @@ def drop_needless_moves(ctx: PlanningContext, scene: Scene, actions: list[Action
     stays valid with the object where it now waits and the merged move is valid (a push
     gets a new path, at most ``push_tries`` queries a pair), so the plan stays valid
     and ends in the same state with one or two actions fewer.  Greedy, first merge
-    first, until none applies or ``deadline`` (``time.monotonic()``) passes.
+    first, until none applies or ``deadline`` (``time.monotonic()``) passes.  ``start``:
+    the state the actions start from (default: the scene's start).
     """
     rng = np.random.default_rng(np.random.SeedSequence([seed, 11]))
     changed = True
     while changed and (deadline is None or time.monotonic() < deadline):
         changed = False
-        states = _states(scene, actions)
+        states = _states(scene, actions, start)
         last: dict[str, int] = {}
         pairs = []
         for k, a in enumerate(actions):

@@ -28,6 +28,12 @@ from remp_robot.planning.parallel import WAIT_FACTOR, JobPool
 from remp_robot.planning.pmmr.reward import object_rewards, returned_reward, state_reward
 from remp_robot.planning.pmmr.rollout import SimJob, SimResult, simulate
 from remp_robot.planning.pmmr.tree import Node, add_virtual, backup, release, reset_stats, ucb
+from remp_robot.planning.refine import drop_needless_moves
+
+# A found solution with fewer than the best's actions + MERGE_SLACK gets its needless
+# moves merged (planning/refine.py) before it is compared, within MERGE_S of wall time.
+MERGE_SLACK = 3
+MERGE_S = 1.0
 
 log = logging.getLogger(__name__)
 
@@ -192,6 +198,10 @@ class Search:
         backup(path + [child], res.reward, self.cfg.top_k)
         if child.terminal or res.solved:
             actions = child.path_actions() + list(res.rollout)
+            if self.ctx.cfg.planning.merge_moves and (self.best is None
+                                                      or len(actions) < len(self.best.actions) + MERGE_SLACK):
+                actions = drop_needless_moves(self.ctx, self.ctx.scene, actions, draw_seed(self.rng),
+                                              deadline=time.monotonic() + MERGE_S, start=self.root.state)
             sol = Solution(actions, sum(a.cost for a in actions))
             if len(actions) <= self.max_solution and sol.better_than(self.best):
                 self.best = sol
