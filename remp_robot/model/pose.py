@@ -39,6 +39,24 @@ def interpolate_segment(a, b, step_m: float, step_rad: float, include_start: boo
     return np.column_stack([a[0] + t * dx, a[1] + t * dy, a[2] + t * dth])
 
 
+HALF_TURN_SLACK_RAD = 1e-3
+
+
+def straight_path(a, b) -> np.ndarray:
+    """The path of the straight SE(2) move from ``a`` to ``b`` that
+    :func:`interpolate_segment` checks: ``[a, b]``, or ``[a, m, b]`` for a turn within
+    ``HALF_TURN_SLACK_RAD`` of a half turn.  Such a segment's shorter arc is a tie that
+    rounding (a plan file keeps 6 decimals) can send the other way round, past poses
+    nobody checked; through the midpoint ``m`` each half has one clear direction."""
+    a = np.asarray(a, dtype=float)
+    b = np.asarray(b, dtype=float)
+    dth = float(angle_diff(a[2], b[2]))
+    if abs(dth) < math.pi - HALF_TURN_SLACK_RAD:
+        return np.array([a, b])
+    mid = np.array([(a[0] + b[0]) / 2, (a[1] + b[1]) / 2, a[2] + dth / 2])
+    return np.array([a, mid, b])
+
+
 def interpolate_path(path: np.ndarray, step_m: float, step_rad: float) -> np.ndarray:
     """All checked poses of a multi-segment path, including its first pose."""
     path = np.asarray(path, dtype=float)

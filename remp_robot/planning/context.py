@@ -10,7 +10,7 @@ from remp_robot.config import Config
 from remp_robot.geometry.collision import CollisionModel, Rules
 from remp_robot.geometry.footprint import place_polygons
 from remp_robot.model.plan import Action
-from remp_robot.model.pose import interpolate_segment
+from remp_robot.model.pose import interpolate_segment, straight_path
 from remp_robot.model.scene import Primitive, Scene
 from remp_robot.planning.buffers import FreeSpace
 from remp_robot.planning.costs import RobotTimeModel, action_cost
@@ -61,7 +61,7 @@ class PlanningContext:
     def straight_push(self, state: np.ndarray, i: int, target: np.ndarray) -> Action:
         """The straight push of ``i`` to ``target``, for a caller that has checked it
         (:meth:`PushPathPlanner.straight_valid`): what :meth:`make_action` returns then."""
-        path = np.array([np.asarray(state[i], dtype=float), np.asarray(target, dtype=float)])
+        path = straight_path(state[i], target)
         return Action(self.scene.objects[i].id, Primitive.PUSH, path, action_cost(Primitive.PUSH, path, self.cfg.costs))
 
     def swept(self, i: int, path: np.ndarray):

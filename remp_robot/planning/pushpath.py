@@ -34,7 +34,7 @@ from ompl import util as ou
 
 from remp_robot.config import PushPathConfig
 from remp_robot.geometry.collision import CollisionModel
-from remp_robot.model.pose import angle_diff, interpolate_segment, wrap_angle
+from remp_robot.model.pose import angle_diff, interpolate_segment, straight_path, wrap_angle
 from remp_robot.planning.clock import ClockKind, cpu_time
 from remp_robot.planning.cspace import CSpaceMaps
 
@@ -184,7 +184,7 @@ class PushPathPlanner:
             return self._answer("no_path", t0)
         if self.cfg.try_straight_first and self.straight_valid(state, i, start, goal, polys):
             self.answers["straight"] = self.answers.get("straight", 0) + 1
-            return PushResult(np.array([start, goal]), "straight", self._now() - t0)
+            return PushResult(straight_path(start, goal), "straight", self._now() - t0)
         self.ompl_calls += 1
         path = None
         omap = self.maps.cached(state, i)
