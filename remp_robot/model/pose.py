@@ -43,18 +43,24 @@ HALF_TURN_SLACK_RAD = 1e-3
 
 
 def straight_path(a, b) -> np.ndarray:
-    """The path of the straight SE(2) move from ``a`` to ``b`` that
-    :func:`interpolate_segment` checks: ``[a, b]``, or ``[a, m, b]`` for a turn within
-    ``HALF_TURN_SLACK_RAD`` of a half turn.  Such a segment's shorter arc is a tie that
-    rounding (a plan file keeps 6 decimals) can send the other way round, past poses
-    nobody checked; through the midpoint ``m`` each half has one clear direction."""
-    a = np.asarray(a, dtype=float)
-    b = np.asarray(b, dtype=float)
-    dth = float(angle_diff(a[2], b[2]))
-    if abs(dth) < math.pi - HALF_TURN_SLACK_RAD:
-        return np.array([a, b])
-    mid = np.array([(a[0] + b[0]) / 2, (a[1] + b[1]) / 2, a[2] + dth / 2])
-    return np.array([a, mid, b])
+    """The path of the straight SE(2) move from ``a`` to ``b``: ``[a, b]`` through
+    :func:`split_half_turns`."""
+    return split_half_turns(np.array([np.asarray(a, dtype=float), np.asarray(b, dtype=float)]))
+
+
+def split_half_turns(path: np.ndarray) -> np.ndarray:
+    """``path`` with the midpoint (as :func:`interpolate_segment` goes) added to every
+    segment that turns within ``HALF_TURN_SLACK_RAD`` of a half turn.  Such a segment's
+    shorter arc is a tie that rounding (a plan file keeps 6 decimals) can send the other
+    way round, past poses nobody checked; each half has one clear direction."""
+    path = np.asarray(path, dtype=float)
+    out = [path[0]]
+    for a, b in zip(path[:-1], path[1:]):
+        dth = float(angle_diff(a[2], b[2]))
+        if abs(dth) >= math.pi - HALF_TURN_SLACK_RAD:
+            out.append(np.array([(a[0] + b[0]) / 2, (a[1] + b[1]) / 2, a[2] + dth / 2]))
+        out.append(b)
+    return np.array(out)
 
 
 def interpolate_path(path: np.ndarray, step_m: float, step_rad: float) -> np.ndarray:

@@ -34,7 +34,7 @@ from ompl import util as ou
 
 from remp_robot.config import PushPathConfig
 from remp_robot.geometry.collision import CollisionModel
-from remp_robot.model.pose import angle_diff, interpolate_segment, straight_path, wrap_angle
+from remp_robot.model.pose import angle_diff, interpolate_segment, split_half_turns, straight_path, wrap_angle
 from remp_robot.planning.clock import ClockKind, cpu_time
 from remp_robot.planning.cspace import CSpaceMaps
 
@@ -163,7 +163,7 @@ class PushPathPlanner:
         for k in range(1, len(pts)):
             pts[k, 2] = pts[k - 1, 2] + float(angle_diff(pts[k - 1, 2], pts[k, 2]))
         pts[-1, 2] = pts[-2, 2] + float(angle_diff(pts[-2, 2], goal[2]))
-        return pts
+        return split_half_turns(pts)
 
     def _verified(self, state, i, path, polys) -> bool:
         return self.model.path_valid(state, i, path, polys=polys)

@@ -4,7 +4,7 @@ import math
 import numpy as np
 import pytest
 
-from remp_robot.model.pose import interpolate_path, interpolate_segment, straight_path
+from remp_robot.model.pose import interpolate_path, interpolate_segment, split_half_turns, straight_path
 
 
 def _written(path: np.ndarray) -> np.ndarray:
@@ -30,3 +30,9 @@ def test_a_half_turn_is_read_back_turning_the_way_it_was_checked(turn):
 def test_an_ordinary_straight_move_is_two_poses():
     path = straight_path([0.1, 0.1, 0.0], [0.2, 0.1, 2.0])
     np.testing.assert_allclose(path, [[0.1, 0.1, 0.0], [0.2, 0.1, 2.0]])
+
+
+def test_only_the_half_turn_segments_of_a_path_are_split():
+    path = split_half_turns(np.array([[0.1, 0.1, 0.0], [0.2, 0.1, 1.0], [0.3, 0.1, 1.0 - math.pi]]))
+    np.testing.assert_allclose(path, [[0.1, 0.1, 0.0], [0.2, 0.1, 1.0], [0.25, 0.1, 1.0 - math.pi / 2],
+                                      [0.3, 0.1, 1.0 - math.pi]])
