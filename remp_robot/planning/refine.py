@@ -12,6 +12,9 @@ from remp_robot.planning.context import PlanningContext, draw_seed
 from remp_robot.planning.costs import action_cost
 
 MERGE_TIME_S = 30.0  # wall bound on merging a finished plan's needless moves (it takes < 1 s)
+MAX_WINDOW = 6  # the longest run of actions re-sequenced as one
+RESEQUENCE_PUSH_QUERIES = 30  # push-path searches a re-sequencing pass may make
+RESEQUENCE_PUSH_S = 0.1  # the bound of each
 
 
 def refine_pushes(ctx: PlanningContext, scene: Scene, actions: list[Action], seed: int,
@@ -99,7 +102,80 @@ def drop_needless_moves(ctx: PlanningContext, scene: Scene, actions: list[Action
                 actions = merged
                 changed = True
                 break
+        if not changed and (deadline is None or time.monotonic() < deadline):
+            shorter = _resequence(ctx, scene, actions, states, rng, deadline, [RESEQUENCE_PUSH_QUERIES])
+            if shorter is not None:
+                actions = shorter
+                changed = True
     return actions
+
+
+def _resequence(ctx: PlanningContext, scene: Scene, actions: list[Action], states: list[np.ndarray],
+                rng: np.random.Generator, deadline: float | None, queries: list[int]) -> list[Action] | None:
+    """``actions`` with a window of up to ``MAX_WINDOW`` actions that moves some object
+    twice replaced by fewer: each object the window moves (and does not bring back)
+    moved once, directly to where the window leaves it, in an order found by a
+    depth-first search; ``None`` if no window allows it.  ``queries``: how many push-path
+    searches (``RESEQUENCE_PUSH_S`` each) are left to it, where no straight push does."""
+    for w in range(3, MAX_WINDOW + 1):
+        for i in range(0, len(actions) - w + 1):
+            if deadline is not None and time.monotonic() >= deadline:
+                return None
+            ids = list(dict.fromkeys(a.object_id for a in actions[i:i + w]))
+            if len(ids) >= w:
+                continue
+            s0, s1 = states[i], states[i + w]
+            moved = [k for k in map(scene.index, ids) if not _same_pose(s0[k], s1[k])]
+            seq = _direct_sequence(ctx, s0, s1, moved, rng, queries)
+            if seq is not None:
+                return actions[:i] + seq + actions[i + w:]
+    return None
+
+
+def _direct_sequence(ctx: PlanningContext, s0: np.ndarray, s1: np.ndarray, objs: list[int],
+                     rng: np.random.Generator, queries: list[int]) -> list[Action] | None:
+    """Valid direct moves of every object of ``objs`` from ``s0`` to its pose in ``s1``
+    (the others staying as in ``s0``), in some order; ``None`` if no order works.  The
+    state before a move depends only on which objects have moved, so each (object,
+    moved set) is tried once."""
+    memo: dict[tuple[int, frozenset], Action | None] = {}
+
+    def move(o: int, done: frozenset) -> Action | None:
+        if (o, done) not in memo:
+            state = s0.copy()
+            for d in done:
+                state[d] = s1[d]
+            memo[(o, done)] = _direct(ctx, state, o, s1[o], rng, queries)
+        return memo[(o, done)]
+
+    def search(done: frozenset, seq: list[Action]) -> list[Action] | None:
+        if len(seq) == len(objs):
+            return seq
+        for o in objs:
+            if o not in done and (a := move(o, done)) is not None:
+                found = search(done | {o}, seq + [a])
+                if found is not None:
+                    return found
+        return None
+
+    return search(frozenset(), [])
+
+
+def _direct(ctx: PlanningContext, state: np.ndarray, o: int, target: np.ndarray, rng: np.random.Generator,
+            queries: list[int], push_time_s: float = RESEQUENCE_PUSH_S) -> Action | None:
+    """The move of ``o`` to ``target`` from ``state``, or ``None``: a pick-and-place, a
+    straight push, or (while ``queries`` last: one is used up) a push searched for
+    ``push_time_s``."""
+    if not ctx.model.pose_valid(state, o, target):
+        return None
+    if not ctx.pushed[o]:
+        return ctx.make_action(state, o, target, 0, 0.0)
+    if ctx.pushes.straight_valid(state, o, state[o], target):
+        return ctx.straight_push(state, o, target)
+    if queries[0] <= 0:
+        return None
+    queries[0] -= 1
+    return ctx.make_action(state, o, target, draw_seed(rng), push_time_s)
 
 
 def _merge(ctx: PlanningContext, scene: Scene, actions: list[Action], states: list[np.ndarray], i: int, j: int,
@@ -108,6 +184,7 @@ def _merge(ctx: PlanningContext, scene: Scene, actions: list[Action], states: li
     :func:`drop_needless_moves`), or ``None`` where no merge is valid."""
     o = scene.index(actions[i].object_id)
     start, end = actions[i].path[0], actions[j].end
+    queries = [push_tries]
     between = range(i + 1, j)
     waits = [_valid_with(ctx, scene, actions[k], states[k], o, start) for k in between]
     if _same_pose(start, end):
@@ -120,13 +197,7 @@ def _merge(ctx: PlanningContext, scene: Scene, actions: list[Action], states: li
             break  # an earlier step would need these too
         before = states[t].copy()
         before[o] = start
-        if not ctx.model.pose_valid(before, o, end):
-            continue
-        if ctx.pushed[o]:
-            if push_tries <= 0:
-                return None
-            push_tries -= 1
-        move = _move(ctx, before, o, end, draw_seed(rng), push_time_s)
+        move = _direct(ctx, before, o, end, rng, queries, push_time_s)
         if move is not None:
             return actions[:i] + actions[i + 1:t] + [move] + actions[t:j] + actions[j + 1:]
     return None
@@ -136,11 +207,3 @@ def _ahead(ctx, scene, actions, states, memo, i, k, o, end) -> bool:
     if memo[k - i - 1] is None:
         memo[k - i - 1] = _valid_with(ctx, scene, actions[k], states[k], o, end)
     return memo[k - i - 1]
-
-
-def _move(ctx: PlanningContext, state: np.ndarray, i: int, target: np.ndarray, seed: int,
-          push_time_s: float) -> Action | None:
-    """The move of ``i`` from ``state[i]`` to a valid ``target``, or ``None`` (no push path)."""
-    if ctx.pushed[i] and ctx.pushes.straight_valid(state, i, state[i], target):
-        return ctx.straight_push(state, i, target)
-    return ctx.make_action(state, i, target, seed, push_time_s)

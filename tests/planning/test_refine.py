@@ -86,3 +86,22 @@ def test_two_pushes_of_one_object_become_one_push_around_a_wall(wall_scene):
     out = _shorten(wall_scene, plan)
     assert len(out) == 1
     assert out[0].primitive is Primitive.PUSH and len(out[0].path) > 2  # around the wall, not through it
+
+
+def test_a_window_is_done_again_with_one_move_per_object():
+    # a is in b's way (b's goal is where a starts); the plan parks a, moves it on and
+    # back: the window re-sequenced moves a once to its goal, then b.
+    from remp_robot.planning.refine import _resequence, _states
+    scene = make_scene(
+        obj("a", rect(0.10, 0.08), [0.30, 0.26, 0.0], [0.55, 0.40, 0.0]),
+        obj("b", rect(0.10, 0.08), [0.55, 0.12, 0.0], [0.30, 0.26, 0.0]),
+    )
+    plan = [_pick("a", [0.30, 0.26, 0.0], [0.15, 0.45, 0.0]), _pick("a", [0.15, 0.45, 0.0], [0.40, 0.45, 0.0]),
+            _pick("b", [0.55, 0.12, 0.0], [0.30, 0.26, 0.0]), _pick("a", [0.40, 0.45, 0.0], [0.55, 0.40, 0.0])]
+    assert _verdict(scene, plan).reached_goal
+    ctx = PlanningContext(scene, Config())
+    out, passes = plan, 0
+    while (shorter := _resequence(ctx, scene, out, _states(scene, out, None), np.random.default_rng(0), None, [0])):
+        out, passes = shorter, passes + 1
+        assert _verdict(scene, out).valid and _verdict(scene, out).reached_goal
+    assert [a.object_id for a in out] == ["a", "b"] and passes == 2  # [a, a, b] first, then [a, b, a]
