@@ -79,9 +79,11 @@ def drop_needless_moves(ctx: PlanningContext, scene: Scene, actions: list[Action
     to where it came from drops both.  A merge is kept only when every action in between
     stays valid with the object where it now waits and the merged move is valid (a push
     gets a new path, at most ``push_tries`` queries a pair), so the plan stays valid
-    and ends in the same state with one or two actions fewer.  Greedy, first merge
-    first, until none applies or ``deadline`` (``time.monotonic()``) passes.  ``start``:
-    the state the actions start from (default: the scene's start).
+    and ends in the same state with one or two actions fewer.  Where no merge applies,
+    a short window is done again with one move per object (:func:`_resequence`).
+    Greedy, first change first, until none applies or ``deadline``
+    (``time.monotonic()``) passes.  ``start``: the state the actions start from
+    (default: the scene's start).
     """
     rng = np.random.default_rng(np.random.SeedSequence([seed, 11]))
     changed = True
