@@ -291,7 +291,10 @@ def run_hbfs(scene: Scene, cfg: Config, opts: PlanOptions, refine: bool = True,
 
 
 def _run_hbfs(scene: Scene, cfg: Config, run: RunSettings, refine: bool, pool: JobPool, t0: float,
-              limit_s: float | None, meter: RunMeter | None, hold_waiting: bool = False) -> Plan:
+              limit_s: float | None, meter: RunMeter | None, hold_waiting: bool = False,
+              width: int | None = None) -> Plan:
+    """One HBFS attempt; ``width``: parallel decisions a step ranks together (default:
+    one per worker)."""
     hard = t0 + run.time_limit_s
     hard_wall = time.time() + (hard - time.monotonic())
     meter = meter or RunMeter(cfg.planning.clock, pool.workers)
@@ -317,7 +320,7 @@ def _run_hbfs(scene: Scene, cfg: Config, run: RunSettings, refine: bool, pool: J
             # a fresh (bounded) budget for the fallback
             seconds = run.budget_s if limit_s is None else max(0.01, min(run.budget_s, limit_s - meter.elapsed()))
             budget = Budget.of(cfg.planning.clock, seconds, hard_wall)
-            seeds = root_seq.spawn(1)[0].spawn(workers)
+            seeds = root_seq.spawn(1)[0].spawn(min(workers, width or workers))
             answers = decide_all(pool, decide, state, seeds, budget, meter, random_only=random_only,
                                  hold_waiting=hold_waiting)
             ranked = sorted((c for ans in answers for c in ans), key=lambda c: c.key)
@@ -354,6 +357,16 @@ def _run_hbfs(scene: Scene, cfg: Config, run: RunSettings, refine: bool, pool: J
         extra={"status": status, "seed": run.seed, "workers": workers, "clock": cfg.planning.clock,
                "merged_actions": merged},
     )
+
+
+def attempt_width(attempt: int) -> int | None:
+    """Parallel decisions a step of retry ``attempt`` ranks together: every worker's
+    (``None``) for attempts 0, 2, 3, 6, 7, ..., one for 1, 4, 5, 8, 9, ...
+
+    The best of several workers' candidates is the greedier choice, and greed is what
+    fails on the hard cases: HBFS with 2 workers solved r.6.1 seed 7 in 1 of 18 attempts,
+    with 1 worker in its second.  With one worker every attempt is as before."""
+    return 1 if attempt > 0 and attempt % 4 in (0, 1) else None
 
 
 def alternate_hold(attempt: int) -> bool:
@@ -401,7 +414,8 @@ def run_hbfs_attempts(scene: Scene, cfg: Config, run: RunSettings, pool: JobPool
         seed = run.seed if k == 0 else int(seeds[k])
         limit = None if k == 0 else retry_time_s  # read from the meter shared by the attempts
         attempt = RunSettings(seed, run.workers, run.budget_s, run.mode, run.max_actions, wall_left)
-        plan = _run_hbfs(scene, cfg, attempt, refine, pool, time.monotonic(), limit, meter, alternate_hold(k))
+        plan = _run_hbfs(scene, cfg, attempt, refine, pool, time.monotonic(), limit, meter, alternate_hold(k),
+                         attempt_width(k))
         plan.extra["attempt"] = k
         log.info("hbfs: attempt %d (seed %d): %s, %d actions", k, seed, "solved" if plan.solved else "unsolved",
                  plan.n_actions)

@@ -53,3 +53,23 @@ def test_hbfs_retries_are_bounded_and_keep_the_first_answer(monkeypatch, swap_sc
     plan = plan_scene(swap_scene, "hbfs", load_config(None, []), PlanOptions(seed=0, workers=1))
     assert len(seeds) == hbfs.RETRY_ATTEMPTS
     assert not plan.solved and plan.extra["attempt"] == 0
+
+
+def test_retries_alternate_how_many_decisions_a_step_ranks(monkeypatch, swap_scene):
+    widths = []  # per attempt, the number of parallel decisions of each of its steps
+    real_run, real_decide_all = hbfs._run_hbfs, hbfs.decide_all
+
+    def run(scene, cfg, settings, *args, **kw):
+        widths.append(set())
+        plan = real_run(scene, cfg, settings, *args, **kw)
+        plan.solved = False  # every attempt "fails": all ten are made
+        return plan
+
+    def decide_all(pool, fn, state, seeds, *args, **kw):
+        widths[-1].add(len(seeds))
+        return real_decide_all(pool, fn, state, seeds, *args, **kw)
+
+    monkeypatch.setattr(hbfs, "_run_hbfs", run)
+    monkeypatch.setattr(hbfs, "decide_all", decide_all)
+    plan_scene(swap_scene, "hbfs", load_config(None, []), PlanOptions(seed=0, workers=2))
+    assert widths == [{2}, {1}, {2}, {2}, {1}, {1}, {2}, {2}, {1}, {1}]
