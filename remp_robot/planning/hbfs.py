@@ -399,7 +399,8 @@ def run_hbfs_attempts(scene: Scene, cfg: Config, run: RunSettings, pool: JobPool
 
     HBFS is greedy: a seed that fails usually fails for good (it wanders to
     ``max_actions``) while another seed solves; the attempts alternate the tier-1
-    policy too (:func:`alternate_hold`).  The answer is the first solved plan;
+    policy (:func:`alternate_hold`) and the width of a step (:func:`attempt_width`)
+    too.  The answer is the first solved plan (its needless moves merged);
     when none solves, the first attempt's plan.  Reproducible for a seed with one
     worker, as each attempt is; PMMR's warm start is this with its pool, so it starts
     from the plan HBFS itself would give."""
