@@ -187,25 +187,18 @@ def _merge(ctx: PlanningContext, scene: Scene, actions: list[Action], states: li
     o = scene.index(actions[i].object_id)
     start, end = actions[i].path[0], actions[j].end
     queries = [push_tries]
-    between = range(i + 1, j)
-    waits = [_valid_with(ctx, scene, actions[k], states[k], o, start) for k in between]
+    # the first action in between that needs the object away from its old pose (j: none)
+    last = next((k for k in range(i + 1, j) if not _valid_with(ctx, scene, actions[k], states[k], o, start)), j)
     if _same_pose(start, end):
-        return actions[:i] + actions[i + 1:j] + actions[j + 1:] if all(waits) else None
-    ahead = [None] * len(waits)  # valid with the object already at ``end``: computed as needed
+        return actions[:i] + actions[i + 1:j] + actions[j + 1:] if last == j else None
     for t in range(j, i, -1):  # the merged move goes just before original action t
-        if not all(waits[:t - i - 1]):
-            continue
-        if any(not _ahead(ctx, scene, actions, states, ahead, i, k, o, end) for k in range(t, j)):
-            break  # an earlier step would need these too
+        if t < j and not _valid_with(ctx, scene, actions[t], states[t], o, end):
+            return None  # action t needs the object away from where it ends: no earlier step either
+        if t > last:
+            continue  # the object cannot wait at its old pose up to action t
         before = states[t].copy()
         before[o] = start
         move = _direct(ctx, before, o, end, rng, queries, push_time_s)
         if move is not None:
             return actions[:i] + actions[i + 1:t] + [move] + actions[t:j] + actions[j + 1:]
     return None
-
-
-def _ahead(ctx, scene, actions, states, memo, i, k, o, end) -> bool:
-    if memo[k - i - 1] is None:
-        memo[k - i - 1] = _valid_with(ctx, scene, actions[k], states[k], o, end)
-    return memo[k - i - 1]
