@@ -50,7 +50,7 @@ from remp_robot.planning.clock import Budget, RunMeter, Timer
 from remp_robot.planning.context import PlanningContext, draw_seed
 from remp_robot.planning.costs import straight_move_costs
 from remp_robot.planning.lower_bound import dependency_graph
-from remp_robot.planning.refine import MERGE_TIME_S, drop_needless_moves, refine_pushes
+from remp_robot.planning.refine import merge_finished, refine_pushes
 from remp_robot.planning.parallel import JobPool, decide_all
 
 log = logging.getLogger(__name__)
@@ -341,13 +341,10 @@ def _run_hbfs(scene: Scene, cfg: Config, run: RunSettings, refine: bool, pool: J
         log.debug("hbfs step %d: tier %g %s %s", step, chosen.tier, chosen.action.object_id,
                   chosen.action.primitive.value)
     solved = bool(ctx.model.at_goal_mask(state).all())
-    merged = 0
+    found = len(actions)
     if solved:
         status = "solved"
-    if solved and cfg.planning.merge_moves:
-        found = len(actions)
-        actions = drop_needless_moves(ctx, scene, actions, run.seed, deadline=min(hard, time.monotonic() + MERGE_TIME_S))
-        merged = found - len(actions)
+        actions = merge_finished(ctx, scene, actions, run.seed, hard)
     if solved and refine:
         actions = refine_pushes(ctx, scene, actions, run.seed, deadline=hard)
     return Plan(
@@ -355,7 +352,7 @@ def _run_hbfs(scene: Scene, cfg: Config, run: RunSettings, refine: bool, pool: J
         plan_time_s=time.monotonic() - t0,
         robot_time_s=ctx.robot_time.plan_time(actions),
         extra={"status": status, "seed": run.seed, "workers": workers, "clock": cfg.planning.clock,
-               "merged_actions": merged},
+               "merged_actions": found - len(actions)},
     )
 
 

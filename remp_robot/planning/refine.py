@@ -43,6 +43,16 @@ def refine_pushes(ctx: PlanningContext, scene: Scene, actions: list[Action], see
     return out
 
 
+def merge_finished(ctx: PlanningContext, scene: Scene, actions: list[Action], seed: int,
+                   hard: float) -> list[Action]:
+    """A planner's solved plan through :func:`drop_needless_moves` when
+    ``planning.merge_moves`` is on, within ``MERGE_TIME_S`` and the run's deadline ``hard``
+    (``time.monotonic()``)."""
+    if not ctx.cfg.planning.merge_moves:
+        return actions
+    return drop_needless_moves(ctx, scene, actions, seed, deadline=min(hard, time.monotonic() + MERGE_TIME_S))
+
+
 def _states(scene: Scene, actions: list[Action], start: np.ndarray | None) -> list[np.ndarray]:
     """``states[k]``: the state before action ``k`` (``states[-1]``: after the last)."""
     state = scene.start_state if start is None else np.array(start, dtype=float)

@@ -28,7 +28,7 @@ from remp_robot.planning.clock import Budget
 from remp_robot.planning.context import PlanningContext
 from remp_robot.planning.parallel import JobPool, decide_all
 from remp_robot.planning.pmmr.search import Search
-from remp_robot.planning.refine import MERGE_TIME_S, drop_needless_moves, refine_pushes
+from remp_robot.planning.refine import merge_finished, refine_pushes
 
 log = logging.getLogger(__name__)
 
@@ -84,14 +84,10 @@ def run_pmmr(scene: Scene, cfg: Config, opts: PlanOptions) -> Plan:
         for a in actions:
             state[scene.index(a.object_id)] = a.end
         solved = bool(ctx.model.at_goal_mask(state).all()) and len(actions) <= max_actions
-        merged = 0
+        found = len(actions)
         if solved:
             status = "solved"
-            if cfg.planning.merge_moves:
-                found = len(actions)
-                actions = drop_needless_moves(ctx, scene, actions, run.seed,
-                                              deadline=min(hard, time.monotonic() + MERGE_TIME_S))
-                merged = found - len(actions)
+            actions = merge_finished(ctx, scene, actions, run.seed, hard)
             actions = refine_pushes(ctx, scene, actions, run.seed, deadline=hard)
         robot_time = ctx.robot_time.plan_time(actions)
     return Plan(
@@ -100,7 +96,7 @@ def run_pmmr(scene: Scene, cfg: Config, opts: PlanOptions) -> Plan:
         extra={"status": status, "seed": run.seed, "workers": workers, "mode": run.mode.value,
                "budget_s": budget, "clock": cfg.planning.clock, "decisions": decisions,
                "warm_start_actions": None if warm is None else warm.n_actions,
-               "merged_actions": merged},
+               "merged_actions": found - len(actions)},
     )
 
 
