@@ -6,11 +6,11 @@ from remp_robot.planning import hbfs
 from remp_robot.planning.api import PlanOptions, plan_scene
 
 
-def fail_first(monkeypatch, name: str, fails: int | None = None) -> list[int]:
-    """Wrap ``hbfs.<name>`` so that its first ``fails``
-    attempts (all when None) come back unsolved; returns the list of the attempts' seeds."""
+def fail_first(monkeypatch, fails: int | None = None) -> list[int]:
+    """Wrap ``hbfs._run_hbfs`` (one attempt) so that the first ``fails`` attempts (all
+    when None) come back unsolved; returns the list of the attempts' seeds."""
     seeds = []
-    real = getattr(hbfs, name)
+    real = hbfs._run_hbfs
 
     def wrapped(scene, cfg, settings, *args, **kw):
         seeds.append(settings.seed)
@@ -19,12 +19,12 @@ def fail_first(monkeypatch, name: str, fails: int | None = None) -> list[int]:
             plan.solved = False
         return plan
 
-    monkeypatch.setattr(hbfs, name, wrapped)
+    monkeypatch.setattr(hbfs, "_run_hbfs", wrapped)
     return seeds
 
 
 def test_unsolved_warm_start_is_retried_with_new_seeds(monkeypatch, swap_scene):
-    seeds = fail_first(monkeypatch, "_run_hbfs", 2)  # the first two attempts "fail"
+    seeds = fail_first(monkeypatch, 2)  # the first two attempts "fail"
     cfg = load_config(None, ["pmmr.warm_start_attempts=4"])
     plan = plan_scene(swap_scene, "pmmr", cfg, PlanOptions(seed=5, workers=1, budget_s=1.0))
     assert plan.solved
@@ -33,7 +33,7 @@ def test_unsolved_warm_start_is_retried_with_new_seeds(monkeypatch, swap_scene):
 
 
 def test_warm_start_attempts_are_bounded(monkeypatch, swap_scene):
-    calls = fail_first(monkeypatch, "_run_hbfs")
+    calls = fail_first(monkeypatch)
     cfg = load_config(None, ["pmmr.warm_start_attempts=2"])
     plan = plan_scene(swap_scene, "pmmr", cfg, PlanOptions(seed=0, workers=1, budget_s=1.0))
     assert len(calls) == 2
@@ -41,7 +41,7 @@ def test_warm_start_attempts_are_bounded(monkeypatch, swap_scene):
 
 
 def test_an_unsolved_hbfs_plan_is_retried_with_new_seeds(monkeypatch, swap_scene):
-    seeds = fail_first(monkeypatch, "_run_hbfs", 2)  # the first two attempts "fail"
+    seeds = fail_first(monkeypatch, 2)  # the first two attempts "fail"
     plan = plan_scene(swap_scene, "hbfs", load_config(None, []), PlanOptions(seed=5, workers=1))
     assert plan.solved and plan.extra["attempt"] == 2 and plan.extra["seed"] == 5
     assert len(seeds) == 3  # stops at the first solved attempt
@@ -49,27 +49,21 @@ def test_an_unsolved_hbfs_plan_is_retried_with_new_seeds(monkeypatch, swap_scene
 
 
 def test_hbfs_retries_are_bounded_and_keep_the_first_answer(monkeypatch, swap_scene):
-    seeds = fail_first(monkeypatch, "_run_hbfs")
+    seeds = fail_first(monkeypatch)
     plan = plan_scene(swap_scene, "hbfs", load_config(None, []), PlanOptions(seed=0, workers=1))
     assert len(seeds) == hbfs.RETRY_ATTEMPTS
     assert not plan.solved and plan.extra["attempt"] == 0
 
 
 def test_retries_alternate_how_many_decisions_a_step_ranks(monkeypatch, swap_scene):
-    widths = []  # per attempt, the number of parallel decisions of each of its steps
-    real_run, real_decide_all = hbfs._run_hbfs, hbfs.decide_all
+    seeds = fail_first(monkeypatch)  # every attempt "fails": all ten are made
+    widths: dict[int, set[int]] = {}  # per attempt, the parallel decisions of each of its steps
+    real = hbfs.decide_all
 
-    def run(scene, cfg, settings, *args, **kw):
-        widths.append(set())
-        plan = real_run(scene, cfg, settings, *args, **kw)
-        plan.solved = False  # every attempt "fails": all ten are made
-        return plan
+    def decide_all(pool, fn, state, step_seeds, *args, **kw):
+        widths.setdefault(len(seeds) - 1, set()).add(len(step_seeds))
+        return real(pool, fn, state, step_seeds, *args, **kw)
 
-    def decide_all(pool, fn, state, seeds, *args, **kw):
-        widths[-1].add(len(seeds))
-        return real_decide_all(pool, fn, state, seeds, *args, **kw)
-
-    monkeypatch.setattr(hbfs, "_run_hbfs", run)
     monkeypatch.setattr(hbfs, "decide_all", decide_all)
     plan_scene(swap_scene, "hbfs", load_config(None, []), PlanOptions(seed=0, workers=2))
-    assert widths == [{2}, {1}, {2}, {2}, {1}, {1}, {2}, {2}, {1}, {1}]
+    assert [widths[k] for k in range(10)] == [{2}, {1}, {2}, {2}, {1}, {1}, {2}, {2}, {1}, {1}]
