@@ -147,6 +147,9 @@ class PMMRConfig(_Section):
                                      "(after the first attempt; planning.clock); as an HBFS plan's")
     warm_start_attempts: int = Field(10, ge=1, description="HBFS seeds tried for the warm start until one "
                                      "solves; as an HBFS plan's")
+    ordered_start: bool = Field(True, description="before the HBFS warm start, try the park-then-order "
+                                "construction (planning/ordered.py); a plan at the lower bound skips HBFS")
+    ordered_time_s: float = Field(10.0, gt=0, description="wall-clock bound of that construction")
 
 
 class CellConfig(_Section):

@@ -32,7 +32,8 @@ def plan(
     max_depth: Optional[int] = typer.Option(None, "--max-depth", min=1,
                                             help="PMMR tree depth D (default 2N+2; Table II: 3)"),
     no_base_reward: bool = typer.Option(False, "--no-base-reward", help="PMMR without R_b (Table II ablation)"),
-    no_warm_start: bool = typer.Option(False, "--no-warm-start", help="PMMR as in the paper, without the HBFS seed"),
+    no_warm_start: bool = typer.Option(False, "--no-warm-start",
+                                       help="PMMR as in the paper, without the HBFS or park-then-order seed"),
     config: ConfigFile = None,
     overrides: Overrides = [],
     draw: Optional[Path] = typer.Option(None, "--draw", help="also draw the case and the plan to this PNG"),
@@ -42,7 +43,7 @@ def plan(
     """Plan a rearrangement case and write the plan (remp-plan/1)."""
     check_planners([planner])
     flags = {f"pmmr.max_depth={max_depth}": max_depth is not None, "pmmr.base_reward=false": no_base_reward,
-             "pmmr.warm_start=none": no_warm_start}
+             "pmmr.warm_start=none": no_warm_start, "pmmr.ordered_start=false": no_warm_start}
     cfg = setup(verbose, config, overrides, *(flag for flag, given in flags.items() if given))
     scene = load_scene(scene_path)
     for target in (out, draw):  # refuse an unwritable output before planning, not after

@@ -53,9 +53,13 @@ class DependencyGraph:
         return len(self.fvs) > 0
 
 
-def dependency_graph(scene: Scene, state: np.ndarray | None = None) -> DependencyGraph:
-    """Build the graph for ``scene`` from ``state`` (default: its start state)."""
-    model = CollisionModel(scene, Rules.formats())
+def dependency_graph(scene: Scene, state: np.ndarray | None = None,
+                     model: CollisionModel | None = None) -> DependencyGraph:
+    """Build the graph for ``scene`` from ``state`` (default: its start state).
+
+    ``model``: whose overlap rule makes the edges (default: the format's, as the bound
+    needs; a planner's model with its clearance margin gives the graph its moves face)."""
+    model = CollisionModel(scene, Rules.formats()) if model is None else model
     state = scene.start_state if state is None else np.asarray(state, dtype=float)
     away = ~model.at_goal_mask(state)
     nodes = tuple(int(i) for i in np.nonzero(away)[0])
@@ -91,6 +95,33 @@ def minimum_fvs(nodes: Iterable[int], edges: Iterable[tuple[int, int]]) -> list[
         if len(comp) > 1:
             out.extend(_component_fvs(comp, adj))
     return sorted(out)
+
+
+def feedback_sets(nodes: Iterable[int], edges: Iterable[tuple[int, int]], extra: int = 0,
+                  limit: int | None = None) -> list[tuple[int, ...]]:
+    """The feedback vertex sets of sizes ``m .. m + extra`` (``m``: the minimum's), smaller
+    first and, within a size, in the order of ``itertools.combinations`` over the sorted
+    nodes; at most ``limit``.  A set larger than the minimum may hold nodes on no cycle
+    (objects to park for another reason, e.g. a push's corridor)."""
+    nodes = sorted(set(nodes))
+    idx = {v: k for k, v in enumerate(nodes)}
+    succ = [0] * len(nodes)
+    for a, b in edges:
+        if a != b and a in idx and b in idx:
+            succ[idx[a]] |= 1 << idx[b]
+    full = (1 << len(nodes)) - 1
+    smallest = len(minimum_fvs(nodes, edges))
+    out: list[tuple[int, ...]] = []
+    for size in range(smallest, min(len(nodes), smallest + extra) + 1):
+        for removed in combinations(range(len(nodes)), size):
+            mask = full
+            for k in removed:
+                mask &= ~(1 << k)
+            if _acyclic(mask, succ):
+                out.append(tuple(nodes[k] for k in removed))
+                if limit is not None and len(out) >= limit:
+                    return out
+    return out
 
 
 def _component_fvs(comp: Sequence[int], adj: dict[int, set[int]]) -> list[int]:

@@ -84,7 +84,7 @@ def test_hbfs_clears_the_corridor_and_solves():
 
 def test_pmmr_without_warm_start_parks_the_blocker_and_solves():
     scene = corridor_scene()
-    cfg = load_config(None, ["push_path.search_time_s=1.0", "pmmr.warm_start=none"])
+    cfg = load_config(None, ["push_path.search_time_s=1.0", "pmmr.warm_start=none", "pmmr.ordered_start=false"])
     plan = plan_scene(scene, "pmmr", cfg, PlanOptions(seed=0, workers=1, budget_s=5.0, time_limit_s=200))
     assert plan.solved and check_plan(scene, plan).valid
     assert [a.object_id for a in plan.actions].count("blk") >= 2

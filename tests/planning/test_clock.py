@@ -152,7 +152,7 @@ def test_pmmr_records_its_clock_and_uses_it_for_rollouts(monkeypatch, swap_scene
         return real(ctx, job)
 
     monkeypatch.setattr(search_mod, "simulate", spy)
-    cfg = load_config(None, ["planning.clock=cpu", "pmmr.warm_start=none"])
+    cfg = load_config(None, ["planning.clock=cpu", "pmmr.warm_start=none", "pmmr.ordered_start=false"])
     plan = plan_scene(swap_scene, "pmmr", cfg, PlanOptions(seed=0, workers=1, budget_s=1.0))
     assert plan.solved and plan.extra["clock"] == "cpu"
     assert kinds and set(kinds) == {ClockKind.CPU}

@@ -14,7 +14,7 @@ from remp_robot.planning.pmmr.search import Search
 from remp_robot.planning.pmmr.tree import Node, add_virtual, backup, ucb
 from tests.conftest import make_scene, obj, rect
 
-PURE = ["pmmr.warm_start=none"]  # the paper's PMMR without the HBFS warm start
+PURE = ["pmmr.warm_start=none", "pmmr.ordered_start=false"]  # the paper's PMMR: no warm start
 
 
 def three_objects():

@@ -25,7 +25,7 @@ def fail_first(monkeypatch, fails: int | None = None) -> list[int]:
 
 def test_unsolved_warm_start_is_retried_with_new_seeds(monkeypatch, swap_scene):
     seeds = fail_first(monkeypatch, 2)  # the first two attempts "fail"
-    cfg = load_config(None, ["pmmr.warm_start_attempts=4"])
+    cfg = load_config(None, ["pmmr.warm_start_attempts=4", "pmmr.ordered_start=false"])
     plan = plan_scene(swap_scene, "pmmr", cfg, PlanOptions(seed=5, workers=1, budget_s=1.0))
     assert plan.solved
     assert len(seeds) == 3  # stops at the first solved attempt
@@ -34,7 +34,7 @@ def test_unsolved_warm_start_is_retried_with_new_seeds(monkeypatch, swap_scene):
 
 def test_warm_start_attempts_are_bounded(monkeypatch, swap_scene):
     calls = fail_first(monkeypatch)
-    cfg = load_config(None, ["pmmr.warm_start_attempts=2"])
+    cfg = load_config(None, ["pmmr.warm_start_attempts=2", "pmmr.ordered_start=false"])
     plan = plan_scene(swap_scene, "pmmr", cfg, PlanOptions(seed=0, workers=1, budget_s=1.0))
     assert len(calls) == 2
     assert plan.solved  # PMMR's own search still solves the swap

@@ -12,6 +12,11 @@
   any solution, the best root child is committed and the search goes on from there.
 
 Both stop after ``max_actions`` actions (unsolved) or at the run's time limit.
+
+The tree starts from known solutions (beyond the paper; ``--no-warm-start`` leaves
+them out): a park-then-order plan (:mod:`remp_robot.planning.ordered`,
+``pmmr.ordered_start``) and, unless that one already has the lower bound's length, the
+plan HBFS gives (``pmmr.warm_start``).
 """
 from __future__ import annotations
 
@@ -26,6 +31,7 @@ from remp_robot.model.scene import Scene
 from remp_robot.planning.api import Mode, PlanOptions, RunSettings, register, run_settings
 from remp_robot.planning.clock import Budget
 from remp_robot.planning.context import PlanningContext
+from remp_robot.planning.lower_bound import dependency_graph
 from remp_robot.planning.parallel import JobPool, decide_all
 from remp_robot.planning.pmmr.search import Search
 from remp_robot.planning.refine import merge_finished, refine_pushes
@@ -46,10 +52,15 @@ def run_pmmr(scene: Scene, cfg: Config, opts: PlanOptions) -> Plan:
         ctx = pool.ctx or PlanningContext(scene, cfg)
         search = Search(ctx, pool, rng, scene.start_state)
         search.max_solution = max_actions
-        warm = _warm_start(scene, cfg, run, pool, hard)
+        ordered = _ordered_start(ctx, scene, cfg, run, hard)
+        if ordered is not None:
+            search.inject(ordered)
+        warm = None
+        if ordered is None or len(ordered) > search.lower_bound:  # the bound can't be beaten: no HBFS
+            warm = _warm_start(scene, cfg, run, pool, hard)
         if warm is not None:
             search.inject(warm.actions)
-        known = None if warm is None else len(warm.actions)  # the best solution's length so far
+        known = None if search.best is None else len(search.best.actions)  # the best solution's length so far
         stale = 0  # decisions in a row that did not shorten it
         while not search.root.terminal:
             if len(actions) >= max_actions:
@@ -87,7 +98,8 @@ def run_pmmr(scene: Scene, cfg: Config, opts: PlanOptions) -> Plan:
         found = len(actions)
         if solved:
             status = "solved"
-            actions = merge_finished(ctx, scene, actions, run.seed, hard)
+            if len(actions) > search.lower_bound:  # at the bound no move can be needless
+                actions = merge_finished(ctx, scene, actions, run.seed, hard)
             actions = refine_pushes(ctx, scene, actions, run.seed, deadline=hard)
         robot_time = ctx.robot_time.plan_time(actions)
     return Plan(
@@ -96,6 +108,7 @@ def run_pmmr(scene: Scene, cfg: Config, opts: PlanOptions) -> Plan:
         extra={"status": status, "seed": run.seed, "workers": workers, "mode": run.mode.value,
                "budget_s": budget, "clock": cfg.planning.clock, "decisions": decisions,
                "warm_start_actions": None if warm is None else warm.n_actions,
+               "ordered_actions": None if ordered is None else len(ordered),
                "merged_actions": found - len(actions)},
     )
 
@@ -112,6 +125,25 @@ def _fallback_child(search: Search, pool: JobPool, run: RunSettings, hard: float
         return None
     log.info("pmmr: no searched move at step %d; taking HBFS's (tier %g)", step, ranked[0].tier)
     return search.add_child(ranked[0].action)
+
+
+def _ordered_start(ctx: PlanningContext, scene: Scene, cfg: Config, run: RunSettings,
+                   hard: float) -> list[Action] | None:
+    """A park-then-order plan (``pmmr.ordered_start``, :mod:`remp_robot.planning.ordered`)
+    within ``pmmr.ordered_time_s``, its needless moves merged, or ``None``."""
+    if not cfg.pmmr.ordered_start or len(scene.objects) == 0:
+        return None
+    from remp_robot.planning.ordered import ordered_plan
+
+    rng = np.random.default_rng(np.random.SeedSequence([run.seed, 0x4F524452]))
+    actions = ordered_plan(ctx, scene, rng, min(hard, time.monotonic() + cfg.pmmr.ordered_time_s))
+    if actions is None or len(actions) > run.max_actions:
+        log.info("pmmr: no park-then-order plan")
+        return None
+    if len(actions) > dependency_graph(scene).lower_bound:
+        actions = merge_finished(ctx, scene, actions, run.seed, hard)
+    log.info("pmmr: park-then-order plan with %d actions", len(actions))
+    return actions
 
 
 def _warm_start(scene: Scene, cfg: Config, run: RunSettings, pool: JobPool, hard: float) -> Plan | None:

@@ -1,0 +1,141 @@
+"""Park-then-order plans: the action lower bound's own construction, tried for real.
+
+The lower bound (:mod:`remp_robot.planning.lower_bound`) counts every object away from
+its goal once and the objects of a feedback vertex set (FVS) of the dependency graph
+once more.  A plan of exactly that length exists when parking places are free and
+every move can go straight: park the FVS's objects where no goal is, then move each
+object directly to its goal in an order the (now acyclic) graph allows.  Push objects
+make it harder (a push needs a corridor, and an object at its start or goal may be in
+it), which is where the greedy planners spend their extra actions.
+
+:func:`ordered_plan` tries that construction for each candidate buffer set: the
+minimum FVSs first (sets with fewer push objects first), then sets one or two larger
+(an extra object parked out of a corridor).  The set is parked in the largest free
+regions of the table, clear of every unfinished object's goal and of the push
+objects' straight corridors where it can be, and then an order of direct moves
+(pick-and-place, a straight push or a short push-path search) is searched depth first
+over the sets of finished objects (:func:`~remp_robot.planning.refine.direct_sequence`).
+Objects already at their goal but in a push's straight corridor may be parked too (in
+the larger sets; they come back to their goal).  The first set that works gives a plan
+of (objects away from goal) + (set size) actions, plus one per parked object that
+started at its goal: the bound itself when a minimum set works.  Every move is checked by the
+planner's collision model as any planner's is; the search is bounded by a deadline
+and a number of push-path queries.
+"""
+from __future__ import annotations
+
+import logging
+import time
+
+import numpy as np
+import shapely
+
+from remp_robot.model.plan import Action
+from remp_robot.model.pose import straight_path
+from remp_robot.model.scene import Scene
+from remp_robot.planning.context import PlanningContext
+from remp_robot.planning.lower_bound import dependency_graph, feedback_sets
+from remp_robot.planning.refine import direct_move
+
+log = logging.getLogger(__name__)
+
+EXTRA_PARKED = 2  # buffer sets up to this many objects larger than a minimum FVS
+MAX_SETS = 24  # buffer sets tried
+SETS_SCANNED = 400  # feedback sets enumerated before ranking (fewest push objects first)
+PARK_BRANCHES = 2  # parking poses tried per object and state (the largest free regions)
+PUSH_QUERIES = 24  # push-path searches per buffer set
+PUSH_S = 0.2  # the bound of each
+
+
+def ordered_plan(ctx: PlanningContext, scene: Scene, rng: np.random.Generator, deadline: float) -> list[Action] | None:
+    """A plan that parks a buffer set and then moves every object straight to its goal,
+    or ``None`` if no set works before ``deadline`` (``time.monotonic()``); see the
+    module doc.  Shorter sets come first, so the first plan found is the shortest this
+    construction gives."""
+    graph = dependency_graph(scene, model=ctx.model)  # the planner's margin: the moves' own conflicts
+    nodes = list(graph.nodes)
+    if not nodes:
+        return []
+    start, goal = scene.start_state, scene.goal_state
+    corridors = [ctx.swept(k, straight_path(start[k], goal[k])) for k in nodes if ctx.pushed[k]]
+    blockers = _corridor_blockers(ctx, start, nodes, corridors)
+    # a blocker has no edge: only sets larger than a minimum FVS hold one
+    sets = feedback_sets(nodes + blockers, graph.edges, extra=EXTRA_PARKED, limit=SETS_SCANNED)
+
+    def length(s: tuple[int, ...]) -> int:  # a parked blocker moves twice, as it starts at its goal
+        return len(nodes) + len(s) + len(set(s) & set(blockers))
+
+    sets = sorted(sets, key=lambda s: (length(s), sum(bool(ctx.pushed[k]) for k in s)))[:MAX_SETS]
+    for parked in sets:
+        if time.monotonic() >= deadline:
+            return None
+        movers = nodes + [k for k in parked if k in blockers]
+        found = _Order(ctx, goal, movers, corridors, rng, deadline).search(start, frozenset(parked))
+        if found is not None:
+            log.info("ordered: %d actions (buffer set %s)", len(found), [scene.objects[k].id for k in parked])
+            return found
+    return None
+
+
+class _Order:
+    """The depth-first search of one buffer set: from a state, move an unfinished object
+    straight to its goal (tried first) or park an object of the set that has not been
+    parked (in one of the ``PARK_BRANCHES`` largest free regions of that state, clear
+    of the unfinished objects' goals and of the corridors where it fits).  Parking
+    when it is needed, not up front, leaves the most room.  A state that failed is
+    never searched again."""
+
+    def __init__(self, ctx: PlanningContext, goal: np.ndarray, movers: list[int], corridors: list,
+                 rng: np.random.Generator, deadline: float):
+        self.ctx, self.goal, self.movers, self.corridors = ctx, goal, movers, corridors
+        self.rng, self.deadline = rng, deadline
+        self.queries = [PUSH_QUERIES]
+        self.failed: set[tuple[bytes, frozenset, frozenset]] = set()
+
+    def search(self, state: np.ndarray, to_park: frozenset) -> list[Action] | None:
+        return self._dfs(state, frozenset(), to_park)
+
+    def _dfs(self, state: np.ndarray, done: frozenset, to_park: frozenset) -> list[Action] | None:
+        if len(done) == len(self.movers):
+            return []
+        key = (np.round(state, 6).tobytes(), done, to_park)
+        if key in self.failed or time.monotonic() >= self.deadline:
+            return None
+        ctx, goal = self.ctx, self.goal
+        for o in self.movers:
+            # an object to park moves to its goal only once parked (else the set was not needed)
+            if o in done or o in to_park:
+                continue
+            a = direct_move(ctx, state, o, goal[o], self.rng, self.queries, PUSH_S)
+            if a is not None and (rest := self._then(state, o, a, done | {o}, to_park)) is not None:
+                return [a] + rest
+        for o in sorted(to_park):
+            for pose in self._parking(state, o, done):
+                a = direct_move(ctx, state, o, pose, self.rng, self.queries, PUSH_S)
+                if a is not None and (rest := self._then(state, o, a, done, to_park - {o})) is not None:
+                    return [a] + rest
+        self.failed.add(key)
+        return None
+
+    def _then(self, state, o, a, done, to_park):
+        nxt = state.copy()
+        nxt[o] = a.end
+        return self._dfs(nxt, done, to_park)
+
+    def _parking(self, state: np.ndarray, o: int, done: frozenset) -> np.ndarray:
+        ctx = self.ctx
+        goals = [ctx.goal_polys[k] for k in self.movers if k not in done and k != o]
+        poses = ctx.free.buffer_poses(state, o, avoid=goals, goals_to_keep=self.corridors, count=PARK_BRANCHES)
+        if len(poses) == 0:
+            poses = ctx.free.buffer_poses(state, o, goals_to_keep=goals + self.corridors, count=PARK_BRANCHES)
+        return poses
+
+
+def _corridor_blockers(ctx: PlanningContext, state: np.ndarray, nodes: list[int], corridors: list) -> list[int]:
+    """Objects at their goal whose footprint is in some push object's straight corridor."""
+    if not corridors:
+        return []
+    region = shapely.union_all(corridors)
+    idle = [k for k in range(ctx.n) if k not in set(nodes)]
+    polys = ctx.model.polygons(state)
+    return [k for k in idle if shapely.intersects(region, polys[k])]
