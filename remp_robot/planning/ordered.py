@@ -9,18 +9,22 @@ make it harder (a push needs a corridor, and an object at its start or goal may 
 it), which is where the greedy planners spend their extra actions.
 
 :func:`ordered_plan` tries that construction for each candidate buffer set: the
-minimum FVSs first (sets with fewer push objects first), then sets one or two larger
-(an extra object parked out of a corridor).  The set is parked in the largest free
-regions of the table, clear of every unfinished object's goal and of the push
-objects' straight corridors where it can be, and then an order of direct moves
-(pick-and-place, a straight push or a short push-path search) is searched depth first
-over the sets of finished objects (:func:`~remp_robot.planning.refine.direct_sequence`).
-Objects already at their goal but in a push's straight corridor may be parked too (in
-the larger sets; they come back to their goal).  The first set that works gives a plan
-of (objects away from goal) + (set size) actions, plus one per parked object that
-started at its goal: the bound itself when a minimum set works.  Every move is checked by the
-planner's collision model as any planner's is; the search is bounded by a deadline
-and a number of push-path queries.
+minimum FVSs of the graph its moves face (the planner's clearance margin; sets with
+fewer push objects first), then sets one or two larger, which may hold an object
+already at its goal but in a push's straight corridor (it comes back after).  For a
+set, a depth-first search over states (:class:`_Order`) moves an unfinished object
+straight to its goal (pick-and-place, a straight push or a short push-path search), or
+parks an object of the set that has not been parked yet, in one of the largest free
+regions of that state (:class:`~remp_robot.planning.buffers.FreeSpace`), clear of the
+unfinished objects' goals and of the corridors where it fits.  Parking when it is
+needed and not up front leaves the most room.  The first set that works gives a plan of
+(objects away from goal) + (set size) actions, plus one per parked object that started
+at its goal: the bound itself when a minimum set works.  Every move is checked by the
+planner's collision model as any planner's is; the search is bounded by a deadline and
+a number of push-path queries a set.
+
+Measured on the paper's 40 cases (one seed, 10 s bound): 39 plans, 30 of them at the
+lower bound, in 0.01-8.4 s (r.6.1 found none in 10 s); see docs/benchmarks.md.
 """
 from __future__ import annotations
 
@@ -40,11 +44,12 @@ from remp_robot.planning.refine import direct_move
 log = logging.getLogger(__name__)
 
 EXTRA_PARKED = 2  # buffer sets up to this many objects larger than a minimum FVS
-MAX_SETS = 24  # buffer sets tried
+MAX_SETS = 40  # buffer sets tried
 SETS_SCANNED = 400  # feedback sets enumerated before ranking (fewest push objects first)
 PARK_BRANCHES = 2  # parking poses tried per object and state (the largest free regions)
-PUSH_QUERIES = 24  # push-path searches per buffer set
-PUSH_S = 0.2  # the bound of each
+PUSH_QUERIES = 32  # push-path searches per buffer set (unreachable targets cost none)
+PUSH_S = 0.25  # the bound of each
+SET_TIME_S = 6.0  # wall-clock bound of one set's search (so one hopeless set cannot take it all)
 
 
 def ordered_plan(ctx: PlanningContext, scene: Scene, rng: np.random.Generator, deadline: float) -> list[Action] | None:
@@ -70,7 +75,8 @@ def ordered_plan(ctx: PlanningContext, scene: Scene, rng: np.random.Generator, d
         if time.monotonic() >= deadline:
             return None
         movers = nodes + [k for k in parked if k in blockers]
-        found = _Order(ctx, goal, movers, corridors, rng, deadline).search(start, frozenset(parked))
+        found = _Order(ctx, goal, movers, corridors, rng, min(deadline, time.monotonic() + SET_TIME_S)).search(
+            start, frozenset(parked))
         if found is not None:
             log.info("ordered: %d actions (buffer set %s)", len(found), [scene.objects[k].id for k in parked])
             return found
@@ -106,16 +112,29 @@ class _Order:
             # an object to park moves to its goal only once parked (else the set was not needed)
             if o in done or o in to_park:
                 continue
-            a = direct_move(ctx, state, o, goal[o], self.rng, self.queries, PUSH_S)
+            a = self._move(state, o, goal[o])
             if a is not None and (rest := self._then(state, o, a, done | {o}, to_park)) is not None:
                 return [a] + rest
         for o in sorted(to_park):
             for pose in self._parking(state, o, done):
-                a = direct_move(ctx, state, o, pose, self.rng, self.queries, PUSH_S)
+                a = self._move(state, o, pose)
                 if a is not None and (rest := self._then(state, o, a, done, to_park - {o})) is not None:
                     return [a] + rest
         self.failed.add(key)
         return None
+
+    def _move(self, state: np.ndarray, o: int, target: np.ndarray) -> Action | None:
+        """:func:`~remp_robot.planning.refine.direct_move`, except that a push found
+        unreachable by the configuration-space map (:mod:`~remp_robot.planning.cspace`)
+        gives its push-path query back."""
+        ctx = self.ctx
+        left = self.queries[0]
+        a = direct_move(ctx, state, o, target, self.rng, self.queries, PUSH_S)
+        if a is None and self.queries[0] < left:
+            omap = ctx.pushes.maps.cached(state, o)
+            if omap is not None and not omap.reachable(state[o], target):
+                self.queries[0] += 1
+        return a
 
     def _then(self, state, o, a, done, to_park):
         nxt = state.copy()
