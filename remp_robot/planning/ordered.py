@@ -20,8 +20,9 @@ unfinished objects' goals and of the corridors where it fits.  Parking when it i
 needed and not up front leaves the most room.  The first set that works gives a plan of
 (objects away from goal) + (set size) actions, plus one per parked object that started
 at its goal: the bound itself when a minimum set works.  Every move is checked by the
-planner's collision model as any planner's is; the search is bounded by a deadline and
-a number of push-path queries a set.
+planner's collision model as any planner's is; the search is bounded in the planner's
+clock (``planning.clock``, so a seed's plan does not depend on the machine's load) and
+by a number of push-path queries a set.
 
 Measured on the paper's 40 cases (one seed, 10 s bound): 39 plans, 30 of them at the
 lower bound, in 0.01-8.4 s (r.6.1 found none in 10 s); see docs/benchmarks.md.
@@ -29,7 +30,6 @@ lower bound, in 0.01-8.4 s (r.6.1 found none in 10 s); see docs/benchmarks.md.
 from __future__ import annotations
 
 import logging
-import time
 
 import numpy as np
 import shapely
@@ -37,6 +37,7 @@ import shapely
 from remp_robot.model.plan import Action
 from remp_robot.model.pose import straight_path
 from remp_robot.model.scene import Scene
+from remp_robot.planning.clock import Budget, Timer
 from remp_robot.planning.context import PlanningContext
 from remp_robot.planning.lower_bound import dependency_graph, feedback_sets
 from remp_robot.planning.refine import direct_move
@@ -49,14 +50,16 @@ SETS_SCANNED = 400  # feedback sets enumerated before ranking (fewest push objec
 PARK_BRANCHES = 2  # parking poses tried per object and state (the largest free regions)
 PUSH_QUERIES = 32  # push-path searches per buffer set (unreachable targets cost none)
 PUSH_S = 0.25  # the bound of each
-SET_TIME_S = 6.0  # wall-clock bound of one set's search (so one hopeless set cannot take it all)
+SET_TIME_S = 6.0  # bound of one set's search (so one hopeless set cannot take it all)
 
 
-def ordered_plan(ctx: PlanningContext, scene: Scene, rng: np.random.Generator, deadline: float) -> list[Action] | None:
-    """A plan that parks a buffer set and then moves every object straight to its goal,
-    or ``None`` if no set works before ``deadline`` (``time.monotonic()``); see the
-    module doc.  Shorter sets come first, so the first plan found is the shortest this
-    construction gives."""
+def ordered_plan(ctx: PlanningContext, scene: Scene, rng: np.random.Generator,
+                 budget: Budget) -> list[Action] | None:
+    """A plan that parks a buffer set where needed and moves every object straight to
+    its goal, or ``None`` if no set works within ``budget`` (the planner's clock, and
+    each set within ``SET_TIME_S`` of it); see the module doc.  Shorter sets come first,
+    so the first plan found is the shortest this construction gives."""
+    timer = budget.start()
     graph = dependency_graph(scene, model=ctx.model)  # the planner's margin: the moves' own conflicts
     nodes = list(graph.nodes)
     if not nodes:
@@ -72,11 +75,11 @@ def ordered_plan(ctx: PlanningContext, scene: Scene, rng: np.random.Generator, d
 
     sets = sorted(sets, key=lambda s: (length(s), sum(bool(ctx.pushed[k]) for k in s)))[:MAX_SETS]
     for parked in sets:
-        if time.monotonic() >= deadline:
+        if timer.expired():
             return None
         movers = nodes + [k for k in parked if k in blockers]
-        found = _Order(ctx, goal, movers, corridors, rng, min(deadline, time.monotonic() + SET_TIME_S)).search(
-            start, frozenset(parked))
+        bound = Budget.of(budget.kind, min(SET_TIME_S, timer.left()), budget.wall_end)
+        found = _Order(ctx, goal, movers, corridors, rng, bound.start()).search(start, frozenset(parked))
         if found is not None:
             log.info("ordered: %d actions (buffer set %s)", len(found), [scene.objects[k].id for k in parked])
             return found
@@ -92,9 +95,9 @@ class _Order:
     never searched again."""
 
     def __init__(self, ctx: PlanningContext, goal: np.ndarray, movers: list[int], corridors: list,
-                 rng: np.random.Generator, deadline: float):
+                 rng: np.random.Generator, timer: Timer):
         self.ctx, self.goal, self.movers, self.corridors = ctx, goal, movers, corridors
-        self.rng, self.deadline = rng, deadline
+        self.rng, self.timer = rng, timer
         self.queries = [PUSH_QUERIES]
         self.failed: set[tuple[bytes, frozenset, frozenset]] = set()
 
@@ -105,7 +108,7 @@ class _Order:
         if len(done) == len(self.movers):
             return []
         key = (np.round(state, 6).tobytes(), done, to_park)
-        if key in self.failed or time.monotonic() >= self.deadline:
+        if key in self.failed or self.timer.expired():
             return None
         ctx, goal = self.ctx, self.goal
         for o in self.movers:

@@ -1,14 +1,13 @@
 """The park-then-order construction (planning/ordered.py) and its use as PMMR's first seed."""
 from __future__ import annotations
 
-import time
-
 import numpy as np
 
 from remp_robot.config import Config, load_config
 from remp_robot.geometry.plan_check import check_plan
 from remp_robot.model.plan import Plan
 from remp_robot.planning.api import PlanOptions, plan_scene
+from remp_robot.planning.clock import Budget
 from remp_robot.planning.context import PlanningContext
 from remp_robot.planning.lower_bound import action_lower_bound, feedback_sets
 from remp_robot.planning.ordered import ordered_plan
@@ -34,7 +33,7 @@ def test_feedback_sets_come_smallest_first():
 
 def test_a_swap_is_solved_at_the_lower_bound(swap_scene):
     ctx = PlanningContext(swap_scene, Config())
-    actions = ordered_plan(ctx, swap_scene, np.random.default_rng(0), time.monotonic() + 10)
+    actions = ordered_plan(ctx, swap_scene, np.random.default_rng(0), Budget.of("cpu", 10))
     assert actions is not None and len(actions) == action_lower_bound(swap_scene) == 3
     verdict = check_plan(swap_scene, _plan(swap_scene, actions))
     assert verdict.valid and verdict.reached_goal
@@ -45,15 +44,15 @@ def test_a_swap_is_solved_at_the_lower_bound(swap_scene):
 def test_an_object_at_its_goal_in_a_corridor_is_parked_and_brought_back():
     scene = corridor_scene()  # blk sits at its goal in the corridor box must cross
     ctx = PlanningContext(scene, load_config(None, ["push_path.search_time_s=1.0"]))
-    actions = ordered_plan(ctx, scene, np.random.default_rng(0), time.monotonic() + 20)
+    actions = ordered_plan(ctx, scene, np.random.default_rng(0), Budget.of("cpu", 20))
     assert actions is not None
     assert check_plan(scene, _plan(scene, actions)).valid
     assert [a.object_id for a in actions].count("blk") == 2 and len(actions) == 3
 
 
-def test_no_plan_after_the_deadline(swap_scene):
+def test_no_plan_once_the_budget_is_spent(swap_scene):
     ctx = PlanningContext(swap_scene, Config())
-    assert ordered_plan(ctx, swap_scene, np.random.default_rng(0), time.monotonic() - 1) is None
+    assert ordered_plan(ctx, swap_scene, np.random.default_rng(0), Budget.of("cpu", 0.0)) is None
 
 
 def test_pmmr_starts_from_it_and_skips_hbfs_at_the_bound(monkeypatch, swap_scene):

@@ -130,13 +130,15 @@ def _fallback_child(search: Search, pool: JobPool, run: RunSettings, hard: float
 def _ordered_start(ctx: PlanningContext, scene: Scene, cfg: Config, run: RunSettings,
                    hard: float) -> list[Action] | None:
     """A park-then-order plan (``pmmr.ordered_start``, :mod:`remp_robot.planning.ordered`)
-    within ``pmmr.ordered_time_s``, its needless moves merged, or ``None``."""
+    within ``pmmr.ordered_time_s`` of the planner's clock, its needless moves merged, or
+    ``None``."""
     if not cfg.pmmr.ordered_start or len(scene.objects) == 0:
         return None
     from remp_robot.planning.ordered import ordered_plan
 
     rng = np.random.default_rng(np.random.SeedSequence([run.seed, 0x4F524452]))
-    actions = ordered_plan(ctx, scene, rng, min(hard, time.monotonic() + cfg.pmmr.ordered_time_s))
+    wall_end = time.time() + (hard - time.monotonic())
+    actions = ordered_plan(ctx, scene, rng, Budget.of(cfg.planning.clock, cfg.pmmr.ordered_time_s, wall_end))
     if actions is None or len(actions) > run.max_actions:
         log.info("pmmr: no park-then-order plan")
         return None
