@@ -24,8 +24,9 @@ planner's collision model as any planner's is; the search is bounded in the plan
 clock (``planning.clock``, so a seed's plan does not depend on the machine's load) and
 by a number of push-path queries a set.
 
-Measured on the paper's 40 cases (one seed, 10 s bound): 39 plans, 30 of them at the
-lower bound, in 0.01-8.4 s (r.6.1 found none in 10 s); see docs/benchmarks.md.
+As PMMR's first seed it took PMMR on the paper's 40 cases from 1.109 to 1.047 x the
+bound (145 of 200 runs at the bound) and its median plan time from 5.8 to 1.9 s
+(docs/benchmarks.md, "Issue 13, 2026-12-24").
 """
 from __future__ import annotations
 
