@@ -85,7 +85,7 @@ pmmr:
   warm_start_time_s: 60.0
   warm_start_attempts: 10
   ordered_start: true
-  ordered_time_s: 15.0
+  ordered_time_s: 30.0
 execution:
   position_tolerance_m: 0.005
   angle_tolerance_rad: 0.05235987755982989

@@ -149,7 +149,7 @@ class PMMRConfig(_Section):
                                      "solves; as an HBFS plan's")
     ordered_start: bool = Field(True, description="before the HBFS warm start, try the park-then-order "
                                 "construction (planning/ordered.py); a plan at the lower bound skips HBFS")
-    ordered_time_s: float = Field(15.0, gt=0, description="bound of that construction (planning.clock)")
+    ordered_time_s: float = Field(30.0, gt=0, description="bound of that construction (planning.clock)")
 
 
 class CellConfig(_Section):

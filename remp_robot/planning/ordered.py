@@ -52,14 +52,17 @@ PARK_BRANCHES = 2  # parking poses tried per object and state (the largest free 
 PUSH_QUERIES = 32  # push-path searches per buffer set (unreachable targets cost none)
 PUSH_S = 0.25  # the bound of each
 SET_TIME_S = 6.0  # bound of one set's search (so one hopeless set cannot take it all)
+FIRST_PASS_SHARE = 0.4  # of the budget, at most, for the first pass (free-region parking only)
 
 
 def ordered_plan(ctx: PlanningContext, scene: Scene, rng: np.random.Generator,
                  budget: Budget) -> list[Action] | None:
     """A plan that parks a buffer set where needed and moves every object straight to
     its goal, or ``None`` if no set works within ``budget`` (the planner's clock, and
-    each set within ``SET_TIME_S`` of it); see the module doc.  Shorter sets come first,
-    so the first plan found is the shortest this construction gives."""
+    each set within ``SET_TIME_S`` of it); see the module doc.  Shorter sets come first.
+    A first pass parks in the largest free regions only, within ``FIRST_PASS_SHARE`` of
+    the budget; unless its plan has the bound's length, a second pass tries the shorter
+    sets with the planners' sampled target poses as parking places too."""
     timer = budget.start()
     graph = dependency_graph(scene, model=ctx.model)  # the planner's margin: the moves' own conflicts
     nodes = list(graph.nodes)
@@ -75,16 +78,26 @@ def ordered_plan(ctx: PlanningContext, scene: Scene, rng: np.random.Generator,
         return len(nodes) + len(s) + len(set(s) & set(blockers))
 
     sets = sorted(sets, key=lambda s: (length(s), sum(bool(ctx.pushed[k]) for k in s)))[:MAX_SETS]
-    for parked in sets:
-        if timer.expired():
-            return None
-        movers = nodes + [k for k in parked if k in blockers]
-        bound = Budget.of(budget.kind, min(SET_TIME_S, timer.left()), budget.wall_end)
-        found = _Order(ctx, goal, movers, corridors, rng, bound.start()).search(start, frozenset(parked))
-        if found is not None:
-            log.info("ordered: %d actions (buffer set %s)", len(found), [scene.objects[k].id for k in parked])
-            return found
-    return None
+    lower = len(nodes) + len(graph.fvs)
+    best: list[Action] | None = None
+    # first pass: parking in the largest free regions only (the cheaper search); second,
+    # for sets shorter than the first pass's plan, with sampled parking poses too
+    for sampled, share in ((False, FIRST_PASS_SHARE), (True, 1.0)):
+        pass_timer = Budget.of(budget.kind, share * timer.left(), budget.wall_end).start()
+        for parked in sets:
+            if (best is not None and length(parked) >= len(best)) or pass_timer.expired():
+                break
+            movers = nodes + [k for k in parked if k in blockers]
+            bound = Budget.of(budget.kind, min(SET_TIME_S, pass_timer.left()), budget.wall_end)
+            found = _Order(ctx, goal, movers, corridors, rng, bound.start(), sampled).search(start, frozenset(parked))
+            if found is not None:
+                log.info("ordered: %d actions (buffer set %s%s)", len(found), [scene.objects[k].id for k in parked],
+                         ", sampled parking" if sampled else "")
+                best = found
+                break
+        if best is not None and len(best) <= lower:
+            break
+    return best
 
 
 class _Order:
@@ -96,9 +109,9 @@ class _Order:
     never searched again."""
 
     def __init__(self, ctx: PlanningContext, goal: np.ndarray, movers: list[int], corridors: list,
-                 rng: np.random.Generator, timer: Timer):
+                 rng: np.random.Generator, timer: Timer, sampled: bool = False):
         self.ctx, self.goal, self.movers, self.corridors = ctx, goal, movers, corridors
-        self.rng, self.timer = rng, timer
+        self.rng, self.timer, self.sampled = rng, timer, sampled
         self.queries = [PUSH_QUERIES]
         self.failed: set[tuple[bytes, frozenset, frozenset]] = set()
 
@@ -151,6 +164,15 @@ class _Order:
         poses = ctx.free.buffer_poses(state, o, avoid=goals, goals_to_keep=self.corridors, count=PARK_BRANCHES)
         if len(poses) == 0:
             poses = ctx.free.buffer_poses(state, o, goals_to_keep=goals + self.corridors, count=PARK_BRANCHES)
+        if not self.sampled:
+            return poses
+        # the planners' own target samples, fewest unfinished goals covered first, then nearest
+        sampled = ctx.sampler.candidates(state, o, self.rng, include_goal=False)
+        if len(sampled):
+            unfinished = [k for k in self.movers if k not in done and k != o]
+            near = np.hypot(*(sampled[:, :2] - state[o, :2]).T)
+            order = np.lexsort((near, ctx.goal_overlaps(o, sampled, unfinished)))
+            poses = np.concatenate([poses, sampled[order[:PARK_BRANCHES]]])
         return poses
 
 

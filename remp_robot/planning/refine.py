@@ -138,20 +138,18 @@ def _resequence(ctx: PlanningContext, scene: Scene, actions: list[Action], state
                 continue
             s0, s1 = states[i], states[i + w]
             moved = [k for k in map(scene.index, ids) if not _same_pose(s0[k], s1[k])]
-            seq = direct_sequence(ctx, s0, s1, moved, rng, queries, deadline)
+            seq = _direct_sequence(ctx, s0, s1, moved, rng, queries)
             if seq is not None:
                 return actions[:i] + seq + actions[i + w:]
     return None
 
 
-def direct_sequence(ctx: PlanningContext, s0: np.ndarray, s1: np.ndarray, objs: list[int],
-                    rng: np.random.Generator, queries: list[int], deadline: float | None = None,
-                    push_time_s: float = RESEQUENCE_PUSH_S) -> list[Action] | None:
+def _direct_sequence(ctx: PlanningContext, s0: np.ndarray, s1: np.ndarray, objs: list[int],
+                     rng: np.random.Generator, queries: list[int]) -> list[Action] | None:
     """Valid direct moves of every object of ``objs`` from ``s0`` to its pose in ``s1``
-    (the others staying as in ``s0``), in some order; ``None`` if no order works (or
-    ``deadline``, ``time.monotonic()``, passes first).  The state before a move depends
-    only on which objects have moved, so each (object, moved set) is tried once;
-    ``queries`` and ``push_time_s``: see :func:`direct_move`."""
+    (the others staying as in ``s0``), in some order; ``None`` if no order works.  The
+    state before a move depends only on which objects have moved, so each (object,
+    moved set) is tried once."""
     memo: dict[tuple[int, frozenset], Action | None] = {}
 
     def move(o: int, done: frozenset) -> Action | None:
@@ -159,14 +157,12 @@ def direct_sequence(ctx: PlanningContext, s0: np.ndarray, s1: np.ndarray, objs: 
             state = s0.copy()
             for d in done:
                 state[d] = s1[d]
-            memo[(o, done)] = direct_move(ctx, state, o, s1[o], rng, queries, push_time_s)
+            memo[(o, done)] = direct_move(ctx, state, o, s1[o], rng, queries)
         return memo[(o, done)]
 
     def search(done: frozenset, seq: list[Action]) -> list[Action] | None:
         if len(seq) == len(objs):
             return seq
-        if deadline is not None and time.monotonic() >= deadline:
-            return None
         for o in objs:
             if o not in done and (a := move(o, done)) is not None:
                 found = search(done | {o}, seq + [a])
@@ -178,7 +174,7 @@ def direct_sequence(ctx: PlanningContext, s0: np.ndarray, s1: np.ndarray, objs: 
 
 
 def direct_move(ctx: PlanningContext, state: np.ndarray, o: int, target: np.ndarray, rng: np.random.Generator,
-            queries: list[int], push_time_s: float = RESEQUENCE_PUSH_S) -> Action | None:
+                queries: list[int], push_time_s: float = RESEQUENCE_PUSH_S) -> Action | None:
     """The move of ``o`` to ``target`` from ``state``, or ``None``: a pick-and-place, a
     straight push, or (while ``queries`` last: one is used up) a push searched for
     ``push_time_s``."""

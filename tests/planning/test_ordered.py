@@ -69,3 +69,16 @@ def test_without_it_pmmr_warm_starts_from_hbfs(monkeypatch, swap_scene):
     plan = plan_scene(swap_scene, "pmmr", cfg, PlanOptions(seed=0, workers=1, budget_s=1.0))
     assert plan.solved and plan.extra["ordered_actions"] is None and plan.extra["warm_start_actions"] == 3
     assert seeds == [0]
+
+
+def test_the_second_pass_parks_at_sampled_poses_too(swap_scene):
+    from remp_robot.planning.ordered import _Order
+
+    ctx = PlanningContext(swap_scene, Config())
+    state, goal = swap_scene.start_state, swap_scene.goal_state
+    timer = Budget.of("cpu", 10).start()
+    free = _Order(ctx, goal, [0, 1], [], np.random.default_rng(0), timer)._parking(state, 0, frozenset())
+    both = _Order(ctx, goal, [0, 1], [], np.random.default_rng(0), timer, sampled=True)._parking(state, 0, frozenset())
+    assert len(free) >= 1 and len(both) > len(free)
+    assert np.allclose(both[:len(free)], free)  # the free-region poses come first
+    assert ctx.model.valid_poses(state, 0, both).all()

@@ -31,7 +31,6 @@ from remp_robot.model.scene import Scene
 from remp_robot.planning.api import Mode, PlanOptions, RunSettings, register, run_settings
 from remp_robot.planning.clock import Budget
 from remp_robot.planning.context import PlanningContext
-from remp_robot.planning.lower_bound import dependency_graph
 from remp_robot.planning.parallel import JobPool, decide_all
 from remp_robot.planning.pmmr.search import Search
 from remp_robot.planning.refine import merge_finished, refine_pushes
@@ -52,7 +51,7 @@ def run_pmmr(scene: Scene, cfg: Config, opts: PlanOptions) -> Plan:
         ctx = pool.ctx or PlanningContext(scene, cfg)
         search = Search(ctx, pool, rng, scene.start_state)
         search.max_solution = max_actions
-        ordered = _ordered_start(ctx, scene, cfg, run, hard)
+        ordered = _ordered_start(ctx, scene, cfg, run, hard, search.lower_bound)
         if ordered is not None:
             search.inject(ordered)
         warm = None
@@ -127,8 +126,8 @@ def _fallback_child(search: Search, pool: JobPool, run: RunSettings, hard: float
     return search.add_child(ranked[0].action)
 
 
-def _ordered_start(ctx: PlanningContext, scene: Scene, cfg: Config, run: RunSettings,
-                   hard: float) -> list[Action] | None:
+def _ordered_start(ctx: PlanningContext, scene: Scene, cfg: Config, run: RunSettings, hard: float,
+                   lower_bound: int) -> list[Action] | None:
     """A park-then-order plan (``pmmr.ordered_start``, :mod:`remp_robot.planning.ordered`)
     within ``pmmr.ordered_time_s`` of the planner's clock, its needless moves merged, or
     ``None``."""
@@ -142,7 +141,7 @@ def _ordered_start(ctx: PlanningContext, scene: Scene, cfg: Config, run: RunSett
     if actions is None or len(actions) > run.max_actions:
         log.info("pmmr: no park-then-order plan")
         return None
-    if len(actions) > dependency_graph(scene).lower_bound:
+    if len(actions) > lower_bound:
         actions = merge_finished(ctx, scene, actions, run.seed, hard)
     log.info("pmmr: park-then-order plan with %d actions", len(actions))
     return actions
