@@ -17,16 +17,19 @@ straight to its goal (pick-and-place, a straight push or a short push-path searc
 parks an object of the set that has not been parked yet, in one of the largest free
 regions of that state (:class:`~remp_robot.planning.buffers.FreeSpace`), clear of the
 unfinished objects' goals and of the corridors where it fits.  Parking when it is
-needed and not up front leaves the most room.  The first set that works gives a plan of
+needed and not up front leaves the most room.  A second pass, for the sets that would
+give a shorter plan than the first pass's, parks at the planners' sampled target poses
+too (:meth:`~remp_robot.planning.sampling.PoseSampler.candidates`; r.6.1 needs a parking
+place no free-region centre offers).  The first set that works gives a plan of
 (objects away from goal) + (set size) actions, plus one per parked object that started
 at its goal: the bound itself when a minimum set works.  Every move is checked by the
 planner's collision model as any planner's is; the search is bounded in the planner's
 clock (``planning.clock``, so a seed's plan does not depend on the machine's load) and
 by a number of push-path queries a set.
 
-As PMMR's first seed it took PMMR on the paper's 40 cases from 1.109 to 1.047 x the
-bound (145 of 200 runs at the bound) and its median plan time from 5.8 to 1.9 s
-(docs/benchmarks.md, "Issue 13, 2026-12-24").
+As PMMR's first seed it took PMMR on the paper's 40 cases (5 seeds) from 1.109 to
+1.037 x the bound (150 of 200 runs at the bound) and its median plan time from 5.8 to
+1.9 s (docs/benchmarks.md, "Issue 13, 2026-12-24").
 """
 from __future__ import annotations
 
@@ -104,7 +107,8 @@ class _Order:
     """The depth-first search of one buffer set: from a state, move an unfinished object
     straight to its goal (tried first) or park an object of the set that has not been
     parked (in one of the ``PARK_BRANCHES`` largest free regions of that state, clear
-    of the unfinished objects' goals and of the corridors where it fits).  Parking
+    of the unfinished objects' goals and of the corridors where it fits; with
+    ``sampled``, also at the ``PARK_BRANCHES`` best of the sampler's poses).  Parking
     when it is needed, not up front, leaves the most room.  A state that failed is
     never searched again."""
 
