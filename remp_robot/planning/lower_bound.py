@@ -104,6 +104,7 @@ def feedback_sets(nodes: Iterable[int], edges: Iterable[tuple[int, int]], extra:
     nodes; at most ``limit``.  A set larger than the minimum may hold nodes on no cycle
     (objects to park for another reason, e.g. a push's corridor)."""
     nodes = sorted(set(nodes))
+    edges = list(edges)  # read twice: here and by minimum_fvs
     idx = {v: k for k, v in enumerate(nodes)}
     succ = [0] * len(nodes)
     for a, b in edges:

@@ -81,7 +81,6 @@ def ordered_plan(ctx: PlanningContext, scene: Scene, rng: np.random.Generator,
         return len(nodes) + len(s) + len(set(s) & set(blockers))
 
     sets = sorted(sets, key=lambda s: (length(s), sum(bool(ctx.pushed[k]) for k in s)))[:MAX_SETS]
-    lower = len(nodes) + len(graph.fvs)
     best: list[Action] | None = None
     # first pass: parking in the largest free regions only (the cheaper search); second,
     # for sets shorter than the first pass's plan, with sampled parking poses too
@@ -98,7 +97,7 @@ def ordered_plan(ctx: PlanningContext, scene: Scene, rng: np.random.Generator,
                          ", sampled parking" if sampled else "")
                 best = found
                 break
-        if best is not None and len(best) <= lower:
+        if best is not None and len(best) <= graph.lower_bound:
             break
     return best
 
@@ -164,7 +163,8 @@ class _Order:
 
     def _parking(self, state: np.ndarray, o: int, done: frozenset) -> np.ndarray:
         ctx = self.ctx
-        goals = [ctx.goal_polys[k] for k in self.movers if k not in done and k != o]
+        unfinished = [k for k in self.movers if k not in done and k != o]
+        goals = [ctx.goal_polys[k] for k in unfinished]
         poses = ctx.free.buffer_poses(state, o, avoid=goals, goals_to_keep=self.corridors, count=PARK_BRANCHES)
         if len(poses) == 0:
             poses = ctx.free.buffer_poses(state, o, goals_to_keep=goals + self.corridors, count=PARK_BRANCHES)
@@ -173,7 +173,6 @@ class _Order:
         # the planners' own target samples, fewest unfinished goals covered first, then nearest
         sampled = ctx.sampler.candidates(state, o, self.rng, include_goal=False)
         if len(sampled):
-            unfinished = [k for k in self.movers if k not in done and k != o]
             near = np.hypot(*(sampled[:, :2] - state[o, :2]).T)
             order = np.lexsort((near, ctx.goal_overlaps(o, sampled, unfinished)))
             poses = np.concatenate([poses, sampled[order[:PARK_BRANCHES]]])
@@ -185,6 +184,7 @@ def _corridor_blockers(ctx: PlanningContext, state: np.ndarray, nodes: list[int]
     if not corridors:
         return []
     region = shapely.union_all(corridors)
-    idle = [k for k in range(ctx.n) if k not in set(nodes)]
+    moving = set(nodes)
+    idle = [k for k in range(ctx.n) if k not in moving]
     polys = ctx.model.polygons(state)
     return [k for k in idle if shapely.intersects(region, polys[k])]
