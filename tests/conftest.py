@@ -49,3 +49,23 @@ def wall_scene() -> Scene:
         obj("box", rect(0.08, 0.08), [0.12, 0.15, 0.0], [0.66, 0.15, 0.0], "push"),
         obj("wall", rect(0.04, 0.40), [0.39, 0.20, 0.0], [0.39, 0.20, 0.0], "push"),
     )
+
+
+# --- running the suite in parallel (pytest-xdist, `-n` in pyproject.toml) -------------------
+# Tests that share a module-scoped fixture (a recorded session, a Ray head, an emulator) go to
+# one worker together, so the fixture is built once (`--dist loadgroup`).  The slow real-time
+# tests (marked `slow`) are handed out first, so that none of them starts last and holds the
+# run up alone while the other workers sit idle.
+
+def _shares_module_fixture(item: pytest.Item) -> bool:
+    info = getattr(item, "_fixtureinfo", None)
+    if info is None:
+        return False
+    return any(d.scope in ("module", "package") for defs in info.name2fixturedefs.values() for d in defs)
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    for item in items:
+        if _shares_module_fixture(item) and item.get_closest_marker("xdist_group") is None:
+            item.add_marker(pytest.mark.xdist_group(item.module.__name__ if item.module else item.nodeid))
+    items.sort(key=lambda item: item.get_closest_marker("slow") is None)   # stable: the slow first

@@ -27,6 +27,8 @@ from tests.bench.planners import alive, parent_of, wait_dead, wait_note
 
 pytest.importorskip("ray")
 
+pytestmark = pytest.mark.slow  # a real Ray head and sweeps through it: started first when run in parallel
+
 ROOT = Path(__file__).resolve().parents[2]
 SQUARE = np.array([[-0.05, -0.05], [0.05, -0.05], [0.05, 0.05], [-0.05, 0.05]])
 CLI = "import sys, tests.bench.planners; from remp_robot.cli.main import main; sys.argv[0] = 'remp-robot'; main()"

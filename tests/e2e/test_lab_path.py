@@ -64,6 +64,7 @@ def run_cmd(emu, goal, tmp_path, *extra, timeout_s: float = 300):
     return cmd, session
 
 
+@pytest.mark.slow  # a whole case in real time
 def test_a_whole_case_on_the_emulated_cell(emulator, tmp_path):
     scene = lab_case(tmp_path)
     emu = emulator(scene)

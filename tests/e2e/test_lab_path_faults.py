@@ -22,6 +22,8 @@ from remp_robot.session.reader import read_session  # noqa: E402
 from tests.e2e.test_lab_path import RUN_ARGS, WATCHDOG_2HZ, goal_photo, lab_case  # noqa: E402
 from tests.emulator.support import CLI, Emulator  # noqa: E402
 
+pytestmark = pytest.mark.slow  # each fault runs a case on the emulated cell in real time: started first when run in parallel
+
 PUSH_SPEED = 0.05     # robot_time.push_speed_m_s: a linear move at this speed is the drag of a push
 
 

@@ -15,6 +15,8 @@ from remp_robot.geometry.scene_rules import load_scene
 from remp_robot.model.io import scene_to_dict, write_json
 from remp_robot.model.scene import Scene
 
+pytestmark = pytest.mark.slow  # whole loop runs on the sim cell: started first when run in parallel
+
 CASE = DATA / "paper40-4.1.json"  # 4 objects, 3 of them pushed
 
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 import json
 
 import numpy as np
+import pytest
 from typer.testing import CliRunner
 
 from tests.conftest import DATA, make_scene, obj, rect
@@ -12,6 +13,8 @@ from remp_robot.model.io import plan_to_dict, scene_to_dict, write_json
 from remp_robot.model.plan import Action, Plan
 from remp_robot.model.scene import Primitive
 
+
+pytestmark = pytest.mark.slow  # executes plans in the sim cell: started first when run in parallel
 
 def _invoke(args):
     _register()

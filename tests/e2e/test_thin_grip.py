@@ -29,6 +29,8 @@ from remp_robot.model.scene import Primitive  # noqa: E402
 from tests.conftest import DATA
 
 
+pytestmark = pytest.mark.slow  # a pick in the sim cell: started first when run in parallel
+
 def test_the_thin_decagon_of_8_1_is_picked_and_placed_on_its_goal():
     cfg = load_config(None, ["sim.appearance=thin_printed"])
     case = load_scene(DATA / "paper40-8.1.json")

@@ -22,6 +22,8 @@ from remp_robot.model.io import plan_to_dict
 from remp_robot.session import SessionFormatError
 from remp_robot.session.reader import list_sessions, read_session
 
+pytestmark = pytest.mark.slow  # records a whole sim run once for the module: started first when run in parallel
+
 ROOT = Path(__file__).resolve().parents[2]
 SAMPLE = ROOT / "recordings" / "sample-4.1"
 CASE = DATA / "paper40-4.1.json"

@@ -23,6 +23,9 @@ import pytest
 from remp_robot.backends.ur.rtde_child import Kicker, KickSchedule
 
 
+pytestmark = pytest.mark.slow  # real-time watchdog periods: started first when run in parallel
+
+
 # --- the schedule, on a given clock ---------------------------------------------------------
 def test_kicks_are_due_every_interval_while_the_lease_lasts():
     s = KickSchedule()
