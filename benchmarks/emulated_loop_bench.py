@@ -28,7 +28,7 @@ import sys
 import time
 from pathlib import Path
 
-from remp_robot.bench.procs import die_with_parent
+from remp_robot.procs import die_with_parent
 from remp_robot.emulator.cell import ask
 
 CLI = [sys.executable, "-m", "remp_robot"]

@@ -61,6 +61,8 @@ hbfs:
   blocker_samples: 24
   random_samples: 32
   buffer_poses: 8
+  retry_attempts: 10
+  retry_time_s: 60.0
 pmmr:
   c: 1.5
   top_k: 100
@@ -82,8 +84,8 @@ pmmr:
   solution_visits: 200
   commit_when_stale: 1
   warm_start: hbfs
-  warm_start_time_s: 60.0
-  warm_start_attempts: 10
+  warm_start_time_s: null
+  warm_start_attempts: null
   ordered_start: true
   ordered_time_s: 30.0
 execution:

@@ -115,6 +115,10 @@ class HBFSConfig(_Section):
     blocker_samples: int = Field(24, ge=0, description="sampled poses when no step toward the goal is free")
     random_samples: int = Field(32, ge=1)
     buffer_poses: int = Field(8, ge=0, description="parking poses in the largest free regions per blocker")
+    retry_attempts: int = Field(10, ge=1, description="HBFS runs (the run's seed, then new ones) an HBFS plan "
+                                "tries until one solves (planning/hbfs.py run_hbfs_attempts)")
+    retry_time_s: float = Field(60.0, gt=0, description="bound of the retries together, after the first "
+                                "attempt (planning.clock)")
 
 
 class PMMRConfig(_Section):
@@ -143,10 +147,10 @@ class PMMRConfig(_Section):
     commit_when_stale: int = Field(1, ge=0, description="receding: commit the best solution whole after this "
                                    "many decisions in a row that did not shorten it (0: decide every action)")
     warm_start: Literal["hbfs", "none"] = Field("hbfs", description="seed the tree with an HBFS solution")
-    warm_start_time_s: float = Field(60.0, gt=0, description="time bound of the warm-start HBFS retries "
-                                     "(after the first attempt; planning.clock); as an HBFS plan's")
-    warm_start_attempts: int = Field(10, ge=1, description="HBFS seeds tried for the warm start until one "
-                                     "solves; as an HBFS plan's")
+    warm_start_time_s: float | None = Field(None, gt=0, description="time bound of the warm-start HBFS "
+                                            "retries (planning.clock); null: hbfs.retry_time_s, as an HBFS plan's")
+    warm_start_attempts: int | None = Field(None, ge=1, description="HBFS seeds tried for the warm start until "
+                                            "one solves; null: hbfs.retry_attempts, as an HBFS plan's")
     ordered_start: bool = Field(True, description="before the HBFS warm start, try the park-then-order "
                                 "construction (planning/ordered.py); a plan at the lower bound skips HBFS")
     ordered_time_s: float = Field(30.0, gt=0, description="bound of that construction (planning.clock)")

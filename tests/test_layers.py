@@ -1,8 +1,9 @@
 """The import layers (docs/design.md), read from the source with ast, lazy imports included.
 
-    model <- geometry <- planning, perception
+    errors, procs <- config <- model <- geometry <- planning, perception
     backends (interfaces, commands, safety, dry run, cell registry) <- backends/sim, backends/ur
-    execution <- loop <- session, bench <- cli
+    backends/sim <- emulator (the lab cell's far side: never the lab cell's own client code)
+    execution <- loop <- session, bench <- cli (the top: nothing imports it but ``__main__``)
 
 A package may import its own layer and the layers below it, never one above; the lab
 cell's code imports nothing of the simulator; calibration code that needs no robot
@@ -20,10 +21,13 @@ import pytest
 PKG = Path(__file__).resolve().parents[1] / "remp_robot"
 BACKEND_BASE = {"backends", "backends.interfaces", "backends.commands", "backends.safety", "backends.dryrun",
                 "backends.cell"}
-BASE = {"errors", "config", "model"}
+BASE = {"errors", "procs", "config", "model"}
 
 # layer -> the remp_robot modules (prefixes) it may import besides itself
 ALLOWED: dict[str, set[str]] = {
+    "errors": set(),
+    "procs": set(),
+    "config": {"errors"},
     "model": {"errors"},
     "geometry": BASE,
     "planning": BASE | {"geometry"},
@@ -36,6 +40,9 @@ ALLOWED: dict[str, set[str]] = {
     "loop": BASE | BACKEND_BASE | {"geometry", "planning", "perception", "execution"},
     "session": BASE | BACKEND_BASE | {"geometry", "planning", "perception", "execution", "loop"},
     "bench": BASE | BACKEND_BASE | {"geometry", "planning", "perception", "execution", "loop", "session"},
+    "emulator": BASE | BACKEND_BASE | {"geometry", "backends.sim"},
+    "cli": BASE | BACKEND_BASE | {"geometry", "planning", "perception", "execution", "loop", "session", "bench",
+                                  "calibration", "emulator", "backends.sim", "backends.ur"},
 }
 
 
@@ -68,7 +75,7 @@ def _breaks() -> list[str]:
         mod = _module(path)
         layer = _layer(mod)
         if layer not in ALLOWED:
-            continue  # cli, the top-level package and version helpers may import anything
+            continue  # the top-level package and ``__main__`` may import anything
         allowed = ALLOWED[layer] | {layer}
         for line, name in _imports(path):
             if not name.startswith("remp_robot."):
@@ -83,13 +90,19 @@ def test_no_module_imports_a_layer_above_its_own():
     assert _breaks() == []
 
 
-def test_the_layer_check_sees_a_break(tmp_path, monkeypatch):
-    """The checker itself: a backend importing the executor is reported."""
-    fake = tmp_path / "remp_robot"
-    (fake / "backends" / "ur").mkdir(parents=True)
-    (fake / "backends" / "ur" / "cell.py").write_text("def f():\n    from remp_robot.backends.sim.cell import SimCell\n")
-    monkeypatch.setattr(sys.modules[__name__], "PKG", fake)
-    assert _breaks() == ["remp_robot/backends/ur/cell.py:2 (backends.ur) imports remp_robot.backends.sim.cell"]
+@pytest.mark.parametrize("path, layer, target", [
+    ("backends/ur/cell.py", "backends.ur", "remp_robot.backends.sim.cell"),
+    ("emulator/arm.py", "emulator", "remp_robot.backends.ur.arm"),
+    ("loop/engine.py", "loop", "remp_robot.cli.common"),
+    ("procs.py", "procs", "remp_robot.config"),
+])
+def test_the_layer_check_sees_a_break(tmp_path, monkeypatch, path, layer, target):
+    """The checker itself: a module importing one above its layer is reported."""
+    fake = tmp_path / "remp_robot" / path
+    fake.parent.mkdir(parents=True)
+    fake.write_text(f"def f():\n    import {target}\n")
+    monkeypatch.setattr(sys.modules[__name__], "PKG", tmp_path / "remp_robot")
+    assert _breaks() == [f"remp_robot/{path}:2 ({layer}) imports {target}"]
 
 
 @pytest.mark.parametrize("modules", [

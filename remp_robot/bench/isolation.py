@@ -33,7 +33,7 @@ import traceback
 from dataclasses import dataclass
 from multiprocessing.connection import Connection
 
-from remp_robot.bench import procs
+from remp_robot import procs
 from remp_robot.config import Config
 from remp_robot.model.io import plan_to_dict
 from remp_robot.model.scene import Scene
@@ -100,26 +100,7 @@ def _forked_main(conn: Connection, life_r: int, life_w: int, scene: Scene, plann
 
 
 # ----------------------------------------------------------------------- in the supervisor
-class _SpawnedChild:
-    """A ``Popen`` with the part of ``multiprocessing.Process`` that :func:`_supervise` uses."""
-
-    def __init__(self, popen: subprocess.Popen):
-        self._p = popen
-        self.pid = popen.pid
-
-    def is_alive(self) -> bool:
-        return self._p.poll() is None
-
-    def join(self, timeout: float) -> None:
-        with contextlib.suppress(subprocess.TimeoutExpired):
-            self._p.wait(timeout)
-
-    @property
-    def exitcode(self) -> int | None:
-        return self._p.returncode
-
-
-def _supervise(child: mp.Process | _SpawnedChild, recv: Connection, kill_after_s: float, t0: float) -> ChildResult:
+def _supervise(child: procs.Child, recv: Connection, kill_after_s: float, t0: float) -> ChildResult:
     msg, timed_out, left = None, False, ""
     try:
         while True:
@@ -133,18 +114,18 @@ def _supervise(child: mp.Process | _SpawnedChild, recv: Connection, kill_after_s
                 except (EOFError, OSError, pickle.UnpicklingError):
                     msg = None  # the child died without (fully) answering
                 break
-            if not child.is_alive() and not recv.poll(0):
+            if not child.alive() and not recv.poll(0):
                 break
     finally:
         wall = time.monotonic() - t0
         if not timed_out:
             if msg is not None:
-                child.join(EXIT_WAIT_S)  # let it exit on its own
+                child.wait(EXIT_WAIT_S)  # let it exit on its own
             stray = procs.left_behind(child.pid, LEFT_BEHIND_GRACE_S)
             if stray:
                 left = f"{len(stray)} process{'es' if len(stray) > 1 else ''} ({procs.describe(stray)})"
         procs.kill_all(child.pid)  # the overrunning run, or what a finished one left
-        child.join(5.0)
+        child.wait(5.0)
         recv.close()
     return ChildResult(msg, wall, child.exitcode, timed_out, left)
 
@@ -162,7 +143,7 @@ def call_forked(scene: Scene, planner: str, cfg: Config, options: PlanOptions, k
         send.close()
         os.close(life_r)
     try:
-        return _supervise(proc, recv, kill_after_s, t0)
+        return _supervise(procs.Child(proc), recv, kill_after_s, t0)
     finally:
         os.close(life_w)
 
@@ -196,7 +177,7 @@ def call_spawned(scene: Scene, planner: str, planner_module: str, cfg: Config, o
 
     threading.Thread(target=feed, name="bench-feed", daemon=True).start()
     try:
-        return _supervise(_SpawnedChild(popen), recv, kill_after_s, t0)
+        return _supervise(procs.Child(popen), recv, kill_after_s, t0)
     finally:
         with contextlib.suppress(OSError):
             popen.stdin.close()

@@ -29,7 +29,7 @@ import threading
 import time
 from pathlib import Path
 
-from remp_robot.bench import procs
+from remp_robot import procs
 
 log = logging.getLogger(__name__)
 

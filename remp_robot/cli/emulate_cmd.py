@@ -9,7 +9,7 @@ from typing import Optional
 
 import typer
 
-from remp_robot.bench.procs import die_with_parent
+from remp_robot.procs import die_with_parent
 from remp_robot.cli.common import EXIT_OK, Typer, fail_input, finish, stderr
 from remp_robot.cli.main import app
 from remp_robot.cli.options import ConfigFile, Json, Overrides, State, Verbose, setup

@@ -18,7 +18,7 @@ from remp_robot.geometry.pose_error import PoseError, goal_errors, pose_error
 from remp_robot.loop.engine import Observation, all_within, planner_for, run_loop
 from remp_robot.model.plan import Action, Plan
 from remp_robot.model.scene import Scene
-from remp_robot.planning.api import PlanOptions
+from remp_robot.planning.api import PlanOptions, run_settings
 
 @dataclass
 class ExecutedAction:
@@ -134,9 +134,8 @@ def plan_and_execute(scene: Scene, planner: str, cfg: Config, options: PlanOptio
     """The loop (:func:`~remp_robot.loop.engine.run_loop`) on the simulator's true state:
     plan, execute, read the true state back, keep the rest of the plan while it still
     fits, until every object is within tolerance of its goal."""
-    max_actions = cfg.planning.max_actions if options.max_actions is None else options.max_actions
-    plan = planner_for(cfg, planner, workers=options.workers, budget_s=options.budget_s, mode=options.mode,
-                       time_limit_s=options.time_limit_s)
+    max_actions = run_settings(options, cfg).max_actions
+    plan = planner_for(cfg, planner, options)
     result = None
 
     def body(cell, measured):

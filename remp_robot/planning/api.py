@@ -10,6 +10,8 @@ import os
 from collections.abc import Callable
 from dataclasses import dataclass
 
+from pydantic import ValidationError
+
 from remp_robot.config import Config
 from remp_robot.errors import InputError
 from remp_robot.model.plan import Plan
@@ -48,24 +50,22 @@ class RunSettings:
     time_limit_s: float
 
 
+_WHAT = {"workers": "workers", "budget_s": "budget", "max_actions": "max actions", "time_limit_s": "time limit"}
+
+
 def run_settings(opts: PlanOptions, cfg: Config) -> RunSettings:
-    """Fill the options not given from ``cfg.planning``; raises :class:`InputError` on a
+    """Fill the options not given from ``cfg.planning``, checked by the same rules as the
+    config's (:class:`~remp_robot.config.PlanningConfig`); raises :class:`InputError` on a
     value no run can use (a budget or time limit of 0 or less, negative workers)."""
-    pc = cfg.planning
-    workers = pc.workers if opts.workers is None else opts.workers
-    budget = pc.budget_s if opts.budget_s is None else opts.budget_s
-    max_actions = pc.max_actions if opts.max_actions is None else opts.max_actions
-    limit = pc.time_limit_s if opts.time_limit_s is None else opts.time_limit_s
-    if workers < 0:
-        raise InputError(f"workers {workers}: must be 0 (every core) or more")
-    if not budget > 0:
-        raise InputError(f"budget {budget} s: must be more than 0")
-    if max_actions < 1:
-        raise InputError(f"max actions {max_actions}: must be 1 or more")
-    if not limit > 0:
-        raise InputError(f"time limit {limit} s: must be more than 0")
-    n = workers if workers > 0 else (os.cpu_count() or 1)
-    return RunSettings(int(opts.seed), int(n), float(budget), Mode(opts.mode), int(max_actions), float(limit))
+    given = {k: getattr(opts, k) for k in _WHAT if getattr(opts, k) is not None}
+    try:
+        pc = cfg.planning.model_validate({**cfg.planning.model_dump(), **given})
+    except ValidationError as e:
+        err = e.errors()[0]
+        key = str(err["loc"][0])
+        raise InputError(f"{_WHAT.get(key, key)} {err.get('input')}: {err['msg'].replace('Input should be', 'must be')}") from None
+    n = pc.workers if pc.workers > 0 else (os.cpu_count() or 1)
+    return RunSettings(int(opts.seed), n, pc.budget_s, Mode(opts.mode), pc.max_actions, pc.time_limit_s)
 
 
 PlannerFn = Callable[[Scene, Config, PlanOptions], Plan]

@@ -42,6 +42,14 @@ def read(kind: ClockKind | str) -> float:
     return cpu_time() if ClockKind(kind) is ClockKind.CPU else time.monotonic()
 
 
+def wall_end(deadline: float | None) -> float:
+    """The ``time.time()`` instant of a ``time.monotonic()`` deadline (``None``: ``inf``).
+
+    Deadlines are kept in the monotonic clock (no jump with the system's); a bound that
+    crosses processes (:class:`Budget`) is an absolute wall-clock instant."""
+    return math.inf if deadline is None else time.time() + (deadline - time.monotonic())
+
+
 @dataclass(frozen=True)
 class Budget:
     """A bound on some work: ``cpu_s`` seconds of the clock ``kind`` (counted by the

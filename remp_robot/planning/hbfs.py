@@ -37,7 +37,7 @@ from __future__ import annotations
 import logging
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import shapely
@@ -46,7 +46,7 @@ from remp_robot.config import Config
 from remp_robot.model.plan import Action, Plan
 from remp_robot.model.scene import Scene
 from remp_robot.planning.api import PlanOptions, RunSettings, register, run_settings
-from remp_robot.planning.clock import Budget, RunMeter, Timer
+from remp_robot.planning.clock import Budget, RunMeter, Timer, wall_end
 from remp_robot.planning.context import PlanningContext, draw_seed
 from remp_robot.planning.costs import straight_move_costs
 from remp_robot.planning.lower_bound import dependency_graph
@@ -61,8 +61,6 @@ TRAP_PENALTY = 3.0  # a parked push object that could not get back to its goal
 MAX_TRAP_CHECKS = 3  # way-back checks per blocker and decision
 TRAP_CHECK_S = 0.2
 FAR_AWAY = 1e3  # where ignored objects are put when planning a corridor (never in reach)
-RETRY_ATTEMPTS = 10  # HBFS runs (new seeds) a plan tries until one solves
-RETRY_TIME_S = 60.0  # their bound together, in the planner's clock
 RETRY_SALT = 0x48424653
 HELD_TIER = 2.5  # a tier-1 move held back (it would block a stuck push), taken when tier 2 has none
 MAX_PUSH_TRIES = 6  # push-path calls per blocker before giving up on it (unreachable ones are cheap)
@@ -296,7 +294,7 @@ def _run_hbfs(scene: Scene, cfg: Config, run: RunSettings, refine: bool, pool: J
     """One HBFS attempt; ``width``: parallel decisions a step ranks together (default:
     one per worker)."""
     hard = t0 + run.time_limit_s
-    hard_wall = time.time() + (hard - time.monotonic())
+    hard_wall = wall_end(hard)
     meter = meter or RunMeter(cfg.planning.clock, pool.workers)
     ctx = pool.ctx or PlanningContext(scene, cfg)
     state = scene.start_state
@@ -376,13 +374,13 @@ def alternate_hold(attempt: int) -> bool:
     return attempt % 2 == 1
 
 
-def run_hbfs_retrying(scene: Scene, cfg: Config, opts: PlanOptions, attempts: int = RETRY_ATTEMPTS,
-                      retry_time_s: float = RETRY_TIME_S) -> Plan:
-    """HBFS as ``plan`` runs it: :func:`run_hbfs_attempts` on a pool of its own."""
+def run_hbfs_retrying(scene: Scene, cfg: Config, opts: PlanOptions) -> Plan:
+    """HBFS as ``plan`` runs it: :func:`run_hbfs_attempts` on a pool of its own, with
+    ``hbfs.retry_attempts`` and ``hbfs.retry_time_s``."""
     t0 = time.monotonic()
     run = run_settings(opts, cfg)
     with JobPool(scene, cfg, run.workers) as pool:
-        plan = run_hbfs_attempts(scene, cfg, run, pool, attempts, retry_time_s)
+        plan = run_hbfs_attempts(scene, cfg, run, pool, cfg.hbfs.retry_attempts, cfg.hbfs.retry_time_s)
     plan.plan_time_s = time.monotonic() - t0
     return plan
 
@@ -411,7 +409,7 @@ def run_hbfs_attempts(scene: Scene, cfg: Config, run: RunSettings, pool: JobPool
             break
         seed = run.seed if k == 0 else int(seeds[k])
         limit = None if k == 0 else retry_time_s  # read from the meter shared by the attempts
-        attempt = RunSettings(seed, run.workers, run.budget_s, run.mode, run.max_actions, wall_left)
+        attempt = replace(run, seed=seed, time_limit_s=wall_left)
         plan = _run_hbfs(scene, cfg, attempt, refine, pool, time.monotonic(), limit, meter, alternate_hold(k),
                          attempt_width(k))
         plan.extra["attempt"] = k

@@ -21,9 +21,8 @@ Hygiene (no worker outlives the process that started it, whatever ends that proc
   BLAS threads register their own fork handlers); otherwise they are started as fresh
   interpreters (``python -c ...``, only their pipe passed), which is safe whatever
   threads run.  Either way they are direct children of the planner's process.
-* Every worker asks the kernel for SIGKILL when its parent dies
-  (``prctl(PR_SET_PDEATHSIG)`` through ctypes) and also watches its parent's pid
-  from a thread, as a fallback where prctl is not available.
+* Every worker asks the kernel for SIGKILL when its parent dies and also watches its
+  parent's pid from a thread (:func:`remp_robot.procs.die_with_parent`).
 * Workers ignore SIGINT (Ctrl-C reaches the whole process group; the parent decides).
 * ``__exit__`` ends every worker within a bound: idle ones are told to stop, busy ones
   (a result nobody waits for any more) are killed, and each is joined with a timeout.
@@ -33,7 +32,6 @@ waits on them (:meth:`JobPool.wait`, ``Future.result`` through :meth:`JobPool.re
 """
 from __future__ import annotations
 
-import ctypes
 import itertools
 import math
 import logging
@@ -53,13 +51,13 @@ from concurrent.futures import Future
 import numpy as np
 
 from remp_robot.config import Config
+from remp_robot.procs import Child, die_with_parent, stop
 from remp_robot.model.scene import Scene
 from remp_robot.planning.clock import Budget, ClockKind, RunMeter, cpu_time
 from remp_robot.planning.context import PlanningContext
 
 log = logging.getLogger(__name__)
 
-PR_SET_PDEATHSIG = 1
 PARENT_POLL_S = 0.2  # the parent-pid watch's period
 STOP_JOIN_S = 1.0  # how long an idle worker may take to stop before it is killed
 KILL_JOIN_S = 2.0
@@ -73,25 +71,6 @@ class WorkerError(RuntimeError):
 
 
 # ---------------------------------------------------------------------- worker side
-def _die_with_parent(parent_pid: int) -> None:
-    """SIGKILL this process when its parent dies: prctl, plus a pid watch as fallback."""
-    try:
-        libc = ctypes.CDLL(None, use_errno=True)
-        libc.prctl(PR_SET_PDEATHSIG, int(signal.SIGKILL), 0, 0, 0)
-    except (OSError, AttributeError):  # not Linux: the watch below still holds
-        pass
-    if os.getppid() != parent_pid:  # the parent died before prctl took effect
-        os._exit(0)
-
-    def watch() -> None:
-        while True:
-            time.sleep(PARENT_POLL_S)
-            if os.getppid() != parent_pid:
-                os._exit(0)
-
-    threading.Thread(target=watch, name="parent-watch", daemon=True).start()
-
-
 def _serve(conn, scene: Scene, cfg: Config, parent_pid: int) -> None:
     """A worker: build the context, then run ``(job_id, fn, args)`` until told to stop."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
@@ -102,7 +81,7 @@ def _serve(conn, scene: Scene, cfg: Config, parent_pid: int) -> None:
         os.close(devnull)
     except OSError:
         pass
-    _die_with_parent(parent_pid)
+    die_with_parent(signal.SIGKILL, parent_pid, watch_s=PARENT_POLL_S)
     ctx = PlanningContext(scene, cfg)
     try:
         conn.send(READY)
@@ -152,39 +131,13 @@ def _can_fork() -> bool:
 
 
 # ---------------------------------------------------------------------- parent side
-class _Worker:
-    """One worker process (forked ``mp.Process`` or spawned ``Popen``) and its pipe end."""
+class _Worker(Child):
+    """One worker process (forked or spawned) and its pipe end."""
 
     def __init__(self, proc, conn):
-        self.proc = proc
+        super().__init__(proc)
         self.conn = conn
         self.job: int | None = None  # the job it is running
-
-    @property
-    def pid(self) -> int:
-        return self.proc.pid
-
-    def alive(self) -> bool:
-        return self.proc.poll() is None if isinstance(self.proc, subprocess.Popen) else self.proc.is_alive()
-
-    def kill(self) -> None:
-        try:
-            self.proc.kill()
-        except (ProcessLookupError, OSError):
-            pass
-
-    def join(self, timeout: float) -> None:
-        if isinstance(self.proc, subprocess.Popen):
-            try:
-                self.proc.wait(timeout=max(0.0, timeout))
-            except subprocess.TimeoutExpired:
-                pass
-        else:
-            self.proc.join(timeout=max(0.0, timeout))
-
-    @property
-    def exitcode(self):
-        return self.proc.returncode if isinstance(self.proc, subprocess.Popen) else self.proc.exitcode
 
     def release(self) -> None:
         self.conn.close()
@@ -211,10 +164,8 @@ def _spawn_worker(scene: Scene, cfg: Config) -> _Worker:
     try:
         fd = b.fileno()
         # Ask for SIGKILL on the parent's death before anything slow (imports) happens.
-        code = (f"import ctypes, os, signal\n"
-                f"try:\n    ctypes.CDLL(None).prctl({PR_SET_PDEATHSIG}, int(signal.SIGKILL), 0, 0, 0)\n"
-                f"except (OSError, AttributeError):\n    pass\n"
-                f"if os.getppid() != {os.getpid()}:\n    os._exit(0)\n"
+        code = (f"from remp_robot.procs import die_with_parent\n"
+                f"die_with_parent({int(signal.SIGKILL)}, {os.getpid()})\n"
                 f"from remp_robot.planning.parallel import spawned_main\nspawned_main({fd})\n")
         proc = subprocess.Popen([sys.executable, "-c", code], pass_fds=(fd,), stdin=subprocess.DEVNULL,
                                 stdout=subprocess.DEVNULL, close_fds=True)
@@ -296,14 +247,8 @@ class JobPool:
                     pass
             else:
                 w.kill()  # busy with a result nobody waits for
-        deadline = time.monotonic() + STOP_JOIN_S
+        stop(procs, STOP_JOIN_S, KILL_JOIN_S)
         for w in procs:
-            w.join(deadline - time.monotonic())
-        for w in procs:
-            if w.alive():
-                log.debug("planner worker %s did not stop; killing it", w.pid)
-                w.kill()
-                w.join(KILL_JOIN_S)
             w.release()
         for fut in self._futures.values():
             fut.cancel()
@@ -362,7 +307,7 @@ class JobPool:
             except (EOFError, OSError) as e:
                 w.job = None
                 self._procs.remove(w)  # a dead worker takes no more jobs
-                w.join(0.1)
+                w.wait(0.1)
                 self._fail(job_id, WorkerError(f"planner worker {w.pid} died "
                                                f"(exit code {w.exitcode}): {type(e).__name__}"))
                 w.release()

@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from remp_robot.bench import procs
+from remp_robot import procs
 from remp_robot.bench.isolation import call_spawned
 from remp_robot.bench.runner import BenchOptions, Status, collect_cases, run_one
 from remp_robot.config import Config

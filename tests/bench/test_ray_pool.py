@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from remp_robot.bench import procs
+from remp_robot import procs
 from remp_robot.bench.ray_head import LocalRayHead, free_ports
 from remp_robot.bench.rows import read_runs
 from remp_robot.model.io import scene_to_dict, write_json

@@ -1,7 +1,7 @@
 """PMMR's warm start: an unsolved HBFS attempt is retried with another seed."""
 from __future__ import annotations
 
-from remp_robot.config import load_config
+from remp_robot.config import Config, load_config
 from remp_robot.planning import hbfs
 from remp_robot.planning.api import PlanOptions, plan_scene
 
@@ -51,7 +51,7 @@ def test_an_unsolved_hbfs_plan_is_retried_with_new_seeds(monkeypatch, swap_scene
 def test_hbfs_retries_are_bounded_and_keep_the_first_answer(monkeypatch, swap_scene):
     seeds = fail_first(monkeypatch)
     plan = plan_scene(swap_scene, "hbfs", load_config(None, []), PlanOptions(seed=0, workers=1))
-    assert len(seeds) == hbfs.RETRY_ATTEMPTS
+    assert len(seeds) == Config().hbfs.retry_attempts
     assert not plan.solved and plan.extra["attempt"] == 0
 
 
@@ -67,3 +67,14 @@ def test_retries_alternate_how_many_decisions_a_step_ranks(monkeypatch, swap_sce
     monkeypatch.setattr(hbfs, "decide_all", decide_all)
     plan_scene(swap_scene, "hbfs", load_config(None, []), PlanOptions(seed=0, workers=2))
     assert [widths[k] for k in range(10)] == [{2}, {1}, {2}, {2}, {1}, {1}, {2}, {2}, {1}, {1}]
+
+
+def test_hbfs_retries_are_config_keys_and_the_warm_start_follows_them(monkeypatch, swap_scene):
+    seeds = fail_first(monkeypatch)
+    cfg = load_config(None, ["hbfs.retry_attempts=3"])
+    plan_scene(swap_scene, "hbfs", cfg, PlanOptions(seed=0, workers=1))
+    assert len(seeds) == 3
+    seeds.clear()
+    plan_scene(swap_scene, "pmmr", load_config(None, ["hbfs.retry_attempts=2", "pmmr.ordered_start=false"]),
+               PlanOptions(seed=0, workers=1, budget_s=1.0))
+    assert len(seeds) == 2  # pmmr.warm_start_attempts unset: an HBFS plan's

@@ -1,7 +1,8 @@
 """The child process that hosts one ur-rtde interface (see :mod:`.rtde_host`).
 
-Run as ``python -I rtde_child.py FD``: standard library and ur-rtde only, so it starts
-fast and nothing of the parent's state comes along.  ``FD`` is one end of a socket pair
+Run as ``python -I rtde_child.py FD``: standard library, ur-rtde and
+:mod:`remp_robot.procs` only (from the tree this file is in), so it starts fast and
+nothing of the parent's state comes along.  ``FD`` is one end of a socket pair
 carrying :class:`multiprocessing.connection.Connection` messages:
 
 - first ``("make", kind, host, frequency_hz)``, answered ``(0, "ok", None)`` once the
@@ -24,7 +25,6 @@ the parent's stdout (``--json``).
 """
 from __future__ import annotations
 
-import ctypes
 import os
 import signal
 import sys
@@ -32,16 +32,8 @@ import threading
 import time
 from dataclasses import dataclass
 from multiprocessing.connection import Connection
+from pathlib import Path
 from typing import Any, Callable
-
-PR_SET_PDEATHSIG = 1
-
-
-def _die_with_parent() -> None:
-    try:
-        ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGKILL)
-    except (OSError, AttributeError):
-        pass
 
 
 @dataclass
@@ -215,7 +207,11 @@ def _serve_calls(conn: Connection, iface: Any, lock: threading.Lock, kicker: Kic
 
 
 def main(argv: list[str]) -> int:
-    _die_with_parent()
+    if __package__ in (None, ""):  # a script under -I: the package of this very file
+        sys.path.insert(0, str(Path(__file__).resolve().parents[3]))
+    from remp_robot.procs import die_with_parent
+
+    die_with_parent(signal.SIGKILL)
     os.dup2(2, 1)
     for sig in (signal.SIGINT, signal.SIGHUP, signal.SIGTERM):   # the parent's to handle: it stops the arm
         signal.signal(sig, signal.SIG_IGN)                        # through this process, then ends it

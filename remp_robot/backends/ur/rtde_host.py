@@ -32,7 +32,6 @@ from __future__ import annotations
 import builtins
 import functools
 import logging
-import os
 import socket
 import subprocess
 import sys
@@ -42,12 +41,11 @@ from multiprocessing.connection import Connection
 from pathlib import Path
 from typing import Any
 
+from remp_robot import procs
+
 log = logging.getLogger(__name__)
 
 CHILD = Path(__file__).with_name("rtde_child.py")
-#: a process group of its own, in the caller's session (``process_group`` is Python 3.11's)
-_OWN_PROCESS_GROUP: dict[str, Any] = ({"process_group": 0} if sys.version_info >= (3, 11)
-                                      else {"preexec_fn": os.setpgrp})
 #: how long a broken pipe waits for the child to be reaped before blaming the pipe itself
 PIPE_FAILURE_REAP_S = 1.0
 
@@ -84,7 +82,7 @@ class HostedInterface:
             # reach it
             self._proc = subprocess.Popen([sys.executable, "-I", str(CHILD), str(theirs.fileno())],
                                           pass_fds=(theirs.fileno(),), stdin=subprocess.DEVNULL,
-                                          **_OWN_PROCESS_GROUP)
+                                          **procs.OWN_GROUP)
         finally:
             theirs.close()
         self._conn = Connection(mine.detach())
@@ -156,11 +154,7 @@ class HostedInterface:
         lock: a call waiting in another thread then fails at once."""
         if self._ended is None:
             self._ended = why
-        if self._proc.poll() is None:
-            self._proc.kill()
-        try:
-            self._proc.wait(timeout=5.0)
-        except subprocess.TimeoutExpired:   # a kill not reaped in 5 s: the kernel's, not ours
+        if procs.stop([procs.Child(self._proc)], 0.0, 5.0):   # not reaped in 5 s: the kernel's, not ours
             log.warning("%s: pid %d not reaped after SIGKILL", self.what, self._proc.pid)
         try:
             self._conn.close()

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import logging
 import time
+from dataclasses import replace
 
 import numpy as np
 
@@ -29,7 +30,7 @@ from remp_robot.config import Config
 from remp_robot.model.plan import Action, Plan
 from remp_robot.model.scene import Scene
 from remp_robot.planning.api import Mode, PlanOptions, RunSettings, register, run_settings
-from remp_robot.planning.clock import Budget
+from remp_robot.planning.clock import Budget, wall_end
 from remp_robot.planning.context import PlanningContext
 from remp_robot.planning.parallel import JobPool, decide_all
 from remp_robot.planning.pmmr.search import Search
@@ -116,7 +117,7 @@ def _fallback_child(search: Search, pool: JobPool, run: RunSettings, hard: float
     """A root child made from one parallel HBFS decision, or ``None``."""
     from remp_robot.planning.hbfs import decide
 
-    budget = Budget.of(search.ctx.cfg.planning.clock, run.budget_s, time.time() + (hard - time.monotonic()))
+    budget = Budget.of(search.ctx.cfg.planning.clock, run.budget_s, wall_end(hard))
     seeds = np.random.SeedSequence([run.seed, 0xFA11, step]).spawn(pool.workers)
     answers = decide_all(pool, decide, search.root.state, seeds, budget)
     ranked = sorted((c for ans in answers for c in ans), key=lambda c: c.key)
@@ -136,8 +137,7 @@ def _ordered_start(ctx: PlanningContext, scene: Scene, cfg: Config, run: RunSett
     from remp_robot.planning.ordered import ordered_plan
 
     rng = np.random.default_rng(np.random.SeedSequence([run.seed, 0x4F524452]))
-    wall_end = time.time() + (hard - time.monotonic())
-    actions = ordered_plan(ctx, scene, rng, Budget.of(cfg.planning.clock, cfg.pmmr.ordered_time_s, wall_end))
+    actions = ordered_plan(ctx, scene, rng, Budget.of(cfg.planning.clock, cfg.pmmr.ordered_time_s, wall_end(hard)))
     if actions is None or len(actions) > run.max_actions:
         log.info("pmmr: no park-then-order plan")
         return None
@@ -151,8 +151,9 @@ def _warm_start(scene: Scene, cfg: Config, run: RunSettings, pool: JobPool, hard
     """An HBFS solution to start the tree from (``pmmr.warm_start``), or ``None``.
 
     HBFS's own retries (:func:`~remp_robot.planning.hbfs.run_hbfs_attempts`) with
-    ``pmmr.warm_start_attempts`` and ``warm_start_time_s``; with the defaults (those
-    of an HBFS plan) the tree starts from the plan ``plan --planner hbfs`` gives."""
+    ``pmmr.warm_start_attempts`` and ``warm_start_time_s``; unset (the default), those
+    of an HBFS plan (``hbfs.retry_*``): the tree starts from the plan ``plan --planner
+    hbfs`` gives."""
     if cfg.pmmr.warm_start != "hbfs":
         return None
     from remp_robot.planning.hbfs import run_hbfs_attempts
@@ -160,9 +161,10 @@ def _warm_start(scene: Scene, cfg: Config, run: RunSettings, pool: JobPool, hard
     wall_left = hard - time.monotonic()
     if wall_left <= 0:
         return None
-    settings = RunSettings(run.seed, run.workers, run.budget_s, run.mode, run.max_actions, wall_left)
-    plan = run_hbfs_attempts(scene, cfg, settings, pool, cfg.pmmr.warm_start_attempts, cfg.pmmr.warm_start_time_s,
-                             refine=False)
+    attempts, time_s = cfg.pmmr.warm_start_attempts, cfg.pmmr.warm_start_time_s
+    plan = run_hbfs_attempts(scene, cfg, replace(run, time_limit_s=wall_left), pool,
+                             cfg.hbfs.retry_attempts if attempts is None else attempts,
+                             cfg.hbfs.retry_time_s if time_s is None else time_s, refine=False)
     log.info("pmmr: warm start from hbfs (%d attempts): %s, %d actions", plan.extra["attempt"] + 1,
              "solved" if plan.solved else "unsolved", plan.n_actions)
     return plan if plan.solved else None

@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from remp_robot.model.plan import Action
-from remp_robot.planning.clock import Budget, ClockKind, RunMeter
+from remp_robot.planning.clock import Budget, ClockKind, RunMeter, wall_end
 from remp_robot.planning.context import PlanningContext, draw_seed
 from remp_robot.planning.lower_bound import dependency_graph
 from remp_robot.planning.parallel import WAIT_FACTOR, JobPool
@@ -240,7 +240,7 @@ class Search:
         stats = SearchStats()
         clock = ClockKind(self.ctx.cfg.planning.clock)
         meter = RunMeter(clock, self.pool.workers)
-        hard_wall = math.inf if hard_deadline is None else time.time() + (hard_deadline - time.monotonic())
+        hard_wall = wall_end(hard_deadline)
 
         def left() -> float:
             return min(budget_s - meter.elapsed(), hard_wall - time.time())
