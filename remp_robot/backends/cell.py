@@ -77,6 +77,34 @@ class Cell(Protocol):
     def describe(self) -> str: ...
 
 
+class TrueWorld(Protocol):
+    """The simulator's ground truth (``SimCell.world``, a ``SimWorld``): what only tests,
+    benchmarks, the ``sim`` command's report and the sim's calibration board read."""
+
+    client: int  # the PyBullet client the world lives in
+
+    @property
+    def time_s(self) -> float: ...  # simulated seconds since the world was built
+
+    def state(self) -> np.ndarray: ...  # every object's true (x, y, yaw), in the scene's order
+
+
+@runtime_checkable
+class SimulatedCell(Cell, Protocol):
+    """A :class:`Cell` with a simulated world beside its parts (``None`` until connected)."""
+
+    world: TrueWorld | None
+
+
+def true_world(cell: Cell) -> TrueWorld:
+    """The simulated world of a connected ``cell``; :class:`BackendError` for a cell that has none."""
+    world = cell.world if isinstance(cell, SimulatedCell) else None
+    if world is None:
+        raise BackendError(f"the {cell.name} cell has no simulated world to read the true poses from "
+                           "(only a connected sim cell has one)")
+    return world
+
+
 class CellParts:
     """Connects ``robot``, ``gripper``, ``camera`` in that order (closing what opened if
     one fails) and disconnects them in reverse; a context manager."""

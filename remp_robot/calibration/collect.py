@@ -86,13 +86,13 @@ def collect_in_sim(cfg: Config, n_poses: int, spec: BoardSpec = BoardSpec(),
 
     Returns the data (the sim's truth attached for evaluation), the skipped poses and
     the board's pose in the workspace."""
-    from remp_robot.backends.cell import make_cell
+    from remp_robot.backends.cell import make_cell, true_world
     from remp_robot.calibration.sim_board import add_board
 
     scene = empty_scene(cfg)
     T_board = default_board_pose(spec, scene.workspace) if T_board_in_workspace is None else T_board_in_workspace
     with make_cell("sim", cfg, scene=scene, seed=seed) as cell:
-        add_board(cell.world, spec, T_board)
+        add_board(true_world(cell), spec, T_board)
         data, skipped = collect_on_cell(cell, cfg, spec, T_board, n_poses, seed, progress, backend="sim")
     data.sim_truth = {"camera_in_flange_true": [float(v) for v in cfg.sim.camera_in_flange_true],
                       "workspace_in_base": [float(v) for v in cfg.cell.workspace_in_base],

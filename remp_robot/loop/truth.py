@@ -11,7 +11,7 @@ from typing import Callable
 import numpy as np
 from shapely.geometry import Polygon
 
-from remp_robot.backends.cell import make_cell
+from remp_robot.backends.cell import Cell, make_cell, true_world
 from remp_robot.config import Config
 from remp_robot.execution.executor import ActionExecutor, ActionReport
 from remp_robot.geometry.pose_error import PoseError, goal_errors, pose_error
@@ -72,7 +72,7 @@ class _Measured:
     """The executor, each action's object then measured against its target (truth)."""
 
     def __init__(self, cell, scene: Scene, cfg: Config, progress):
-        self.cell, self.scene, self.progress = cell, scene, progress
+        self.world, self.scene, self.progress = true_world(cell), scene, progress
         self.executor = ActionExecutor(cell.robot, cell.gripper, scene, cfg)
         self.done: list[ExecutedAction] = []
 
@@ -80,7 +80,7 @@ class _Measured:
         report = self.executor.execute(action, index)
         i = self.scene.index(action.object_id)
         c = np.array(Polygon(self.scene.objects[i].polygon).centroid.coords[0])
-        self.done.append(ExecutedAction(report, action, pose_error(c, self.cell.world.state()[i], action.end)))
+        self.done.append(ExecutedAction(report, action, pose_error(c, self.world.state()[i], action.end)))
         if self.progress:
             self.progress(self.done[-1])
         return report
@@ -93,9 +93,10 @@ def _in_sim(scene: Scene, cfg: Config, gui: bool, progress, body) -> SimRun:
     """``body(cell, measured) -> (stopped, replans)`` in a fresh sim cell; the run's report."""
     with make_cell("sim", cfg, scene=scene, gui=gui, seed=cfg.seed) as cell:
         measured = _Measured(cell, scene, cfg, progress)
-        t0 = cell.world.time_s
+        world = measured.world
+        t0 = world.time_s
         stopped, replans = body(cell, measured)
-        run = SimRun(scene.name, measured.done, goal_errors(scene, cell.world.state()), cell.world.time_s - t0,
+        run = SimRun(scene.name, measured.done, goal_errors(scene, world.state()), world.time_s - t0,
                      stopped=stopped, replans=replans)
     run.at_goal = all_within(run.errors, cfg)
     return run
@@ -119,14 +120,14 @@ def execute_plan(scene: Scene, plan: Plan, cfg: Config, gui: bool = False,
 class TruthObserver:
     """The loop's observer in the sim without a camera: the simulator's true poses."""
 
-    def __init__(self, cell, scene: Scene):
-        self.cell, self.scene = cell, scene
+    def __init__(self, cell: Cell, scene: Scene):
+        self.world, self.scene = true_world(cell), scene
 
     def start(self) -> tuple[Scene, Observation]:
-        return self.scene, Observation(self.cell.world.state())
+        return self.scene, Observation(self.world.state())
 
     def observe(self, index: int, expected: np.ndarray) -> Observation:
-        return Observation(self.cell.world.state())
+        return Observation(self.world.state())
 
 
 def plan_and_execute(scene: Scene, planner: str, cfg: Config, options: PlanOptions, gui: bool = False,

@@ -6,8 +6,9 @@ import numpy as np
 import pytest
 
 from tests.conftest import make_scene, obj, rect
-from remp_robot.backends.cell import Cell, Table, cell_names, make_cell, register_cell
+from remp_robot.backends.cell import Cell, SimulatedCell, Table, cell_names, make_cell, register_cell, true_world
 from remp_robot.backends.commands import MoveJoints, MoveLinear, Status
+from remp_robot.backends.interfaces import BackendError
 from remp_robot.backends.safety import SafeRobot
 from remp_robot.config import Config, with_overrides
 from remp_robot.errors import ConfigError, InputError
@@ -75,3 +76,16 @@ def test_a_dry_run_cell_records_inside_the_same_fence_and_moves_nothing():
         assert cell.robot.move_linear(MoveLinear((up,))).status is Status.FENCE
         assert len(cell.arm.commands) == 1
         assert np.allclose(sim.robot.state().tcp_pose_in_base, tcp0, atol=1e-6)  # the sim arm never moved
+
+
+def test_only_a_connected_sim_cell_offers_its_true_world():
+    cfg = Config()
+    sim = make_cell("sim", cfg, scene=_scene())
+    assert isinstance(sim, SimulatedCell) and not isinstance(make_cell("ur", cfg, host="10.0.0.2"), SimulatedCell)
+    with pytest.raises(BackendError, match="no simulated world"):
+        true_world(sim)  # not connected yet
+    with sim as cell:
+        world = true_world(cell)
+        assert np.allclose(world.state()[0], [0.30, 0.25, 0.0], atol=1e-3) and world.time_s >= 0.0
+    with pytest.raises(BackendError, match=r"the ur \(dry run\) cell has no simulated world"):
+        true_world(make_cell("ur", cfg, host="10.0.0.2", dry_run=True))
