@@ -115,10 +115,8 @@ class HBFSConfig(_Section):
     blocker_samples: int = Field(24, ge=0, description="sampled poses when no step toward the goal is free")
     random_samples: int = Field(32, ge=1)
     buffer_poses: int = Field(8, ge=0, description="parking poses in the largest free regions per blocker")
-    retry_attempts: int = Field(10, ge=1, description="HBFS runs (the run's seed, then new ones) an HBFS plan "
-                                "tries until one solves (planning/hbfs.py run_hbfs_attempts)")
-    retry_time_s: float = Field(60.0, gt=0, description="bound of the retries together, after the first "
-                                "attempt (planning.clock)")
+    retry_attempts: int = Field(10, ge=1, description="HBFS runs (new seeds) a plan tries until one solves")
+    retry_time_s: float = Field(60.0, gt=0, description="their bound together after the first (planning.clock)")
 
 
 class PMMRConfig(_Section):

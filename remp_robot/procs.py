@@ -5,8 +5,7 @@ host, the benchmark's isolated runs, the emulator and Ray head commands).  Stand
 library only, and cheap to import: a fresh interpreter calls :func:`die_with_parent`
 before it imports anything slow.
 
-Linux: ``PR_SET_PDEATHSIG`` and ``/proc``.  Elsewhere :func:`die_with_parent` only
-watches the parent's pid (when asked to) and :func:`members` finds nothing.
+Linux: ``PR_SET_PDEATHSIG`` and ``/proc``.
 """
 from __future__ import annotations
 
@@ -39,11 +38,9 @@ def die_with_parent(sig: int = signal.SIGTERM, parent_pid: int | None = None, wa
     """
     with contextlib.suppress(OSError, AttributeError):
         ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, int(sig), 0, 0, 0)
-    if parent_pid is None:
-        return
-    if os.getppid() != parent_pid:
+    if parent_pid is not None and os.getppid() != parent_pid:
         os._exit(0)
-    if watch_s > 0:
+    if parent_pid is not None and watch_s > 0:
         def watch() -> None:
             while True:
                 time.sleep(watch_s)
@@ -59,8 +56,7 @@ class Child:
     (``subprocess.Popen``), with one way to ask after it, wait for it and kill it."""
 
     def __init__(self, proc: Any):
-        self.proc = proc
-        self.pid: int = proc.pid
+        self.proc, self.pid = proc, proc.pid
         self._popen = isinstance(proc, subprocess.Popen)
 
     def alive(self) -> bool:
@@ -122,19 +118,13 @@ def _read(pid_dir: Path) -> Proc | None:
 
 def members(leader: int, exclude: int | None = None) -> list[Proc]:
     """Live processes whose process group or session is ``leader`` (``exclude``: one pid to skip)."""
-    proc = Path("/proc")
-    if not proc.is_dir():
-        return []
-    found = (_read(d) for d in proc.iterdir() if d.name.isdigit())
+    found = (_read(d) for d in Path("/proc").iterdir() if d.name.isdigit())
     return [p for p in found if p is not None and (p.pgid == leader or p.sid == leader) and p.pid != exclude]
 
 
 def kill_all(leader: int) -> None:
-    """SIGKILL every process of the group and the session ``leader``, then the group itself.
-
-    The caller is spared while it scans (it may be the leader, killing its own run), and
-    dies with the group at the end if it is in it.
-    """
+    """SIGKILL every process of the group and the session ``leader``, then the group itself
+    (the caller last: it may be the leader, killing its own run)."""
     for p in members(leader, exclude=os.getpid()):
         with contextlib.suppress(ProcessLookupError, PermissionError):
             os.kill(p.pid, signal.SIGKILL)

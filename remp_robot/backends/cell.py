@@ -78,15 +78,14 @@ class Cell(Protocol):
 
 
 class TrueWorld(Protocol):
-    """The simulator's ground truth (``SimCell.world``, a ``SimWorld``): what only tests,
-    benchmarks, the ``sim`` command's report and the sim's calibration board read."""
+    """The simulator's ground truth (a ``SimWorld``), read only by tests, benchmarks, the
+    ``sim`` command's report and the sim's calibration board: its PyBullet ``client``,
+    simulated seconds ``time_s`` and every object's true (x, y, yaw) in scene order."""
 
-    client: int  # the PyBullet client the world lives in
+    client: int
+    time_s: float
 
-    @property
-    def time_s(self) -> float: ...  # simulated seconds since the world was built
-
-    def state(self) -> np.ndarray: ...  # every object's true (x, y, yaw), in the scene's order
+    def state(self) -> np.ndarray: ...
 
 
 @runtime_checkable
@@ -97,12 +96,11 @@ class SimulatedCell(Cell, Protocol):
 
 
 def true_world(cell: Cell) -> TrueWorld:
-    """The simulated world of a connected ``cell``; :class:`BackendError` for a cell that has none."""
-    world = cell.world if isinstance(cell, SimulatedCell) else None
-    if world is None:
+    """The world of a connected sim ``cell``; :class:`BackendError` for any other cell."""
+    if not isinstance(cell, SimulatedCell) or cell.world is None:
         raise BackendError(f"the {cell.name} cell has no simulated world to read the true poses from "
                            "(only a connected sim cell has one)")
-    return world
+    return cell.world
 
 
 class CellParts:

@@ -25,6 +25,7 @@ import time
 import numpy as np
 import pybullet as p
 
+from remp_robot import procs
 from remp_robot.backends.sim.camera import SimCamera
 from remp_robot.backends.sim.world import SimWorld
 
@@ -84,9 +85,7 @@ class RenderProcess:
             self.conn.send(None)
         except OSError:
             pass
-        self.proc.join(3)
-        if self.proc.is_alive():
-            self.proc.kill()
+        procs.stop([procs.Child(self.proc)], 3.0)
 
 
 class FrameSource:

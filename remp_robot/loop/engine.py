@@ -27,7 +27,7 @@ import logging
 import math
 import time
 from dataclasses import dataclass, field, replace
-from typing import TYPE_CHECKING, Callable, Iterable, Protocol
+from typing import Callable, Iterable, Protocol
 
 import numpy as np
 
@@ -41,9 +41,7 @@ from remp_robot.model.frame import Frame
 from remp_robot.model.plan import Action, Plan
 from remp_robot.model.pose import angle_diff, pose_distance
 from remp_robot.model.scene import Scene
-
-if TYPE_CHECKING:
-    from remp_robot.planning.api import PlanOptions
+from remp_robot.planning.api import PlanOptions, plan_scene
 
 log = logging.getLogger(__name__)
 
@@ -157,8 +155,6 @@ Planner = Callable[[Scene, int, int], Plan]  # (the case from the observed state
 def planner_for(cfg: Config, name: str | None = None, options: PlanOptions | None = None) -> Planner:
     """``plan_scene`` with ``name`` (default ``loop.planner``) and ``options`` (workers,
     budget, mode, time limit; the seed and the number of actions are the loop's)."""
-    from remp_robot.planning.api import PlanOptions, plan_scene
-
     name, options = name or cfg.loop.planner, options or PlanOptions()
     return lambda scene, seed, n: plan_scene(scene, name, cfg, replace(options, seed=seed, max_actions=n))
 

@@ -93,8 +93,7 @@ def _in_sim(scene: Scene, cfg: Config, gui: bool, progress, body) -> SimRun:
     """``body(cell, measured) -> (stopped, replans)`` in a fresh sim cell; the run's report."""
     with make_cell("sim", cfg, scene=scene, gui=gui, seed=cfg.seed) as cell:
         measured = _Measured(cell, scene, cfg, progress)
-        world = measured.world
-        t0 = world.time_s
+        t0, world = measured.world.time_s, measured.world
         stopped, replans = body(cell, measured)
         run = SimRun(scene.name, measured.done, goal_errors(scene, world.state()), world.time_s - t0,
                      stopped=stopped, replans=replans)

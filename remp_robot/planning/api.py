@@ -62,8 +62,8 @@ def run_settings(opts: PlanOptions, cfg: Config) -> RunSettings:
         pc = cfg.planning.model_validate({**cfg.planning.model_dump(), **given})
     except ValidationError as e:
         err = e.errors()[0]
-        key = str(err["loc"][0])
-        raise InputError(f"{_WHAT.get(key, key)} {err.get('input')}: {err['msg'].replace('Input should be', 'must be')}") from None
+        what, why = _WHAT.get(str(err["loc"][0]), err["loc"][0]), err["msg"].replace("Input should be", "must be")
+        raise InputError(f"{what} {err.get('input')}: {why}") from None
     n = pc.workers if pc.workers > 0 else (os.cpu_count() or 1)
     return RunSettings(int(opts.seed), n, pc.budget_s, Mode(opts.mode), pc.max_actions, pc.time_limit_s)
 

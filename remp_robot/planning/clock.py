@@ -43,10 +43,8 @@ def read(kind: ClockKind | str) -> float:
 
 
 def wall_end(deadline: float | None) -> float:
-    """The ``time.time()`` instant of a ``time.monotonic()`` deadline (``None``: ``inf``).
-
-    Deadlines are kept in the monotonic clock (no jump with the system's); a bound that
-    crosses processes (:class:`Budget`) is an absolute wall-clock instant."""
+    """The ``time.time()`` instant (a :class:`Budget`'s ``wall_end``) of a ``time.monotonic()``
+    deadline; ``None``: ``inf``."""
     return math.inf if deadline is None else time.time() + (deadline - time.monotonic())
 
 
@@ -99,18 +97,6 @@ class Timer:
     def push_time(self, cap: float) -> float:
         """A push-path query's bound: ``cap``, or what is left if less."""
         return max(0.0, min(cap, self.left()))
-
-
-class Stopwatch:
-    """Seconds of one clock since it was made (for a bound checked in a loop)."""
-
-    def __init__(self, kind: ClockKind | str):
-        self.kind = ClockKind(kind)
-        self._read = cpu_time if self.kind is ClockKind.CPU else time.monotonic
-        self._t0 = self._read()
-
-    def elapsed(self) -> float:
-        return self._read() - self._t0
 
 
 class RunMeter:

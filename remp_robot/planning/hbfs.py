@@ -375,20 +375,20 @@ def alternate_hold(attempt: int) -> bool:
 
 
 def run_hbfs_retrying(scene: Scene, cfg: Config, opts: PlanOptions) -> Plan:
-    """HBFS as ``plan`` runs it: :func:`run_hbfs_attempts` on a pool of its own, with
-    ``hbfs.retry_attempts`` and ``hbfs.retry_time_s``."""
+    """HBFS as ``plan`` runs it: :func:`run_hbfs_attempts` on a pool of its own."""
     t0 = time.monotonic()
     run = run_settings(opts, cfg)
     with JobPool(scene, cfg, run.workers) as pool:
-        plan = run_hbfs_attempts(scene, cfg, run, pool, cfg.hbfs.retry_attempts, cfg.hbfs.retry_time_s)
+        plan = run_hbfs_attempts(scene, cfg, run, pool)
     plan.plan_time_s = time.monotonic() - t0
     return plan
 
 
-def run_hbfs_attempts(scene: Scene, cfg: Config, run: RunSettings, pool: JobPool, attempts: int,
-                      retry_time_s: float, refine: bool = True) -> Plan:
+def run_hbfs_attempts(scene: Scene, cfg: Config, run: RunSettings, pool: JobPool, attempts: int | None = None,
+                      retry_time_s: float | None = None, refine: bool = True) -> Plan:
     """HBFS runs with new seeds until one solves: the first with the run's seed, then up
-    to ``attempts`` in all while ``retry_time_s`` of the planner's clock lasts (counted
+    to ``attempts`` (``None``: ``hbfs.retry_attempts``) in all while ``retry_time_s``
+    (``None``: ``hbfs.retry_time_s``) of the planner's clock lasts (counted
     over all of them, so a case the first seed solves costs nothing more) and the
     run's wall-clock limit allows.
 
@@ -399,6 +399,8 @@ def run_hbfs_attempts(scene: Scene, cfg: Config, run: RunSettings, pool: JobPool
     when none solves, the first attempt's plan.  Reproducible for a seed with one
     worker, as each attempt is; PMMR's warm start is this with its pool, so it starts
     from the plan HBFS itself would give."""
+    attempts = cfg.hbfs.retry_attempts if attempts is None else attempts
+    retry_time_s = cfg.hbfs.retry_time_s if retry_time_s is None else retry_time_s
     t0 = time.monotonic()
     seeds = np.random.SeedSequence([run.seed, RETRY_SALT]).generate_state(max(1, attempts))
     first: Plan | None = None

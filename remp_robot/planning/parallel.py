@@ -21,8 +21,7 @@ Hygiene (no worker outlives the process that started it, whatever ends that proc
   BLAS threads register their own fork handlers); otherwise they are started as fresh
   interpreters (``python -c ...``, only their pipe passed), which is safe whatever
   threads run.  Either way they are direct children of the planner's process.
-* Every worker asks the kernel for SIGKILL when its parent dies and also watches its
-  parent's pid from a thread (:func:`remp_robot.procs.die_with_parent`).
+* Every worker dies with its parent (:func:`remp_robot.procs.die_with_parent`, SIGKILL).
 * Workers ignore SIGINT (Ctrl-C reaches the whole process group; the parent decides).
 * ``__exit__`` ends every worker within a bound: idle ones are told to stop, busy ones
   (a result nobody waits for any more) are killed, and each is joined with a timeout.
@@ -32,6 +31,7 @@ waits on them (:meth:`JobPool.wait`, ``Future.result`` through :meth:`JobPool.re
 """
 from __future__ import annotations
 
+import contextlib
 import itertools
 import math
 import logging
@@ -75,12 +75,10 @@ def _serve(conn, scene: Scene, cfg: Config, parent_pid: int) -> None:
     """A worker: build the context, then run ``(job_id, fn, args)`` until told to stop."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
-    try:  # a worker writes nothing to the caller's stdout (it may be one JSON object)
+    with contextlib.suppress(OSError):  # a worker writes nothing to the caller's stdout (it may be one JSON object)
         devnull = os.open(os.devnull, os.O_WRONLY)
         os.dup2(devnull, 1)
         os.close(devnull)
-    except OSError:
-        pass
     die_with_parent(signal.SIGKILL, parent_pid, watch_s=PARENT_POLL_S)
     ctx = PlanningContext(scene, cfg)
     try:
@@ -108,10 +106,8 @@ def _serve(conn, scene: Scene, cfg: Config, parent_pid: int) -> None:
 
 def _forked_main(conn, scene: Scene, cfg: Config, parent_pid: int, close_fds: tuple[int, ...]) -> None:
     for fd in close_fds:  # siblings' parent-side pipe ends inherited through fork
-        try:
+        with contextlib.suppress(OSError):
             os.close(fd)
-        except OSError:
-            pass
     _serve(conn, scene, cfg, parent_pid)
 
 
@@ -241,10 +237,8 @@ class JobPool:
         procs, self._procs = self._procs, []
         for w in procs:
             if w.job is None:
-                try:
+                with contextlib.suppress(OSError):  # BrokenPipeError is one
                     w.conn.send(None)
-                except (BrokenPipeError, OSError):
-                    pass
             else:
                 w.kill()  # busy with a result nobody waits for
         stop(procs, STOP_JOIN_S, KILL_JOIN_S)

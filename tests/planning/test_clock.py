@@ -14,7 +14,7 @@ from remp_robot.config import Config, load_config
 from remp_robot.errors import ConfigError
 from remp_robot.planning import hbfs, pushpath
 from remp_robot.planning.api import PlanOptions, plan_scene
-from remp_robot.planning.clock import Budget, ClockKind, RunMeter, Stopwatch
+from remp_robot.planning.clock import Budget, ClockKind, RunMeter
 from remp_robot.planning.context import PlanningContext
 
 
@@ -66,7 +66,7 @@ def test_run_meter_counts_reported_worker_cpu_per_worker():
     m.add_worker(3.0)
     m.add_worker(1.0)
     assert 2.0 <= m.elapsed() < 2.05
-    s = Stopwatch(ClockKind.WALL)
+    s = RunMeter(ClockKind.WALL)
     time.sleep(0.01)
     assert s.elapsed() > 0
 

@@ -1,6 +1,6 @@
 """The child process that hosts one ur-rtde interface (see :mod:`.rtde_host`).
 
-Run as ``python -I rtde_child.py FD``: standard library, ur-rtde and
+Run as ``python -I rtde_child.py FD PARENT_PID``: standard library, ur-rtde and
 :mod:`remp_robot.procs` only (from the tree this file is in), so it starts fast and
 nothing of the parent's state comes along.  ``FD`` is one end of a socket pair
 carrying :class:`multiprocessing.connection.Connection` messages:
@@ -207,17 +207,14 @@ def _serve_calls(conn: Connection, iface: Any, lock: threading.Lock, kicker: Kic
 
 
 def main(argv: list[str]) -> int:
-    if __package__ in (None, ""):  # a script under -I: the package of this very file
-        sys.path.insert(0, str(Path(__file__).resolve().parents[3]))
+    sys.path.insert(0, str(Path(__file__).resolve().parents[3]))  # a script under -I: this file's own tree
     from remp_robot.procs import die_with_parent
 
-    die_with_parent(signal.SIGKILL)
+    die_with_parent(signal.SIGKILL, int(argv[2]))   # exits now if the parent is already gone
     os.dup2(2, 1)
     for sig in (signal.SIGINT, signal.SIGHUP, signal.SIGTERM):   # the parent's to handle: it stops the arm
         signal.signal(sig, signal.SIG_IGN)                        # through this process, then ends it
     conn = Connection(int(argv[1]))
-    if os.getppid() == 1:
-        return 0
     try:
         serve(conn)
     finally:

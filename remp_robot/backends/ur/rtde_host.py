@@ -30,7 +30,9 @@ operator's back, and the driver tears down in bounded time.  A child that crashe
 from __future__ import annotations
 
 import builtins
+import contextlib
 import functools
+import os
 import logging
 import socket
 import subprocess
@@ -80,7 +82,7 @@ class HostedInterface:
             # kernel groups by session (CONFIG_SCHED_AUTOGROUP), and there, on a loaded machine,
             # the child woke up to 1 s late (missed watchdog kicks); nor would the driver's nice
             # reach it
-            self._proc = subprocess.Popen([sys.executable, "-I", str(CHILD), str(theirs.fileno())],
+            self._proc = subprocess.Popen([sys.executable, "-I", str(CHILD), str(theirs.fileno()), str(os.getpid())],
                                           pass_fds=(theirs.fileno(),), stdin=subprocess.DEVNULL,
                                           **procs.OWN_GROUP)
         finally:
@@ -149,28 +151,23 @@ class HostedInterface:
             return reply[2]
         raise _exception(reply[2], reply[3])
 
-    def kill(self, why: str = "ended by the driver") -> None:
-        """End the child now (``SIGKILL``): its links close, its reconnects stop.  Takes no
-        lock: a call waiting in another thread then fails at once."""
+    def kill(self, why: str = "ended by the driver", grace_s: float = 0.0) -> None:
+        """End the child (``SIGKILL`` now, or once ``grace_s`` has passed): its links close,
+        its reconnects stop.  Takes no lock: a call waiting in another thread then fails at once."""
         if self._ended is None:
             self._ended = why
-        if procs.stop([procs.Child(self._proc)], 0.0, 5.0):   # not reaped in 5 s: the kernel's, not ours
+        if procs.stop([procs.Child(self._proc)], grace_s, 5.0):   # not reaped in 5 s: the kernel's, not ours
             log.warning("%s: pid %d not reaped after SIGKILL", self.what, self._proc.pid)
-        try:
+        with contextlib.suppress(OSError):
             self._conn.close()
-        except OSError:
-            pass
 
     def close(self, timeout_s: float = 2.0) -> None:
         """Let the child end by itself within ``timeout_s`` (after ``disconnect()``), else kill it."""
         if self._ended is not None:
             return
-        try:
+        with contextlib.suppress(RuntimeError):   # a call that fails has ended the child already
             self.call("__exit__", timeout_s=timeout_s)
-            self._proc.wait(timeout=timeout_s)
-        except (RuntimeError, subprocess.TimeoutExpired):
-            pass
-        self.kill("closed")
+        self.kill("closed", grace_s=timeout_s)
 
 
 class HostedRtdeFactory:

@@ -151,9 +151,8 @@ def _warm_start(scene: Scene, cfg: Config, run: RunSettings, pool: JobPool, hard
     """An HBFS solution to start the tree from (``pmmr.warm_start``), or ``None``.
 
     HBFS's own retries (:func:`~remp_robot.planning.hbfs.run_hbfs_attempts`) with
-    ``pmmr.warm_start_attempts`` and ``warm_start_time_s``; unset (the default), those
-    of an HBFS plan (``hbfs.retry_*``): the tree starts from the plan ``plan --planner
-    hbfs`` gives."""
+    ``pmmr.warm_start_attempts`` and ``warm_start_time_s``; unset (the default), an HBFS
+    plan's (``hbfs.retry_*``): the tree starts from the plan ``plan --planner hbfs`` gives."""
     if cfg.pmmr.warm_start != "hbfs":
         return None
     from remp_robot.planning.hbfs import run_hbfs_attempts
@@ -161,10 +160,8 @@ def _warm_start(scene: Scene, cfg: Config, run: RunSettings, pool: JobPool, hard
     wall_left = hard - time.monotonic()
     if wall_left <= 0:
         return None
-    attempts, time_s = cfg.pmmr.warm_start_attempts, cfg.pmmr.warm_start_time_s
-    plan = run_hbfs_attempts(scene, cfg, replace(run, time_limit_s=wall_left), pool,
-                             cfg.hbfs.retry_attempts if attempts is None else attempts,
-                             cfg.hbfs.retry_time_s if time_s is None else time_s, refine=False)
+    plan = run_hbfs_attempts(scene, cfg, replace(run, time_limit_s=wall_left), pool, cfg.pmmr.warm_start_attempts,
+                             cfg.pmmr.warm_start_time_s, refine=False)
     log.info("pmmr: warm start from hbfs (%d attempts): %s, %d actions", plan.extra["attempt"] + 1,
              "solved" if plan.solved else "unsolved", plan.n_actions)
     return plan if plan.solved else None
