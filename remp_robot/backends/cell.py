@@ -77,6 +77,32 @@ class Cell(Protocol):
     def describe(self) -> str: ...
 
 
+class TrueWorld(Protocol):
+    """The simulator's ground truth (a ``SimWorld``), read only by tests, benchmarks, the
+    ``sim`` command's report and the sim's calibration board: its PyBullet ``client``,
+    simulated seconds ``time_s`` and every object's true (x, y, yaw) in scene order."""
+
+    client: int
+    time_s: float
+
+    def state(self) -> np.ndarray: ...
+
+
+@runtime_checkable
+class SimulatedCell(Cell, Protocol):
+    """A :class:`Cell` with a simulated world beside its parts (``None`` until connected)."""
+
+    world: TrueWorld | None
+
+
+def true_world(cell: Cell) -> TrueWorld:
+    """The world of a connected sim ``cell``; :class:`BackendError` for any other cell."""
+    if not isinstance(cell, SimulatedCell) or cell.world is None:
+        raise BackendError(f"the {cell.name} cell has no simulated world to read the true poses from "
+                           "(only a connected sim cell has one)")
+    return cell.world
+
+
 class CellParts:
     """Connects ``robot``, ``gripper``, ``camera`` in that order (closing what opened if
     one fails) and disconnects them in reverse; a context manager."""
