@@ -203,3 +203,43 @@ def call_spawned(scene: Scene, planner: str, planner_module: str, cfg: Config, o
         if popen.poll() is None:
             procs.kill_all(popen.pid)
             popen.wait(5.0)
+
+
+# ----------------------------------------------------------------------- any function
+def _isolated_main(conn: Connection, lifeline: Connection, fn, args: tuple) -> None:
+    with contextlib.suppress(OSError):
+        os.setsid()
+    watch_lifeline(lifeline.fileno(), os.getpid())
+    with contextlib.suppress(OSError):
+        os.dup2(2, 1)  # a bench's stdout may be one JSON object
+    sys.stdout = sys.stderr = sys.__stderr__
+    t0 = time.perf_counter()
+    try:
+        conn.send(("ok", fn(*args), time.perf_counter() - t0))
+    except BaseException as e:  # noqa: BLE001 - every failure becomes a row
+        conn.send(("error", f"{type(e).__name__}: {e}", traceback.format_exc(), time.perf_counter() - t0))
+    finally:
+        conn.close()
+
+
+def call_isolated(fn, args: tuple, kill_after_s: float, start: str = "fork") -> ChildResult:
+    """``fn(*args)`` in a child of its own session, killed whole after ``kill_after_s``.
+
+    The answer is ``("ok", value, wall)`` or ``("error", message, traceback, wall)``, as
+    for a planner run.  ``start="spawn"`` where forking is unsafe (a Ray worker); ``fn``
+    and ``args`` must then pickle.  The lifeline is a pipe the supervisor holds open.
+    """
+    ctx = mp.get_context(start)
+    recv, send = ctx.Pipe(duplex=False)
+    life_r, life_w = ctx.Pipe(duplex=False)
+    proc = ctx.Process(target=_isolated_main, args=(send, life_r, fn, args), daemon=False)
+    t0 = time.monotonic()
+    try:
+        proc.start()
+    finally:
+        send.close()
+        life_r.close()
+    try:
+        return _supervise(proc, recv, kill_after_s, t0)
+    finally:
+        life_w.close()

@@ -8,7 +8,7 @@ the run's lifeline kills it there.  Tasks are not retried (``max_retries=0``): a
 worker or node is a ``crashed`` row, so a sweep never hangs on one.
 
 The driver (this process) keeps every result: the plan is written and checked here, and
-each row goes to ``runs.csv`` the moment its task finishes.  Ctrl-C cancels the tasks
+each row goes to ``rows.jsonl`` the moment its task finishes.  Ctrl-C cancels the tasks
 still queued or running (their runs are killed with their workers) and keeps the rows.
 
 Addresses follow Ray's rules (``ray.init``): ``HOST:PORT`` of a head started with
@@ -29,7 +29,7 @@ from pathlib import Path
 from typing import Any
 
 from remp_robot.bench.isolation import ChildResult, call_spawned
-from remp_robot.bench.rows import RowSink, RunRow, check_settings
+from remp_robot.bench.rows import RowContext, RowSink, RunRow, as_run, check_settings
 from remp_robot.bench.runner import BenchCase, BenchOptions, Job, empty_row, jobs, judge, settings
 from remp_robot.config import Config
 from remp_robot.errors import InputError
@@ -134,9 +134,9 @@ def task_cpus(options: BenchOptions, cfg: Config) -> int:
 
 def run_bench_ray(cases: Sequence[BenchCase], options: BenchOptions, cfg: Config, out_dir: str | Path,
                   address: str, runtime_env: dict[str, Any] | None = None,
-                  on_row: Callable[[RunRow], None] | None = None, resume: bool = False,
-                  on_connected: Callable[[int], None] | None = None) -> list[RunRow]:
-    """Every case × trial × planner as Ray tasks; rows to ``runs.csv`` as they finish.
+                  on_row: Callable | None = None, resume: bool = False,
+                  on_connected: Callable[[int], None] | None = None, command: str | None = None) -> list[RunRow]:
+    """Every case × trial × planner as Ray tasks; rows to ``rows.jsonl`` as they finish.
 
     Each task's ``num_cpus`` is :func:`task_cpus`.  Returns the folder's
     rows: those kept by ``resume``, then the new ones in the order they finished.
@@ -145,12 +145,13 @@ def run_bench_ray(cases: Sequence[BenchCase], options: BenchOptions, cfg: Config
     cpus = task_cpus(options, cfg)
     modules = {p: planner_module(p) for p in options.planners}
     out = Path(out_dir)
-    check_settings(out, settings(options, cfg), resume)
+    meaning = settings(options, cfg)
+    check_settings(out, meaning, resume)
     ray = connect(address, runtime_env)
     try:
         _check_room(ray, cpus)
         task = ray.remote(run_task)
-        with RowSink(out, resume, on_row) as sink:
+        with RowSink(out, resume, on_row, RowContext.here("plan", meaning, command)) as sink:
             todo = jobs(cases, options, sink.done)
             cfg_ref = ray.put(cfg)
             pending: dict[Any, Job] = {}
@@ -165,7 +166,7 @@ def run_bench_ray(cases: Sequence[BenchCase], options: BenchOptions, cfg: Config
             _collect(ray, pending, options, cfg, out, sink, cpus)
     finally:
         ray.shutdown()
-    return sink.rows
+    return [as_run(r) for r in sink.rows if r.bench == "plan"]
 
 
 def _collect(ray, pending: dict[Any, Job], options: BenchOptions, cfg: Config, out: Path, sink: RowSink,

@@ -17,7 +17,7 @@ happened:
 
 Plans are checked where the bench runs, with
 :func:`remp_robot.geometry.plan_check.check_plan` on the plan as it is written to disk
-(after rounding).  Rows go to ``runs.csv`` as runs finish (:class:`RowSink`), so a
+(after rounding).  Rows go to ``rows.jsonl`` as runs finish (:class:`RowSink`), so a
 stopped benchmark keeps every finished row, and ``resume`` skips rows already there.
 """
 from __future__ import annotations
@@ -30,7 +30,7 @@ from pathlib import Path
 from typing import Any
 
 from remp_robot.bench.isolation import ChildResult, call_forked
-from remp_robot.bench.rows import RowSink, RunRow, Status, check_settings, read_runs
+from remp_robot.bench.rows import RowContext, RowSink, RunRow, Status, as_run, check_settings, read_runs
 from remp_robot.config import Config
 from remp_robot.errors import InputError, PlanFormatError, SceneFormatError
 from remp_robot.geometry.plan_check import check_plan
@@ -150,7 +150,7 @@ def jobs(cases: Sequence[BenchCase], options: BenchOptions,
 
 def settings(options: BenchOptions, cfg: Config) -> dict[str, Any]:
     """What decides a row's meaning (``bench.json``); planners, trials and cases may grow on resume."""
-    return {"budget_s": options.budget_s, "time_limit_s": options.time_limit_s,
+    return {"bench": "plan", "budget_s": options.budget_s, "time_limit_s": options.time_limit_s,
             "kill_after_s": options.kill_after_s, "workers": options.workers,
             "config": cfg.model_dump(mode="json")}
 
@@ -171,6 +171,7 @@ def empty_row(job: Job, error: str = "", wall_s: float = 0.0) -> RunRow:
 def judge(job: Job, res: ChildResult, cfg: Config, options: BenchOptions, out_dir: str | Path) -> RunRow:
     """The row of one finished run: its plan written to ``out_dir/plans/`` and checked."""
     row = _judge(job, res, cfg, options, Path(out_dir))
+    row.host = res.host
     if res.left_behind and row.status != Status.TIMEOUT.value:
         note = f"left {res.left_behind} behind after it ended"
         if row.status in (Status.SOLVED.value, Status.UNSOLVED.value):
@@ -245,17 +246,18 @@ def run_one(case: BenchCase, planner: str, trial: int, seed: int, cfg: Config, o
 # ----------------------------------------------------------------------- many runs
 def run_bench(cases: Sequence[BenchCase], options: BenchOptions, cfg: Config, out_dir: str | Path,
               on_start: Callable[[BenchCase, str, int], None] | None = None,
-              on_row: Callable[[RunRow], None] | None = None, resume: bool = False) -> list[RunRow]:
-    """Every case × trial × planner, one after another; rows to ``runs.csv`` as they finish.
+              on_row: Callable | None = None, resume: bool = False, command: str | None = None) -> list[RunRow]:
+    """Every case × trial × planner, one after another; rows to ``rows.jsonl`` as they finish.
 
     ``resume``: keep the folder's rows and skip their (case, planner, seed).  Returns the
     rows of the folder: those kept, then the new ones.
     """
     out = Path(out_dir)
-    check_settings(out, settings(options, cfg), resume)
-    with RowSink(out, resume, on_row) as sink:
+    meaning = settings(options, cfg)
+    check_settings(out, meaning, resume)
+    with RowSink(out, resume, on_row, RowContext.here("plan", meaning, command)) as sink:
         for job in jobs(cases, options, sink.done):
             if on_start is not None:
                 on_start(job.case, job.planner, job.trial)
             sink.write(run_one(job.case, job.planner, job.trial, job.seed, cfg, options, out))
-    return sink.rows
+    return [as_run(r) for r in sink.rows if r.bench == "plan"]

@@ -1,8 +1,14 @@
-"""Benchmark folders side by side: one row per variant, optionally only the runs all share."""
+"""Tables from rows: bench summary and compare, and the row schema they read."""
 from __future__ import annotations
 
-from remp_robot.bench.compare import common_runs, compare_markdown, load_variants, main
-from remp_robot.bench.rows import RowSink, RunRow
+import json
+
+import pytest
+from pydantic import ValidationError
+
+from remp_robot.bench.rows import Row, RowContext, RowSink, RunRow, read_rows
+from remp_robot.bench.summary import compare, load, markdown, summary
+from remp_robot.errors import InputError
 
 
 def _row(case: str, seed: int, status: str, actions: int | None) -> RunRow:
@@ -11,23 +17,58 @@ def _row(case: str, seed: int, status: str, actions: int | None) -> RunRow:
                   actions / 4 if solved else None, 10.0, 10.5, 50.0 if solved else None, 50.0, 4, "", "")
 
 
-def _folder(path, rows):
-    with RowSink(path) as sink:
+def _folder(path, rows, bench="plan"):
+    with RowSink(path, context=RowContext.here(bench, {"bench": bench}, "remp-robot bench test")) as sink:
         for r in rows:
             sink.write(r)
     return path
 
 
-def test_variants_side_by_side_and_common_runs(tmp_path, capsys):
+def test_schema_checks_figures_per_benchmark():
+    ok = Row(bench="loop", case="4.1", seed=0, outcome="solved",
+             figures={"n_objects": 4, "at_goal": True, "wall_s": 3.0, "actions": 5})
+    assert ok.ok and ok.fig("actions") == 5
+    with pytest.raises(ValidationError, match="at_goal"):
+        Row(bench="loop", case="4.1", seed=0, outcome="solved", figures={"n_objects": 4, "wall_s": 3.0})
+    with pytest.raises(ValidationError, match="extra"):
+        Row(bench="plan", case="4.1", outcome="solved",
+            figures={"n_objects": 4, "lower_bound": 4, "plan_time_s": 1, "wall_s": 1, "typo_s": 2})
+    with pytest.raises(ValidationError):
+        Row(bench="plan", case="4.1", outcome="fine", figures={})
+
+
+def test_a_broken_line_is_refused_with_its_place(tmp_path):
+    _folder(tmp_path / "a", [_row("4.1", 0, "solved", 4)])
+    with open(tmp_path / "a" / "rows.jsonl", "a") as fh:
+        fh.write(json.dumps({"format": "remp-bench-row/1", "bench": "plan", "case": "x", "outcome": "solved"}) + "\n")
+    with pytest.raises(InputError, match=r"rows.jsonl:2: not a remp-bench-row/1 row"):
+        read_rows(tmp_path / "a")
+
+
+def test_summary_and_compare(tmp_path):
     a = _folder(tmp_path / "a", [_row("4.1", 0, "solved", 4), _row("4.2", 0, "solved", 6)])
     b = _folder(tmp_path / "b", [_row("4.1", 0, "timeout", None)])
-    variants = load_variants([f"PMMR-10={a}", f"D=3={b}"])
-    assert {n: [r.planner for r in rs] for n, rs in variants.items()} == {"PMMR-10": ["PMMR-10"] * 2, "D=3": ["D=3"]}
-    md = compare_markdown(variants)
-    assert "| PMMR-10 | 50.00s | 100.00% | 5.00 |" in md and "| D=3 | – | 0.00% | – |" in md
-    common = common_runs(variants)
-    assert [r.case for r in common["PMMR-10"]] == ["4.1"]
-    assert main([f"PMMR-10={a}", f"D=3={b}", "--common"]) == 0
-    out = capsys.readouterr().out
-    assert "| PMMR-10 | 50.00s | 100.00% | 4.00 |" in out and "| 4.2 |" not in out
-    assert main(["no-equals-sign"]) == 2
+    sets = load([a, f"D=3={b}"])
+    assert list(sets) == ["a", "D=3"]
+    md = markdown(summary(sets), "# R")
+    assert md.startswith("# R\n") and "## a" in md and "- made by: `remp-robot bench test`" in md
+    assert "| pmmr | 50.00s | 100.00% | 5.00 |" in md and "| pmmr | – | 0.00% | – |" in md
+    assert "| 4.1 | pmmr | 0 | timeout |" in md  # a failed run is listed with its outcome
+    table_one = compare(sets)[0]
+    assert [r[0] for r in table_one.rows] == ["a", "D=3"]
+    common = compare(sets, common=True)
+    assert [r[3] for r in common[0].rows] == ["4.00", "–"]  # only 4.1, which both have
+
+
+def test_loop_table_counts_runs_against_the_open_loop_plan(tmp_path):
+    ctx = RowContext.here("loop", {"bench": "loop", "backend": "sim", "appearance": "plain"}, "x")
+    rows = [ctx.row(case=f"c{i}", planner="pmmr", outcome="solved" if ok else "unsolved", error="" if ok else "far",
+                    figures={"n_objects": 3, "at_goal": ok, "wall_s": 10.0, "actions": a, "open_loop_actions": 4,
+                             "robot_time_s": 30.0, "worst_position_error_m": 0.001, "worst_angle_error_rad": 0.01})
+            for i, (ok, a) in enumerate([(True, 4), (True, 5), (True, 9), (False, 12)])]
+    with RowSink(tmp_path / "l", context=ctx) as sink:
+        for r in rows:
+            sink.write(r)
+    (table, failed) = summary(load([tmp_path / "l"]))[0].tables
+    assert table.rows[0][:8] == ["pmmr", "sim", "plain", "4", "3/4", "6.00", "2/3", "1"]
+    assert failed.rows == [["c3", "pmmr", "0", "unsolved", "far"]]

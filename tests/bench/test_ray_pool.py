@@ -6,7 +6,6 @@ The test planners live in ``tests.bench.planners``, which the Ray workers import
 """
 from __future__ import annotations
 
-import csv
 import json
 import os
 import signal
@@ -96,8 +95,8 @@ def _bench(notes: Path, *args: str, env: dict[str, str] | None = None, timeout: 
 
 
 def _rows(out: Path) -> list[dict]:
-    with open(out / "runs.csv", newline="") as fh:
-        return list(csv.DictReader(fh))
+    path = out / "rows.jsonl"
+    return [json.loads(line) for line in path.read_text().splitlines() if line.strip()] if path.exists() else []
 
 
 def test_a_sweep_through_ray_then_resumed_with_auto(head, case_dir, notes, tmp_path):
@@ -107,7 +106,7 @@ def test_a_sweep_through_ray_then_resumed_with_auto(head, case_dir, notes, tmp_p
     assert res.returncode == 0, res.stderr[-2000:]
     payload = json.loads(res.stdout)  # nothing else on stdout
     assert payload["runs"] == 4 and payload["planners"]["tr-direct"]["completion"] == 0.5
-    rows = read_runs(out / "runs.csv")
+    rows = read_runs(out)
     assert sorted((r.case, r.seed, r.status) for r in rows) == [
         ("chain", 0, "solved"), ("chain", 1, "solved"), ("swap", 0, "unsolved"), ("swap", 1, "unsolved")]
     for r in rows:
@@ -118,7 +117,7 @@ def test_a_sweep_through_ray_then_resumed_with_auto(head, case_dir, notes, tmp_p
     res = _bench(notes, str(case_dir), "--planner", "tr-direct", "--trials", "3", "--workers", "2",
                  "--ray-address", "auto", "--resume", str(out), "--json", env=_env(RAY_ADDRESS=head.address))
     assert res.returncode == 0, res.stderr[-2000:]
-    again = read_runs(out / "runs.csv")
+    again = read_runs(out)
     assert [(r.case, r.seed, r.wall_s) for r in again[:4]] == [(r.case, r.seed, r.wall_s) for r in rows]
     assert sorted((r.case, r.seed) for r in again[4:]) == [("chain", 2), ("swap", 2)]
     assert json.loads(res.stdout)["runs"] == 6
@@ -131,7 +130,7 @@ def test_an_overrun_is_a_timeout_row_and_leaves_no_process(head, case_dir, notes
                  "--hard-limit", "8", "--ray-address", head.address, "--out", str(out), "--json")
     assert res.returncode == 0, res.stderr[-2000:]
     assert time.monotonic() - t0 < 90
-    (row,) = read_runs(out / "runs.csv")
+    (row,) = read_runs(out)
     assert row.status == "timeout" and row.error == "killed after 8 s" and 8 <= row.wall_s < 20
     note = wait_note(notes, "hold-chain-s0", 1)
     assert wait_dead([note["pid"], note["worker"]]) == []
@@ -155,7 +154,7 @@ def test_a_worker_killed_mid_run_is_a_row_not_a_hang(head, case_dir, notes, tmp_
             bench.kill()
             bench.communicate(timeout=10)
     assert bench.returncode == 1, stderr[-2000:]  # a crashed run
-    (row,) = read_runs(out / "runs.csv")
+    (row,) = read_runs(out)
     assert row.status == "crashed" and row.error.startswith("ray: "), row.error
     assert json.loads(stdout)["crashed"] == 1
     assert wait_dead([note["pid"], note["worker"]]) == []  # its lifeline ended the run
@@ -170,7 +169,7 @@ def test_ctrl_c_keeps_the_finished_rows_and_ends_the_runs(head, case_dir, notes,
     try:
         note = wait_note(notes, "hold-chain-s0", 60)
         deadline = time.monotonic() + 60
-        while not ((out / "runs.csv").exists() and len(_rows(out)) == 1) and time.monotonic() < deadline:
+        while not (len(_rows(out)) == 1) and time.monotonic() < deadline:
             time.sleep(0.1)
         bench.send_signal(signal.SIGINT)
         _, stderr = bench.communicate(timeout=60)
@@ -180,7 +179,7 @@ def test_ctrl_c_keeps_the_finished_rows_and_ends_the_runs(head, case_dir, notes,
             bench.communicate(timeout=10)
     assert bench.returncode == 130, stderr[-2000:]
     assert "--resume" in stderr
-    assert [(r["planner"], r["status"]) for r in _rows(out)] == [("tr-direct", "solved")]
+    assert [(r["planner"], r["outcome"]) for r in _rows(out)] == [("tr-direct", "solved")]
     assert wait_dead([note["pid"], note["worker"]], timeout_s=20) == []
 
 

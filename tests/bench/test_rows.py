@@ -1,4 +1,4 @@
-"""runs.csv as written row by row, and resuming a benchmark folder."""
+"""rows.jsonl as written row by row, its schema, and resuming a benchmark folder."""
 from __future__ import annotations
 
 import json
@@ -24,10 +24,10 @@ def _row(case: str, seed: int, status: str = "solved") -> RunRow:
 def test_rows_are_on_disk_as_soon_as_written(tmp_path):
     sink = RowSink(tmp_path)
     sink.write(_row("a", 0))
-    assert [r.case for r in read_runs(tmp_path / "runs.csv")] == ["a"]  # before close: flushed
+    assert [r.case for r in read_runs(tmp_path)] == ["a"]  # before close: flushed
     sink.write(_row("b", 1, "timeout"))
     sink.close()
-    back = read_runs(tmp_path / "runs.csv")
+    back = read_runs(tmp_path)
     assert [(r.case, r.seed, r.status, r.solved) for r in back] == [("a", 0, "solved", True), ("b", 1, "timeout", False)]
 
 
@@ -35,13 +35,13 @@ def test_resume_keeps_rows_drops_a_cut_line_and_appends(tmp_path):
     with RowSink(tmp_path) as sink:
         sink.write(_row("a", 0))
         sink.write(_row("b", 0))
-    path = tmp_path / "runs.csv"
-    path.write_bytes(path.read_bytes() + b"c,p,0,0,sol")  # a kill in the middle of a line
+    path = tmp_path / "rows.jsonl"
+    path.write_bytes(path.read_bytes() + b'{"format": "remp-bench-row/1", "bench": "pl')  # a kill mid-line
     with RowSink(tmp_path, resume=True) as sink:
         assert sink.done == {("a", "p", 0), ("b", "p", 0)}
         sink.write(_row("c", 0))
     assert [r.case for r in read_runs(path)] == ["a", "b", "c"]
-    assert path.read_text().count("case,planner") == 1  # one header
+    assert all(line.startswith("{") and line.endswith("}") for line in path.read_text().splitlines())
 
 
 def test_not_resuming_starts_a_new_file(tmp_path):
@@ -49,7 +49,7 @@ def test_not_resuming_starts_a_new_file(tmp_path):
         sink.write(_row("a", 0))
     with RowSink(tmp_path) as sink:
         assert sink.previous == []
-    assert read_runs(tmp_path / "runs.csv") == []
+    assert read_runs(tmp_path) == []
 
 
 def test_resume_refuses_other_settings(tmp_path):
@@ -85,10 +85,10 @@ def test_cli_resume_runs_only_what_is_missing(tmp_path):
     out = tmp_path / "b"
     res = _invoke(["bench", str(cases / "a.json"), "--planner", "tr-direct", "--trials", "2", "--out", str(out), "--json"])
     assert res.exit_code == 0, res.output
-    first = read_runs(out / "runs.csv")
+    first = read_runs(out)
     res = _invoke(["bench", str(cases), "--planner", "tr-direct", "--trials", "2", "--resume", str(out), "--json"])
     assert res.exit_code == 0, res.output
-    rows = read_runs(out / "runs.csv")
+    rows = read_runs(out)
     assert rows[:2] == first  # kept as they were
     assert sorted((r.case, r.seed) for r in rows[2:]) == [("b", 0), ("b", 1)]
     assert json.loads(res.stdout)["runs"] == 4
@@ -97,11 +97,11 @@ def test_cli_resume_runs_only_what_is_missing(tmp_path):
     # Other settings: refused, nothing run.
     res = _invoke(["bench", str(cases), "--planner", "tr-direct", "--trials", "3", "--budget", "5",
                    "--resume", str(out), "--json"])
-    assert res.exit_code == 2 and len(read_runs(out / "runs.csv")) == 4
+    assert res.exit_code == 2 and len(read_runs(out)) == 4
 
 
 @pytest.mark.parametrize("args, message", [
-    (["--resume", "{tmp}/nowhere"], "no runs.csv there"),
+    (["--resume", "{tmp}/nowhere"], "no rows.jsonl there"),
     (["--out", "{tmp}/x", "--resume", "{tmp}/y"], "give one folder"),
     ([], "missing --out DIR"),
 ])

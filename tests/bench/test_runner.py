@@ -1,7 +1,6 @@
 """The benchmark: one row per run whatever happens, checked plans, tables, CLI contract."""
 from __future__ import annotations
 
-import csv
 import json
 import os
 import subprocess
@@ -106,7 +105,7 @@ def _case(case_dir: Path, name: str):
 
 
 # ----------------------------------------------------------------------- runner
-def test_runs_rows_plans_and_csv(case_dir, tmp_path):
+def test_runs_rows_plans_and_row_file(case_dir, tmp_path):
     cases = collect_cases([case_dir])
     assert [c.name for c in cases] == ["chain", "swap"]
     assert [c.lower_bound for c in cases] == [2, 3]
@@ -121,12 +120,14 @@ def test_runs_rows_plans_and_csv(case_dir, tmp_path):
     for r in rows:
         assert Path(r.plan_path) == out / "plans" / "t-direct" / f"{r.case}.s{r.seed}.json"
         assert json.loads(Path(r.plan_path).read_text())["format"] == "remp-plan/1"
-    with open(out / "runs.csv", newline="") as fh:
-        lines = list(csv.DictReader(fh))
+    lines = [json.loads(line) for line in (out / "rows.jsonl").read_text().splitlines()]
     assert len(lines) == 4
-    assert {"case", "planner", "seed", "status", "solved", "valid", "actions", "lower_bound",
-            "actions_over_bound", "plan_time_s", "robot_time_s"} <= set(lines[0])
-    back = read_runs(out / "runs.csv")
+    assert {"format", "bench", "case", "planner", "seed", "outcome", "figures", "settings", "commit", "machine",
+            "command"} <= set(lines[0])
+    assert {"valid", "actions", "lower_bound", "actions_over_bound", "plan_time_s", "robot_time_s"} <= set(
+        lines[0]["figures"])
+    assert lines[0]["bench"] == "plan" and lines[0]["outcome"] == "solved" and lines[0]["machine"]
+    back = read_runs(out)
     assert [(r.case, r.status, r.actions, r.solved) for r in back] == [(r.case, r.status, r.actions, r.solved) for r in rows]
 
 
@@ -225,7 +226,7 @@ def test_cli_bench_json_and_outputs(case_dir, tmp_path):
                 "robot_time_mean_s"):
         assert key in stats
     assert stats["completion"] == 0.5 and stats["actions_mean"] == 2.0
-    for f in ("runs.csv", "summary.md", "fig4.png"):
+    for f in ("rows.jsonl", "summary.md", "fig4.png"):
         assert (out / f).stat().st_size > 0
     assert (out / "fig4.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert len(list((out / "plans" / "t-direct").glob("*.json"))) == 4
@@ -248,7 +249,7 @@ def test_cli_bench_timeout_is_exit_0(case_dir, tmp_path, monkeypatch):
                    "--hard-limit", "0.5", "--out", str(tmp_path / "b"), "--json"])
     assert res.exit_code == 0, res.output
     assert json.loads(res.stdout)["planners"]["t-sleep"]["completion"] == 0.0
-    assert read_runs(tmp_path / "b" / "runs.csv")[0].status == "timeout"
+    assert read_runs(tmp_path / "b")[0].status == "timeout"
 
 
 @pytest.mark.parametrize("args", [
@@ -328,5 +329,5 @@ def test_cli_bench_sigterm_stops_like_ctrl_c(case_dir, tmp_path):
             bench.communicate(timeout=10)
     assert bench.returncode == 143, err[-2000:]
     assert "--resume" in err
-    assert [(r.planner, r.status) for r in read_runs(out / "runs.csv")] == [("tr-direct", "solved")]
+    assert [(r.planner, r.status) for r in read_runs(out)] == [("tr-direct", "solved")]
     assert wait_dead([note["pid"], note["worker"]]) == []
