@@ -274,7 +274,8 @@ def _emulated_run(task: Task, spec: LoopSpec, folder: Path, figures: dict, t0: f
         status, why = None, ""
     if st is None or st.returncode != 0:
         return Outcome(status or Status.CRASHED, figures, why or "emulate state gave no answer")
-    state = json.loads(st.stdout).get("state", {})
+    doc = json.loads(st.stdout)
+    state = doc.get("state", doc)  # `emulate state --json` prints the state itself
     (folder / "emulator_state.json").write_text(json.dumps(state, indent=1), encoding="utf-8")
     truth = {k: (v["position_error_m"], v["angle_error_rad"]) for k, v in state.get("objects", {}).items()}
     out = _judge(figures, truth, spec.cfg, result.get("stopped") or "")

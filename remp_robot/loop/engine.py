@@ -10,7 +10,7 @@ Each step (:func:`run_loop`)::
 
 Every loop of the project is this function with an observer and an executor:
 
-- ``run`` / ``demo`` / ``benchmarks/loop_bench.py``: :class:`~remp_robot.loop.observe.CameraObserver`
+- ``run`` / ``demo`` / ``bench loop``: :class:`~remp_robot.loop.observe.CameraObserver`
   (survey, grab, perceive, track) and the :class:`~remp_robot.execution.executor.ActionExecutor`
   on a cell;
 - ``sim --planner``: :class:`~remp_robot.loop.truth.TruthObserver` (the simulator's true state);

@@ -1,4 +1,4 @@
-"""Smoke test of benchmarks/cross_check.py with a stub outside checker (no ../shared needed)."""
+"""Smoke test of tools/cross_check.py with a stub outside checker (no ../shared needed)."""
 from __future__ import annotations
 
 import json
@@ -9,7 +9,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[2]
 from tests.conftest import DATA
-SCRIPT = ROOT / "benchmarks" / "cross_check.py"
+SCRIPT = ROOT / "tools" / "cross_check.py"
 
 STUB = """import json, sys
 plan = json.load(open(sys.argv[2]))

@@ -1,0 +1,44 @@
+"""A real `bench loop --backend sim` on a one-object case: its row, and resuming it."""
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+
+from remp_robot.bench.rows import read_rows
+from remp_robot.model.io import scene_to_dict, write_json
+from remp_robot.model.scene import ObjectSpec, Primitive, Scene, Workspace
+
+BOX = np.array([[-0.03, -0.03], [0.03, -0.03], [0.03, 0.03], [-0.03, 0.03]])
+
+
+def _bench(*args: str, timeout: float = 300.0) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "remp_robot", "bench", *args], capture_output=True, text=True,
+                          timeout=timeout)
+
+
+def test_loop_in_sim_gives_a_row_scored_by_the_truth(tmp_path):
+    obj = ObjectSpec("o0", BOX, 0.04, Primitive.PICK_PLACE, np.array([0.25, 0.2, 0.0]), np.array([0.5, 0.3, 0.5]))
+    case = tmp_path / "one.json"
+    write_json(case, scene_to_dict(Scene("one", Workspace(0.78, 0.52), (obj,))))
+    out = tmp_path / "loop"
+    res = _bench("loop", str(case), "--backend", "sim", "--out", str(out), "--timeout", "240", "--json",
+                 "--set", "planning.workers=1")
+    assert res.returncode in (0, 1), res.stderr[-2000:]
+    payload = json.loads(res.stdout)
+    assert payload["rows"] == 1 and payload["tables"][0]["bench"] == "loop"
+    (row,) = read_rows(out)
+    assert row.bench == "loop" and row.case == "one" and row.settings["backend"] == "sim"
+    assert row.command.startswith("remp-robot bench loop") and row.machine
+    assert row.outcome.value == "solved", row.error
+    f = row.figures
+    assert f["at_goal"] and f["open_loop_actions"] == 1 and f["actions"] >= 1 and f["robot_time_s"] > 0
+    assert f["worst_position_error_m"] <= 0.005 and f["worst_object"] == "o0"
+    assert (out / "runs" / "one.s0" / "goal.png").is_file()
+    # Resuming a finished folder runs nothing and keeps the row.
+    again = _bench("loop", str(case), "--backend", "sim", "--resume", str(out), "--timeout", "240", "--json",
+                   "--set", "planning.workers=1", timeout=120)
+    assert again.returncode == 0, again.stderr[-2000:]
+    assert read_rows(out) == [row]
