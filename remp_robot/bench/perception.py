@@ -200,6 +200,8 @@ def run(task: Task, spec: PerceptionSpec) -> Outcome:
     figures = dict(res.message[1])
     note = figures.pop("note")
     figures["wall_s"] = round(wall, 2)
+    if res.left_behind:
+        return Outcome(Status.CRASHED, figures, f"left {res.left_behind} behind")
     ok = figures["detected"] == figures["of"] and figures["mis_associations"] == 0
     if ok:
         return Outcome(Status.SOLVED, figures)

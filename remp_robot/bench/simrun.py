@@ -102,6 +102,8 @@ def run(task: Task, spec: SimSpec) -> Outcome:
     success = got.pop("success")
     got.pop("exec_s")
     figures.update(got)
+    if res.left_behind:
+        return Outcome(Status.CRASHED, figures, f"left {res.left_behind} behind")
     if success:
         return Outcome(Status.SOLVED, figures)
     why = f"failed actions {got['failed_actions']}" if got["failed_actions"] else "not every object at its goal"
