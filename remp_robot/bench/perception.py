@@ -29,8 +29,7 @@ import numpy as np
 import pybullet as p
 import shapely
 
-from remp_robot.backends.sim.appearance import is_printed
-from remp_robot.backends.sim.cell import SimCell
+from remp_robot.backends.cell import make_cell
 from remp_robot.execution.survey import grab_frame
 from remp_robot.geometry.collision import symmetry_angles
 from remp_robot.geometry.footprint import place_vertices
@@ -45,6 +44,8 @@ from remp_robot.config import Config, with_overrides
 
 log = logging.getLogger(__name__)
 
+PRINTED = ("printed", "thin_printed")  # the appearances whose tops tell look-alikes apart
+
 CONDITIONS = {"plain": ("plain", "default", "default"), "printed": ("printed", "default", "default"),
               "one_color": ("one_color", "default", "default"), "thin": ("thin", "default", "default"),
               "thin_printed": ("thin_printed", "default", "default"), "lighting": ("printed", "side", "default")}
@@ -53,7 +54,7 @@ CONDITIONS = {"plain": ("plain", "default", "default"), "printed": ("printed", "
 def render(scene, cfg, state):
     """A frame from the survey pose: the arm is put at ``cell.survey_q`` directly (where
     the survey move ends; simulating the move took most of a render's time)."""
-    with SimCell(scene, cfg, state=state) as cell:
+    with make_cell("sim", cfg, scene=scene, state=state) as cell:
         w = cell.world
         for j, q in zip(w.arm_joints, cfg.cell.survey_q):
             p.resetJointState(w.robot, j, q, physicsClientId=w.client)
@@ -90,7 +91,7 @@ def identical(scene, i, k, appearance) -> bool:
     """Whether true objects i and k look the same in this condition: one outline (same
     vertex count and sorted edge lengths within 1 mm), one height, one colour, plain tops."""
     a, b = scene.objects[i], scene.objects[k]
-    if is_printed(appearance) or len(a.polygon) != len(b.polygon) or abs(a.height - b.height) > 1e-4:
+    if appearance in PRINTED or len(a.polygon) != len(b.polygon) or abs(a.height - b.height) > 1e-4:
         return False
     if appearance != "one_color" and a.color != b.color:
         return False
