@@ -41,6 +41,7 @@ log = logging.getLogger(__name__)
 ROW_FORMAT = "remp-bench-row/1"
 ROWS_FILE = "rows.jsonl"
 SETTINGS_JSON = "bench.json"
+COMMAND_TXT = "command.txt"  # every command that wrote rows into the folder, one a line
 
 Bench = Literal["plan", "sim", "loop", "perception"]
 Value = Union[bool, int, float, str, None]
@@ -362,6 +363,16 @@ class RowSink:
             self.previous = read_rows(self.path)
         self._fh = open(self.path, "a" if appending else "w", encoding="utf-8")
         self.rows: list[Row] = list(self.previous)
+        self._note_command(appending)
+
+    def _note_command(self, appending: bool) -> None:
+        """``DIR/command.txt``: the commands that made the folder's rows (a resume adds its own)."""
+        if not self.context.command:
+            return
+        path = self.path.parent / COMMAND_TXT
+        known = path.read_text(encoding="utf-8").splitlines() if appending and path.exists() else []
+        if self.context.command not in known:
+            path.write_text("".join(f"{c}\n" for c in [*known, self.context.command]), encoding="utf-8")
 
     @property
     def done(self) -> set[tuple[str, str, int]]:
@@ -414,7 +425,7 @@ def check_settings(out_dir: str | Path, settings: dict[str, Any], resume: bool) 
     path.write_text(json.dumps(settings, indent=1, sort_keys=True, default=str) + "\n", encoding="utf-8")
 
 
-__all__ = ["FIGURES", "ROWS_FILE", "ROW_FORMAT", "LoopFigures", "PerceptionFigures", "PlanFigures", "Row",
+__all__ = ["COMMAND_TXT", "FIGURES", "ROWS_FILE", "ROW_FORMAT", "LoopFigures", "PerceptionFigures", "PlanFigures", "Row",
            "RowContext", "RowSink", "RunRow", "SimFigures", "Status", "as_run", "check_settings", "commit",
            "machine", "plan_row", "read_rows", "read_runs", "row_settings", "rows_path", "this_command",
            "write_rows"]

@@ -42,6 +42,7 @@ def test_every_task_a_row_then_resume_runs_only_the_new_ones(cases, tmp_path):
     again = sweep(tasks(cases, ["pmmr"], 3, 0), fake_run, {"fail_seed": 1}, out, ctx, resume=True)
     assert CALLS == [("a", 2), ("b", 2)]  # the timed-out rows are kept, not redone
     assert again[:4] == rows and read_rows(out) == again
+    assert (out / "command.txt").read_text() == "remp-robot bench loop cases\n"  # once, not once a resume
     other = RowContext.here("loop", {"bench": "loop", "backend": "emulated"}, "x")
     with pytest.raises(InputError, match="backend: 'sim' then, 'emulated' now"):
         sweep(tasks(cases, ["pmmr"], 3, 0), fake_run, {"fail_seed": 1}, out, other, resume=True)
