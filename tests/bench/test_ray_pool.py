@@ -191,3 +191,30 @@ def test_nothing_listening_is_exit_2_at_once(case_dir, notes, tmp_path):
     assert res.returncode == 2 and res.stdout == ""
     assert f"cannot connect to Ray at 127.0.0.1:{port}" in res.stderr
     assert time.monotonic() - t0 < 30
+
+
+SWEEP = """
+import sys
+from pathlib import Path
+from remp_robot.bench.rows import RowContext
+from remp_robot.bench.runner import collect_cases
+from remp_robot.bench.sweep import sweep, tasks
+from tests.bench.test_sweep import fake_run
+cases, out, address = sys.argv[1:]
+ctx = RowContext.here("loop", {"bench": "loop", "backend": "sim"}, "remp-robot bench loop cases")
+sweep(tasks(collect_cases([cases]), ["pmmr"], 2, 0), fake_run, {"fail_seed": 1}, out, ctx, ray_address=address)
+"""
+
+
+def test_a_sweep_on_ray_writes_a_row_per_task_with_its_node(head, case_dir, tmp_path):
+    """The sim/loop/perception sweep through Ray: the rows of ``fake_run``, each naming the node it ran on."""
+    from remp_robot.bench.rows import read_rows
+
+    out = tmp_path / "sweep"
+    res = subprocess.run([sys.executable, "-c", SWEEP, str(case_dir), str(out), head.address], cwd=ROOT, env=_env(),
+                         capture_output=True, text=True, timeout=120)
+    assert res.returncode == 0, res.stderr[-2000:]
+    rows = read_rows(out)
+    assert sorted((r.case, r.seed, r.outcome.value) for r in rows) == [
+        ("chain", 0, "solved"), ("chain", 1, "timeout"), ("swap", 0, "solved"), ("swap", 1, "timeout")]
+    assert {r.host for r in rows} == {"127.0.0.1"} and all(r.error == "killed after 9 s" for r in rows if not r.ok)
