@@ -21,7 +21,7 @@ from remp_robot.config import Config, with_overrides
 from remp_robot.geometry.scene_rules import load_scene
 from remp_robot.perception import make_segmenter, perceive
 
-from perception_bench import render  # noqa: E402  (same folder)
+from remp_robot.bench.perception import render  # noqa: E402
 
 
 def main() -> None:
