@@ -143,7 +143,7 @@ def _why(res, bound_s: float) -> str:
     return f"the child died (exit code {res.exitcode})"
 
 
-def _fail(res, bound_s: float) -> Status:
+def _fail(res) -> Status:
     return Status.TIMEOUT if res.timed_out else Status.CRASHED
 
 
@@ -152,12 +152,12 @@ def _sim(task: Task, spec: LoopSpec, cfg: Config, folder: Path, figures: dict, t
     res = call_isolated(goal_photo, (task.case.scene, cfg, photo), STEP_S, task.start)
     if res.message is None or res.message[0] != "ok":
         figures["wall_s"] = round(time.monotonic() - t0, 2)
-        return Outcome(_fail(res, STEP_S), figures, "goal photo: " + _why(res, STEP_S))
+        return Outcome(_fail(res), figures, "goal photo: " + _why(res, STEP_S))
     session = folder / "session" if spec.record else None
     res = call_isolated(loop_in_sim, (task.case.scene, cfg, task.seed, photo, session), spec.timeout_s, task.start)
     figures["wall_s"] = round(time.monotonic() - t0, 2)
     if res.message is None or res.message[0] != "ok":
-        return Outcome(_fail(res, spec.timeout_s), figures, "loop: " + _why(res, spec.timeout_s))
+        return Outcome(_fail(res), figures, "loop: " + _why(res, spec.timeout_s))
     got = res.message[1]
     if res.left_behind:
         return Outcome(Status.CRASHED, figures, f"left {res.left_behind} behind")
