@@ -6,7 +6,6 @@ The test planners live in ``tests.bench.planners``, which the Ray workers import
 """
 from __future__ import annotations
 
-import csv
 import json
 import os
 import signal
@@ -98,8 +97,8 @@ def _bench(notes: Path, *args: str, env: dict[str, str] | None = None, timeout: 
 
 
 def _rows(out: Path) -> list[dict]:
-    with open(out / "runs.csv", newline="") as fh:
-        return list(csv.DictReader(fh))
+    path = out / "rows.jsonl"
+    return [json.loads(line) for line in path.read_text().splitlines() if line.strip()] if path.exists() else []
 
 
 def test_a_sweep_through_ray_then_resumed_with_auto(head, case_dir, notes, tmp_path):
@@ -109,7 +108,7 @@ def test_a_sweep_through_ray_then_resumed_with_auto(head, case_dir, notes, tmp_p
     assert res.returncode == 0, res.stderr[-2000:]
     payload = json.loads(res.stdout)  # nothing else on stdout
     assert payload["runs"] == 4 and payload["planners"]["tr-direct"]["completion"] == 0.5
-    rows = read_runs(out / "runs.csv")
+    rows = read_runs(out)
     assert sorted((r.case, r.seed, r.status) for r in rows) == [
         ("chain", 0, "solved"), ("chain", 1, "solved"), ("swap", 0, "unsolved"), ("swap", 1, "unsolved")]
     for r in rows:
@@ -120,7 +119,7 @@ def test_a_sweep_through_ray_then_resumed_with_auto(head, case_dir, notes, tmp_p
     res = _bench(notes, str(case_dir), "--planner", "tr-direct", "--trials", "3", "--workers", "2",
                  "--ray-address", "auto", "--resume", str(out), "--json", env=_env(RAY_ADDRESS=head.address))
     assert res.returncode == 0, res.stderr[-2000:]
-    again = read_runs(out / "runs.csv")
+    again = read_runs(out)
     assert [(r.case, r.seed, r.wall_s) for r in again[:4]] == [(r.case, r.seed, r.wall_s) for r in rows]
     assert sorted((r.case, r.seed) for r in again[4:]) == [("chain", 2), ("swap", 2)]
     assert json.loads(res.stdout)["runs"] == 6
@@ -133,7 +132,7 @@ def test_an_overrun_is_a_timeout_row_and_leaves_no_process(head, case_dir, notes
                  "--hard-limit", "8", "--ray-address", head.address, "--out", str(out), "--json")
     assert res.returncode == 0, res.stderr[-2000:]
     assert time.monotonic() - t0 < 90
-    (row,) = read_runs(out / "runs.csv")
+    (row,) = read_runs(out)
     assert row.status == "timeout" and row.error == "killed after 8 s" and 8 <= row.wall_s < 20
     note = wait_note(notes, "hold-chain-s0", 1)
     assert wait_dead([note["pid"], note["worker"]]) == []
@@ -157,7 +156,7 @@ def test_a_worker_killed_mid_run_is_a_row_not_a_hang(head, case_dir, notes, tmp_
             bench.kill()
             bench.communicate(timeout=10)
     assert bench.returncode == 1, stderr[-2000:]  # a crashed run
-    (row,) = read_runs(out / "runs.csv")
+    (row,) = read_runs(out)
     assert row.status == "crashed" and row.error.startswith("ray: "), row.error
     assert json.loads(stdout)["crashed"] == 1
     assert wait_dead([note["pid"], note["worker"]]) == []  # its lifeline ended the run
@@ -172,7 +171,7 @@ def test_ctrl_c_keeps_the_finished_rows_and_ends_the_runs(head, case_dir, notes,
     try:
         note = wait_note(notes, "hold-chain-s0", 60)
         deadline = time.monotonic() + 60
-        while not ((out / "runs.csv").exists() and len(_rows(out)) == 1) and time.monotonic() < deadline:
+        while not (len(_rows(out)) == 1) and time.monotonic() < deadline:
             time.sleep(0.1)
         bench.send_signal(signal.SIGINT)
         _, stderr = bench.communicate(timeout=60)
@@ -182,7 +181,7 @@ def test_ctrl_c_keeps_the_finished_rows_and_ends_the_runs(head, case_dir, notes,
             bench.communicate(timeout=10)
     assert bench.returncode == 130, stderr[-2000:]
     assert "--resume" in stderr
-    assert [(r["planner"], r["status"]) for r in _rows(out)] == [("tr-direct", "solved")]
+    assert [(r["planner"], r["outcome"]) for r in _rows(out)] == [("tr-direct", "solved")]
     assert wait_dead([note["pid"], note["worker"]], timeout_s=20) == []
 
 
@@ -194,3 +193,30 @@ def test_nothing_listening_is_exit_2_at_once(case_dir, notes, tmp_path):
     assert res.returncode == 2 and res.stdout == ""
     assert f"cannot connect to Ray at 127.0.0.1:{port}" in res.stderr
     assert time.monotonic() - t0 < 30
+
+
+SWEEP = """
+import sys
+from pathlib import Path
+from remp_robot.bench.rows import RowContext
+from remp_robot.bench.runner import collect_cases
+from remp_robot.bench.sweep import sweep, tasks
+from tests.bench.test_sweep import fake_run
+cases, out, address = sys.argv[1:]
+ctx = RowContext.here("loop", {"bench": "loop", "backend": "sim"}, "remp-robot bench loop cases")
+sweep(tasks(collect_cases([cases]), ["pmmr"], 2, 0), fake_run, {"fail_seed": 1}, out, ctx, ray_address=address)
+"""
+
+
+def test_a_sweep_on_ray_writes_a_row_per_task_with_its_node(head, case_dir, tmp_path):
+    """The sim/loop/perception sweep through Ray: the rows of ``fake_run``, each naming the node it ran on."""
+    from remp_robot.bench.rows import read_rows
+
+    out = tmp_path / "sweep"
+    res = subprocess.run([sys.executable, "-c", SWEEP, str(case_dir), str(out), head.address], cwd=ROOT, env=_env(),
+                         capture_output=True, text=True, timeout=120)
+    assert res.returncode == 0, res.stderr[-2000:]
+    rows = read_rows(out)
+    assert sorted((r.case, r.seed, r.outcome.value) for r in rows) == [
+        ("chain", 0, "solved"), ("chain", 1, "timeout"), ("swap", 0, "solved"), ("swap", 1, "timeout")]
+    assert {r.host for r in rows} == {"127.0.0.1"} and all(r.error == "killed after 9 s" for r in rows if not r.ok)
