@@ -221,6 +221,6 @@ def call_isolated(fn, args: tuple, kill_after_s: float, start: str = "fork") -> 
         send.close()
         life_r.close()
     try:
-        return _supervise(proc, recv, kill_after_s, t0)
+        return _supervise(procs.Child(proc), recv, kill_after_s, t0)
     finally:
         life_w.close()
