@@ -321,7 +321,7 @@ def test_an_8_mm_printed_object_is_found_whole():
 
 
 def test_tracking_in_the_sim_finds_an_object_dragged_against_another(r52):
-    """Plain r.5.2 after the closed loop's eighth action (benchmarks/loop_bench.py, #11
+    """Plain r.5.2 after the closed loop's eighth action (`bench loop`, #11
     rerun): the push of o4 dragged o3 13 cm from its goal, turned it by 79 deg and left it
     against o4 and o2 (one segment of the three).  o3 is searched for and found where it
     lies; every other object is tracked where it is."""
