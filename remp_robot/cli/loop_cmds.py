@@ -11,8 +11,8 @@ import typer
 
 from remp_robot.cli.common import EXIT_FAILED, check_planners, emit, fail_input, finish, stderr
 from remp_robot.cli.main import app
-from remp_robot.cli.options import (Backend, BackendOpt, Budget, ConfigFile, Json, Overrides, Planner, RobotIp,
-                                    Scene, Seed, Segmenter, State, Verbose, Workers, Yes, setup)
+from remp_robot.cli.options import (Backend, BackendOpt, Budget, ConfigFile, Json, Live, Overrides, Planner,
+                                    RobotIp, Scene, Seed, Segmenter, State, Verbose, Workers, Yes, setup)
 from remp_robot.config import Config
 from remp_robot.geometry.scene_rules import load_scene
 from remp_robot.session.resume import RESUME_HELP
@@ -81,7 +81,8 @@ def capture(
     finish({"path": str(path)}, as_json, f"goal photo -> {path}")
 
 
-def _progress(quiet: bool, cfg: Config):
+def _progress(quiet: bool, cfg: Config, recorder=None):
+    """The step line on stderr (not with --json); every line also goes to the session's ``/log``."""
     tol = (cfg.execution.position_tolerance_m, cfg.execution.angle_tolerance_rad)
 
     def show(step) -> None:
@@ -92,17 +93,34 @@ def _progress(quiet: bool, cfg: Config):
         if step.report is not None:
             r = step.report
             line += f", {r.object_id} {r.primitive} -> {r.status.value} ({r.robot_time_s:.1f} s)"
-        stderr.print(line)
+        if recorder is not None:
+            recorder.print_line(line)
+        if not quiet:
+            stderr.print(line)
 
-    return None if quiet else show
+    return None if quiet and recorder is None else show
+
+
+def announce_live(quiet: bool):
+    """What a command says when its live view starts (on stderr, also with --json)."""
+    def say(url: str, loopback: bool) -> None:
+        stderr.print(f"live view: {url} (Foxglove: Open connection > Foxglove WebSocket; layout "
+                     f"remp_robot/data/foxglove-layout.json)")
+        if not loopback:
+            stderr.print(f"warning: the live view listens on {url}, not only on this machine: anyone who can "
+                         f"reach it sees the camera and the cell (it carries no control)")
+    return say
 
 
 def run_loop(goal: Path, backend: Backend, scene_path: Optional[Path], cfg: Config, quiet: bool, seed: int,
              robot_ip: Optional[str] = None, dry_run: bool = False, yes: bool = False,
-             record: Optional[Path] = None, no_record: bool = False, meta: Optional[dict] = None):
+             record: Optional[Path] = None, no_record: bool = False, meta: Optional[dict] = None,
+             feed=None):
     """Open the cell, confirm, run the loop; returns ``(result, session folder or None)``.
     Records a session unless ``no_record`` (to ``record``, else under ``loop.record_dir``).
-    Ctrl-C / SIGTERM / SIGHUP: the arm stopped, the session closed, exit 1."""
+    Ctrl-C / SIGTERM / SIGHUP: the arm stopped, the session closed, exit 1.  ``feed``: the
+    live view's :class:`~remp_robot.session.feed.SessionFeed` (the session goes to it too;
+    with ``no_record`` only to it)."""
     from remp_robot.backends.cell import Table
     from remp_robot.cli.cell import confirm_motion, open_cell
     from remp_robot.loop.observe import run_on_cell
@@ -121,30 +139,37 @@ def run_loop(goal: Path, backend: Backend, scene_path: Optional[Path], cfg: Conf
         if backend is Backend.ur and not dry_run:
             confirm_motion(cell, cfg, f"run the loop towards {goal} (planner {cfg.loop.planner}, at most "
                                       f"{cfg.planning.max_actions} actions)", yes)
-        if not no_record:
+        if not no_record or feed is not None:
             from remp_robot.session.recorder import SessionRecorder, session_dir
 
-            recorder = SessionRecorder(record or session_dir(cfg.loop.record_dir, name), cfg, name=name,
+            folder = None if no_record else record or session_dir(cfg.loop.record_dir, name)
+            recorder = SessionRecorder(folder, cfg, name=name,
                                        goal_view=view, goal_photo=goal, workspace=cell.table.workspace,
                                        declared=declared, seed=seed, color_format=cfg.loop.record_color,
-                                       meta={"backend": backend.value, "dry_run": dry_run, **(meta or {})})
+                                       meta={"backend": backend.value, "dry_run": dry_run, **(meta or {})}, feed=feed)
         try:
             result = run_on_cell(cell, cfg, view, declared=declared, name=name, seed=seed, recorder=recorder,
-                                 progress=_progress(quiet, cfg))
+                                 progress=_progress(quiet, cfg, recorder))
         except KeyboardInterrupt as e:
             why = f"stopped by {stopped_by(e)}: the arm was stopped where it was; the vacuum was left as it was"
-            stderr.print(why + (f"; session {recorder.dir}" if recorder else ""))
+            folder = recorder.dir if recorder else None
+            stderr.print(why + (f"; session {folder}" if folder else ""))
             if quiet:  # --json: one object on stdout, as for every run that ends with exit 1
                 emit({"success": False, "actions": recorder.actions if recorder else None, "objects": {},
-                      "stopped": why, "session": str(recorder.dir) if recorder else None}, True)
+                      "stopped": why, "session": str(folder) if folder else None}, True)
             raise typer.Exit(EXIT_FAILED)
         return result, (recorder.dir if recorder else None)
     finally:
         cell.disconnect()
 
 
-def _finish(result, session: Optional[Path], as_json: bool, dry_run: bool = False) -> None:
+def _finish(result, session: Optional[Path], as_json: bool, dry_run: bool = False, feed=None) -> None:
     payload = {**result.to_json(), "session": str(session) if session else None}
+    server = feed.server if feed is not None else None
+    if server is not None:
+        payload["live"] = server.url
+    live_line = ("" if server is None else f"\nlive view: {server.url}" +
+                 ("" if server.address.loopback else " (NOT loopback: reachable from other machines)"))
     if dry_run:
         payload["dry_run_commands"] = result.dry_run_commands
         finish(payload, as_json, "\n".join(json.dumps(c) for c in result.dry_run_commands) + f"\n{result.stopped}",
@@ -152,7 +177,7 @@ def _finish(result, session: Optional[Path], as_json: bool, dry_run: bool = Fals
     worst = max((e.position_m for e in result.final_errors().values()), default=0.0)
     human = (f"{'SUCCESS' if result.success else 'FAILED'}: {result.actions} actions, worst object error "
              f"{worst * 1e3:.1f} mm" + (f"; {result.stopped}" if result.stopped else "")
-             + (f"\nsession: {session}" if session else ""))
+             + (f"\nsession: {session}" if session else "") + live_line)
     finish(payload, as_json, human, result.success)
 
 
@@ -188,6 +213,7 @@ def run(
                                                                 "(default: a new folder under loop.record_dir)"),
     no_record: NoRecord = False,
     resume: Optional[Path] = typer.Option(None, "--resume", metavar="SESSION", help=RESUME_HELP),
+    live: Live = None,
     config: ConfigFile = None,
     overrides: Overrides = [],
     as_json: Json = False,
@@ -210,9 +236,13 @@ def run(
     elif goal is None:
         fail_input("missing --goal PNG (or --resume SESSION)")
     cfg = _loop_cfg(verbose, config, overrides, planner, budget, segmenter, push_rule, workers)
-    result, session = run_loop(goal, backend, scene_path, cfg, as_json, cfg.seed if seed is None else seed,
-                               robot_ip, dry_run, yes, record, no_record, resumed.meta if resumed else None)
-    _finish(result, session, as_json, dry_run)
+    from remp_robot.session.feed import live_feed
+
+    with live_feed(live, "remp-robot run", announce_live(as_json)) as feed:
+        result, session = run_loop(goal, backend, scene_path, cfg, as_json, cfg.seed if seed is None else seed,
+                                   robot_ip, dry_run, yes, record, no_record, resumed.meta if resumed else None,
+                                   feed=feed if live is not None else None)
+        _finish(result, session, as_json, dry_run, feed)
 
 
 DEMO_CASE = "scene-demo.json"
@@ -223,6 +253,7 @@ def demo(
     planner: Planner = None,
     budget: Budget = None,
     no_record: NoRecord = False,
+    live: Live = None,
     config: ConfigFile = None,
     overrides: Overrides = [],
     as_json: Json = False,
@@ -235,5 +266,9 @@ def demo(
         goal = capture_goal(_sim_at(load_scene(scene_path), cfg, State.goal), cfg, Path(tmp) / "goal.png")
         if not as_json:
             stderr.print(f"demo: case {DEMO_CASE}, goal photo captured from its goal state")
-        result, session = run_loop(goal, Backend.sim, Path(scene_path), cfg, as_json, cfg.seed, no_record=no_record)
-    _finish(result, session, as_json)
+        from remp_robot.session.feed import live_feed
+
+        with live_feed(live, "remp-robot demo", announce_live(as_json)) as feed:
+            result, session = run_loop(goal, Backend.sim, Path(scene_path), cfg, as_json, cfg.seed,
+                                       no_record=no_record, feed=feed if live is not None else None)
+            _finish(result, session, as_json, feed=feed)

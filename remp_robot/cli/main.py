@@ -40,7 +40,9 @@ def main() -> None:
 
     _register()
     try:
-        code = app(standalone_mode=False)
+        from remp_robot.session.feed import live_default
+
+        code = app(args=live_default(sys.argv[1:]), standalone_mode=False)
     except SystemExit as e:
         code = e.code
     except click_exc.NoArgsIsHelpError:

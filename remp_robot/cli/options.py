@@ -47,6 +47,9 @@ RobotIp = Annotated[Optional[str], typer.Option("--robot-ip", help="ur: the robo
 Yes = Annotated[bool, typer.Option("--yes", help="ur: start moving without the confirmation prompt")]
 SaveDir = Annotated[Optional[Path], typer.Option("--save-dir", help="keep the frames and poses here")]
 FromDir = Annotated[Optional[Path], typer.Option("--from-dir", help="use a saved data folder (no robot)")]
+Live = Annotated[Optional[str], typer.Option(
+    "--live", metavar="[HOST:PORT]", help="serve a Foxglove live view (WebSocket) while the command runs; alone: "
+                                          "127.0.0.1:8765 (loopback); another host is your explicit choice")]
 Session = Annotated[Path, typer.Argument(metavar="SESSION", help="a session folder (or its session.mcap)")]
 
 

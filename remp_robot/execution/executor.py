@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import logging
 import math
+import time
 from dataclasses import dataclass, field
 from typing import Mapping
 
@@ -55,6 +56,7 @@ class ActionReport:
     robot_time_s: float = 0.0
     commands: list[tuple[dict, dict]] = field(default_factory=list)
     grasp: int | None = None  # which of the object's grasps the cups were put on (None: none tried)
+    command_times_ns: list[int] = field(default_factory=list)  # when each command came back (wall clock)
 
     @property
     def ok(self) -> bool:
@@ -132,6 +134,7 @@ class ActionExecutor:
         else:
             res = self.robot.execute(cmd, watch)
         report.commands.append((cmd.to_dict(), res.to_dict()))
+        report.command_times_ns.append(time.time_ns())
         report.robot_time_s += res.duration_s
         if not res.ok:
             if isinstance(cmd, VacuumCommand) and cmd.on and res.status is Status.NO_GRIP:
@@ -187,6 +190,7 @@ class ActionExecutor:
                 if report.status is not Status.UNREACHABLE:
                     res = self.gripper.command(VacuumCommand(False))
                     report.commands.append((VacuumCommand(False).to_dict(), res.to_dict()))
+                    report.command_times_ns.append(time.time_ns())
                 self._up_to(report, self.travel_z)
             except _Failed:
                 pass

@@ -215,7 +215,8 @@ def _describe(scene: Scene, object_id: str) -> str:
 def run_loop(observer: Observer, make_executor: Callable[[Scene], Executor], planner: Planner, cfg: Config, *,
              seed: int, max_actions: int, on_step: Iterable[Callable[[LoopStep], None]] = (),
              dry_run: bool = False, max_grasp_failures: int = MAX_GRASP_FAILURES,
-             settle_fraction: float = 1.0) -> LoopResult:
+             settle_fraction: float = 1.0,
+             on_phase: Callable[[str, LoopStep], None] | None = None) -> LoopResult:
     """Run the loop until every object is settled, at most ``max_actions`` actions.
 
     An object is settled when it is seen within ``settle_fraction`` of the execution
@@ -226,7 +227,9 @@ def run_loop(observer: Observer, make_executor: Callable[[Scene], Executor], pla
     object is within the whole tolerance.  ``dry_run``: plan once and send the whole plan
     to the executor (a recording cell), then stop.  ``max_grasp_failures``: after that
     many failed grips in a row on the same object (no seal, or the grip lost) the loop
-    stops and names the object."""
+    stops and names the object.  ``on_phase(name, step)``, when given, hears each part of a
+    step as it happens (``look``: observed; ``plan``: planned; ``act``: the action about to
+    run), for a live view and for stamping the session's messages when they happened."""
     callbacks = [c for c in on_step if c is not None]
     result = LoopResult(None)
     try:
@@ -245,6 +248,10 @@ def run_loop(observer: Observer, make_executor: Callable[[Scene], Executor], pla
         for c in callbacks:
             c(step)
 
+    def phase(name: str, step: LoopStep) -> None:
+        if on_phase is not None:
+            on_phase(name, step)
+
     for k in range(max_actions + 1):
         if k > 0:
             try:
@@ -255,6 +262,7 @@ def run_loop(observer: Observer, make_executor: Callable[[Scene], Executor], pla
         errors = goal_errors(scene, obs.state)
         step = LoopStep(k, obs.state, errors, obs.frame, obs.perceived, dict(obs.timings_s), scene=scene)
         result.steps.append(step)
+        phase("look", step)
         if all_within(errors, cfg, settle_fraction) or (k == max_actions and all_within(errors, cfg)):
             result.at_goal = True
             emit(step)
@@ -277,6 +285,7 @@ def run_loop(observer: Observer, make_executor: Callable[[Scene], Executor], pla
             step.timings_s["plan_s"] = time.perf_counter() - tic
             result.replans += 1
             pending = list(step.plan.actions)
+            phase("plan", step)
             if not pending:
                 result.at_goal = all_within(errors, cfg)  # the unsettled rest could not be improved
                 result.stopped = "" if result.at_goal else "the planner found no action from the observed state"
@@ -289,6 +298,7 @@ def run_loop(observer: Observer, make_executor: Callable[[Scene], Executor], pla
                 result.stopped = f"dry run: {len(pending)} planned actions shown as commands, nothing moved"
                 return result
         step.action = pending.pop(0)
+        phase("act", step)
         expected = obs.state.copy()
         expected[scene.index(step.action.object_id)] = step.action.end
         tic = time.perf_counter()

@@ -185,7 +185,8 @@ def run_on_cell(cell, cfg: Config, goal_view: OrthoView, *, declared: Scene | No
                                                                      observer.top_outlines()),
                               planner_for(cfg), cfg, seed=seed, max_actions=cfg.planning.max_actions,
                               on_step=[recorder.on_step if recorder else None, progress], dry_run=cell.dry_run,
-                              settle_fraction=cfg.loop.settle_fraction)
+                              settle_fraction=cfg.loop.settle_fraction,
+                              on_phase=getattr(recorder, "on_phase", None))
         except KeyboardInterrupt as e:
             cell.robot.stop()
             if recorder is not None:

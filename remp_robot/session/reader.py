@@ -1,8 +1,10 @@
 """Read a session back: steps with their frames, perception, plans and commands.
 
-The reader takes the MCAP records one by one (the file has no chunks, see the recorder), so
-a file cut off anywhere — a run killed mid-step, a disk that filled up — reads up to its
-last whole record; only steps whose ``/remp/step`` message was written count.  A file
+The reader takes the MCAP records one by one (a chunk as a whole: the recorder finishes
+one after each step), so a file cut off anywhere — a run killed mid-step, a disk that
+filled up — reads up to its last whole record; only steps whose ``/remp/step`` message
+was written count.  Sessions written before the SDK (no chunks, ``foxglove.*`` in JSON)
+read alike.  A file
 with nothing usable (missing, not MCAP, no session start record) raises
 :class:`~remp_robot.session.SessionFormatError`, an :class:`InputError`.
 """
@@ -23,6 +25,7 @@ import numpy as np
 from remp_robot.config import Config
 from remp_robot.errors import InputError
 from remp_robot.session import INDEX_NAME, MCAP_NAME, SESSION_FORMAT, SessionFormatError
+from remp_robot.session.schemas import TOPICS, parse_message
 
 log = logging.getLogger(__name__)
 
@@ -84,7 +87,7 @@ class RecordedStep:
         info = self.frame_info
         try:
             color = decode_image(self.images["/camera/color"][1])
-            depth = decode_image(self.images["/camera/depth"][1], unchanged=True)
+            depth = decode_depth(*self.images["/camera/depth"])
         except ValueError as e:
             raise SessionFormatError(f"step {self.index}: camera image: {e}") from None
         if depth.dtype != np.uint16 or depth.ndim != 2:
@@ -212,23 +215,67 @@ class Session:
         return view
 
 
+class _Decoders:
+    """Each channel's decoder, from the schema stored in the file: ``foxglove.*`` in
+    protobuf (the SDK's schemas: their descriptor sets are in the file) as protobuf
+    messages; ``remp.*`` JSON through its pydantic model (:func:`parse_message`) and
+    handed on as its JSON form; old sessions' JSON-encoded ``foxglove.*`` as plain JSON."""
+
+    def __init__(self) -> None:
+        self.schemas: dict[int, Any] = {}
+        self.channels: dict[int, tuple[str, Any]] = {}  # id -> (topic, decode)
+
+    def add_channel(self, rec) -> None:
+        sch = self.schemas.get(rec.schema_id)
+        if rec.message_encoding == "protobuf" and sch is not None:
+            cls = protobuf_class(sch.name, sch.data)
+            self.channels[rec.id] = (rec.topic, cls.FromString)
+        elif rec.message_encoding == "json" and rec.topic in TOPICS and TOPICS[rec.topic].startswith("remp."):
+            topic = rec.topic
+            self.channels[rec.id] = (topic, lambda b: parse_message(topic, json.loads(b)).model_dump(exclude_unset=True))
+        else:
+            self.channels[rec.id] = (rec.topic, json.loads)
+
+    def decode(self, rec) -> tuple[str, Any]:
+        if rec.channel_id not in self.channels:
+            raise ValueError(f"message on unknown channel {rec.channel_id}")
+        topic, fn = self.channels[rec.channel_id]
+        return topic, fn(rec.data)
+
+
+def protobuf_class(name: str, descriptor_set: bytes):
+    """The protobuf message class of a schema stored in an MCAP file (a FileDescriptorSet)."""
+    from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
+
+    key = (name, descriptor_set)
+    if key not in _PROTO_CLASSES:
+        pool = descriptor_pool.DescriptorPool()
+        for fd in descriptor_pb2.FileDescriptorSet.FromString(descriptor_set).file:
+            pool.Add(fd)
+        _PROTO_CLASSES[key] = message_factory.GetMessageClass(pool.FindMessageTypeByName(name))
+    return _PROTO_CLASSES[key]
+
+
+_PROTO_CLASSES: dict[tuple[str, bytes], Any] = {}
+
+
 def _messages(data: bytes, notes: list[str], done: dict) -> Iterator[tuple[str, Any, int]]:
-    """``(kind, value, log_time)``: ("message", (topic, payload dict)), ("attachment", (name, bytes)).
+    """``(kind, value, log_time)``: ("message", (topic, decoded)), ("attachment", (name, bytes)).
     Appends a note and stops at a cut-off or unreadable record (mcap reads the records one
-    by one, so what came before it is kept)."""
+    by one, and a chunk whole once it is all there, so what came before it is kept)."""
     from mcap.exceptions import EndOfFile
-    from mcap.records import Attachment, Channel, DataEnd, Footer, Message
+    from mcap.records import Attachment, Channel, DataEnd, Footer, Message, Schema
     from mcap.stream_reader import StreamReader
 
-    channels: dict[int, str] = {}
+    dec = _Decoders()
     try:
         for rec in StreamReader(io.BytesIO(data)).records:
-            if isinstance(rec, Channel):
-                channels[rec.id] = rec.topic
+            if isinstance(rec, Schema):
+                dec.schemas[rec.id] = rec
+            elif isinstance(rec, Channel):
+                dec.add_channel(rec)
             elif isinstance(rec, Message):
-                if rec.channel_id not in channels:
-                    raise ValueError(f"message on unknown channel {rec.channel_id}")
-                yield "message", (channels[rec.channel_id], json.loads(rec.data)), rec.log_time
+                yield "message", dec.decode(rec), rec.log_time
             elif isinstance(rec, Attachment):
                 yield "attachment", (rec.name, bytes(rec.data)), rec.log_time
             elif isinstance(rec, (DataEnd, Footer)):
@@ -236,10 +283,31 @@ def _messages(data: bytes, notes: list[str], done: dict) -> Iterator[tuple[str, 
                 return
     except EndOfFile:
         notes.append("the file ends in a record or without a footer")
-    except Exception as e:  # noqa: BLE001 - struct, JSON, mcap's own errors: the record is unreadable
+    except Exception as e:  # noqa: BLE001 - struct, JSON, protobuf, a message off its model: unreadable
         notes.append(f"unreadable record: {type(e).__name__}: {e}")
 
 
+def _image(msg: Any) -> tuple[str, bytes]:
+    """``(format, bytes)`` of a CompressedImage (protobuf), a RawImage (``16UC1:WxH``) or an
+    old session's JSON CompressedImage (base64 data)."""
+    if isinstance(msg, dict):
+        return str(msg.get("format", "")), base64.b64decode(msg["data"])
+    if hasattr(msg, "encoding"):  # foxglove.RawImage
+        if msg.encoding != "16UC1":
+            raise ValueError(f"raw image encoding {msg.encoding!r}, 16UC1 expected")
+        return f"16UC1:{msg.width}x{msg.height}", bytes(msg.data)
+    return str(msg.format), bytes(msg.data)
+
+
+def decode_depth(fmt: str, data: bytes) -> np.ndarray:
+    """A recorded depth image as ``uint16 (H, W)``: a RawImage ``16UC1`` or an old 16-bit PNG."""
+    if fmt.startswith("16UC1:"):
+        w, h = (int(v) for v in fmt.split(":", 1)[1].split("x"))
+        return np.frombuffer(data, dtype="<u2").reshape(h, w).astype(np.uint16)
+    return decode_image(data, unchanged=True)
+
+
+_IMAGES = ("/camera/color", "/camera/depth", "/perception/ortho", "/perception/labels")
 # the messages of a step before its /remp/step, by the RecordedStep field they fill
 _STEP_PARTS = {"/camera/info": "frame_info", "/remp/perception": "perception", "/remp/plan": "plan_msg",
                "/remp/action": "action"}
@@ -269,17 +337,20 @@ def read_session(session: str | Path) -> Session:
             attachments[value[0]] = value[1]
             continue
         topic, msg = value
+        if topic in _IMAGES:
+            try:
+                pending["images"][topic] = _image(msg)
+            except (KeyError, ValueError, TypeError) as e:
+                notes.append(f"{topic}: bad image message: {e}")
+                break
+            continue
+        if not topic.startswith("/remp/") and topic != "/camera/info":
+            continue  # the viewer's channels (scene, transforms, log ...): nothing the reader needs
         if not isinstance(msg, dict):
             notes.append(f"{topic}: a message is not a JSON object")
             break
         if topic == "/remp/session":
             start = msg
-        elif topic in ("/camera/color", "/camera/depth", "/perception/ortho", "/perception/labels"):
-            try:
-                pending["images"][topic] = (str(msg.get("format", "")), base64.b64decode(msg["data"]))
-            except (KeyError, ValueError, TypeError) as e:
-                notes.append(f"{topic}: bad image message: {e}")
-                break
         elif topic in _STEP_PARTS:
             pending[_STEP_PARTS[topic]] = msg
         elif topic == "/remp/command":

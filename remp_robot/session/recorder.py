@@ -6,8 +6,12 @@ Use::
                           goal_view=view, workspace=workspace, declared=declared, seed=seed)
     result = run_on_cell(cell, cfg, view, recorder=rec)  # closes it with the result or the error
 
-The MCAP file is written without chunks: every record goes to the file as it is made,
-and after each step the file is flushed (and fsynced), so a run killed at any moment
+The messages go through a :class:`~remp_robot.session.feed.SessionFeed` (the SDK's
+context), whose sinks are the SDK's MCAP writer on the session file and, with ``--live``,
+the Foxglove WebSocket server: both get the same channels.  Each part of a step is sent
+when it happens (the look, the plan, each command as it comes back, the step's record
+last), stamped with that time.  The file is written in zstd chunks; after each step the
+chunk is finished and the file flushed (and fsynced), so a run killed at any moment
 (SIGKILL, power cut once fsynced) leaves a file that :func:`~remp_robot.session.reader.read_session`
 reads up to the last complete step.  A step is complete once its ``/remp/step`` message
 (written last) is on disk.  ``session.json`` beside it is rewritten atomically after
@@ -17,7 +21,6 @@ sessions needs no MCAP parsing.  The layout is in ``docs/sessions.md``.
 from __future__ import annotations
 
 import contextlib
-import base64
 import json
 import logging
 import math
@@ -39,9 +42,9 @@ from remp_robot import __version__
 from remp_robot.config import Config
 from remp_robot.model.files import atomic_path, ensure_dir
 from remp_robot.model.jsonable import jsonable
-from remp_robot.model.transform import matrix_to_quat_xyzw
 from remp_robot.session import INDEX_NAME, MCAP_NAME, SESSION_FORMAT
-from remp_robot.session.schemas import TOPICS, schema_bytes, validate_message
+from remp_robot.session import view3d
+from remp_robot.session.feed import FeedLogHandler, SessionFeed
 
 log = logging.getLogger(__name__)
 
@@ -61,10 +64,6 @@ def free_path(base: Path) -> Path:
         k += 1
         path = base.with_name(f"{base.name}-{k}")
     return path
-
-
-def _stamp(ns: int) -> dict:
-    return {"sec": ns // 1_000_000_000, "nsec": ns % 1_000_000_000}
 
 
 def encode_image(img: np.ndarray, fmt: str = "png", jpeg_quality: int = 90) -> bytes:
@@ -106,8 +105,8 @@ def _versions() -> dict:
     from importlib import metadata
 
     out = {"remp-robot": __version__, "python": sys.version.split()[0], "platform": platform.platform()}
-    for pkg in ("numpy", "opencv-python-headless", "pybullet", "ompl", "open3d", "mcap", "shapely", "torch",
-                "segment-anything"):
+    for pkg in ("numpy", "opencv-python-headless", "pybullet", "ompl", "open3d", "mcap", "foxglove-sdk", "shapely",
+                "torch", "segment-anything"):
         with contextlib.suppress(metadata.PackageNotFoundError):
             out[pkg] = metadata.version(pkg)
     return out
@@ -120,7 +119,9 @@ def _round(v: Any, nd: int = 6):
 class SessionRecorder:
     """Writes one session folder: ``session.mcap`` and ``session.json``.
 
-    directory: the session folder (created; see :func:`session_dir` for the default name).
+    directory: the session folder (created; see :func:`session_dir` for the default name);
+      None: nothing is written, the messages go to the feed's other sinks only (``--live``
+      with ``--no-record``).
     cfg: the run's config (attached as ``config.yaml``).
     goal_view / goal_photo: the goal (attached as ``goal.png`` + ``goal.height.png``).
       The case the loop solves is written from the first step's ``scene``.
@@ -131,19 +132,18 @@ class SessionRecorder:
     meta: free JSON-able notes (backend, command line ...), kept in the start message.
     strict: a recording error is raised from :meth:`on_step` (else logged, the run goes on
       and :attr:`failed` says why the recording stopped).
+    feed: the channels' :class:`SessionFeed` (give the one a live view serves; default a new one).
     """
 
-    def __init__(self, directory: str | Path, cfg: Config, *, name: str = "run", goal_view=None,
+    def __init__(self, directory: str | Path | None, cfg: Config, *, name: str = "run", goal_view=None,
                  goal_photo: str | Path | None = None, workspace=None, declared=None, seed: int = 0,
                  color_format: str = "png", jpeg_quality: int = 90, calibration_dir: str | Path | None = "calibration",
-                 meta: dict | None = None, fsync: bool = True, strict: bool = False):
-        from mcap.writer import CompressionType, Writer
-
+                 meta: dict | None = None, fsync: bool = True, strict: bool = False, feed: SessionFeed | None = None):
         if color_format not in ("png", "jpeg"):
             raise ValueError(f"color_format must be png or jpeg, got {color_format!r}")
-        self.dir = ensure_dir(directory)  # a folder that cannot be made or written: OutputError (exit 2)
-        self.path = self.dir / MCAP_NAME
-        self.index_path = self.dir / INDEX_NAME
+        self.dir = ensure_dir(directory) if directory is not None else None  # cannot be made: OutputError (exit 2)
+        self.path = self.dir / MCAP_NAME if self.dir is not None else None
+        self.index_path = self.dir / INDEX_NAME if self.dir is not None else None
         self.cfg, self.name, self.seed = cfg, name, int(seed)
         self.goal_view, self.workspace, self.declared = goal_view, workspace, declared
         self.color_format, self.jpeg_quality = color_format, int(jpeg_quality)
@@ -154,16 +154,17 @@ class SessionRecorder:
         self.actions = 0
         self.plans = 0
         self.scene = None
+        self.feed = feed or SessionFeed()
+        self._sent: dict[int, set[str]] = {}  # step -> the parts already sent (look, plan)
+        self._plan: list = []  # the actions of the last plan, for drawing what is left of it
         self._t0 = time.time()
         self._started = datetime.now(timezone.utc).astimezone().isoformat(timespec="seconds")
-        self._file = open(self.path, "wb")
-        self._writer = Writer(self._file, use_chunking=False, compression=CompressionType.NONE,
-                              enable_data_crcs=False)
-        self._writer.start(profile="", library=f"remp-robot {__version__}")
-        self._schemas: dict[str, int] = {}
-        self._channels: dict[str, int] = {}
-        self._seq: dict[str, int] = {}
-        self._attach_start(goal_photo, calibration_dir)
+        self._file = open(self.path, "wb") if self.path is not None else None
+        self._writer = self.feed.open_mcap(self._file) if self._file is not None else None
+        self._log_handler = FeedLogHandler(self.feed)
+        logging.getLogger("remp_robot").addHandler(self._log_handler)
+        if self._writer is not None:
+            self._attach_start(goal_photo, calibration_dir)
         ws = {"width": workspace.width, "depth": workspace.depth} if workspace is not None else None
         self._publish("/remp/session", {
             "format": SESSION_FORMAT, "name": name, "started": self._started, "version": __version__,
@@ -174,36 +175,27 @@ class SessionRecorder:
 
     # -- writing -----------------------------------------------------------------------
 
-    def _channel(self, topic: str) -> int:
-        if topic not in self._channels:
-            schema = TOPICS[topic]
-            if schema not in self._schemas:
-                self._schemas[schema] = self._writer.register_schema(schema, "jsonschema", schema_bytes(schema))
-            self._channels[topic] = self._writer.register_channel(topic, "json", self._schemas[schema])
-        return self._channels[topic]
+    def _publish(self, topic: str, payload, t_ns: int | None = None) -> None:
+        """``payload``: a JSON-able dict (``remp.*``, checked) or an SDK message object."""
+        self.feed.log(topic, _clean(payload) if isinstance(payload, dict) else payload, t_ns)
 
-    def _publish(self, topic: str, payload: dict, t_ns: int | None = None) -> None:
-        t_ns = time.time_ns() if t_ns is None else t_ns
-        ch = self._channel(topic)
-        seq = self._seq.get(topic, 0)
-        self._seq[topic] = seq + 1
-        payload = _clean(payload)
-        validate_message(topic, payload)  # the schema stored in the file is the one the data follows
-        data = json.dumps(payload, separators=(",", ":"), allow_nan=False).encode()
-        self._writer.add_message(ch, log_time=t_ns, data=data, publish_time=t_ns, sequence=seq)
-
-    def _image(self, topic: str, frame_id: str, png_or_jpeg: bytes, fmt: str, t_ns: int) -> None:
-        self._publish(topic, {"timestamp": _stamp(t_ns), "frame_id": frame_id, "format": fmt,
-                              "data": base64.b64encode(png_or_jpeg).decode("ascii")}, t_ns)
+    def print_line(self, text: str, level: str = "INFO") -> None:
+        """A line the command printed, as a ``foxglove.Log`` on ``/log``."""
+        if not self.closed:
+            with contextlib.suppress(Exception):
+                self.feed.log("/log", view3d.log_line(text, time.time_ns(), level=level))
 
     def _sync(self) -> None:
+        if self._writer is None:
+            return
+        self._writer.flush()  # finishes the chunk
         self._file.flush()
         if self.fsync:
             os.fsync(self._file.fileno())
 
     def _attach(self, name: str, media_type: str, data: bytes) -> None:
         t = time.time_ns()
-        self._writer.add_attachment(create_time=t, log_time=t, name=name, media_type=media_type, data=data)
+        self._writer.attach(create_time=t, log_time=t, name=name, media_type=media_type, data=data)
 
     def _attach_start(self, goal_photo, calibration_dir) -> None:
         self._attach("config.yaml", "application/yaml",
@@ -221,6 +213,8 @@ class SessionRecorder:
             self._attach(fname, "image/png", data)
 
     def _write_index(self, outcome: str, extra: dict | None = None) -> None:
+        if self.index_path is None:
+            return
         doc = {"format": SESSION_FORMAT, "name": self.name, "started": self._started,
                "started_unix": round(self._t0, 3), "updated_unix": round(time.time(), 3),
                "duration_s": round(time.time() - self._t0, 3), "steps": self.steps, "actions": self.actions,
@@ -234,7 +228,7 @@ class SessionRecorder:
             if self.fsync:
                 os.fsync(f.fileno())
 
-    # -- the loop's callback ---------------------------------------------------------------
+    # -- the loop's callbacks ----------------------------------------------------------------
 
     def set_scene(self, scene, step: int | None = None, final: bool = False) -> None:
         """Record the case the loop solves (called at step 0 by itself when it can)."""
@@ -243,54 +237,111 @@ class SessionRecorder:
         self.scene = scene
         self._publish("/remp/scene", {"step": step, "final": final, "scene": scene_to_dict(scene)})
 
-    def on_step(self, step) -> None:
-        """The loop's ``on_step``: write everything about a completed :class:`LoopStep`."""
+    def _guarded(self, step, what) -> None:
         if self.closed or self.failed:
             return
         try:
-            self._record(step)
+            what(step)
         except Exception as e:  # the run matters more than its recording
             self.failed = f"step {getattr(step, 'index', '?')}: {type(e).__name__}: {e}"
             log.error("session recording stopped: %s", self.failed, exc_info=True)
             if self.strict:
                 raise
 
-    def _record(self, step) -> None:
+    def on_phase(self, name: str, step) -> None:
+        """The loop's ``on_phase``: send the look, the plan, the next action as they happen."""
+        self._guarded(step, {"look": self._look, "plan": self._planned, "act": self._acting}.get(name, _nothing))
+
+    def on_step(self, step) -> None:
+        """The loop's ``on_step``: write the rest of a completed :class:`LoopStep` and its record."""
+        self._guarded(step, self._record)
+
+    def _at_goal(self, step) -> tuple[list[str], list[bool]]:
+        ids = [o.id for o in self.scene.objects] if self.scene is not None else sorted(step.errors)
+        tol = (self.cfg.execution.position_tolerance_m, self.cfg.execution.angle_tolerance_rad)
+        return ids, [bool(step.errors[i].within(*tol)) if i in step.errors else False for i in ids]
+
+    def _scene_3d(self, step, t: int, actions=(), first: int = 0) -> None:
+        """The whole 3-D scene (``/scene``): table, fence, objects as seen, goals, what is left of the plan."""
+        if self.scene is None:
+            return
+        fixed = []
+        if self.workspace is not None:
+            c = self.cfg.cell
+            fixed = view3d.table_entities(self.workspace.width, self.workspace.depth, c.fence_margin_m,
+                                          c.fence_max_z_m, t)
+        self._publish("/scene", view3d.scene_update(self.scene, step.state, t, at_goal=self._at_goal(step)[1],
+                                                    actions=actions, first_index=first, fixed=fixed), t)
+
+    def _look(self, step) -> None:
         k = int(step.index)
         if k == 0 and self.scene is None and getattr(step, "scene", None) is not None:
             self.set_scene(step.scene, step=k)
         t = time.time_ns()
-        self._record_frame(k, step.frame, t)
-        self._record_perception(k, step.perceived, t)
-        if step.plan is not None:
-            from remp_robot.model.io import plan_to_dict
+        if step.frame is not None:
+            self._record_frame(k, step.frame, t)
+        if step.perceived is not None:
+            self._record_perception(k, step.perceived, t)
+        self._scene_3d(step, t)
+        self._sent.setdefault(k, set()).add("look")
 
-            self._publish("/remp/plan", {"step": k, "seed": step.seed, "planner": step.plan.planner,
-                                         "plan_s": step.timings_s.get("plan_s"), "plan": plan_to_dict(step.plan)}, t)
-            self.plans += 1
+    def _planned(self, step) -> None:
+        from remp_robot.model.io import plan_to_dict
+
+        k, t = int(step.index), time.time_ns()
+        self._publish("/remp/plan", {"step": k, "seed": step.seed, "planner": step.plan.planner,
+                                     "plan_s": step.timings_s.get("plan_s"), "plan": plan_to_dict(step.plan)}, t)
+        self.plans += 1
+        self._plan = list(step.plan.actions)
+        self._scene_3d(step, t, self._plan)
+        self._sent.setdefault(k, set()).add("plan")
+
+    def _acting(self, step) -> None:
+        a, t = step.action, time.time_ns()
+        j = next((i for i, b in enumerate(self._plan) if b is a), None)
+        left = self._plan[j:] if j is not None else [a]
+        self._scene_3d(step, t, left, j or 0)
+        self._publish("/remp/action", {"step": int(step.index), "object": a.object_id, "primitive": a.primitive.value,
+                                       "path": _round(a.path), "status": None}, t)
+
+    def _record(self, step) -> None:
+        k = int(step.index)
+        sent = self._sent.pop(k, set())
+        if "look" not in sent:
+            self._look(step)
+        if step.plan is not None and "plan" not in sent:
+            self._planned(step)
+        t = time.time_ns()
         if step.report is not None:
             r = step.report
+            times = list(getattr(r, "command_times_ns", []))
             for seq, (cmd, res) in enumerate(r.commands):
+                tc = times[seq] if seq < len(times) else t
                 self._publish("/remp/command", {"step": k, "action_index": r.index, "seq": seq, "command": cmd,
-                                                "result": res}, t)
+                                                "result": res}, tc)
+                if cmd.get("kind") == "vacuum":
+                    on = bool(cmd.get("on"))
+                    self._publish("/remp/vacuum", {
+                        "step": k, "on": on, "status": str(res.get("status")), "channels": list(cmd.get("channels") or []),
+                        "holding": on and res.get("status") == "ok", "pct": cmd.get("vacuum_pct")}, tc)
             a = step.action
             self._publish("/remp/action", {
                 "step": k, "object": r.object_id, "primitive": r.primitive,
                 "path": _round(a.path) if a is not None else None, "status": r.status.value, "message": r.message,
                 "robot_time_s": r.robot_time_s, "act_s": step.timings_s.get("act_s"), "commands": len(r.commands)}, t)
             self.actions += 1
-        elif step.action is not None:
+        elif step.action is not None and "act" not in sent:
             a = step.action
             self._publish("/remp/action", {"step": k, "object": a.object_id, "primitive": a.primitive.value,
                                            "path": _round(a.path), "status": None}, t)
-        ids = [o.id for o in self.scene.objects] if self.scene is not None else sorted(step.errors)
+        ids, at_goal = self._at_goal(step)
         errors = {oid: {"position_m": e.position_m, "angle_rad": e.angle_rad} for oid, e in step.errors.items()}
-        tol = (self.cfg.execution.position_tolerance_m, self.cfg.execution.angle_tolerance_rad)
+        frame = step.frame
         self._publish("/remp/step", {
-            "step": k, "object_ids": ids, "state": _round(step.state), "errors": errors,
-            "at_goal": [bool(step.errors[i].within(*tol)) if i in step.errors else False for i in ids],
+            "step": k, "object_ids": ids, "state": _round(step.state), "errors": errors, "at_goal": at_goal,
             "timings_s": {kk: float(v) for kk, v in step.timings_s.items()},
-            "tcp_pose_in_base": step.frame.extra.get("tcp_pose_in_base"), "frame_timestamp": step.frame.timestamp,
+            "tcp_pose_in_base": frame.extra.get("tcp_pose_in_base") if frame is not None else None,
+            "frame_timestamp": frame.timestamp if frame is not None else None,
             "planned": step.plan is not None, "acted": step.report is not None,
             "wall_s": round(time.time() - self._t0, 4)}, t)
         self.steps += 1
@@ -298,48 +349,30 @@ class SessionRecorder:
         self._write_index("running")
 
     def _record_frame(self, k: int, frame, t: int) -> None:
-        self._image("/camera/color", "camera", encode_image(frame.color, self.color_format, self.jpeg_quality),
-                    self.color_format, t)
-        self._image("/camera/depth", "camera", encode_image(frame.depth_raw.astype(np.uint16), "png"), "png", t)
+        self._publish("/camera/color", view3d.compressed_image(
+            encode_image(frame.color, self.color_format, self.jpeg_quality), self.color_format, "camera", t), t)
+        self._publish("/camera/depth", view3d.depth_image(frame.depth_raw.astype(np.uint16), t), t)
+        self._publish("/camera/calibration", view3d.calibration(frame.intrinsics, t), t)
+        T = frame.T_camera_in_workspace
+        self._publish("/tf", view3d.cell_transforms(self.cfg.cell.workspace_in_base, T, t), t)
         ki = frame.intrinsics
-        K = [ki.fx, 0.0, ki.cx, 0.0, ki.fy, ki.cy, 0.0, 0.0, 1.0]
-        self._publish("/camera/calibration", {
-            "timestamp": _stamp(t), "frame_id": "camera", "width": ki.width, "height": ki.height,
-            "distortion_model": "plumb_bob", "D": [0.0] * 5, "K": K, "R": [1.0, 0, 0, 0, 1.0, 0, 0, 0, 1.0],
-            "P": [ki.fx, 0.0, ki.cx, 0.0, 0.0, ki.fy, ki.cy, 0.0, 0.0, 0.0, 1.0, 0.0]}, t)
-        T = np.asarray(frame.T_camera_in_workspace if frame.T_camera_in_workspace is not None else np.eye(4), float)
-        self._publish("/tf", {"timestamp": _stamp(t), "parent_frame_id": "workspace", "child_frame_id": "camera",
-                              "translation": {"x": T[0, 3], "y": T[1, 3], "z": T[2, 3]},
-                              "rotation": dict(zip("xyzw", map(float, matrix_to_quat_xyzw(T[:3, :3]))))}, t)
         self._publish("/camera/info", {
             "step": k, "depth_scale_m": frame.depth_scale_m, "camera": frame.camera, "timestamp": frame.timestamp,
             "intrinsics": {"width": ki.width, "height": ki.height, "fx": ki.fx, "fy": ki.fy, "cx": ki.cx, "cy": ki.cy},
-            "T_camera_in_workspace": T.tolist() if frame.T_camera_in_workspace is not None else None,
+            "T_camera_in_workspace": np.asarray(T, float).tolist() if T is not None else None,
             "color_format": self.color_format, "extra": jsonable(frame.extra)}, t)
 
     def _record_perception(self, k: int, seen, t: int) -> None:
         view = seen.view
         g = view.grid
-        self._image("/perception/ortho", "ortho", encode_image(view.color, "png"), "png", t)
+        self._publish("/perception/ortho", view3d.compressed_image(encode_image(view.color, "png"), "png", "ortho", t), t)
         labels = np.asarray(seen.segmentation.labels)
         lab = labels.astype(np.uint8 if labels.max(initial=0) < 256 else np.uint16)
-        self._image("/perception/labels", "ortho", encode_image(lab, "png"), "png", t)
-        objs, points, texts = [], [], []
-        for i, o in enumerate(seen.objects):
-            objs.append({"polygon": _round(o.polygon), "polygon_local": _round(o.polygon_local),
-                         "pose": _round(o.pose), "height_m": round(float(o.height_m), 6), "color": o.color,
-                         "area_m2": round(float(o.area_m2), 8), "bbox_px": list(o.bbox_px), "label": int(o.label)})
-            uv = g.to_image(np.asarray(o.polygon)) + 0.5  # Foxglove: (0, 0) is the top-left pixel's corner
-            rgb = [int(o.color[j:j + 2], 16) / 255.0 for j in (1, 3, 5)]
-            points.append({"timestamp": _stamp(t), "type": 2, "points": [{"x": u, "y": v} for u, v in uv.tolist()],
-                           "outline_color": {"r": 1.0, "g": 1.0, "b": 1.0, "a": 1.0}, "outline_colors": [],
-                           "fill_color": {"r": rgb[0], "g": rgb[1], "b": rgb[2], "a": 0.35}, "thickness": 1.5})
-            c = g.to_image(np.asarray(o.pose[:2])) + 0.5
-            texts.append({"timestamp": _stamp(t), "position": {"x": float(c[0]), "y": float(c[1])},
-                          "text": f"#{i} {o.height_m * 1e3:.0f} mm", "font_size": 10.0,
-                          "text_color": {"r": 1.0, "g": 1.0, "b": 1.0, "a": 1.0},
-                          "background_color": {"r": 0.0, "g": 0.0, "b": 0.0, "a": 0.6}})
-        self._publish("/perception/annotations", {"circles": [], "points": points, "texts": texts}, t)
+        self._publish("/perception/labels", view3d.compressed_image(encode_image(lab, "png"), "png", "ortho", t), t)
+        objs = [{"polygon": _round(o.polygon), "polygon_local": _round(o.polygon_local), "pose": _round(o.pose),
+                 "height_m": round(float(o.height_m), 6), "color": o.color, "area_m2": round(float(o.area_m2), 8),
+                 "bbox_px": list(o.bbox_px), "label": int(o.label)} for o in seen.objects]
+        self._publish("/perception/annotations", view3d.perceived_outlines(seen.objects, g, t), t)
         tb = seen.table
         self._publish("/remp/perception", {
             "step": k, "segmenter": seen.segmentation.segmenter, "objects": objs,
@@ -351,16 +384,16 @@ class SessionRecorder:
 
     # -- the end ----------------------------------------------------------------------------
 
-    def close(self, result=None, *, outcome: str | None = None, error: BaseException | str | None = None) -> Path:
+    def close(self, result=None, *, outcome: str | None = None, error: BaseException | str | None = None) -> Path | None:
         """Write the summary (``/remp/summary``), finish the MCAP file and the index.
 
         outcome: default from ``result`` (a :class:`LoopResult`): ``success``, ``stopped``
         (the loop stopped early and says why) or ``failed``; ``error`` when ``error`` is
-        given (an exception or a message); ``aborted`` with neither.  Returns the folder.
+        given (an exception or a message); ``aborted`` with neither.  Returns the folder
+        (None when nothing was written).  The live view, if any, is its owner's to stop.
         """
         if self.closed:
             return self.dir
-        self.closed = True
         if outcome is None:
             outcome = ("error" if error is not None else "aborted" if result is None else
                        "success" if result.success else "stopped" if result.stopped else "failed")
@@ -384,16 +417,26 @@ class SessionRecorder:
             if result is not None and result.scene is not None and not self.failed:
                 self.set_scene(result.scene, final=True)
             self._publish("/remp/summary", summary)
-            self._writer.finish()
-            self._sync()
+            if self._writer is not None:
+                self._writer.close()
+            self._sync_file()
         except Exception as e:  # noqa: BLE001
             log.error("session: cannot finish %s: %s", self.path, e)
             self.failed = self.failed or f"finish: {type(e).__name__}: {e}"
         finally:
-            self._file.close()
+            self.closed = True
+            logging.getLogger("remp_robot").removeHandler(self._log_handler)
+            if self._file is not None:
+                self._file.close()
         self._write_index(outcome, {"success": summary.get("success"), "stopped": summary.get("stopped", ""),
                                     "error": err})
         return self.dir
+
+    def _sync_file(self) -> None:
+        if self._file is not None:
+            self._file.flush()
+            if self.fsync:
+                os.fsync(self._file.fileno())
 
     def __enter__(self) -> "SessionRecorder":
         return self
@@ -401,6 +444,10 @@ class SessionRecorder:
     def __exit__(self, exc_type, exc, tb) -> None:
         if not self.closed:
             self.close(error=exc if exc is not None else None, outcome=None if exc is not None else "aborted")
+
+
+def _nothing(step) -> None:
+    pass
 
 
 def _clean(v: Any) -> Any:

@@ -1,10 +1,14 @@
-"""JSON schemas of the session's MCAP channels.
+"""The session's channels: which topic carries which schema.
 
-Images, calibration, transforms and image annotations use Foxglove's well-known schemas
-(``foxglove.*``, JSON message encoding, binary fields base64) so Foxglove Studio shows
-them in its Image and 3D panels without plugins; the rest are ``remp.*`` schemas of this
-project (plain JSON objects, described in ``docs/sessions.md``): pydantic models that give
-both the JSON schema stored in the file and the check of every message written.
+Images, calibration, transforms, the 3-D scene, image annotations and log lines use
+Foxglove's well-known schemas (``foxglove.*``), written and encoded (protobuf) by the
+``foxglove-sdk`` message classes, so Foxglove shows them in its panels without plugins.
+The rest are ``remp.*`` schemas of this project (JSON messages, described in
+``docs/sessions.md``): pydantic models that give the JSON schema stored in the file, the
+check of every message written and the parse of every message read.
+
+Sessions written before the SDK (``foxglove.*`` as JSON with base64 images) read too:
+see :mod:`remp_robot.session.reader`.
 """
 from __future__ import annotations
 
@@ -12,53 +16,6 @@ import json
 from typing import Annotated, Any
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
-
-_TIME = {"type": "object", "title": "time",
-         "properties": {"sec": {"type": "integer", "minimum": 0},
-                        "nsec": {"type": "integer", "minimum": 0, "maximum": 999999999}}}
-_VEC3 = {"type": "object", "properties": {k: {"type": "number"} for k in "xyz"}}
-_QUAT = {"type": "object", "properties": {k: {"type": "number"} for k in "xyzw"}}
-_POINT2 = {"type": "object", "properties": {k: {"type": "number"} for k in "xy"}}
-_COLOR = {"type": "object", "properties": {k: {"type": "number", "minimum": 0, "maximum": 1} for k in "rgba"}}
-_NUMS = {"type": "array", "items": {"type": "number"}}
-
-FOXGLOVE: dict[str, dict] = {
-    "foxglove.CompressedImage": {
-        "title": "foxglove.CompressedImage", "description": "A compressed image", "type": "object",
-        "properties": {"timestamp": _TIME, "frame_id": {"type": "string"},
-                       "data": {"type": "string", "contentEncoding": "base64"},
-                       "format": {"type": "string", "description": "jpeg, png, webp or avif"}}},
-    "foxglove.CameraCalibration": {
-        "title": "foxglove.CameraCalibration", "description": "Camera calibration parameters", "type": "object",
-        "properties": {"timestamp": _TIME, "frame_id": {"type": "string"},
-                       "width": {"type": "integer", "minimum": 0}, "height": {"type": "integer", "minimum": 0},
-                       "distortion_model": {"type": "string"}, "D": _NUMS,
-                       "K": {**_NUMS, "minItems": 9, "maxItems": 9}, "R": {**_NUMS, "minItems": 9, "maxItems": 9},
-                       "P": {**_NUMS, "minItems": 12, "maxItems": 12}}},
-    "foxglove.FrameTransform": {
-        "title": "foxglove.FrameTransform", "description": "A transform between two reference frames in 3D space",
-        "type": "object",
-        "properties": {"timestamp": _TIME, "parent_frame_id": {"type": "string"},
-                       "child_frame_id": {"type": "string"}, "translation": _VEC3, "rotation": _QUAT}},
-    "foxglove.ImageAnnotations": {
-        "title": "foxglove.ImageAnnotations", "description": "Array of annotations for a 2D image",
-        "type": "object",
-        "properties": {
-            "circles": {"type": "array", "items": {"type": "object"}},
-            "points": {"type": "array", "items": {
-                "type": "object", "title": "foxglove.PointsAnnotation",
-                "properties": {"timestamp": _TIME,
-                               "type": {"type": "integer", "description": "0 unknown, 1 points, 2 line loop, "
-                                                                          "3 line strip, 4 line list"},
-                               "points": {"type": "array", "items": _POINT2}, "outline_color": _COLOR,
-                               "outline_colors": {"type": "array", "items": _COLOR}, "fill_color": _COLOR,
-                               "thickness": {"type": "number", "minimum": 0}}}},
-            "texts": {"type": "array", "items": {
-                "type": "object", "title": "foxglove.TextAnnotation",
-                "properties": {"timestamp": _TIME, "position": _POINT2, "text": {"type": "string"},
-                               "font_size": {"type": "number"}, "text_color": _COLOR,
-                               "background_color": _COLOR}}}}},
-}
 
 class _Message(BaseModel):
     """A ``remp.*`` message: unknown keys are errors, so the schema cannot drift from
@@ -196,25 +153,47 @@ class Summary(_Message):
     duration_s: float | None = None
     objects: dict[str, ObjectError] | None = None
     error: str | None = None
+    recording_error: str | None = None
+    dry_run_commands: list[dict[str, Any]] | None = None
+
+
+class Vacuum(_Message):
+    """The gripper's vacuum after a command: asked on or off, and how it came back."""
+
+    step: int
+    on: bool
+    status: str
+    holding: bool = Field(description="the vacuum confirmed a grip (on and ok)")
+    channels: list[str] | None = None
+    pct: float | None = Field(None, description="the vacuum asked for (% of full)")
+
+
+class RobotDescription(_Message):
+    """The arm's URDF (``data``), for Foxglove's 3-D panel (a URDF layer on this topic)."""
+
+    data: str
+    name: str | None = None
 
 
 MODELS: dict[str, type[_Message]] = {
     "remp.SessionStart": SessionStart, "remp.FrameInfo": FrameInfo, "remp.Perception": Perception,
     "remp.Scene": SceneMsg, "remp.Plan": PlanMsg, "remp.Command": Command, "remp.Action": Action,
-    "remp.Step": Step, "remp.Summary": Summary,
+    "remp.Step": Step, "remp.Summary": Summary, "remp.Vacuum": Vacuum, "remp.RobotDescription": RobotDescription,
 }
 REMP: dict[str, dict] = {name: {**model.model_json_schema(), "title": name} for name, model in MODELS.items()}
-
-SCHEMAS = {**FOXGLOVE, **REMP}
 
 # topic -> schema name
 TOPICS: dict[str, str] = {
     "/remp/session": "remp.SessionStart",
     "/camera/color": "foxglove.CompressedImage",
-    "/camera/depth": "foxglove.CompressedImage",
+    "/camera/depth": "foxglove.RawImage",
     "/camera/calibration": "foxglove.CameraCalibration",
     "/camera/info": "remp.FrameInfo",
-    "/tf": "foxglove.FrameTransform",
+    "/tf": "foxglove.FrameTransforms",
+    "/scene": "foxglove.SceneUpdate",
+    "/log": "foxglove.Log",
+    "/robot_description": "remp.RobotDescription",
+    "/remp/vacuum": "remp.Vacuum",
     "/perception/ortho": "foxglove.CompressedImage",
     "/perception/labels": "foxglove.CompressedImage",
     "/perception/annotations": "foxglove.ImageAnnotations",
@@ -228,21 +207,31 @@ TOPICS: dict[str, str] = {
 }
 
 
+# sessions written before the SDK: foxglove.* in JSON; what changed since
+LEGACY_TOPICS: dict[str, str] = {"/camera/depth": "foxglove.CompressedImage", "/tf": "foxglove.FrameTransform"}
+
+
 def schema_bytes(name: str) -> bytes:
-    return json.dumps(SCHEMAS[name], separators=(",", ":")).encode()
+    """The JSON schema of a ``remp.*`` message as stored in the file."""
+    return json.dumps(REMP[name], separators=(",", ":")).encode()
 
 
 class MessageSchemaError(ValueError):
     """A message does not match its channel's schema (a bug in the writer, not user input)."""
 
 
-def validate_message(topic: str, payload: dict) -> None:
-    """Check a ``remp.*`` message against its model; Foxglove messages are not checked."""
-    model = MODELS.get(TOPICS[topic])
-    if model is None:
-        return
+def parse_message(topic: str, payload: dict) -> _Message:
+    """A ``remp.*`` message as its model (what the reader and the writer's check use)."""
+    model = MODELS[TOPICS[topic]]
     try:
-        model.model_validate(payload)
+        return model.model_validate(payload)
     except ValidationError as e:
         err = e.errors()[0]
         raise MessageSchemaError(f"{topic}: {'.'.join(map(str, err['loc']))}: {err['msg']}") from None
+
+
+def validate_message(topic: str, payload: dict) -> None:
+    """Check a ``remp.*`` message against its model; ``foxglove.*`` messages are built by
+    the SDK's classes, which check them."""
+    if TOPICS.get(topic, "").startswith("remp."):
+        parse_message(topic, payload)
