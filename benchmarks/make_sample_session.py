@@ -2,13 +2,14 @@
 
 The loop on the paper's 4-object case 4.1 in the PyBullet cell, HBFS with one worker,
 the camera at the D455's 848x480 mode (at 640x360 the goal view of this case splits one
-object at a corner) and JPEG colour frames, so the session stays about 3.5 MB:
+object at a corner) and PNG colour frames (lossless: the replay perceives exactly what
+the loop saw), written through foxglove-sdk; the session is about 3 MB:
 
     .venv/bin/python benchmarks/make_sample_session.py            # -> recordings/sample-4.1
 
 which is
 
-    .venv/bin/python -m remp_robot.session.simrun tests/data/paper40-4.1.json recordings/sample-4.1 --jpeg \
+    .venv/bin/python -m remp_robot.session.simrun tests/data/paper40-4.1.json recordings/sample-4.1 \
         --set camera.width=848 --set camera.height=480 --set camera.fx=424 --set camera.fy=424 \
         --set camera.cx=424 --set camera.cy=240 --set loop.planner=hbfs --set planning.workers=1
 """
@@ -33,7 +34,7 @@ def main() -> int:
     args = ap.parse_args()
     if args.out.exists():
         shutil.rmtree(args.out)
-    argv = [str(args.case), str(args.out), "--jpeg"]
+    argv = [str(args.case), str(args.out)]
     for s in SAMPLE_SETTINGS:
         argv += ["--set", s]
     return simrun.main(argv)

@@ -1,0 +1,129 @@
+"""``--live``: a real run serves its session's channels to a Foxglove WebSocket client while
+the arm moves, and the run's result is the same as without it (sim and emulated lab cell)."""
+from __future__ import annotations
+
+import json
+import subprocess
+from pathlib import Path
+
+import pytest
+
+from tests.conftest import DATA
+from tests.emulator.support import CLI, Emulator
+from tests.live.client import collect, free_port
+
+CASE = DATA / "paper40-4.1.json"
+SMALL = ["camera.width=848", "camera.height=480", "camera.fx=424", "camera.fy=424", "camera.cx=424",
+         "camera.cy=240", "loop.planner=hbfs", "planning.workers=1"]
+TOPICS = ["/scene", "/tf", "/camera/color"]
+
+
+def _sets(items):
+    return [a for s in items for a in ("--set", s)]
+
+
+def _goal(scene: Path, tmp_path: Path) -> Path:
+    out = tmp_path / "goal.png"
+    r = subprocess.run(CLI + ["capture", "--backend", "sim", "--scene", str(scene), "--state", "goal", "--out",
+                              str(out), *_sets(SMALL)], capture_output=True, text=True, timeout=180)
+    assert r.returncode == 0, r.stderr
+    return out
+
+
+def _run_live(cmd: list[str], tmp_path: Path) -> tuple[dict, dict, str]:
+    """Run ``cmd --live 127.0.0.1:PORT --json`` with a client on it; ``(result, what came, stderr)``."""
+    port = free_port()
+    err = open(tmp_path / "live.err", "w+")
+    proc = subprocess.Popen(cmd + ["--live", f"127.0.0.1:{port}", "--json"], stdout=subprocess.PIPE, stderr=err,
+                            text=True)
+    try:
+        got = collect(f"ws://127.0.0.1:{port}", TOPICS, want=3, timeout_s=240, alive=lambda: proc.poll() is None)
+        out, _ = proc.communicate(timeout=400)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(10)
+        err.seek(0)
+        stderr = err.read()
+        err.close()
+    assert proc.returncode in (0, 1), stderr[-3000:]
+    return json.loads(out), got, stderr
+
+
+def _check_stream(got: dict) -> None:
+    import foxglove.messages  # noqa: F401  (the decoders come from the SDK's schemas)
+
+    msgs = got["messages"]
+    for topic in TOPICS:
+        assert len(msgs[topic]) >= 3, (topic, len(msgs[topic]))
+        assert any(alive for _, _, alive in msgs[topic]), f"{topic}: nothing came while the run went on"
+    scene = [m for _, m, _ in msgs["/scene"]]
+    ids = {e.id for m in scene for e in m.entities}
+    assert {"table", "fence"} <= ids and any(i.startswith("object/") for i in ids) and \
+        any(i.startswith("goal/") for i in ids)
+    assert any(i.startswith("plan/") for i in ids)  # the planned actions as paths
+    tf = msgs["/tf"][0][1]
+    frames = {(t.parent_frame_id, t.child_frame_id) for t in tf.transforms}
+    assert {("world", "base"), ("base", "workspace"), ("workspace", "camera")} <= frames
+    img = msgs["/camera/color"][0][1]
+    assert img.format in ("png", "jpeg") and len(img.data) > 1000 and img.frame_id == "camera"
+    stamps = [t for t, _, _ in msgs["/scene"]]
+    assert len(set(stamps)) >= 2  # stamped when each part happened, not once per run
+
+
+def _same_result(a: dict, b: dict) -> None:
+    drop = ("session", "live")
+    assert {k: v for k, v in a.items() if k not in drop} == {k: v for k, v in b.items() if k not in drop}
+
+
+def test_a_sim_run_with_live_streams_its_channels_and_ends_as_without(tmp_path):
+    goal = _goal(CASE, tmp_path)
+    cmd = CLI + ["run", "--backend", "sim", "--scene", str(CASE), "--goal", str(goal), "--no-record",
+                 *_sets(SMALL)]
+    live, got, stderr = _run_live(cmd, tmp_path)
+    assert "live view: ws://127.0.0.1:" in stderr and "warning" not in stderr
+    assert live["live"].startswith("ws://127.0.0.1:") and live["session"] is None
+    _check_stream(got)
+    plain = subprocess.run(cmd + ["--json"], capture_output=True, text=True, timeout=400)
+    assert plain.returncode in (0, 1), plain.stderr[-3000:]
+    _same_result(live, json.loads(plain.stdout))
+
+
+@pytest.fixture
+def emulated(tmp_path):
+    from tests.e2e.test_lab_path import lab_case
+
+    scene = lab_case(tmp_path)
+    started = []
+
+    def start():
+        e = Emulator(scene, tmp_path, args=("--rate", "125"))
+        started.append(e)
+        return e.start()
+
+    yield scene, start
+    for e in started:
+        e.stop()
+
+
+def test_an_emulated_lab_run_with_live_streams_while_the_arm_moves(emulated, tmp_path):
+    from tests.e2e.test_lab_path import RUN_ARGS
+
+    scene, start = emulated
+    goal = _goal(scene, tmp_path)
+    results = []
+    for live in (True, False):
+        emu = start()
+        cmd = CLI + ["run", "--backend", "ur", "--config", str(emu.config), "--goal", str(goal), "--yes",
+                     "--push-rule", "height", "--no-record", *RUN_ARGS]
+        if live:
+            out, got, _ = _run_live(cmd, tmp_path)
+            _check_stream(got)
+        else:
+            r = subprocess.run(cmd + ["--json"], capture_output=True, text=True, timeout=400)
+            assert r.returncode in (0, 1), r.stderr[-3000:]
+            out = json.loads(r.stdout)
+        emu.stop()
+        results.append(out)
+    assert results[0]["success"] and results[0]["success"] == results[1]["success"]
+    assert results[0]["actions"] == results[1]["actions"]
