@@ -1,5 +1,9 @@
-"""A Foxglove WebSocket client (``foxglove.websocket.v1``) for the tests: subscribe to some
-topics, decode what comes with the SDK's schema classes, all waits bounded."""
+"""A Foxglove WebSocket client for the tests: subscribe to some topics, decode what comes
+with the SDK's schema classes, all waits bounded.
+
+It offers both names of the protocol: ``foxglove.websocket.v1`` (the Foxglove WebSocket
+protocol as published) and ``foxglove.sdk.v1``, the name foxglove-sdk 0.30's server
+insists on (it refuses a client offering only the old name); the messages are the same."""
 from __future__ import annotations
 
 import asyncio
@@ -14,7 +18,7 @@ import websockets
 
 from remp_robot.session.reader import protobuf_class
 
-SUBPROTOCOL = "foxglove.websocket.v1"
+SUBPROTOCOLS = ["foxglove.websocket.v1", "foxglove.sdk.v1"]
 
 
 def free_port() -> int:
@@ -38,7 +42,7 @@ async def _collect(url: str, topics: list[str], want: int, timeout_s: float, ali
     ws = None
     while ws is None:
         try:
-            ws = await websockets.connect(url, subprotocols=[SUBPROTOCOL], open_timeout=5, max_size=1 << 26)
+            ws = await websockets.connect(url, subprotocols=SUBPROTOCOLS, open_timeout=5, max_size=1 << 26)
         except (OSError, websockets.InvalidHandshake, asyncio.TimeoutError):
             if time.monotonic() > deadline or not alive():
                 raise AssertionError(f"no live view at {url} within {timeout_s} s")
@@ -47,7 +51,7 @@ async def _collect(url: str, topics: list[str], want: int, timeout_s: float, ali
     subs: dict[int, tuple[str, object]] = {}
     info = {}
     async with ws:
-        assert ws.subprotocol == SUBPROTOCOL
+        assert ws.subprotocol in SUBPROTOCOLS
         while time.monotonic() < deadline and any(len(v) < want for v in got.values()):
             try:
                 raw = await asyncio.wait_for(ws.recv(), timeout=max(0.1, deadline - time.monotonic()))

@@ -72,8 +72,19 @@ def _check_stream(got: dict) -> None:
 
 
 def _same_result(a: dict, b: dict) -> None:
-    drop = ("session", "live")
-    assert {k: v for k, v in a.items() if k not in drop} == {k: v for k, v in b.items() if k not in drop}
+    """The same outcome: success, actions, steps, why it stopped; the objects' final errors
+    agree within the execution tolerance (two runs without --live differ by as much: the
+    planner's budget is wall-clock time and the simulated contacts are not bit-exact)."""
+    from remp_robot.config import Config
+
+    tol = Config().execution
+    for k in ("success", "actions", "steps", "stopped"):
+        assert a[k] == b[k], (k, a[k], b[k])
+    assert a["objects"].keys() == b["objects"].keys()
+    for oid in a["objects"]:
+        ea, eb = a["objects"][oid], b["objects"][oid]
+        assert abs(ea["position_error_m"] - eb["position_error_m"]) <= tol.position_tolerance_m, oid
+        assert abs(ea["angle_error_rad"] - eb["angle_error_rad"]) <= tol.angle_tolerance_rad, oid
 
 
 def test_a_sim_run_with_live_streams_its_channels_and_ends_as_without(tmp_path):
@@ -125,5 +136,5 @@ def test_an_emulated_lab_run_with_live_streams_while_the_arm_moves(emulated, tmp
             out = json.loads(r.stdout)
         emu.stop()
         results.append(out)
-    assert results[0]["success"] and results[0]["success"] == results[1]["success"]
-    assert results[0]["actions"] == results[1]["actions"]
+    assert results[0]["success"]
+    _same_result(results[0], results[1])
