@@ -12,7 +12,7 @@ import typer
 from remp_robot.bench.procs import die_with_parent
 from remp_robot.cli.common import EXIT_OK, Typer, fail_input, finish, stderr
 from remp_robot.cli.main import app
-from remp_robot.cli.options import ConfigFile, Json, Overrides, State, Verbose, setup
+from remp_robot.cli.options import ConfigFile, Json, Live, Overrides, State, Verbose, setup
 
 emulate = Typer(help="An emulated UR5e + VGC-10 + D455 cell on a loopback address (for the lab path).",
                       no_args_is_help=True)
@@ -44,6 +44,7 @@ def serve(
     modbus_port: int = typer.Option(5020, "--modbus-port", min=1, max=65535),
     frames_port: int = typer.Option(50010, "--frames-port", min=1, max=65535),
     seed: int = typer.Option(0, "--seed"),
+    live: Live = None,
     config: ConfigFile = None,
     overrides: Overrides = [],
     verbose: Verbose = 0,
@@ -74,8 +75,19 @@ def serve(
             write_config(config_out, cell.config_fragment())
         stderr.print(f"emulating UR5e {version} + VGC-10 + D455 on {host} ({rate} Hz; case {scene.name}, "
                      f"{state.value}); Ctrl-C stops")
-        while not stop.wait(0.5):
-            pass
+        from remp_robot.cli.loop_cmds import announce_live
+        from remp_robot.session.feed import live_feed
+
+        with live_feed(live, "remp-robot emulate", announce_live(False)) as feed:
+            if live is None:
+                while not stop.wait(0.5):
+                    pass
+            else:
+                from remp_robot.session.truthview import EmulatorView
+
+                with EmulatorView(feed, cell, cfg) as view:
+                    while not stop.wait(0.2):
+                        view.tick()
     finally:
         cell.close()
     raise typer.Exit(EXIT_OK)

@@ -14,7 +14,7 @@ import typer
 
 from remp_robot.cli.common import finish, setup_logging, stderr
 from remp_robot.cli.main import app
-from remp_robot.cli.options import Json, Session, Verbose
+from remp_robot.cli.options import Json, Live, Session, Verbose
 
 
 @app.command("replay")
@@ -25,10 +25,13 @@ def replay(
     no_plan: bool = typer.Option(False, "--no-plan", help="perception only; do not plan again"),
     tol_m: float = typer.Option(0.002, "--tol-m", min=0.0, help="pose differences up to this are equal (m)"),
     tol_rad: float = typer.Option(0.02, "--tol-rad", min=0.0, help="angle differences up to this are equal (rad)"),
+    live: Live = None,
     as_json: Json = False,
     verbose: Verbose = 0,
 ):
-    """Re-run perception and planning on a recorded session; report what differs."""
+    """Re-run perception and planning on a recorded session; report what differs.  With
+    ``--live`` the session's own channels are also played to a Foxglove live view at their
+    recorded pace, and the command ends once the whole session was played."""
     from remp_robot.session.reader import read_session
     from remp_robot.config import load_config
     from remp_robot.session.replay import replay_session
@@ -42,8 +45,20 @@ def replay(
                      f"{row.get('perceive_s', 0):.2f} s"
                      + (f", planned in {row['plan_s']:.1f} s" if "plan_s" in row else ""))
 
-    result = replay_session(s, cfg, plan=not no_plan, tol_m=tol_m, tol_rad=tol_rad,
-                            progress=None if as_json else show)
+    from contextlib import nullcontext
+
+    from remp_robot.cli.loop_cmds import announce_live
+    from remp_robot.session.feed import live_feed
+    from remp_robot.session.playback import Playback
+
+    with live_feed(live, "remp-robot replay", announce_live(as_json), channels=False) as feed:
+        with Playback(feed.context, s.path) if live is not None else nullcontext() as playing:
+            result = replay_session(s, cfg, plan=not no_plan, tol_m=tol_m, tol_rad=tol_rad,
+                                    progress=None if as_json else show)
+            if playing is not None:
+                bound = (s.duration_s or 60.0) + 30.0
+                if not playing.wait(bound):
+                    stderr.print(f"live view: the session did not finish playing within {bound:.0f} s; stopped")
     if result.ok:
         human = f"replayed {result.steps} steps: no differences beyond {tol_m * 1e3:g} mm / {tol_rad:g} rad"
     else:

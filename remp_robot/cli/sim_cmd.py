@@ -9,7 +9,7 @@ import typer
 
 from remp_robot.cli.common import check_planners, fail_input, finish, stderr
 from remp_robot.cli.main import app
-from remp_robot.cli.options import Budget, ConfigFile, Json, Overrides, Planner, Seed, Verbose, Workers, setup
+from remp_robot.cli.options import Budget, ConfigFile, Json, Live, Overrides, Planner, Seed, Verbose, Workers, setup
 from remp_robot.geometry.plan_check import check_plan
 from remp_robot.geometry.scene_rules import load_scene
 from remp_robot.model.files import ensure_file_target
@@ -28,6 +28,7 @@ def sim(
     budget: Budget = None,
     mode: Mode = typer.Option(Mode.RECEDING, "--mode"),
     report: Optional[Path] = typer.Option(None, "--report", help="write the full run report (JSON) here"),
+    live: Live = None,
     config: ConfigFile = None,
     overrides: Overrides = [],
     as_json: Json = False,
@@ -49,17 +50,37 @@ def sim(
                      f"{r.robot_time_s:6.2f} s  error {done.final_error.position_m * 1e3:5.2f} mm "
                      f"{math.degrees(done.final_error.angle_rad):5.2f} deg  {r.message}")
 
-    progress = None if as_json else show
+    from remp_robot.cli.loop_cmds import announce_live
+    from remp_robot.session.feed import live_feed
+
+    plan = None
     if plan_path is not None:
         plan = read_plan(plan_path)
         verdict = check_plan(scene, plan)
         if not verdict.valid:
             fail_input(f"{plan_path}: not a valid plan for {scene_path}: {verdict.errors[0]}")
-        run = execute_plan(scene, plan, cfg, gui=gui, progress=progress)
     else:
         check_planners([planner])
-        opts = PlanOptions(seed=cfg.seed if seed is None else seed, workers=workers, budget_s=budget, mode=mode)
-        run = plan_and_execute(scene, planner, cfg, opts, gui=gui, progress=progress)
+    with live_feed(live, "remp-robot sim", announce_live(as_json)) as feed:
+        view = None
+        if live is not None:
+            from remp_robot.session.truthview import TruthView
+
+            view = TruthView(feed, scene, cfg, plan)
+
+        def progress(done) -> None:
+            if not as_json:
+                show(done)
+            if view is not None:
+                view.on_action(done)
+
+        watch = view.watch if view is not None else None
+        if plan is not None:
+            run = execute_plan(scene, plan, cfg, gui=gui, progress=progress, watch=watch)
+        else:
+            opts = PlanOptions(seed=cfg.seed if seed is None else seed, workers=workers, budget_s=budget, mode=mode)
+            run = plan_and_execute(scene, planner, cfg, opts, gui=gui, progress=progress, watch=watch,
+                                   on_phase=view.on_phase if view is not None else None)
     doc = run.to_dict()
     if report is not None:
         write_json(report, doc)

@@ -5,6 +5,8 @@ engine with :class:`TruthObserver` (the perception-free loop).  Robot time is si
 """
 from __future__ import annotations
 
+import contextlib
+
 from dataclasses import dataclass, field
 from typing import Callable
 
@@ -26,6 +28,7 @@ class ExecutedAction:
     action: Action
     final_error: PoseError  # the object's pose after the action against the action's target
     plan_time_s: float = 0.0
+    state: np.ndarray | None = None  # every object's true pose after the action (scene order)
 
     def to_dict(self) -> dict:
         d = self.report.to_dict()
@@ -80,7 +83,8 @@ class _Measured:
         report = self.executor.execute(action, index)
         i = self.scene.index(action.object_id)
         c = np.array(Polygon(self.scene.objects[i].polygon).centroid.coords[0])
-        self.done.append(ExecutedAction(report, action, pose_error(c, self.cell.world.state()[i], action.end)))
+        state = self.cell.world.state()
+        self.done.append(ExecutedAction(report, action, pose_error(c, state[i], action.end), state=state))
         if self.progress:
             self.progress(self.done[-1])
         return report
@@ -89,12 +93,14 @@ class _Measured:
         return self.executor.go_home()
 
 
-def _in_sim(scene: Scene, cfg: Config, gui: bool, progress, body) -> SimRun:
-    """``body(cell, measured) -> (stopped, replans)`` in a fresh sim cell; the run's report."""
+def _in_sim(scene: Scene, cfg: Config, gui: bool, progress, body, watch=None) -> SimRun:
+    """``body(cell, measured) -> (stopped, replans)`` in a fresh sim cell; the run's report.
+    ``watch(cell)``: a context manager held while the body runs (the live view's arm frames)."""
     with make_cell("sim", cfg, scene=scene, gui=gui, seed=cfg.seed) as cell:
         measured = _Measured(cell, scene, cfg, progress)
         t0 = cell.world.time_s
-        stopped, replans = body(cell, measured)
+        with watch(cell) if watch is not None else contextlib.nullcontext():
+            stopped, replans = body(cell, measured)
         run = SimRun(scene.name, measured.done, goal_errors(scene, cell.world.state()), cell.world.time_s - t0,
                      stopped=stopped, replans=replans)
     run.at_goal = all_within(run.errors, cfg)
@@ -102,7 +108,7 @@ def _in_sim(scene: Scene, cfg: Config, gui: bool, progress, body) -> SimRun:
 
 
 def execute_plan(scene: Scene, plan: Plan, cfg: Config, gui: bool = False,
-                 progress: Callable[[ExecutedAction], None] | None = None) -> SimRun:
+                 progress: Callable[[ExecutedAction], None] | None = None, watch=None) -> SimRun:
     """Execute ``plan`` from the scene's start; stop at the first failed action."""
     def body(cell, measured):
         for k, action in enumerate(plan.actions):
@@ -113,7 +119,7 @@ def execute_plan(scene: Scene, plan: Plan, cfg: Config, gui: bool = False,
             measured.go_home()
         return "", 0
 
-    return _in_sim(scene, cfg, gui, progress, body)
+    return _in_sim(scene, cfg, gui, progress, body, watch)
 
 
 class TruthObserver:
@@ -130,7 +136,8 @@ class TruthObserver:
 
 
 def plan_and_execute(scene: Scene, planner: str, cfg: Config, options: PlanOptions, gui: bool = False,
-                     progress: Callable[[ExecutedAction], None] | None = None) -> SimRun:
+                     progress: Callable[[ExecutedAction], None] | None = None, watch=None,
+                     on_phase=None) -> SimRun:
     """The loop (:func:`~remp_robot.loop.engine.run_loop`) on the simulator's true state:
     plan, execute, read the true state back, keep the rest of the plan while it still
     fits, until every object is within tolerance of its goal."""
@@ -142,10 +149,10 @@ def plan_and_execute(scene: Scene, planner: str, cfg: Config, options: PlanOptio
     def body(cell, measured):
         nonlocal result
         result = run_loop(TruthObserver(cell, scene), lambda _: measured, plan, cfg, seed=options.seed,
-                          max_actions=max_actions)
+                          max_actions=max_actions, on_phase=on_phase)
         return result.stopped, result.replans
 
-    run = _in_sim(scene, cfg, gui, progress, body)
+    run = _in_sim(scene, cfg, gui, progress, body, watch)
     for step, done in zip((s for s in result.steps if s.report is not None), run.actions):
         done.plan_time_s = step.timings_s.get("plan_s", 0.0)
     run.plan_time_s = sum(s.timings_s.get("plan_s", 0.0) for s in result.steps)

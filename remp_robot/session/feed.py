@@ -112,9 +112,11 @@ class LiveServer:
 class SessionFeed:
     """Every channel of a session on one SDK context (see the module's docstring)."""
 
-    def __init__(self) -> None:
+    def __init__(self, channels: bool = True) -> None:
+        """``channels`` False: none made (a playback advertises the recorded file's own)."""
         self.context = foxglove.Context()
-        self._channels: dict[str, Any] = {t: _sdk_channel(t, s, self.context) for t, s in TOPICS.items()}
+        self._channels: dict[str, Any] = {t: _sdk_channel(t, s, self.context) for t, s in TOPICS.items()} \
+            if channels else {}
         self.server: LiveServer | None = None
 
     def open_mcap(self, file: BinaryIO):
@@ -159,12 +161,13 @@ class FeedLogHandler(logging.Handler):
 
 
 @contextlib.contextmanager
-def live_feed(live: str | None, name: str = "remp-robot", announce=None) -> Iterator[SessionFeed]:
+def live_feed(live: str | None, name: str = "remp-robot", announce=None, channels: bool = True
+              ) -> Iterator[SessionFeed]:
     """A feed for a command, serving it with ``--live`` (``live``: ``HOST:PORT`` or None);
     the server stops when the block ends, on an exception or Ctrl-C too.  ``announce``:
     called with the viewer's URL and whether it is loopback-only."""
     address = parse_live(live)
-    feed = SessionFeed()
+    feed = SessionFeed(channels)
     try:
         if address is not None:
             server = feed.serve(address, name)

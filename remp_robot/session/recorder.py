@@ -170,6 +170,9 @@ class SessionRecorder:
             "format": SESSION_FORMAT, "name": name, "started": self._started, "version": __version__,
             "seed": self.seed, "config": cfg.model_dump(mode="json"), "workspace": ws,
             "color_format": color_format, "meta": jsonable(meta or {})})
+        from remp_robot.session.arm import cell_urdf
+
+        self._publish("/robot_description", {"name": "ur5e_vgc10", "data": cell_urdf(cfg)})
         self._sync()
         self._write_index("running")
 

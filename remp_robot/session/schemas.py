@@ -165,7 +165,7 @@ class Vacuum(_Message):
     status: str
     holding: bool = Field(description="the vacuum confirmed a grip (on and ok)")
     channels: list[str] | None = None
-    pct: float | None = Field(None, description="the vacuum asked for (% of full)")
+    pct: float | None = Field(None, description="% of full vacuum: asked for (a command) or measured (the emulator)")
 
 
 class RobotDescription(_Message):
