@@ -1,7 +1,6 @@
 """``capture``, ``run`` and ``demo``: the goal photo and the percept-plan-act loop."""
 from __future__ import annotations
 
-import contextlib
 import json
 import tempfile
 from importlib import resources
@@ -149,11 +148,8 @@ def run_loop(goal: Path, backend: Backend, scene_path: Optional[Path], cfg: Conf
                                        declared=declared, seed=seed, color_format=cfg.loop.record_color,
                                        meta={"backend": backend.value, "dry_run": dry_run, **(meta or {})}, feed=feed)
         try:
-            from remp_robot.session.arm import ArmSampler
-
-            with ArmSampler(recorder.feed, cell.robot, cfg) if recorder else contextlib.nullcontext():
-                result = run_on_cell(cell, cfg, view, declared=declared, name=name, seed=seed, recorder=recorder,
-                                     progress=_progress(quiet, cfg, recorder))
+            result = run_on_cell(cell, cfg, view, declared=declared, name=name, seed=seed, recorder=recorder,
+                                 progress=_progress(quiet, cfg, recorder))
         except KeyboardInterrupt as e:
             why = f"stopped by {stopped_by(e)}: the arm was stopped where it was; the vacuum was left as it was"
             folder = recorder.dir if recorder else None

@@ -8,6 +8,8 @@ the one recipe for a goal photo or a single look (survey, grab, perceive).
 """
 from __future__ import annotations
 
+import contextlib
+
 import logging
 import time
 from typing import Callable, Sequence
@@ -179,7 +181,8 @@ def run_on_cell(cell, cfg: Config, goal_view: OrthoView, *, declared: Scene | No
 
     observer = CameraObserver(cell_look(cell, cfg, survey=not cell.dry_run), cfg, goal_view, cell.table.workspace,
                               declared, name)
-    with interrupt_on_signals():
+    watch = recorder.watch_arm(cell.robot) if recorder is not None else contextlib.nullcontext()
+    with interrupt_on_signals(), watch:
         try:
             result = run_loop(observer, lambda scene: ActionExecutor(cell.robot, cell.gripper, scene, cfg,
                                                                      observer.top_outlines()),

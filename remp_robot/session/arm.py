@@ -9,9 +9,13 @@ default one also ships as ``remp_robot/data/ur5e_vgc10.urdf``).  Its links are p
 wrist_3_link -> flange -> tcp`` (the tool) and ``flange -> camera_optical`` (the camera as
 mounted, from the hand-eye calibration), each joint from the arm's measured angles.
 
-:class:`ArmSampler` reads the arm (``Robot.state()``: the sim's joints, or RTDE's actual
-joints on the lab cell) on its own thread, :data:`RATE_HZ` times a second, and publishes
-those transforms; a failed read is skipped, so it never stops or slows a motion.
+
+:class:`ArmSampler` reads the arm on its own thread, :data:`RATE_HZ` times a second, and
+publishes those transforms: the sim's joints (``Robot.state()``, no I/O), or on the lab
+cell RTDE's actual joints as the driver's own move loop last polled them
+(``joints_seen``; the viewer never calls the driver, so it adds nothing to the robot's
+link; between moves the arm stands still and nothing new is sent).  A failed read is
+skipped, so it never stops or slows a motion.
 """
 from __future__ import annotations
 
@@ -100,12 +104,29 @@ class ArmSampler:
                                              links=arm_links(q, self.cfg)), t_ns)
         self.samples += 1
 
+    def _joints(self):
+        """The arm's joints now, or None.  A driver with ``joints_seen`` (the lab cell: RTDE's
+        actual joints as its own move loop polled them) is only read from that, never called:
+        the viewer adds no traffic on the robot's link."""
+        seen = getattr(self.robot, "joints_seen", None)
+        if seen is not None:
+            got = seen()
+            if got is None:
+                return None
+            q, at = got
+            if at == self._last_at:
+                return None  # nothing new since the last sample: the arm is not moving
+            self._last_at = at
+            return q
+        return np.asarray(self.robot.state().q, float)
+
     def _run(self) -> None:
         failures = 0
+        self._last_at = None
         while not self._stop.wait(self.period):
             try:
-                q = np.asarray(self.robot.state().q, float)
-                if q.shape == (6,) and np.all(np.isfinite(q)):
+                q = self._joints()
+                if q is not None and q.shape == (6,) and np.all(np.isfinite(q)):
                     self.publish(q)
             except Exception as e:  # noqa: BLE001 - a viewer's read must never break the run
                 failures += 1

@@ -173,6 +173,8 @@ class SessionRecorder:
         from remp_robot.session.arm import cell_urdf
 
         self._publish("/robot_description", {"name": "ur5e_vgc10", "data": cell_urdf(cfg)})
+        self.print_line(f"session {name} started (remp-robot {__version__})"
+                        + (f", recording to {self.dir}" if self.dir is not None else ", not recorded"))
         self._sync()
         self._write_index("running")
 
@@ -187,6 +189,13 @@ class SessionRecorder:
         if not self.closed:
             with contextlib.suppress(Exception):
                 self.feed.log("/log", view3d.log_line(text, time.time_ns(), level=level))
+
+    def watch_arm(self, robot):
+        """A context manager: the arm's frames on ``/tf`` from ``robot``'s joints while it is held
+        (:class:`~remp_robot.session.arm.ArmSampler`)."""
+        from remp_robot.session.arm import ArmSampler
+
+        return ArmSampler(self.feed, robot, self.cfg)
 
     def _sync(self) -> None:
         if self._writer is None:
@@ -416,6 +425,8 @@ class SessionRecorder:
             summary["error"] = err
         if self.failed:
             summary["recording_error"] = self.failed
+        self.print_line(f"session {self.name}: {outcome}, {self.steps} steps, {self.actions} actions"
+                        + (f": {err}" if err else ""), "ERROR" if err else "INFO")
         try:
             if result is not None and result.scene is not None and not self.failed:
                 self.set_scene(result.scene, final=True)

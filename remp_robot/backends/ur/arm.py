@@ -383,10 +383,21 @@ class URRobot(Robot):
         side's link, clock, safety and robot mode, the control side's link, program state
         and async progress, kept in ``self._seen`` for :meth:`_safety` and the move loop."""
         r = _reads(self._rr, "isConnected", "getTimestamp", "getSafetyMode", "isEmergencyStopped",
-                   "isProtectiveStopped", "getRobotMode")
+                   "isProtectiveStopped", "getRobotMode", "getActualQ")
         c = _reads(self._rc, "isConnected", "isProgramRunning", "getAsyncOperationProgress")
-        self._seen = dict(zip(("r_up", "ts", "sm", "estop", "pstop", "rm"), r))
+        self._seen = dict(zip(("r_up", "ts", "sm", "estop", "pstop", "rm", "q"), r))
         self._seen.update(zip(("c_up", "running", "progress"), c))
+        self._seen["at"] = time.monotonic()
+
+    def joints_seen(self) -> tuple[np.ndarray, float] | None:
+        """RTDE's actual joints from the last poll (the move loop polls every ``poll_s``) and
+        the monotonic time they were read; None before any.  No I/O: for a viewer on
+        another thread, which must not share the driver's link."""
+        s = getattr(self, "_seen", None) or {}
+        q = s.get("q")
+        if q is None or isinstance(q, BaseException):
+            return None
+        return np.asarray(q, float), float(s.get("at", 0.0))
 
     def _link_lost(self) -> str | None:
         """Why the link counts as lost (a connection closed, or no new RTDE data for
