@@ -85,14 +85,21 @@ def _progress(quiet: bool, cfg: Config, recorder=None):
     """The step line on stderr (not with --json); every line also goes to the session's ``/log``."""
     tol = (cfg.execution.position_tolerance_m, cfg.execution.angle_tolerance_rad)
 
+    planned = {"at": 0, "n": None}  # the last plan: the step it was made at, its length
+
     def show(step) -> None:
         n_ok = sum(e.within(*tol) for e in step.errors.values())
-        line = f"step {step.index}: {len(step.perceived.objects)} seen, {n_ok}/{len(step.errors)} at goal"
         if step.plan is not None:
-            line += f", planned {step.plan.n_actions} actions in {step.timings_s.get('plan_s', 0):.1f} s"
+            planned.update(at=step.index, n=step.plan.n_actions)
+        total = f"/≈{planned['at'] + planned['n']}" if planned["n"] is not None else ""
+        line = f"step {step.index}{total}: {len(step.perceived.objects)} seen, {n_ok}/{len(step.errors)} at goal"
+        if step.plan is not None:
+            line += (f", planned {step.plan.n_actions} actions in {step.timings_s.get('plan_s', 0):.1f} s "
+                     f"wall time")
         if step.report is not None:
             r = step.report
-            line += f", {r.object_id} {r.primitive} -> {r.status.value} ({r.robot_time_s:.1f} s)"
+            line += (f", {r.object_id} {r.primitive} -> {r.status.value} (robot time {r.robot_time_s:.1f} s, "
+                     f"wall time {step.timings_s.get('act_s', 0):.1f} s)")
         if recorder is not None:
             recorder.print_line(line)
         if not quiet:

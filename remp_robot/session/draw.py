@@ -81,8 +81,23 @@ def draw_polygon(ax, poly: np.ndarray, color: str = "k", fill: str | None = None
                 color="k", bbox=dict(boxstyle="round,pad=0.15", fc="white", ec="none", alpha=0.75))
 
 
-def draw_perceived(ax, objects: Sequence[dict]) -> None:
-    """Perceived outlines (``remp.Perception`` objects: polygon, pose) with their index and height."""
+def perceived_names(objects: Sequence[dict], scene, state) -> list[tuple[str, str] | None]:
+    """For each perceived object, ``(id, colour)`` of the case object observed nearest to it
+    (``state``: the step's observed poses, the case's order), or None when none is within 5 cm."""
+    if scene is None or state is None or len(state) != scene.n:
+        return [None] * len(objects)
+    st = np.asarray(state, dtype=float)
+    out: list[tuple[str, str] | None] = []
+    for o in objects:
+        d = np.hypot(st[:, 0] - o["pose"][0], st[:, 1] - o["pose"][1])
+        i = int(np.argmin(d)) if len(d) else -1
+        out.append((scene.objects[i].id, object_color(scene, i)) if i >= 0 and d[i] < 0.05 else None)
+    return out
+
+
+def draw_perceived(ax, objects: Sequence[dict], names: Sequence[tuple[str, str] | None] | None = None) -> None:
+    """Perceived outlines (``remp.Perception`` objects: polygon, pose) with their height and,
+    where ``names`` gives one, the object's id in its own colour (else the segment's index)."""
     for i, o in enumerate(objects):
         poly = np.asarray(o["polygon"], dtype=float)
         draw_polygon(ax, poly, color="white", lw=1.6, zorder=3)
@@ -92,8 +107,11 @@ def draw_perceived(ax, objects: Sequence[dict]) -> None:
         ax.plot([x, x + L * np.cos(th)], [y, y + L * np.sin(th)], color="black", lw=1.0, zorder=4)
         ax.plot([x], [y], "o", ms=2.5, color="black", zorder=4)
         h = o.get("height_m")
-        ax.text(x, y - 0.012, f"#{i}" + (f" {h * 1e3:.0f} mm" if h else ""), ha="center", va="top", fontsize=6.5,
-                zorder=5, bbox=dict(boxstyle="round,pad=0.12", fc="white", ec="none", alpha=0.75))
+        name = names[i] if names is not None and i < len(names) else None
+        tag, col = (name[0], name[1]) if name else (f"#{i}", "black")
+        ax.text(x, y - 0.012, tag + (f" {h * 1e3:.0f} mm" if h else ""), ha="center", va="top", fontsize=6.5,
+                color=col, fontweight="bold" if name else "normal", zorder=5,
+                bbox=dict(boxstyle="round,pad=0.12", fc="white", ec=col if name else "none", lw=0.8, alpha=0.85))
 
 
 def draw_scene_state(ax, scene, state: np.ndarray | None = None, *, goal: bool = True, ids: bool = True,
@@ -107,6 +125,10 @@ def draw_scene_state(ax, scene, state: np.ndarray | None = None, *, goal: bool =
         if goal:
             gpoly = place_vertices(o.polygon, o.goal)
             draw_polygon(ax, gpoly, color=col, lw=1.4, ls="--", zorder=2)
+            if ids:
+                g = gpoly.mean(axis=0)
+                ax.text(g[0], g[1], f"goal {o.id}", ha="center", va="center", fontsize=6, color=col, zorder=2,
+                        alpha=0.9)
         poly = place_vertices(o.polygon, state[i])
         push = o.primitive.value == "push"
         ax.add_patch(MplPolygon(poly, closed=True, fc=col, ec="k", lw=1.0, alpha=0.55, zorder=3,

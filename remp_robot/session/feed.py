@@ -18,7 +18,7 @@ import ipaddress
 import logging
 import time
 from dataclasses import dataclass
-from typing import Any, BinaryIO, Iterator
+from typing import Any, Iterator
 
 import foxglove
 import foxglove.channels
@@ -119,9 +119,9 @@ class SessionFeed:
             if channels else {}
         self.server: LiveServer | None = None
 
-    def open_mcap(self, file: BinaryIO):
-        """The session's MCAP writer on ``file`` (a sink of this feed)."""
-        return foxglove.open_mcap(file, context=self.context, writer_options=write_options())
+    def open_mcap(self, path):
+        """The session's MCAP writer on a new file at ``path`` (a sink of this feed)."""
+        return foxglove.open_mcap(path, allow_overwrite=True, context=self.context, writer_options=write_options())
 
     def serve(self, address: LiveAddress, name: str = "remp-robot") -> LiveServer:
         self.server = LiveServer(self, address, name)

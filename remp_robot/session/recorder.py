@@ -159,8 +159,11 @@ class SessionRecorder:
         self._plan: list = []  # the actions of the last plan, for drawing what is left of it
         self._t0 = time.time()
         self._started = datetime.now(timezone.utc).astimezone().isoformat(timespec="seconds")
-        self._file = open(self.path, "wb") if self.path is not None else None
-        self._writer = self.feed.open_mcap(self._file) if self._file is not None else None
+        # the SDK writes the file itself (a path, not a Python file object: its writer then
+        # never needs the GIL, which a second thread logging at the same time may hold);
+        # this read-only descriptor is for fsync, which syncs the file whichever fd asks
+        self._writer = self.feed.open_mcap(self.path) if self.path is not None else None
+        self._fd = os.open(self.path, os.O_RDONLY) if self.path is not None else None
         self._log_handler = FeedLogHandler(self.feed)
         logging.getLogger("remp_robot").addHandler(self._log_handler)
         if self._writer is not None:
@@ -200,10 +203,9 @@ class SessionRecorder:
     def _sync(self) -> None:
         if self._writer is None:
             return
-        self._writer.flush()  # finishes the chunk
-        self._file.flush()
+        self._writer.flush()  # finishes the chunk and hands it to the OS
         if self.fsync:
-            os.fsync(self._file.fileno())
+            os.fsync(self._fd)
 
     def _attach(self, name: str, media_type: str, data: bytes) -> None:
         t = time.time_ns()
@@ -440,17 +442,16 @@ class SessionRecorder:
         finally:
             self.closed = True
             logging.getLogger("remp_robot").removeHandler(self._log_handler)
-            if self._file is not None:
-                self._file.close()
+            if self._fd is not None:
+                os.close(self._fd)
+                self._fd = None
         self._write_index(outcome, {"success": summary.get("success"), "stopped": summary.get("stopped", ""),
                                     "error": err})
         return self.dir
 
     def _sync_file(self) -> None:
-        if self._file is not None:
-            self._file.flush()
-            if self.fsync:
-                os.fsync(self._file.fileno())
+        if self._fd is not None and self.fsync:
+            os.fsync(self._fd)
 
     def __enter__(self) -> "SessionRecorder":
         return self

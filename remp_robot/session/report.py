@@ -56,7 +56,8 @@ def _step_figure(session: Session, scene, st: RecordedStep, out: Path) -> Path:
     labels = st.labels
     if labels is not None:
         draw.draw_labels(a1, labels, res)
-    draw.draw_perceived(a1, per.get("objects", []))
+    objs = per.get("objects", [])
+    draw.draw_perceived(a1, objs, draw.perceived_names(objs, scene, st.state))
     title = f"step {st.index}: observed vs goal" + (", and the plan" if st.plan_msg else ", and the action")
     draw.setup_table(a2, w, d, title)
     if ortho is not None:

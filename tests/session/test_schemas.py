@@ -65,3 +65,22 @@ def test_a_message_that_drifts_from_its_schema_is_refused(topic, payload, where)
 
 def test_foxglove_messages_are_left_to_the_sdk():
     validate_message("/camera/color", {"anything": True})
+
+
+def test_the_sample_has_the_arm_frames_between_the_looks_and_each_look_stamped_when_it_happened():
+    from remp_robot.backends.sim.ur5e import JOINT_NAMES
+
+    arm, looks, stamps = 0, 0, set()
+    with open(SAMPLE, "rb") as f:
+        for schema, channel, msg in make_reader(f).iter_messages():
+            stamps.add(msg.log_time)
+            if channel.topic != "/tf":
+                continue
+            tfs = protobuf_class(schema.name, schema.data).FromString(msg.data).transforms
+            children = {t.child_frame_id for t in tfs}
+            if {f"{j}_link" for j in JOINT_NAMES} | {"flange", "tcp", "camera_optical"} <= children:
+                arm += 1
+            if "camera" in children:
+                looks += 1
+    assert looks >= 2 and arm > 10 * looks  # the arm's frames come many times a second, not once a step
+    assert len(stamps) > 100
