@@ -138,3 +138,34 @@ def test_an_emulated_lab_run_with_live_streams_while_the_arm_moves(emulated, tmp
         results.append(out)
     assert results[0]["success"]
     _same_result(results[0], results[1])
+
+
+SAMPLE = Path(__file__).resolve().parents[2] / "recordings" / "sample-4.1"
+
+
+def test_replay_live_plays_the_sessions_own_channels(tmp_path):
+    cmd = CLI + ["replay", str(SAMPLE), "--no-plan"]
+    out, got, _ = _run_live(cmd, tmp_path)
+    assert out["ok"] and out["steps"] == 7
+    _check_stream(got)
+
+
+def test_emulate_serve_live_shows_the_emulated_truth_and_the_arm(emulated, tmp_path):
+    from remp_robot.backends.sim.ur5e import JOINT_NAMES
+
+    scene, _ = emulated
+    port = free_port()
+    emu = Emulator(scene, tmp_path, args=("--rate", "125", "--live", f"127.0.0.1:{port}"))
+    emu.start()
+    try:
+        got = collect(f"ws://127.0.0.1:{port}", ["/scene", "/tf", "/remp/vacuum"], want=3, timeout_s=60,
+                      alive=lambda: emu.proc.poll() is None)
+    finally:
+        emu.stop()
+    msgs = got["messages"]
+    assert all(len(v) >= 3 for v in msgs.values()), {k: len(v) for k, v in msgs.items()}
+    children = {t.child_frame_id for _, m, _ in msgs["/tf"] for t in m.transforms}
+    assert {f"{j}_link" for j in JOINT_NAMES} | {"tcp", "camera_optical"} <= children
+    ids = {e.id for _, m, _ in msgs["/scene"] for e in m.entities}
+    assert {"object/a", "object/b", "goal/a", "goal/b", "table", "fence"} <= ids
+    assert emu.proc.returncode is not None  # the server went with the command
