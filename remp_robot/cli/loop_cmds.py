@@ -174,7 +174,7 @@ def _finish(result, session: Optional[Path], as_json: bool, dry_run: bool = Fals
     payload = {**result.to_json(), "session": str(session) if session else None}
     server = feed.server if feed is not None else None
     if server is not None:
-        payload["live"] = server.url
+        payload["live"], payload["live_loopback"] = server.url, server.address.loopback
     live_line = ("" if server is None else f"\nlive view: {server.url}" +
                  ("" if server.address.loopback else " (NOT loopback: reachable from other machines)"))
     if dry_run:

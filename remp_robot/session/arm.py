@@ -1,6 +1,6 @@
 """The arm in the viewer: its URDF and its frames from the joints, while it moves.
 
-The URDF is the project's own (:func:`remp_robot.backends.sim.ur5e.urdf_text`, written from
+The URDF is the project's own (:func:`remp_robot.model.urdf.urdf_text`, written from
 the UR5e's DH table, with the VGC-10 and the camera mount), made from the run's config (the
 tool length, the cups, the calibrated ``cell.camera_in_flange``) and published on
 ``/robot_description`` so Foxglove's 3-D panel draws it (a URDF layer on that topic; the
@@ -25,7 +25,7 @@ import time
 
 import numpy as np
 
-from remp_robot.backends.sim.ur5e import DH_A, DH_ALPHA, DH_D, JOINT_NAMES, ToolGeometry, urdf_text
+from remp_robot.model.urdf import DH_A, DH_ALPHA, DH_D, JOINT_NAMES, ToolGeometry, urdf_text
 from remp_robot.config import Config
 from remp_robot.model.transform import pose6_to_T
 

@@ -151,7 +151,7 @@ def test_replay_live_plays_the_sessions_own_channels(tmp_path):
 
 
 def test_emulate_serve_live_shows_the_emulated_truth_and_the_arm(emulated, tmp_path):
-    from remp_robot.backends.sim.ur5e import JOINT_NAMES
+    from remp_robot.model.urdf import JOINT_NAMES
 
     scene, _ = emulated
     port = free_port()

@@ -68,7 +68,7 @@ def test_foxglove_messages_are_left_to_the_sdk():
 
 
 def test_the_sample_has_the_arm_frames_between_the_looks_and_each_look_stamped_when_it_happened():
-    from remp_robot.backends.sim.ur5e import JOINT_NAMES
+    from remp_robot.model.urdf import JOINT_NAMES
 
     arm, looks, stamps = 0, 0, set()
     with open(SAMPLE, "rb") as f:
