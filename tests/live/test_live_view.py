@@ -50,7 +50,7 @@ def _run_live(cmd: list[str], tmp_path: Path) -> tuple[dict, dict, str]:
     return json.loads(out), got, stderr
 
 
-def _check_stream(got: dict) -> None:
+def _check_stream(got: dict, arm: bool = True) -> None:
     import foxglove.messages  # noqa: F401  (the decoders come from the SDK's schemas)
 
     msgs = got["messages"]
@@ -62,9 +62,10 @@ def _check_stream(got: dict) -> None:
     assert {"table", "fence"} <= ids and any(i.startswith("object/") for i in ids) and \
         any(i.startswith("goal/") for i in ids)
     assert any(i.startswith("plan/") for i in ids)  # the planned actions as paths
-    tf = msgs["/tf"][0][1]
-    frames = {(t.parent_frame_id, t.child_frame_id) for t in tf.transforms}
-    assert {("world", "base"), ("base", "workspace"), ("workspace", "camera")} <= frames
+    frames = {(t.parent_frame_id, t.child_frame_id) for _, tf, _ in msgs["/tf"] for t in tf.transforms}
+    assert {("world", "base"), ("base", "workspace")} <= frames
+    if arm:
+        assert {("wrist_3_link", "flange"), ("flange", "tcp"), ("flange", "camera_optical")} <= frames
     img = msgs["/camera/color"][0][1]
     assert img.format in ("png", "jpeg") and len(img.data) > 1000 and img.frame_id == "camera"
     stamps = [t for t, _, _ in msgs["/scene"]]
@@ -147,7 +148,7 @@ def test_replay_live_plays_the_sessions_own_channels(tmp_path):
     cmd = CLI + ["replay", str(SAMPLE), "--no-plan"]
     out, got, _ = _run_live(cmd, tmp_path)
     assert out["ok"] and out["steps"] == 7
-    _check_stream(got)
+    _check_stream(got, arm=False)
 
 
 def test_emulate_serve_live_shows_the_emulated_truth_and_the_arm(emulated, tmp_path):
