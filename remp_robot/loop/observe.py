@@ -181,7 +181,8 @@ def run_on_cell(cell, cfg: Config, goal_view: OrthoView, *, declared: Scene | No
 
     observer = CameraObserver(cell_look(cell, cfg, survey=not cell.dry_run), cfg, goal_view, cell.table.workspace,
                               declared, name)
-    watch = recorder.watch_arm(cell.robot) if recorder is not None else contextlib.nullcontext()
+    watch_arm = getattr(recorder, "watch_arm", None)  # the session's arm frames while the loop runs
+    watch = watch_arm(cell.robot) if watch_arm is not None else contextlib.nullcontext()
     with interrupt_on_signals(), watch:
         try:
             result = run_loop(observer, lambda scene: ActionExecutor(cell.robot, cell.gripper, scene, cfg,
