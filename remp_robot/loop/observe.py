@@ -8,6 +8,8 @@ the one recipe for a goal photo or a single look (survey, grab, perceive).
 """
 from __future__ import annotations
 
+import contextlib
+
 import logging
 import time
 from typing import Callable, Sequence
@@ -179,13 +181,16 @@ def run_on_cell(cell, cfg: Config, goal_view: OrthoView, *, declared: Scene | No
 
     observer = CameraObserver(cell_look(cell, cfg, survey=not cell.dry_run), cfg, goal_view, cell.table.workspace,
                               declared, name)
-    with interrupt_on_signals():
+    watch_arm = getattr(recorder, "watch_arm", None)  # the session's arm frames while the loop runs
+    watch = watch_arm(cell.robot) if watch_arm is not None else contextlib.nullcontext()
+    with interrupt_on_signals(), watch:
         try:
             result = run_loop(observer, lambda scene: ActionExecutor(cell.robot, cell.gripper, scene, cfg,
                                                                      observer.top_outlines()),
                               planner_for(cfg), cfg, seed=seed, max_actions=cfg.planning.max_actions,
                               on_step=[recorder.on_step if recorder else None, progress], dry_run=cell.dry_run,
-                              settle_fraction=cfg.loop.settle_fraction)
+                              settle_fraction=cfg.loop.settle_fraction,
+                              on_phase=getattr(recorder, "on_phase", None))
         except KeyboardInterrupt as e:
             cell.robot.stop()
             if recorder is not None:
