@@ -26,7 +26,7 @@ def main(argv: list[str]) -> int:
         conn.close()
         _, status = os.waitpid(pid, 0)
         return os.waitstatus_to_exitcode(status) & 0xFF
-    from remp_robot.bench.isolation import plan_and_answer, watch_lifeline
+    from remp_robot.bench.isolation import answer, plan, watch_lifeline
 
     watch_lifeline(sys.stdin.fileno(), os.getppid())  # the waiter above leads the run's session
     for p in path:
@@ -40,7 +40,7 @@ def main(argv: list[str]) -> int:
                        traceback.format_exc(), 0.0))
             conn.close()
             return 1
-    plan_and_answer(conn, scene, planner, cfg, options)
+    answer(conn, plan, (scene, planner, cfg, options))
     return 0
 
 

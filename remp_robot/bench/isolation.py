@@ -70,11 +70,16 @@ def watch_lifeline(fd: int, leader: int) -> None:
     threading.Thread(target=watch, name="bench-lifeline", daemon=True).start()
 
 
-def plan_and_answer(conn: Connection, scene: Scene, planner: str, cfg: Config, options: PlanOptions) -> None:
-    """Plan and send ``("ok", plan_dict, wall)`` or ``("error", message, traceback, wall)``."""
+def plan(scene: Scene, planner: str, cfg: Config, options: PlanOptions) -> dict:
+    """One planner run: the plan as a dict (what a run's child sends back)."""
     from remp_robot.planning.api import plan_scene
 
-    # Whatever the planner prints goes to stderr: the bench's stdout may be one JSON object.
+    return plan_to_dict(plan_scene(scene, planner, cfg, options))
+
+
+def answer(conn: Connection, fn, args: tuple) -> None:
+    """Send ``("ok", fn(*args), wall)`` or ``("error", message, traceback, wall)``."""
+    # Whatever the run prints goes to stderr: the bench's stdout may be one JSON object.
     # The plain streams also sidestep any wrapper the parent had installed (a progress
     # display), whose locks a forked child must not touch.
     with contextlib.suppress(OSError):
@@ -82,21 +87,11 @@ def plan_and_answer(conn: Connection, scene: Scene, planner: str, cfg: Config, o
     sys.stdout = sys.stderr = sys.__stderr__
     t0 = time.perf_counter()
     try:
-        plan = plan_scene(scene, planner, cfg, options)
-        conn.send(("ok", plan_to_dict(plan), time.perf_counter() - t0))
+        conn.send(("ok", fn(*args), time.perf_counter() - t0))
     except BaseException as e:  # noqa: BLE001 - every failure becomes a row
         conn.send(("error", f"{type(e).__name__}: {e}", traceback.format_exc(), time.perf_counter() - t0))
     finally:
         conn.close()
-
-
-def _forked_main(conn: Connection, life_r: int, life_w: int, scene: Scene, planner: str, cfg: Config,
-                 options: PlanOptions) -> None:
-    with contextlib.suppress(OSError):
-        os.setsid()  # own group and session: a kill on overrun takes the planner's workers too
-    os.close(life_w)
-    watch_lifeline(life_r, os.getpid())
-    plan_and_answer(conn, scene, planner, cfg, options)
 
 
 # ----------------------------------------------------------------------- in the supervisor
@@ -132,20 +127,7 @@ def _supervise(child: procs.Child, recv: Connection, kill_after_s: float, t0: fl
 
 def call_forked(scene: Scene, planner: str, cfg: Config, options: PlanOptions, kill_after_s: float) -> ChildResult:
     """Run the planner in a forked child, killed after ``kill_after_s`` of wall-clock time."""
-    ctx = mp.get_context("fork")
-    recv, send = ctx.Pipe(duplex=False)
-    life_r, life_w = os.pipe()
-    proc = ctx.Process(target=_forked_main, args=(send, life_r, life_w, scene, planner, cfg, options), daemon=False)
-    t0 = time.monotonic()
-    try:
-        proc.start()
-    finally:
-        send.close()
-        os.close(life_r)
-    try:
-        return _supervise(procs.Child(proc), recv, kill_after_s, t0)
-    finally:
-        os.close(life_w)
+    return call_isolated(plan, (scene, planner, cfg, options), kill_after_s, "fork")
 
 
 def call_spawned(scene: Scene, planner: str, planner_module: str, cfg: Config, options: PlanOptions,
@@ -187,33 +169,25 @@ def call_spawned(scene: Scene, planner: str, planner_module: str, cfg: Config, o
 
 
 # ----------------------------------------------------------------------- any function
-def _isolated_main(conn: Connection, lifeline: Connection, fn, args: tuple) -> None:
+def _isolated_main(conn: Connection, life_r: Connection, life_w: Connection, fn, args: tuple) -> None:
     with contextlib.suppress(OSError):
-        os.setsid()
-    watch_lifeline(lifeline.fileno(), os.getpid())
-    with contextlib.suppress(OSError):
-        os.dup2(2, 1)  # a bench's stdout may be one JSON object
-    sys.stdout = sys.stderr = sys.__stderr__
-    t0 = time.perf_counter()
-    try:
-        conn.send(("ok", fn(*args), time.perf_counter() - t0))
-    except BaseException as e:  # noqa: BLE001 - every failure becomes a row
-        conn.send(("error", f"{type(e).__name__}: {e}", traceback.format_exc(), time.perf_counter() - t0))
-    finally:
-        conn.close()
+        os.setsid()  # own group and session: a kill on overrun takes the run's workers too
+    life_w.close()  # a forked child holds the supervisor's end too: only the supervisor may keep it open
+    watch_lifeline(life_r.fileno(), os.getpid())
+    answer(conn, fn, args)
 
 
 def call_isolated(fn, args: tuple, kill_after_s: float, start: str = "fork") -> ChildResult:
     """``fn(*args)`` in a child of its own session, killed whole after ``kill_after_s``.
 
-    The answer is ``("ok", value, wall)`` or ``("error", message, traceback, wall)``, as
-    for a planner run.  ``start="spawn"`` where forking is unsafe (a Ray worker); ``fn``
-    and ``args`` must then pickle.  The lifeline is a pipe the supervisor holds open.
+    The answer is ``("ok", value, wall)`` or ``("error", message, traceback, wall)``.
+    ``start="spawn"`` where forking is unsafe (a Ray worker); ``fn`` and ``args`` must
+    then pickle.  The lifeline is a pipe the supervisor holds open.
     """
     ctx = mp.get_context(start)
     recv, send = ctx.Pipe(duplex=False)
     life_r, life_w = ctx.Pipe(duplex=False)
-    proc = ctx.Process(target=_isolated_main, args=(send, life_r, fn, args), daemon=False)
+    proc = ctx.Process(target=_isolated_main, args=(send, life_r, life_w, fn, args), daemon=False)
     t0 = time.monotonic()
     try:
         proc.start()

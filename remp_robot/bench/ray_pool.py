@@ -163,15 +163,19 @@ def run_bench_ray(cases: Sequence[BenchCase], options: BenchOptions, cfg: Config
                 pending[ref] = job
             if on_connected is not None:
                 on_connected(len(pending))
-            _collect(ray, pending, options, cfg, out, sink, cpus)
+            drain(ray, pending, lambda ref, job: sink.write(_row(ray, ref, job, options, cfg, out)),
+                  options.kill_after_s + STALL_GRACE_S, cpus)
     finally:
         ray.shutdown()
     return [as_run(r) for r in sink.rows if r.bench == "plan"]
 
 
-def _collect(ray, pending: dict[Any, Job], options: BenchOptions, cfg: Config, out: Path, sink: RowSink,
-             cpus: int) -> None:
-    stall_s = options.kill_after_s + STALL_GRACE_S
+def drain(ray, pending: dict[Any, Any], on_done: Callable[[Any, Any], None], stall_s: float, cpus: int) -> None:
+    """Wait for every task of ``pending`` (ref -> what it runs), calling ``on_done(ref, item)`` as each finishes.
+
+    Raises :class:`BenchStalled` when none finished for ``stall_s`` and no live node could
+    take one; on any exit with tasks left (Ctrl-C, a stall) those are cancelled.
+    """
     last = time.monotonic()
     try:
         while pending:
@@ -189,7 +193,7 @@ def _collect(ray, pending: dict[Any, Job], options: BenchOptions, cfg: Config, o
                     last = time.monotonic()
                 continue
             for ref in done:
-                sink.write(_row(ray, ref, pending.pop(ref), options, cfg, out))
+                on_done(ref, pending.pop(ref))
                 last = time.monotonic()
     except BaseException:  # Ctrl-C, a stall: end what is still queued or running
         _cancel(ray, list(pending))

@@ -128,24 +128,33 @@ def natural_key(text: str) -> tuple:
 
 @dataclass(frozen=True)
 class Job:
-    """One run to do: trial ``t`` of a case with a planner, seeded ``options.seed + t``."""
+    """One run to do: trial ``t`` of a case with a planner (or a variant), seeded ``seed + t``."""
 
     case: BenchCase
     planner: str
     trial: int
     seed: int
+    on_ray: bool = False  # children are spawned, not forked, inside a Ray worker
 
     @property
     def key(self) -> tuple[str, str, int]:
         return (self.case.name, self.planner, self.seed)
 
+    @property
+    def start(self) -> str:
+        return "spawn" if self.on_ray else "fork"
+
+
+def every_run(cases: Sequence[BenchCase], planners: Sequence[str], trials: int, seed: int,
+              done: set[tuple[str, str, int]] = frozenset()) -> list[Job]:
+    """Every case × trial × planner (planners interleaved per case), less the ``done`` keys."""
+    every = (Job(c, p, t, seed + t) for c in cases for t in range(trials) for p in planners)
+    return [job for job in every if job.key not in done]
+
 
 def jobs(cases: Sequence[BenchCase], options: BenchOptions,
          done: set[tuple[str, str, int]] = frozenset()) -> list[Job]:
-    """Every case × trial × planner (planners interleaved per case), less the ``done`` keys."""
-    every = (Job(case, planner, trial, options.seed + trial)
-             for case in cases for trial in range(options.trials) for planner in options.planners)
-    return [job for job in every if job.key not in done]
+    return every_run(cases, options.planners, options.trials, options.seed, done)
 
 
 def settings(options: BenchOptions, cfg: Config) -> dict[str, Any]:

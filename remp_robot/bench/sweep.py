@@ -1,6 +1,6 @@
 """Case × trial sweeps of the benchmarks that are not the planning one (sim, loop, perception).
 
-A :class:`Task` is one run; a benchmark gives a module-level function ``run(task, spec)``
+A :class:`Task` (the planning bench's :class:`~remp_robot.bench.runner.Job`) is one run; a benchmark gives a module-level function ``run(task, spec)``
 that does it (hard-bounded in child processes of its own) and returns an :class:`Outcome`.
 :func:`sweep` runs the tasks one after another, or as Ray tasks (one per run, each
 asking for ``num_cpus``), and writes one row per task to ``rows.jsonl`` as it finishes,
@@ -10,34 +10,13 @@ there.  The Ray connection, the stall guard and the cancelling on Ctrl-C are tho
 """
 from __future__ import annotations
 
-import logging
-import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from remp_robot.bench.rows import Row, RowContext, RowSink, Status, check_settings
-from remp_robot.bench.runner import BenchCase
-
-log = logging.getLogger(__name__)
-
-
-@dataclass(frozen=True)
-class Task:
-    case: BenchCase
-    planner: str
-    trial: int
-    seed: int
-    on_ray: bool = False  # children are spawned, not forked, inside a Ray worker
-
-    @property
-    def key(self) -> tuple[str, str, int]:
-        return (self.case.name, self.planner, self.seed)
-
-    @property
-    def start(self) -> str:
-        return "spawn" if self.on_ray else "fork"
+from remp_robot.bench.runner import Job as Task, every_run as tasks  # noqa: F401 - a run, and all of them
 
 
 @dataclass
@@ -46,13 +25,6 @@ class Outcome:
     figures: dict[str, Any]
     error: str = ""
     host: str = ""
-    extra: dict[str, Any] = field(default_factory=dict)  # not in the row (e.g. files written)
-
-
-def tasks(cases: Sequence[BenchCase], planners: Sequence[str], trials: int, seed: int,
-          done: set[tuple[str, str, int]] = frozenset()) -> list[Task]:
-    every = (Task(c, p, t, seed + t) for c in cases for t in range(trials) for p in planners)
-    return [t for t in every if t.key not in done]
 
 
 def sweep(todo: Sequence[Task], run: Callable[[Task, Any], Outcome], spec: Any, out: str | Path,
@@ -89,9 +61,7 @@ def _ray_body(run, task: Task, spec: Any) -> Outcome:
 
 def _on_ray(left: Sequence[Task], run, spec, sink: RowSink, ctx: RowContext, address: str, runtime_env, num_cpus: int,
             stall_s: float) -> None:
-    from remp_robot.bench.ray_pool import _cancel, _check_room, connect
-    from remp_robot.bench.ray_pool import BenchStalled
-    from remp_robot.errors import InputError
+    from remp_robot.bench.ray_pool import _check_room, connect, drain
 
     ray = connect(address, runtime_env)
     try:
@@ -101,32 +71,16 @@ def _on_ray(left: Sequence[Task], run, spec, sink: RowSink, ctx: RowContext, add
         pending = {body.options(num_cpus=num_cpus, max_retries=0,
                                 name=f"bench {ctx.bench} {t.case.name} s{t.seed}").remote(run, t, spec_ref): t
                    for t in left}
-        last = time.monotonic()
-        try:
-            while pending:
-                done, _ = ray.wait(list(pending), num_returns=1, timeout=2.0)
-                if not done:
-                    if time.monotonic() - last > stall_s:
-                        try:
-                            _check_room(ray, num_cpus)
-                        except InputError as e:
-                            raise BenchStalled(f"no run finished for {stall_s:g} s with {len(pending)} still to "
-                                               f"do, and {e}") from e
-                        last = time.monotonic()
-                    continue
-                for ref in done:
-                    task = pending.pop(ref)
-                    try:
-                        o = ray.get(ref, timeout=60.0)
-                    except Exception as e:  # noqa: BLE001 - a lost worker or node is a crashed row
-                        first = str(e).strip().splitlines()[0] if str(e).strip() else ""
-                        o = Outcome(Status.CRASHED, crash_figures(ctx.bench, task),
-                                    f"ray: {type(e).__name__}: {first}"[:300])
-                    sink.write(_row(ctx, task, o))
-                    last = time.monotonic()
-        except BaseException:
-            _cancel(ray, list(pending))
-            raise
+
+        def done(ref, task: Task) -> None:
+            try:
+                o = ray.get(ref, timeout=60.0)
+            except Exception as e:  # noqa: BLE001 - a lost worker or node is a crashed row
+                o = Outcome(Status.CRASHED, crash_figures(ctx.bench, task),
+                            f"ray: {type(e).__name__}: {one_line(str(e))}"[:300])
+            sink.write(_row(ctx, task, o))
+
+        drain(ray, pending, done, stall_s, num_cpus)
     finally:
         ray.shutdown()
 

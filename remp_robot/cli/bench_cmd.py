@@ -90,22 +90,12 @@ def bench(
     or not); 1 when some run returned an invalid plan or crashed; 2 on bad input.
     """
     from remp_robot.bench.plot import plot_fig4
-    from remp_robot.bench.rows import ROWS_FILE
     from remp_robot.bench.runner import BenchOptions, Status, collect_cases
     from remp_robot.bench.table import (
         TABLE_ONE_HEADER, per_case, per_case_compact, summarize, summary_markdown, table_one_rows,
     )
 
-    if out is None and resume is None:
-        fail_input("missing --out DIR (or --resume DIR)")
-    if out is not None and resume is not None and out.resolve() != resume.resolve():
-        fail_input(f"--out {out} and --resume {resume}: give one folder")
-    out = out if out is not None else resume
-    if resume is not None and not (resume / ROWS_FILE).is_file():
-        fail_input(f"--resume {resume}: no {ROWS_FILE} there")
-    if out.exists() and not out.is_dir():
-        fail_input(f"--out {out}: exists and is not a folder")
-    ensure_dir(out)  # a folder that cannot be made or written: exit 2 before any run
+    out = _folder(out, resume)
     check_planners(planners)
     planners = list(dict.fromkeys(planners))
     cfg = setup(verbose, config, overrides)
@@ -114,15 +104,8 @@ def bench(
         time_limit = cfg.planning.time_limit_s
     options = BenchOptions(tuple(planners), trials, seed, workers, budget, time_limit, hard_limit)
     runtime_env = _runtime_env(ray_runtime_env)
-    try:
-        with interrupt_on_signals((signal.SIGTERM,)):  # rows kept and runs killed as on Ctrl-C
-            rows = _run(bench_cases, options, cfg, out, ray_address, runtime_env, resume is not None)
-    except KeyboardInterrupt as e:
-        stderr.print(f"stopped: the finished runs are in {out / 'rows.jsonl'}; go on with --resume {out}")
-        raise typer.Exit(128 + (signal.Signals[str(e)] if isinstance(e, Terminated) else signal.SIGINT))
-    except RuntimeError as e:  # BenchStalled
-        stderr.print(f"[bold red]STOPPED[/] {e}; the finished runs are in {out / 'rows.jsonl'}")
-        raise typer.Exit(EXIT_FAILED)
+    with _stoppable(out):
+        rows = _run(bench_cases, options, cfg, out, ray_address, runtime_env, resume is not None)
 
     if not rows:
         fail_input(f"{out}: no run to do and no row there")
@@ -188,14 +171,7 @@ def _run(cases, options, cfg, out: Path, ray_address: str | None, runtime_env: d
 
     total = len(jobs(cases, options))
     done = total - len(jobs(cases, options, {r.key for r in read_runs(out)})) if resume else 0
-    with Progress(TextColumn("[bold]bench"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
-                  TextColumn("{task.fields[now]}"), console=stderr, transient=True,
-                  redirect_stdout=False, redirect_stderr=False) as bar:
-        task = bar.add_task("bench", total=total, completed=done, now="")
-
-        def on_row(r) -> None:
-            bar.update(task, advance=1, now=f"{r.case} · {r.planner} · seed {r.seed}: {r.outcome.value}")
-
+    with _progress("bench", total, done) as (bar, task, on_row):
         if ray_address is None:
             return run_bench(cases, options, cfg, out, resume=resume, on_row=on_row,
                              on_start=lambda c, p, t: bar.update(task, now=f"{c.name} · {p} · trial "
@@ -206,6 +182,32 @@ def _run(cases, options, cfg, out: Path, ray_address: str | None, runtime_env: d
             return run_bench_ray(cases, options, cfg, out, ray_address, runtime_env, on_row=on_row, resume=resume,
                                  on_connected=lambda n: bar.update(task, completed=total - n,
                                                                    now=f"{n} runs on Ray at {ray_address}"))
+
+
+@contextlib.contextmanager
+def _stoppable(out: Path):
+    """SIGTERM as Ctrl-C (the finished rows kept, the runs killed); either, or a stall, ends the command
+    with the next step in words."""
+    try:
+        with interrupt_on_signals((signal.SIGTERM,)):
+            yield
+    except KeyboardInterrupt as e:
+        stderr.print(f"stopped: the finished runs are in {out / 'rows.jsonl'}; go on with --resume {out}")
+        raise typer.Exit(128 + (signal.Signals[str(e)] if isinstance(e, Terminated) else signal.SIGINT))
+    except RuntimeError as e:  # BenchStalled
+        stderr.print(f"[bold red]STOPPED[/] {e}; the finished runs are in {out / 'rows.jsonl'}")
+        raise typer.Exit(EXIT_FAILED)
+
+
+@contextlib.contextmanager
+def _progress(label: str, total: int, done: int = 0):
+    """A progress bar on stderr: ``(bar, task, on_row)``, ``on_row`` advancing it by one finished row."""
+    with Progress(TextColumn(f"[bold]{label}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
+                  TextColumn("{task.fields[now]}"), console=stderr, transient=True,
+                  redirect_stdout=False, redirect_stderr=False) as bar:
+        task = bar.add_task("bench", total=total, completed=done, now="")
+        yield bar, task, lambda r: bar.update(task, advance=1, now=f"{r.case} · {r.planner} · seed {r.seed}: "
+                                                                   f"{r.outcome.value}")
 
 
 @contextlib.contextmanager
@@ -246,7 +248,7 @@ def _folder(out: Optional[Path], resume: Optional[Path]) -> Path:
     folder = out if out is not None else resume
     if folder.exists() and not folder.is_dir():
         fail_input(f"--out {folder}: exists and is not a folder")
-    ensure_dir(folder)
+    ensure_dir(folder)  # a folder that cannot be made or written: exit 2 before any run
     return folder
 
 
@@ -285,27 +287,13 @@ def _sweep(bench_name: str, cases: list[Path], planners: list[str], trials: int,
     todo = tasks(bench_cases, planners, trials, seed)
     ctx = RowContext.here(bench_name, meaning)
     runtime_env = _runtime_env(ray_runtime_env)
-    with Progress(TextColumn(f"[bold]bench {bench_name}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
-                  TextColumn("{task.fields[now]}"), console=stderr, transient=True,
-                  redirect_stdout=False, redirect_stderr=False) as bar:
-        task = bar.add_task("bench", total=len(todo), now="")
-
-        def on_row(r) -> None:
-            bar.update(task, advance=1, now=f"{r.case} · {r.planner} · seed {r.seed}: {r.outcome.value}")
-
-        try:
-            with interrupt_on_signals((signal.SIGTERM,)):
-                if ray_address is None:
-                    rows = sweep(todo, run, spec, out, ctx, resume, on_row)
-                else:
-                    with _stdout_to_stderr():
-                        rows = sweep(todo, run, spec, out, ctx, resume, on_row, ray_address, runtime_env, num_cpus)
-        except KeyboardInterrupt as e:
-            stderr.print(f"stopped: the finished runs are in {out / 'rows.jsonl'}; go on with --resume {out}")
-            raise typer.Exit(128 + (signal.Signals[str(e)] if isinstance(e, Terminated) else signal.SIGINT))
-        except RuntimeError as e:  # BenchStalled
-            stderr.print(f"[bold red]STOPPED[/] {e}; the finished runs are in {out / 'rows.jsonl'}")
-            raise typer.Exit(EXIT_FAILED)
+    with _progress(f"bench {bench_name}", len(todo)) as (_, _, on_row):
+        with _stoppable(out):
+            if ray_address is None:
+                rows = sweep(todo, run, spec, out, ctx, resume, on_row)
+            else:
+                with _stdout_to_stderr():
+                    rows = sweep(todo, run, spec, out, ctx, resume, on_row, ray_address, runtime_env, num_cpus)
     ts = tables(out.name, rows)
     (out / "summary.md").write_text(f"# {out.name}\n\n" + tables_markdown(ts), encoding="utf-8")
     crashed = [r for r in rows if r.outcome.value in ("crashed", "invalid")]
