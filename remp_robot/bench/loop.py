@@ -20,6 +20,7 @@ in truth (5 mm, 3° by default).
 """
 from __future__ import annotations
 
+import contextlib
 import json
 import logging
 import math
@@ -33,9 +34,9 @@ from pathlib import Path
 from typing import Any
 
 from remp_robot.bench.isolation import call_isolated
-from remp_robot.procs import die_with_parent, kill_all
+from remp_robot.procs import Child, die_with_parent, kill_all
 from remp_robot.bench.rows import Status
-from remp_robot.bench.sweep import Outcome, Task, crash_figures, one_line
+from remp_robot.bench.sweep import Outcome, Task, crash_figures, failure, one_line
 from remp_robot.config import Config
 
 log = logging.getLogger(__name__)
@@ -43,6 +44,9 @@ log = logging.getLogger(__name__)
 CLI = [sys.executable, "-m", "remp_robot"]
 EMULATOR_START_S = 180.0  # the emulator writes its config fragment once every port listens
 STEP_S = 120.0  # a goal photo, a state query
+# the emulator and the run stand for two machines: each in a session of its own, none outliving the bench
+_OWN_SESSION: dict[str, Any] = {"stdin": subprocess.DEVNULL, "start_new_session": True,
+                                "preexec_fn": die_with_parent}
 
 
 @dataclass(frozen=True)
@@ -57,6 +61,7 @@ class LoopSpec:
     config_files: tuple[str, ...] = ()  # passed on to the emulated run's commands
     overrides: tuple[str, ...] = ()
     record: bool = False
+    emulator_rate_hz: int = 125  # `emulate serve --rate`: as the lab-path tests, a quarter of the CPU of 500 Hz
 
 
 def settings(spec: LoopSpec) -> dict[str, Any]:
@@ -64,6 +69,7 @@ def settings(spec: LoopSpec) -> dict[str, Any]:
             "appearance": spec.cfg.sim.appearance, "budget_s": spec.cfg.planning.budget_s,
             "timeout_s": spec.timeout_s, "position_tolerance_m": spec.cfg.execution.position_tolerance_m,
             "angle_tolerance_rad": spec.cfg.execution.angle_tolerance_rad,
+            **({"emulator_rate_hz": spec.emulator_rate_hz} if spec.backend == "emulated" else {}),
             "config": spec.cfg.model_dump(mode="json")}
 
 
@@ -119,10 +125,11 @@ def run(task: Task, spec: LoopSpec) -> Outcome:
     case, cfg = task.case, spec.cfg.model_copy(update={"seed": task.seed})
     figures: dict[str, Any] = crash_figures("loop", task)
     res = call_isolated(open_loop_actions, (case.scene, cfg, task.seed), spec.plan_timeout_s, task.start)
-    if res.message is not None and res.message[0] == "ok":
+    bad = failure(res, spec.plan_timeout_s)
+    if bad is None:
         figures["open_loop_actions"] = res.message[1]
     else:
-        log.warning("%s: no open-loop plan (%s)", case.name, _why(res, spec.plan_timeout_s))
+        log.warning("%s: no open-loop plan (%s)", case.name, bad[1])
     folder = spec.out / "runs" / f"{case.name}.s{task.seed}"
     folder.mkdir(parents=True, exist_ok=True)
     try:
@@ -135,29 +142,17 @@ def run(task: Task, spec: LoopSpec) -> Outcome:
         return Outcome(Status.CRASHED, figures, one_line(f"{type(e).__name__}: {e}"))
 
 
-def _why(res, bound_s: float) -> str:
-    if res.timed_out:
-        return f"killed after {bound_s:g} s"
-    if res.message is not None and res.message[0] == "error":
-        return one_line(res.message[1])
-    return f"the child died (exit code {res.exitcode})"
-
-
-def _fail(res) -> Status:
-    return Status.TIMEOUT if res.timed_out else Status.CRASHED
-
-
 def _sim(task: Task, spec: LoopSpec, cfg: Config, folder: Path, figures: dict, t0: float) -> Outcome:
     photo = folder / "goal.png"
     res = call_isolated(goal_photo, (task.case.scene, cfg, photo), STEP_S, task.start)
-    if res.message is None or res.message[0] != "ok":
+    if bad := failure(res, STEP_S):
         figures["wall_s"] = round(time.monotonic() - t0, 2)
-        return Outcome(_fail(res), figures, "goal photo: " + _why(res, STEP_S))
+        return Outcome(bad[0], figures, "goal photo: " + bad[1])
     session = folder / "session" if spec.record else None
     res = call_isolated(loop_in_sim, (task.case.scene, cfg, task.seed, photo, session), spec.timeout_s, task.start)
     figures["wall_s"] = round(time.monotonic() - t0, 2)
-    if res.message is None or res.message[0] != "ok":
-        return Outcome(_fail(res), figures, "loop: " + _why(res, spec.timeout_s))
+    if bad := failure(res, spec.timeout_s):
+        return Outcome(bad[0], figures, "loop: " + bad[1])
     got = res.message[1]
     if res.left_behind:
         return Outcome(Status.CRASHED, figures, f"left {res.left_behind} behind")
@@ -206,64 +201,54 @@ def _cli(args: list[str], spec: LoopSpec) -> list[str]:
 
 
 def _stop(proc: subprocess.Popen, grace_s: float = 10.0) -> None:
+    """SIGTERM, up to ``grace_s`` to end, then SIGKILL to its whole session (whatever it started)."""
     if proc.poll() is None:
         proc.terminate()
-        try:
+        with contextlib.suppress(subprocess.TimeoutExpired):
             proc.wait(grace_s)
-        except subprocess.TimeoutExpired:
-            pass
-    kill_all(proc.pid)  # its session: whatever it started
-    try:
-        proc.wait(5.0)
-    except subprocess.TimeoutExpired:
+    kill_all(proc.pid)
+    if not Child(proc).wait(5.0):
         log.error("pid %d did not end after SIGKILL", proc.pid)
 
 
 def _emulated(task: Task, spec: LoopSpec, folder: Path, figures: dict, t0: float) -> Outcome:
-    case = task.case
-    host = free_loopback_host()
-    frag = folder / "emulator.yaml"
+    case, host, frag = task.case, free_loopback_host(), folder / "emulator.yaml"
     frag.unlink(missing_ok=True)
+
+    def end(status: Status, why: str) -> Outcome:
+        figures["wall_s"] = round(time.monotonic() - t0, 2)
+        return Outcome(status, figures, why)
+
     with open(folder / "emulator.log", "wb") as elog:
         emu = subprocess.Popen(_cli(["emulate", "serve", "--host", host, "--scene", str(case.path), "--config-out",
-                                     str(frag), "--seed", str(task.seed)], spec),
-                               stdout=elog, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
-                               start_new_session=True, preexec_fn=die_with_parent)
+                                     str(frag), "--seed", str(task.seed), "--rate", str(spec.emulator_rate_hz)], spec),
+                               stdout=elog, stderr=subprocess.STDOUT, **_OWN_SESSION)
         try:
-            return _emulated_run(task, spec, folder, figures, t0, host, frag, emu)
+            deadline = time.monotonic() + EMULATOR_START_S
+            while not frag.exists() and emu.poll() is None and time.monotonic() < deadline:
+                time.sleep(0.2)
+            if not frag.exists():
+                tail = (folder / "emulator.log").read_text(errors="replace")[-300:]
+                return end(Status.CRASHED, one_line(f"the emulator did not start at {host}: {tail}"))
+            photo = folder / "goal.png"
+            cap = _bounded(_cli(["capture", "--backend", "sim", "--scene", str(case.path), "--state", "goal",
+                                 "--out", str(photo)], spec), STEP_S, folder / "capture.log")
+            if cap is None or cap.returncode != 0:
+                return end(Status.CRASHED, "goal photo: capture " + ("timed out" if cap is None
+                                                                     else f"exit {cap.returncode}"))
+            record = ["--record", str(folder / "session")] if spec.record else ["--no-record"]
+            r = _bounded(_cli(["run", "--backend", "ur", "--config", str(frag), "--goal", str(photo), "--yes",
+                               "--scene", str(case.path), "--json", "--seed", str(task.seed), "--planner",
+                               spec.cfg.loop.planner, *record], spec), spec.timeout_s, folder / "run.log", capture=True)
+            st = _bounded(CLI + ["emulate", "state", "--host", host, "--json"], STEP_S, folder / "state.log",
+                          capture=True)
+            figures["wall_s"] = round(time.monotonic() - t0, 2)
         finally:
             _stop(emu)
-
-
-def _emulated_run(task: Task, spec: LoopSpec, folder: Path, figures: dict, t0: float, host: str, frag: Path,
-                  emu: subprocess.Popen) -> Outcome:
-    case = task.case
-    deadline = time.monotonic() + EMULATOR_START_S
-    while not frag.exists() and emu.poll() is None and time.monotonic() < deadline:
-        time.sleep(0.2)
-    if not frag.exists():
-        figures["wall_s"] = round(time.monotonic() - t0, 2)
-        tail = (folder / "emulator.log").read_text(errors="replace")[-300:]
-        return Outcome(Status.CRASHED, figures, one_line(f"the emulator did not start at {host}: {tail}"))
-    photo = folder / "goal.png"
-    cap = _bounded(_cli(["capture", "--backend", "sim", "--scene", str(case.path), "--state", "goal",
-                         "--out", str(photo)], spec), STEP_S, folder / "capture.log")
-    if cap is None or cap.returncode != 0:
-        figures["wall_s"] = round(time.monotonic() - t0, 2)
-        return Outcome(Status.CRASHED, figures, "goal photo: capture " + ("timed out" if cap is None else
-                                                                         f"exit {cap.returncode}"))
-    record = ["--record", str(folder / "session")] if spec.record else ["--no-record"]
-    cmd = _cli(["run", "--backend", "ur", "--config", str(frag), "--goal", str(photo), "--yes", "--scene",
-                str(case.path), "--json", "--seed", str(task.seed), "--planner", spec.cfg.loop.planner, *record], spec)
-    r = _bounded(cmd, spec.timeout_s, folder / "run.log", capture=True)
     result: dict[str, Any] = {}
     if r is not None and r.stdout.strip().startswith("{"):
-        try:
+        with contextlib.suppress(ValueError):
             result = json.loads(r.stdout)
-        except ValueError:
-            pass
-    st = _bounded(CLI + ["emulate", "state", "--host", host, "--json"], STEP_S, folder / "state.log", capture=True)
-    figures["wall_s"] = round(time.monotonic() - t0, 2)
     figures.update(loop_says_at_goal=result.get("success"), actions=result.get("actions"),
                    replans=result.get("replans"), stopped=one_line(result.get("stopped") or ""))
     if r is None:
@@ -287,8 +272,7 @@ def _emulated_run(task: Task, spec: LoopSpec, folder: Path, figures: dict, t0: f
 def _bounded(cmd: list[str], timeout_s: float, log_path: Path, capture: bool = False):
     """``cmd`` in a session of its own, its stderr to ``log_path``; ``None`` when killed at ``timeout_s``."""
     with open(log_path, "wb") as err:
-        proc = subprocess.Popen(cmd, stdout=subprocess.PIPE if capture else err, stderr=err,
-                                stdin=subprocess.DEVNULL, start_new_session=True, preexec_fn=die_with_parent)
+        proc = subprocess.Popen(cmd, stdout=subprocess.PIPE if capture else err, stderr=err, **_OWN_SESSION)
         try:
             out, _ = proc.communicate(timeout=timeout_s)
         except subprocess.TimeoutExpired:
@@ -299,5 +283,3 @@ def _bounded(cmd: list[str], timeout_s: float, log_path: Path, capture: bool = F
                 _stop(proc)
     return subprocess.CompletedProcess(cmd, proc.returncode, out.decode() if capture and out else "", "")
 
-
-__all__ = ["LoopSpec", "free_loopback_host", "goal_photo", "loop_in_sim", "open_loop_actions", "run", "settings"]

@@ -39,7 +39,7 @@ from remp_robot.perception.polygons import area_centroid
 from remp_robot.perception.registration import rotational_symmetry
 from remp_robot.bench.isolation import call_isolated
 from remp_robot.bench.rows import Status
-from remp_robot.bench.sweep import Outcome, Task, crash_figures, one_line
+from remp_robot.bench.sweep import Outcome, Task, crash_figures, failure, one_line
 from remp_robot.config import Config, with_overrides
 
 log = logging.getLogger(__name__)
@@ -193,11 +193,8 @@ def run(task: Task, spec: PerceptionSpec) -> Outcome:
     t0 = time.monotonic()
     res = call_isolated(perceive_case, (task.case.scene, task.planner, spec.segmenter), spec.timeout_s, task.start)
     wall = time.monotonic() - t0
-    if res.message is None or res.message[0] != "ok":
-        st = Status.TIMEOUT if res.timed_out else Status.CRASHED
-        why = f"killed after {spec.timeout_s:g} s" if res.timed_out else one_line(res.message[1] if res.message
-                                                                                  else "died")
-        return Outcome(st, crash_figures("perception", task, wall), why)
+    if bad := failure(res, spec.timeout_s):
+        return Outcome(bad[0], crash_figures("perception", task, wall), bad[1])
     figures = dict(res.message[1])
     note = figures.pop("note")
     figures["wall_s"] = round(wall, 2)

@@ -25,7 +25,7 @@ import platform
 import shlex
 import subprocess
 import sys
-from collections.abc import Callable, Iterable
+from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from datetime import datetime, timezone
 from pathlib import Path
@@ -201,15 +201,11 @@ def machine() -> str:
         cpus = len(os.sched_getaffinity(0))
     except (AttributeError, OSError):
         cpus = os.cpu_count() or 0
-    mem = ""
     try:
-        kib = next(int(line.split()[1]) for line in Path("/proc/meminfo").read_text().splitlines()
-                   if line.startswith("MemTotal:"))
-        mem = f", {kib / 2 ** 20:.0f} GiB"
-    except (OSError, StopIteration, ValueError, IndexError):
-        pass
-    return (f"{platform.system()} {platform.machine()}, {cpus} CPUs{mem}, "
-            f"Python {platform.python_version()}")
+        mem = f", {os.sysconf('SC_PHYS_PAGES') * os.sysconf('SC_PAGE_SIZE') / 2 ** 30:.0f} GiB"
+    except (AttributeError, OSError, ValueError):
+        mem = ""
+    return f"{platform.system()} {platform.machine()}, {cpus} CPUs{mem}, Python {platform.python_version()}"
 
 
 def this_command(argv: list[str] | None = None) -> str:
@@ -328,15 +324,6 @@ def read_runs(path: str | Path) -> list[RunRow]:
     return [as_run(r) for r in read_rows(path) if r.bench == "plan"]
 
 
-def write_rows(path: str | Path, rows: Iterable[Row]) -> Path:
-    """All ``rows`` to a new ``rows.jsonl`` (a folder gets one inside)."""
-    p = Path(path)
-    p = p / ROWS_FILE if p.suffix != ".jsonl" else p
-    p.parent.mkdir(parents=True, exist_ok=True)
-    p.write_text("".join(_line(r) for r in rows), encoding="utf-8")
-    return p
-
-
 def _line(row: Row) -> str:
     return row.model_dump_json() + "\n"
 
@@ -424,8 +411,3 @@ def check_settings(out_dir: str | Path, settings: dict[str, Any], resume: bool) 
     Path(out_dir).mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(settings, indent=1, sort_keys=True, default=str) + "\n", encoding="utf-8")
 
-
-__all__ = ["COMMAND_TXT", "FIGURES", "ROWS_FILE", "ROW_FORMAT", "LoopFigures", "PerceptionFigures", "PlanFigures", "Row",
-           "RowContext", "RowSink", "RunRow", "SimFigures", "Status", "as_run", "check_settings", "commit",
-           "machine", "plan_row", "read_rows", "read_runs", "row_settings", "rows_path", "this_command",
-           "write_rows"]

@@ -41,9 +41,6 @@ from remp_robot.planning.api import PlanOptions
 from remp_robot.planning.costs import RobotTimeModel
 from remp_robot.planning.lower_bound import action_lower_bound
 
-__all__ = ["BenchCase", "BenchOptions", "Job", "RunRow", "Status", "collect_cases", "jobs", "judge",
-           "natural_key", "read_runs", "run_bench", "run_one", "settings"]
-
 log = logging.getLogger(__name__)
 
 

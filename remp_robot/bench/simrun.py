@@ -16,7 +16,7 @@ from typing import Any
 
 from remp_robot.bench.isolation import call_isolated
 from remp_robot.bench.rows import Status
-from remp_robot.bench.sweep import Outcome, Task, crash_figures, one_line
+from remp_robot.bench.sweep import Outcome, Task, crash_figures, failure, one_line
 from remp_robot.config import Config
 
 
@@ -85,19 +85,15 @@ def run(task: Task, spec: SimSpec) -> Outcome:
     else:
         res = call_isolated(plan_case, (scene, task.planner, spec.cfg, task.seed, None), spec.plan_timeout_s,
                             task.start)
-        if res.message is None or res.message[0] != "ok":
+        if bad := failure(res, spec.plan_timeout_s):
             figures["wall_s"] = round(time.monotonic() - t0, 2)
-            st = Status.TIMEOUT if res.timed_out else Status.CRASHED
-            return Outcome(st, figures, "plan: " + (f"killed after {spec.plan_timeout_s:g} s" if res.timed_out
-                                                    else one_line(res.message[1] if res.message else "died")))
+            return Outcome(bad[0], figures, "plan: " + bad[1])
         doc = res.message[1]
         write_json(spec.out / "plans" / task.planner / f"{task.case.name}.s{task.seed}.plan.json", doc)
     res = call_isolated(execute, (scene, doc, spec.cfg), spec.timeout_s, task.start)
     figures["wall_s"] = round(time.monotonic() - t0, 2)
-    if res.message is None or res.message[0] != "ok":
-        st = Status.TIMEOUT if res.timed_out else Status.CRASHED
-        return Outcome(st, figures, "execution: " + (f"killed after {spec.timeout_s:g} s" if res.timed_out
-                                                     else one_line(res.message[1] if res.message else "died")))
+    if bad := failure(res, spec.timeout_s):
+        return Outcome(bad[0], figures, "execution: " + bad[1])
     got = dict(res.message[1])
     success = got.pop("success")
     got.pop("exec_s")

@@ -201,15 +201,16 @@ def markdown(sets: Sequence[ResultSet], header: str = "") -> str:
     parts = [header] if header else []
     for s in sets:
         parts += [f"## {s.name}", "", f"{len(s.rows)} rows.", "", *_provenance(s.rows), ""]
-        for t in s.tables:
-            parts += [f"### {t.title.partition(': ')[2] or t.title}", "", markdown_table(t.header, t.rows), ""]
+        parts += [tables_markdown(s.tables, in_set=True)] if s.tables else []
     return "\n".join(parts).rstrip() + "\n"
 
 
-def tables_markdown(ts: Sequence[Table]) -> str:
+def tables_markdown(ts: Sequence[Table], in_set: bool = False) -> str:
+    """Each table under a heading of its title (``in_set``: less the set's name before ``: ``)."""
     parts = []
     for t in ts:
-        parts += [f"### {t.title}", "", markdown_table(t.header, t.rows), ""]
+        parts += [f"### {(t.title.partition(': ')[2] or t.title) if in_set else t.title}", "",
+                  markdown_table(t.header, t.rows), ""]
     return "\n".join(parts).rstrip() + "\n"
 
 

@@ -1,11 +1,12 @@
 """Case × trial sweeps of the benchmarks that are not the planning one (sim, loop, perception).
 
-A :class:`Task` (the planning bench's :class:`~remp_robot.bench.runner.Job`) is one run; a benchmark gives a module-level function ``run(task, spec)``
-that does it (hard-bounded in child processes of its own) and returns an :class:`Outcome`.
-:func:`sweep` runs the tasks one after another, or as Ray tasks (one per run, each
-asking for ``num_cpus``), and writes one row per task to ``rows.jsonl`` as it finishes,
-failed and timed-out runs included; ``resume`` skips the (case, planner, seed) already
-there.  The Ray connection, the stall guard and the cancelling on Ctrl-C are those of
+A :class:`Task` (the planning bench's :class:`~remp_robot.bench.runner.Job`) is one run; a
+benchmark gives a module-level function ``run(task, spec)`` that does it (hard-bounded in
+child processes of its own) and returns an :class:`Outcome`.  :func:`sweep` runs the
+tasks one after another, or as Ray tasks (one per run, each asking for ``num_cpus``), and
+writes one row per task to ``rows.jsonl`` as it finishes, failed and timed-out runs
+included; ``resume`` skips the (case, planner, seed) already there.  The Ray connection,
+the stall guard and the cancelling on Ctrl-C are those of
 :mod:`remp_robot.bench.ray_pool`.
 """
 from __future__ import annotations
@@ -94,6 +95,17 @@ def crash_figures(bench: str, task: Task, wall_s: float = 0.0) -> dict[str, Any]
         return {"n_objects": n, "detected": 0, "of": 2 * n, "extra": 0, "mis_associations": 0, "lookalike_swaps": 0,
                 "wall_s": round(wall_s, 2)}
     return {"n_objects": n, "wall_s": round(wall_s, 2)}
+
+
+def failure(res, bound_s: float) -> tuple[Status, str] | None:
+    """``None`` when an isolated child answered ``ok``; else the row's status and why, in words."""
+    if res.message is not None and res.message[0] == "ok":
+        return None
+    if res.timed_out:
+        return Status.TIMEOUT, f"killed after {bound_s:g} s"
+    if res.message is not None:
+        return Status.CRASHED, one_line(res.message[1])
+    return Status.CRASHED, f"the child died (exit code {res.exitcode})"
 
 
 def one_line(text: str, limit: int = 300) -> str:

@@ -71,7 +71,7 @@ def summarize(rows: Sequence[RunRow]) -> dict[str, PlannerSummary]:
         rs = [r for r in rows if r.planner == p]
         ok = [r for r in rs if r.status == Status.SOLVED.value]
         count = {s: sum(r.status == s.value for r in rs) for s in Status}
-        times = [r.plan_time_s for r in rs]
+        times = [r.plan_time_s for r in rs if r.plan_time_s is not None]  # every plan row has one
         out[p] = PlannerSummary(
             planner=p,
             runs=len(rs),

@@ -31,6 +31,10 @@ _SHORT = {"robot time": "robot t", "completion": "done", "plan time": "plan t", 
           "median plan time": "median t", "unsolved/timeout/crashed/invalid": "u/t/c/i"}
 
 
+_HEADLINE = ("completion", "actions_mean", "actions_over_bound", "plan_time_mean_s", "plan_time_median_s",
+             "robot_time_mean_s", "runs", "solved", "unsolved", "timeout", "crashed", "invalid")
+
+
 class _PlanByDefault(TyperGroup):
     """``bench CASES...`` is ``bench plan CASES...`` (the contract of the first ``bench``)."""
 
@@ -44,6 +48,14 @@ bench_app = Typer(name="bench", cls=_PlanByDefault, no_args_is_help=True,
                   help="Benchmarks writing result rows (plan, sim, loop, perception) and tables from them "
                        "(summary, compare).  `bench CASES...` is `bench plan CASES...`.")
 app.add_typer(bench_app, name="bench")
+
+
+Resume = typer.Option(None, "--resume", metavar="DIR", help="go on with the benchmark in DIR: keep its rows, skip "
+                                                            "their (case, planner, seed)")
+RayAddress = typer.Option(None, "--ray-address", metavar="HOST:PORT|auto", help="run every run as a task on this "
+                          "Ray cluster (auto: RAY_ADDRESS or the cluster on this machine)")
+RayEnv = typer.Option(None, "--ray-runtime-env", metavar="JSON|FILE",
+                      help="Ray runtime_env for the tasks (JSON text, or a JSON/YAML file)")
 
 
 @bench_app.command("plan")
@@ -66,15 +78,8 @@ def bench(
                                                     "1.25 × time limit + 10, or 900"),
     config: ConfigFile = None,
     overrides: Overrides = [],
-    ray_address: Optional[str] = typer.Option(None, "--ray-address", metavar="HOST:PORT|auto",
-                                              help="run every run as a task on this Ray cluster (auto: "
-                                                   "RAY_ADDRESS or the cluster on this machine)"),
-    ray_runtime_env: Optional[str] = typer.Option(None, "--ray-runtime-env", metavar="JSON|FILE",
-                                                  help="Ray runtime_env for the tasks (JSON text, or a "
-                                                       "JSON/YAML file)"),
-    resume: Optional[Path] = typer.Option(None, "--resume", metavar="DIR",
-                                          help="go on with the benchmark in DIR: keep its rows, skip "
-                                               "their (case, planner, seed)"),
+    ray_address: Optional[str] = RayAddress, ray_runtime_env: Optional[str] = RayEnv,
+    resume: Optional[Path] = Resume,
     as_json: Json = False,
     verbose: Verbose = 0,
 ):
@@ -119,9 +124,7 @@ def bench(
         what = "INVALID PLAN" if r.status == Status.INVALID.value else "CRASHED"
         stderr.print(f"[bold red]{what}[/] {r.planner} on {r.case} (seed {r.seed}): {r.error}")
 
-    keys = ("completion", "actions_mean", "actions_over_bound", "plan_time_mean_s", "plan_time_median_s",
-            "robot_time_mean_s", "runs", "solved", "unsolved", "timeout", "crashed", "invalid")
-    payload = {"planners": {p: {k: getattr(s, k) for k in keys} for p, s in summaries.items()},
+    payload = {"planners": {p: {k: getattr(s, k) for k in _HEADLINE} for p, s in summaries.items()},
                "runs": len(rows), "invalid": len(invalid), "crashed": len(crashed),
                "rows_file": str(out / "rows.jsonl"), "summary": str(out / "summary.md"), "figure": str(fig)}
     if not as_json:
@@ -229,11 +232,6 @@ def _stdout_to_stderr():
 
 # ----------------------------------------------------------------------- sim, loop, perception
 Out = typer.Option(None, "--out", metavar="DIR", help="folder for rows.jsonl and what the runs write")
-Resume = typer.Option(None, "--resume", metavar="DIR", help="go on with the benchmark in DIR: keep its rows, skip "
-                                                            "their (case, planner, seed)")
-RayAddress = typer.Option(None, "--ray-address", metavar="HOST:PORT|auto", help="run every run as a task on this "
-                                                                                "Ray cluster")
-RayEnv = typer.Option(None, "--ray-runtime-env", metavar="JSON|FILE", help="Ray runtime_env for the tasks")
 
 
 def _folder(out: Optional[Path], resume: Optional[Path]) -> Path:
@@ -253,27 +251,18 @@ def _folder(out: Optional[Path], resume: Optional[Path]) -> Path:
 
 
 def _headline(rows) -> dict:
-    """The contract's ``planners`` figures for any benchmark's rows (``None`` where they do not apply)."""
-    import statistics
+    """The contract's ``planners`` figures (Table I's) for any benchmark's rows (``None`` where they do not apply)."""
+    from types import SimpleNamespace
 
-    out = {}
-    for p in dict.fromkeys(r.planner for r in rows):
-        rs = [r for r in rows if r.planner == p]
-        ok = [r for r in rs if r.ok]
+    from remp_robot.bench.table import summarize
 
-        def mean(xs):
-            xs = [x for x in xs if x is not None]
-            return statistics.fmean(xs) if xs else None
+    def run(r):
+        a, lb = r.fig("actions"), r.fig("lower_bound")
+        return SimpleNamespace(planner=r.planner, status=r.outcome.value, plan_time_s=r.fig("plan_time_s"), actions=a,
+                               actions_over_bound=a / lb if a is not None and lb else None,
+                               robot_time_s=r.fig("robot_time_s"))
 
-        times = [r.fig("plan_time_s") for r in rs if r.fig("plan_time_s") is not None]
-        bound = [r.fig("actions") / r.fig("lower_bound") for r in ok
-                 if r.fig("actions") is not None and r.fig("lower_bound")]
-        out[p] = {"completion": len(ok) / len(rs) if rs else 0.0, "actions_mean": mean([r.fig("actions") for r in ok]),
-                  "actions_over_bound": mean(bound), "plan_time_mean_s": mean(times),
-                  "plan_time_median_s": statistics.median(times) if times else None,
-                  "robot_time_mean_s": mean([r.fig("robot_time_s") for r in ok]), "runs": len(rs), "solved": len(ok),
-                  **{s: sum(r.outcome.value == s for r in rs) for s in ("unsolved", "timeout", "crashed", "invalid")}}
-    return out
+    return {p: {k: getattr(s, k) for k in _HEADLINE} for p, s in summarize([run(r) for r in rows]).items()}
 
 
 def _sweep(bench_name: str, cases: list[Path], planners: list[str], trials: int, seed: int, out: Path,
