@@ -183,16 +183,15 @@ def free_loopback_host(tries: int = 50) -> str:
     rng = random.Random()
     for _ in range(tries):
         host = f"127.{rng.randint(64, 250)}.{rng.randint(0, 255)}.{rng.randint(2, 250)}"
-        busy = False
-        for port in (30004, 29999, 5020, 50010):
-            with socket.socket() as s:
-                s.settimeout(0.2)
-                if s.connect_ex((host, port)) == 0:
-                    busy = True
-                    break
-        if not busy:
+        if not any(_listening(host, port) for port in (30004, 29999, 5020, 50010)):
             return host
     raise RuntimeError(f"no free loopback address in {tries} tries")
+
+
+def _listening(host: str, port: int) -> bool:
+    with socket.socket() as s:
+        s.settimeout(0.2)
+        return s.connect_ex((host, port)) == 0
 
 
 def _cli(args: list[str], spec: LoopSpec) -> list[str]:

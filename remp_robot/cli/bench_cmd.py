@@ -50,6 +50,7 @@ bench_app = Typer(name="bench", cls=_PlanByDefault, no_args_is_help=True,
 app.add_typer(bench_app, name="bench")
 
 
+Cases = typer.Argument(..., metavar="CASES...", help="remp-scene/1 files or folders of them")
 Resume = typer.Option(None, "--resume", metavar="DIR", help="go on with the benchmark in DIR: keep its rows, skip "
                                                             "their (case, planner, seed)")
 RayAddress = typer.Option(None, "--ray-address", metavar="HOST:PORT|auto", help="run every run as a task on this "
@@ -60,7 +61,7 @@ RayEnv = typer.Option(None, "--ray-runtime-env", metavar="JSON|FILE",
 
 @bench_app.command("plan")
 def bench(
-    cases: list[Path] = typer.Argument(..., metavar="CASES...", help="remp-scene/1 files or folders of them"),
+    cases: list[Path] = Cases,
     planners: list[str] = typer.Option(..., "--planner", metavar="P", help="planner name; repeat for several"),
     trials: int = typer.Option(5, "--trials", metavar="T", min=1, help="runs per case and planner (seeds S..S+T-1)"),
     out: Optional[Path] = typer.Option(None, "--out", metavar="DIR",
@@ -276,13 +277,9 @@ def _sweep(bench_name: str, cases: list[Path], planners: list[str], trials: int,
     todo = tasks(bench_cases, planners, trials, seed)
     ctx = RowContext.here(bench_name, meaning)
     runtime_env = _runtime_env(ray_runtime_env)
-    with _progress(f"bench {bench_name}", len(todo)) as (_, _, on_row):
-        with _stoppable(out):
-            if ray_address is None:
-                rows = sweep(todo, run, spec, out, ctx, resume, on_row)
-            else:
-                with _stdout_to_stderr():
-                    rows = sweep(todo, run, spec, out, ctx, resume, on_row, ray_address, runtime_env, num_cpus)
+    with _progress(f"bench {bench_name}", len(todo)) as (_, _, on_row), _stoppable(out), \
+            (_stdout_to_stderr() if ray_address else contextlib.nullcontext()):
+        rows = sweep(todo, run, spec, out, ctx, resume, on_row, ray_address, runtime_env, num_cpus)
     ts = tables(out.name, rows)
     (out / "summary.md").write_text(f"# {out.name}\n\n" + tables_markdown(ts), encoding="utf-8")
     crashed = [r for r in rows if r.outcome.value in ("crashed", "invalid")]
@@ -297,7 +294,7 @@ def _sweep(bench_name: str, cases: list[Path], planners: list[str], trials: int,
 
 @bench_app.command("sim")
 def bench_sim(
-    cases: list[Path] = typer.Argument(..., metavar="CASES...", help="remp-scene/1 files or folders of them"),
+    cases: list[Path] = Cases,
     planners: list[str] = typer.Option(["pmmr"], "--planner", metavar="P", help="planner; repeat for several"),
     trials: int = typer.Option(1, "--trials", metavar="T", min=1),
     seed: int = typer.Option(0, "--seed", metavar="S"),
@@ -321,7 +318,7 @@ def bench_sim(
 
 @bench_app.command("loop")
 def bench_loop(
-    cases: list[Path] = typer.Argument(..., metavar="CASES...", help="remp-scene/1 files or folders of them"),
+    cases: list[Path] = Cases,
     backend: str = typer.Option("sim", "--backend", help="sim, or emulated (a fresh `emulate serve` a run)"),
     appearance: Optional[str] = typer.Option(None, "--appearance", help="the sim's look of the objects: plain, "
                                              "printed, one_color, thin, thin_printed"),
@@ -358,7 +355,7 @@ def bench_loop(
 
 @bench_app.command("perception")
 def bench_perception(
-    cases: list[Path] = typer.Argument(..., metavar="CASES...", help="remp-scene/1 files or folders of them"),
+    cases: list[Path] = Cases,
     conditions: list[str] = typer.Option([], "--condition", help="plain, printed, one_color, thin, thin_printed, "
                                                                  "lighting (repeatable; default: all)"),
     segmenter: str = typer.Option("depth", "--segmenter"),
