@@ -31,6 +31,10 @@ _SHORT = {"robot time": "robot t", "completion": "done", "plan time": "plan t", 
           "median plan time": "median t", "unsolved/timeout/crashed/invalid": "u/t/c/i"}
 
 
+_HEADLINE = ("completion", "actions_mean", "actions_over_bound", "plan_time_mean_s", "plan_time_median_s",
+             "robot_time_mean_s", "runs", "solved", "unsolved", "timeout", "crashed", "invalid")
+
+
 class _PlanByDefault(TyperGroup):
     """``bench CASES...`` is ``bench plan CASES...`` (the contract of the first ``bench``)."""
 
@@ -46,9 +50,18 @@ bench_app = Typer(name="bench", cls=_PlanByDefault, no_args_is_help=True,
 app.add_typer(bench_app, name="bench")
 
 
+Cases = typer.Argument(..., metavar="CASES...", help="remp-scene/1 files or folders of them")
+Resume = typer.Option(None, "--resume", metavar="DIR", help="go on with the benchmark in DIR: keep its rows, skip "
+                                                            "their (case, planner, seed)")
+RayAddress = typer.Option(None, "--ray-address", metavar="HOST:PORT|auto", help="run every run as a task on this "
+                          "Ray cluster (auto: RAY_ADDRESS or the cluster on this machine)")
+RayEnv = typer.Option(None, "--ray-runtime-env", metavar="JSON|FILE",
+                      help="Ray runtime_env for the tasks (JSON text, or a JSON/YAML file)")
+
+
 @bench_app.command("plan")
 def bench(
-    cases: list[Path] = typer.Argument(..., metavar="CASES...", help="remp-scene/1 files or folders of them"),
+    cases: list[Path] = Cases,
     planners: list[str] = typer.Option(..., "--planner", metavar="P", help="planner name; repeat for several"),
     trials: int = typer.Option(5, "--trials", metavar="T", min=1, help="runs per case and planner (seeds S..S+T-1)"),
     out: Optional[Path] = typer.Option(None, "--out", metavar="DIR",
@@ -66,15 +79,8 @@ def bench(
                                                     "1.25 × time limit + 10, or 900"),
     config: ConfigFile = None,
     overrides: Overrides = [],
-    ray_address: Optional[str] = typer.Option(None, "--ray-address", metavar="HOST:PORT|auto",
-                                              help="run every run as a task on this Ray cluster (auto: "
-                                                   "RAY_ADDRESS or the cluster on this machine)"),
-    ray_runtime_env: Optional[str] = typer.Option(None, "--ray-runtime-env", metavar="JSON|FILE",
-                                                  help="Ray runtime_env for the tasks (JSON text, or a "
-                                                       "JSON/YAML file)"),
-    resume: Optional[Path] = typer.Option(None, "--resume", metavar="DIR",
-                                          help="go on with the benchmark in DIR: keep its rows, skip "
-                                               "their (case, planner, seed)"),
+    ray_address: Optional[str] = RayAddress, ray_runtime_env: Optional[str] = RayEnv,
+    resume: Optional[Path] = Resume,
     as_json: Json = False,
     verbose: Verbose = 0,
 ):
@@ -90,22 +96,12 @@ def bench(
     or not); 1 when some run returned an invalid plan or crashed; 2 on bad input.
     """
     from remp_robot.bench.plot import plot_fig4
-    from remp_robot.bench.rows import ROWS_FILE
     from remp_robot.bench.runner import BenchOptions, Status, collect_cases
     from remp_robot.bench.table import (
         TABLE_ONE_HEADER, per_case, per_case_compact, summarize, summary_markdown, table_one_rows,
     )
 
-    if out is None and resume is None:
-        fail_input("missing --out DIR (or --resume DIR)")
-    if out is not None and resume is not None and out.resolve() != resume.resolve():
-        fail_input(f"--out {out} and --resume {resume}: give one folder")
-    out = out if out is not None else resume
-    if resume is not None and not (resume / ROWS_FILE).is_file():
-        fail_input(f"--resume {resume}: no {ROWS_FILE} there")
-    if out.exists() and not out.is_dir():
-        fail_input(f"--out {out}: exists and is not a folder")
-    ensure_dir(out)  # a folder that cannot be made or written: exit 2 before any run
+    out = _folder(out, resume)
     check_planners(planners)
     planners = list(dict.fromkeys(planners))
     cfg = setup(verbose, config, overrides)
@@ -114,15 +110,8 @@ def bench(
         time_limit = cfg.planning.time_limit_s
     options = BenchOptions(tuple(planners), trials, seed, workers, budget, time_limit, hard_limit)
     runtime_env = _runtime_env(ray_runtime_env)
-    try:
-        with interrupt_on_signals((signal.SIGTERM,)):  # rows kept and runs killed as on Ctrl-C
-            rows = _run(bench_cases, options, cfg, out, ray_address, runtime_env, resume is not None)
-    except KeyboardInterrupt as e:
-        stderr.print(f"stopped: the finished runs are in {out / 'rows.jsonl'}; go on with --resume {out}")
-        raise typer.Exit(128 + (signal.Signals[str(e)] if isinstance(e, Terminated) else signal.SIGINT))
-    except RuntimeError as e:  # BenchStalled
-        stderr.print(f"[bold red]STOPPED[/] {e}; the finished runs are in {out / 'rows.jsonl'}")
-        raise typer.Exit(EXIT_FAILED)
+    with _stoppable(out):
+        rows = _run(bench_cases, options, cfg, out, ray_address, runtime_env, resume is not None)
 
     if not rows:
         fail_input(f"{out}: no run to do and no row there")
@@ -136,9 +125,7 @@ def bench(
         what = "INVALID PLAN" if r.status == Status.INVALID.value else "CRASHED"
         stderr.print(f"[bold red]{what}[/] {r.planner} on {r.case} (seed {r.seed}): {r.error}")
 
-    keys = ("completion", "actions_mean", "actions_over_bound", "plan_time_mean_s", "plan_time_median_s",
-            "robot_time_mean_s", "runs", "solved", "unsolved", "timeout", "crashed", "invalid")
-    payload = {"planners": {p: {k: getattr(s, k) for k in keys} for p, s in summaries.items()},
+    payload = {"planners": {p: {k: getattr(s, k) for k in _HEADLINE} for p, s in summaries.items()},
                "runs": len(rows), "invalid": len(invalid), "crashed": len(crashed),
                "rows_file": str(out / "rows.jsonl"), "summary": str(out / "summary.md"), "figure": str(fig)}
     if not as_json:
@@ -188,14 +175,7 @@ def _run(cases, options, cfg, out: Path, ray_address: str | None, runtime_env: d
 
     total = len(jobs(cases, options))
     done = total - len(jobs(cases, options, {r.key for r in read_runs(out)})) if resume else 0
-    with Progress(TextColumn("[bold]bench"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
-                  TextColumn("{task.fields[now]}"), console=stderr, transient=True,
-                  redirect_stdout=False, redirect_stderr=False) as bar:
-        task = bar.add_task("bench", total=total, completed=done, now="")
-
-        def on_row(r) -> None:
-            bar.update(task, advance=1, now=f"{r.case} · {r.planner} · seed {r.seed}: {r.outcome.value}")
-
+    with _progress("bench", total, done) as (bar, task, on_row):
         if ray_address is None:
             return run_bench(cases, options, cfg, out, resume=resume, on_row=on_row,
                              on_start=lambda c, p, t: bar.update(task, now=f"{c.name} · {p} · trial "
@@ -206,6 +186,32 @@ def _run(cases, options, cfg, out: Path, ray_address: str | None, runtime_env: d
             return run_bench_ray(cases, options, cfg, out, ray_address, runtime_env, on_row=on_row, resume=resume,
                                  on_connected=lambda n: bar.update(task, completed=total - n,
                                                                    now=f"{n} runs on Ray at {ray_address}"))
+
+
+@contextlib.contextmanager
+def _stoppable(out: Path):
+    """SIGTERM as Ctrl-C (the finished rows kept, the runs killed); either, or a stall, ends the command
+    with the next step in words."""
+    try:
+        with interrupt_on_signals((signal.SIGTERM,)):
+            yield
+    except KeyboardInterrupt as e:
+        stderr.print(f"stopped: the finished runs are in {out / 'rows.jsonl'}; go on with --resume {out}")
+        raise typer.Exit(128 + (signal.Signals[str(e)] if isinstance(e, Terminated) else signal.SIGINT))
+    except RuntimeError as e:  # BenchStalled
+        stderr.print(f"[bold red]STOPPED[/] {e}; the finished runs are in {out / 'rows.jsonl'}")
+        raise typer.Exit(EXIT_FAILED)
+
+
+@contextlib.contextmanager
+def _progress(label: str, total: int, done: int = 0):
+    """A progress bar on stderr: ``(bar, task, on_row)``, ``on_row`` advancing it by one finished row."""
+    with Progress(TextColumn(f"[bold]{label}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
+                  TextColumn("{task.fields[now]}"), console=stderr, transient=True,
+                  redirect_stdout=False, redirect_stderr=False) as bar:
+        task = bar.add_task("bench", total=total, completed=done, now="")
+        yield bar, task, lambda r: bar.update(task, advance=1, now=f"{r.case} · {r.planner} · seed {r.seed}: "
+                                                                   f"{r.outcome.value}")
 
 
 @contextlib.contextmanager
@@ -227,11 +233,6 @@ def _stdout_to_stderr():
 
 # ----------------------------------------------------------------------- sim, loop, perception
 Out = typer.Option(None, "--out", metavar="DIR", help="folder for rows.jsonl and what the runs write")
-Resume = typer.Option(None, "--resume", metavar="DIR", help="go on with the benchmark in DIR: keep its rows, skip "
-                                                            "their (case, planner, seed)")
-RayAddress = typer.Option(None, "--ray-address", metavar="HOST:PORT|auto", help="run every run as a task on this "
-                                                                                "Ray cluster")
-RayEnv = typer.Option(None, "--ray-runtime-env", metavar="JSON|FILE", help="Ray runtime_env for the tasks")
 
 
 def _folder(out: Optional[Path], resume: Optional[Path]) -> Path:
@@ -246,32 +247,23 @@ def _folder(out: Optional[Path], resume: Optional[Path]) -> Path:
     folder = out if out is not None else resume
     if folder.exists() and not folder.is_dir():
         fail_input(f"--out {folder}: exists and is not a folder")
-    ensure_dir(folder)
+    ensure_dir(folder)  # a folder that cannot be made or written: exit 2 before any run
     return folder
 
 
 def _headline(rows) -> dict:
-    """The contract's ``planners`` figures for any benchmark's rows (``None`` where they do not apply)."""
-    import statistics
+    """The contract's ``planners`` figures (Table I's) for any benchmark's rows (``None`` where they do not apply)."""
+    from types import SimpleNamespace
 
-    out = {}
-    for p in dict.fromkeys(r.planner for r in rows):
-        rs = [r for r in rows if r.planner == p]
-        ok = [r for r in rs if r.ok]
+    from remp_robot.bench.table import summarize
 
-        def mean(xs):
-            xs = [x for x in xs if x is not None]
-            return statistics.fmean(xs) if xs else None
+    def run(r):
+        a, lb = r.fig("actions"), r.fig("lower_bound")
+        return SimpleNamespace(planner=r.planner, status=r.outcome.value, plan_time_s=r.fig("plan_time_s"), actions=a,
+                               actions_over_bound=a / lb if a is not None and lb else None,
+                               robot_time_s=r.fig("robot_time_s"))
 
-        times = [r.fig("plan_time_s") for r in rs if r.fig("plan_time_s") is not None]
-        bound = [r.fig("actions") / r.fig("lower_bound") for r in ok
-                 if r.fig("actions") is not None and r.fig("lower_bound")]
-        out[p] = {"completion": len(ok) / len(rs) if rs else 0.0, "actions_mean": mean([r.fig("actions") for r in ok]),
-                  "actions_over_bound": mean(bound), "plan_time_mean_s": mean(times),
-                  "plan_time_median_s": statistics.median(times) if times else None,
-                  "robot_time_mean_s": mean([r.fig("robot_time_s") for r in ok]), "runs": len(rs), "solved": len(ok),
-                  **{s: sum(r.outcome.value == s for r in rs) for s in ("unsolved", "timeout", "crashed", "invalid")}}
-    return out
+    return {p: {k: getattr(s, k) for k in _HEADLINE} for p, s in summarize([run(r) for r in rows]).items()}
 
 
 def _sweep(bench_name: str, cases: list[Path], planners: list[str], trials: int, seed: int, out: Path,
@@ -285,27 +277,9 @@ def _sweep(bench_name: str, cases: list[Path], planners: list[str], trials: int,
     todo = tasks(bench_cases, planners, trials, seed)
     ctx = RowContext.here(bench_name, meaning)
     runtime_env = _runtime_env(ray_runtime_env)
-    with Progress(TextColumn(f"[bold]bench {bench_name}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
-                  TextColumn("{task.fields[now]}"), console=stderr, transient=True,
-                  redirect_stdout=False, redirect_stderr=False) as bar:
-        task = bar.add_task("bench", total=len(todo), now="")
-
-        def on_row(r) -> None:
-            bar.update(task, advance=1, now=f"{r.case} · {r.planner} · seed {r.seed}: {r.outcome.value}")
-
-        try:
-            with interrupt_on_signals((signal.SIGTERM,)):
-                if ray_address is None:
-                    rows = sweep(todo, run, spec, out, ctx, resume, on_row)
-                else:
-                    with _stdout_to_stderr():
-                        rows = sweep(todo, run, spec, out, ctx, resume, on_row, ray_address, runtime_env, num_cpus)
-        except KeyboardInterrupt as e:
-            stderr.print(f"stopped: the finished runs are in {out / 'rows.jsonl'}; go on with --resume {out}")
-            raise typer.Exit(128 + (signal.Signals[str(e)] if isinstance(e, Terminated) else signal.SIGINT))
-        except RuntimeError as e:  # BenchStalled
-            stderr.print(f"[bold red]STOPPED[/] {e}; the finished runs are in {out / 'rows.jsonl'}")
-            raise typer.Exit(EXIT_FAILED)
+    with _progress(f"bench {bench_name}", len(todo)) as (_, _, on_row), _stoppable(out), \
+            (_stdout_to_stderr() if ray_address else contextlib.nullcontext()):
+        rows = sweep(todo, run, spec, out, ctx, resume, on_row, ray_address, runtime_env, num_cpus)
     ts = tables(out.name, rows)
     (out / "summary.md").write_text(f"# {out.name}\n\n" + tables_markdown(ts), encoding="utf-8")
     crashed = [r for r in rows if r.outcome.value in ("crashed", "invalid")]
@@ -320,7 +294,7 @@ def _sweep(bench_name: str, cases: list[Path], planners: list[str], trials: int,
 
 @bench_app.command("sim")
 def bench_sim(
-    cases: list[Path] = typer.Argument(..., metavar="CASES...", help="remp-scene/1 files or folders of them"),
+    cases: list[Path] = Cases,
     planners: list[str] = typer.Option(["pmmr"], "--planner", metavar="P", help="planner; repeat for several"),
     trials: int = typer.Option(1, "--trials", metavar="T", min=1),
     seed: int = typer.Option(0, "--seed", metavar="S"),
@@ -344,7 +318,7 @@ def bench_sim(
 
 @bench_app.command("loop")
 def bench_loop(
-    cases: list[Path] = typer.Argument(..., metavar="CASES...", help="remp-scene/1 files or folders of them"),
+    cases: list[Path] = Cases,
     backend: str = typer.Option("sim", "--backend", help="sim, or emulated (a fresh `emulate serve` a run)"),
     appearance: Optional[str] = typer.Option(None, "--appearance", help="the sim's look of the objects: plain, "
                                              "printed, one_color, thin, thin_printed"),
@@ -381,7 +355,7 @@ def bench_loop(
 
 @bench_app.command("perception")
 def bench_perception(
-    cases: list[Path] = typer.Argument(..., metavar="CASES...", help="remp-scene/1 files or folders of them"),
+    cases: list[Path] = Cases,
     conditions: list[str] = typer.Option([], "--condition", help="plain, printed, one_color, thin, thin_printed, "
                                                                  "lighting (repeatable; default: all)"),
     segmenter: str = typer.Option("depth", "--segmenter"),
