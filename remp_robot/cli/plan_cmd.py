@@ -9,11 +9,13 @@ import typer
 from remp_robot.cli.common import check_planners, finish
 from remp_robot.cli.main import app
 from remp_robot.cli.options import Budget, ConfigFile, Json, Overrides, Seed, Verbose, Workers, setup
+from remp_robot.cli.plan_status import PlanStatus, wanted
 from remp_robot.geometry.plan_check import check_plan
 from remp_robot.geometry.scene_rules import load_scene
 from remp_robot.model.files import ensure_file_target
 from remp_robot.model.io import plan_from_dict, plan_to_dict, write_json
 from remp_robot.planning.api import Mode, PlanOptions, plan_scene
+from remp_robot.planning.lower_bound import dependency_graph
 
 
 @app.command("plan")
@@ -49,9 +51,11 @@ def plan(
     for target in (out, draw):  # refuse an unwritable output before planning, not after
         if target is not None:
             ensure_file_target(target)
+    status = PlanStatus(scene.name, planner, dependency_graph(scene).lower_bound, wanted(as_json))
     opts = PlanOptions(seed=cfg.seed if seed is None else seed, workers=workers, budget_s=budget, mode=mode,
-                       max_actions=max_actions, time_limit_s=time_limit)
-    result = plan_scene(scene, planner, cfg, opts)
+                       max_actions=max_actions, time_limit_s=time_limit, on_plan=status.found)
+    with status:
+        result = plan_scene(scene, planner, cfg, opts)
     doc = plan_to_dict(result)
     verdict = check_plan(scene, plan_from_dict(doc))  # the plan as written (rounded), not in memory
     if not verdict.valid:  # a planner bug, never expected: say so loudly and do not claim success

@@ -36,6 +36,8 @@ class PlanOptions:
     mode: Mode = Mode.RECEDING
     max_actions: int | None = None
     time_limit_s: float | None = None  # bound on the whole run
+    #: told the length of each whole plan found while planning (a progress display); in-process only
+    on_plan: Callable[[int], None] | None = None
 
 
 @dataclass(frozen=True)
@@ -48,6 +50,12 @@ class RunSettings:
     mode: Mode
     max_actions: int
     time_limit_s: float
+    on_plan: Callable[[int], None] | None = None
+
+    def found(self, n_actions: int) -> None:
+        """A whole plan of ``n_actions`` was found (not necessarily the final one)."""
+        if self.on_plan is not None:
+            self.on_plan(n_actions)
 
 
 _WHAT = {"workers": "workers", "budget_s": "budget", "max_actions": "max actions", "time_limit_s": "time limit"}
@@ -65,7 +73,7 @@ def run_settings(opts: PlanOptions, cfg: Config) -> RunSettings:
         what, why = _WHAT.get(str(err["loc"][0]), err["loc"][0]), err["msg"].replace("Input should be", "must be")
         raise InputError(f"{what} {err.get('input')}: {why}") from None
     n = pc.workers if pc.workers > 0 else (os.cpu_count() or 1)
-    return RunSettings(int(opts.seed), n, pc.budget_s, Mode(opts.mode), pc.max_actions, pc.time_limit_s)
+    return RunSettings(int(opts.seed), n, pc.budget_s, Mode(opts.mode), pc.max_actions, pc.time_limit_s, opts.on_plan)
 
 
 PlannerFn = Callable[[Scene, Config, PlanOptions], Plan]

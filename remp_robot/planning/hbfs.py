@@ -415,6 +415,8 @@ def run_hbfs_attempts(scene: Scene, cfg: Config, run: RunSettings, pool: JobPool
         plan = _run_hbfs(scene, cfg, attempt, refine, pool, time.monotonic(), limit, meter, alternate_hold(k),
                          attempt_width(k))
         plan.extra["attempt"] = k
+        if plan.solved:
+            run.found(plan.n_actions)
         log.info("hbfs: attempt %d (seed %d): %s, %d actions", k, seed, "solved" if plan.solved else "unsolved",
                  plan.n_actions)
         if first is None or plan.solved:

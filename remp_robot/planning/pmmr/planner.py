@@ -61,6 +61,8 @@ def run_pmmr(scene: Scene, cfg: Config, opts: PlanOptions) -> Plan:
         if warm is not None:
             search.inject(warm.actions)
         known = None if search.best is None else len(search.best.actions)  # the best solution's length so far
+        if known is not None:
+            run.found(known)
         stale = 0  # decisions in a row that did not shorten it
         while not search.root.terminal:
             if len(actions) >= max_actions:
@@ -73,6 +75,8 @@ def run_pmmr(scene: Scene, cfg: Config, opts: PlanOptions) -> Plan:
             best = search.best
             now = None if best is None else len(actions) + len(best.actions)
             stale = stale + 1 if now is not None and known is not None and now >= known else 0
+            if now is not None:
+                run.found(now)
             known = now
             decisions.append({"simulations": stats.simulations, "stop": stats.stop,
                               "root_visits": search.root.visits, "best_actions": now})
