@@ -1,15 +1,20 @@
 """Configuration: typed, validated sections with the paper's values as defaults.
 
-``configs/default.yaml`` spells these defaults out; a YAML file passed with
-``--config`` overrides any subset of keys, and ``--set section.key=value`` on the
-command line overrides single keys on top of that.  Unknown keys are errors.
+``configs/default.yaml`` spells these defaults out.  A config is made in layers, merged
+key by key (:func:`compose`): the defaults, a cell profile's files (``--cell NAME``:
+``cells/NAME/cell.yaml``, ``hand_eye.yaml``, ``table.yaml``), each YAML file passed with
+``--config`` in order, then ``--set section.key=value`` overrides.  A later layer changes
+only the keys it names; :class:`LoadedConfig` says which layer each key came from.
+Unknown keys are errors.
 """
 from __future__ import annotations
 
 import logging
 import math
+import os
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Annotated, Any, Literal
+from typing import Annotated, Any, Iterator, Literal, Sequence
 
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
@@ -440,6 +445,60 @@ def _merge(base: dict, over: dict) -> dict:
     return out
 
 
+# --- loading: files, profiles and overrides merged key by key -------------------------------
+DEFAULTS = "default"
+SET = "--set"
+# A top-level key of a config file that is no setting: where the file came from (a
+# calibration's date, method and quality figures).  The loader keeps it aside.
+PROVENANCE_KEY = "provenance"
+CELL_ENV = "REMP_ROBOT_CELL"
+CELLS_DIR_ENV = "REMP_ROBOT_CELLS"
+CELLS_DIR_DEFAULT = "cells"
+# The files of a cell profile, merged in this order (a missing one is skipped).
+PROFILE_SETTINGS = "cell.yaml"
+PROFILE_CALIBRATIONS = {"hand-eye": "hand_eye.yaml", "table": "table.yaml"}
+PROFILE_FILES = (PROFILE_SETTINGS, *PROFILE_CALIBRATIONS.values())
+HISTORY_DIR = "history"
+
+
+@dataclass(frozen=True)
+class Fragment:
+    """One layer of a config: its label (a file's path, ``--set``, ``default``), its keys,
+    and the file's ``provenance`` block (None when it has none)."""
+
+    source: str
+    data: dict
+    provenance: dict | None = None
+
+
+def _leaves(data: dict, prefix: str = "") -> Iterator[str]:
+    """The dotted names of the values in a nested mapping (lists are values)."""
+    for k, v in data.items():
+        name = f"{prefix}{k}"
+        if isinstance(v, dict) and v:
+            yield from _leaves(v, name + ".")
+        else:
+            yield name
+
+
+def read_fragment(path: str | Path) -> Fragment:
+    """A YAML config file as a :class:`Fragment` (its ``provenance`` block set aside)."""
+    path = Path(path)
+    try:
+        loaded = yaml.safe_load(path.read_text(encoding="utf-8"))
+    except OSError as e:
+        raise ConfigError(f"{path}: cannot read config: {e.strerror or e}") from None
+    except yaml.YAMLError as e:
+        raise ConfigError(f"{path}: not valid YAML: {str(e).splitlines()[0]}") from None
+    if loaded is not None and not isinstance(loaded, dict):
+        raise ConfigError(f"{path}: a config is a YAML mapping of sections")
+    data = dict(loaded or {})
+    prov = data.pop(PROVENANCE_KEY, None)
+    if prov is not None and not isinstance(prov, dict):
+        raise ConfigError(f"{path}: {PROVENANCE_KEY!r} is a mapping (what made the file), got {prov!r}")
+    return Fragment(str(path), data, prov)
+
+
 def _parse_set(item: str) -> dict:
     if "=" not in item:
         raise ConfigError(f"--set {item!r}: expected section.key=value")
@@ -456,24 +515,155 @@ def _parse_set(item: str) -> dict:
     return d
 
 
-def load_config(path: str | Path | None = None, overrides: list[str] | tuple[str, ...] = (),
-                base: Config | None = None) -> Config:
-    """Defaults (or ``base``, e.g. a recorded session's config), then the YAML file at
-    ``path``, then ``section.key=value`` overrides."""
-    data: dict = base.model_dump(mode="json") if base is not None else {}
-    if path is not None:
+@dataclass(frozen=True)
+class CellProfile:
+    """A named cell's folder: its settings (``cell.yaml``) and calibrations
+    (``hand_eye.yaml``, ``table.yaml``), earlier results under ``history/``."""
+
+    name: str
+    dir: Path
+
+    def files(self) -> list[Path]:
+        """The profile's config files that exist, in merge order."""
+        return [self.dir / f for f in PROFILE_FILES if (self.dir / f).is_file()]
+
+    def calibration_file(self, kind: str) -> Path:
+        return self.dir / PROFILE_CALIBRATIONS[kind]
+
+    def exists(self) -> bool:
+        return self.dir.is_dir()
+
+    def store(self, filename: str, text: str) -> tuple[Path, Path | None]:
+        """Write ``filename`` into the profile (made if missing).  A file already there is
+        first moved to ``history/<name>-<its date>.yaml``, never overwritten: returns the
+        new file and where the previous one went (None when there was none)."""
+        from remp_robot.model.files import atomic_write
+
+        self.dir.mkdir(parents=True, exist_ok=True)
+        path = self.dir / filename
+        previous = None
+        if path.is_file():
+            previous = self._history_path(path)
+            previous.parent.mkdir(exist_ok=True)
+            os.replace(path, previous)
+        return atomic_write(path, text), previous
+
+    def history(self, filename: str) -> list[Path]:
+        """Earlier versions of ``filename``, oldest first."""
+        stem = Path(filename).stem
+        return sorted((self.dir / HISTORY_DIR).glob(f"{stem}-*{Path(filename).suffix}"))
+
+    def _history_path(self, path: Path) -> Path:
+        from datetime import datetime, timezone
+
         try:
-            loaded = yaml.safe_load(Path(path).read_text(encoding="utf-8"))
-        except OSError as e:
-            raise ConfigError(f"{path}: cannot read config: {e}") from None
-        except yaml.YAMLError as e:
-            raise ConfigError(f"{path}: not valid YAML: {str(e).splitlines()[0]}") from None
-        if loaded is not None and not isinstance(loaded, dict):
-            raise ConfigError(f"{path}: a config is a YAML mapping of sections")
-        data = _merge(data, loaded or {})
-    for item in overrides:
-        data = _merge(data, _parse_set(item))
-    return _validated(data, f"{path}: " if path else "")
+            date = str((read_fragment(path).provenance or {}).get("date") or "")
+        except ConfigError:
+            date = ""
+        if not date:
+            date = datetime.fromtimestamp(path.stat().st_mtime, timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ")
+        stamp = "".join(c if c.isalnum() or c in "-T" else "-" for c in date).strip("-")
+        target = self.dir / HISTORY_DIR / f"{path.stem}-{stamp}{path.suffix}"
+        n = 2
+        while target.exists():
+            target = self.dir / HISTORY_DIR / f"{path.stem}-{stamp}-{n}{path.suffix}"
+            n += 1
+        return target
+
+
+def cells_dir() -> Path:
+    """Where cell profiles live: ``$REMP_ROBOT_CELLS``, else ``cells/`` in the working directory."""
+    return Path(os.environ.get(CELLS_DIR_ENV) or CELLS_DIR_DEFAULT)
+
+
+def cell_profile(name: str, *, must_exist: bool = True) -> CellProfile:
+    """The profile ``name`` (a folder under :func:`cells_dir`); a name that is a path
+    (``./lab``, ``/data/cells/lab``) is that folder."""
+    if not name or name in (".", ".."):
+        raise ConfigError(f"--cell {name!r}: give a cell profile's name")
+    path = Path(name)
+    folder = path if (path.is_absolute() or len(path.parts) > 1) else cells_dir() / name
+    profile = CellProfile(folder.name, folder)
+    if must_exist and not profile.exists():
+        raise ConfigError(f"no cell profile {name!r} (looked for the folder {folder}/; make one with "
+                          f"`remp-robot calibrate hand-eye --cell {name}` or `remp-robot emulate serve --cell-out "
+                          f"{name} ...`, or point ${CELLS_DIR_ENV} at the folder of profiles)")
+    return profile
+
+
+@dataclass(frozen=True)
+class LoadedConfig:
+    """A merged config with the layer each key came from."""
+
+    config: Config
+    sources: dict[str, str]
+    fragments: tuple[Fragment, ...] = ()
+    cell: CellProfile | None = None
+
+    def provenance(self) -> dict[str, dict]:
+        """Each layer's ``provenance`` block, by its file."""
+        return {f.source: f.provenance for f in self.fragments if f.provenance}
+
+    def calibrations(self) -> dict[str, dict]:
+        """The cell profile's calibrations that are in use: kind -> provenance (``file`` added)."""
+        if self.cell is None:
+            return {}
+        out = {}
+        for kind in PROFILE_CALIBRATIONS:
+            path = str(self.cell.calibration_file(kind))
+            for f in self.fragments:
+                if f.source == path:
+                    out[kind] = {**(f.provenance or {}), "file": path}
+        return out
+
+
+def compose(files: Sequence[str | Path] | str | Path | None = (), overrides: Sequence[str] = (), *,
+            cell: str | CellProfile | None = None, base: Config | None = None,
+            base_label: str = DEFAULTS) -> LoadedConfig:
+    """The one way a config is made: the defaults (or ``base``, e.g. a recorded session's
+    config), then the cell profile's files, then each ``--config`` file in order, then the
+    ``section.key=value`` overrides, merged key by key (a later layer changes only the keys
+    it names).  Unknown keys are errors naming the layer that has them."""
+    if files is None:
+        files = ()
+    elif isinstance(files, (str, Path)):
+        files = (files,)
+    profile = cell_profile(cell) if isinstance(cell, str) else cell
+    layers: list[Fragment] = []
+    if profile is not None:
+        layers += [read_fragment(p) for p in profile.files()]
+    layers += [read_fragment(p) for p in files]
+    layers += [Fragment(SET, _parse_set(item)) for item in overrides]
+    data: dict = base.model_dump(mode="json") if base is not None else {}
+    sources: dict[str, str] = {}
+    for layer in layers:
+        data = _merge(data, layer.data)
+        for key in _leaves(layer.data):
+            for old in [k for k in sources if k.startswith(key + ".")]:  # a whole section replaced
+                del sources[old]
+            sources[key] = layer.source
+    cfg = _validated(data, sources)
+    full = {k: sources.get(k) or _inherited(k, sources) or base_label for k in _leaves(cfg.model_dump(mode="json"))}
+    for key in sources:  # legacy keys (moved into planning) keep their own line
+        full.setdefault(key, sources[key])
+    return LoadedConfig(cfg, full, tuple(layers), profile)
+
+
+def _inherited(key: str, sources: dict[str, str]) -> str | None:
+    """The layer that set a section holding ``key`` as one value (``cell: {...}`` from --set)."""
+    parts = key.split(".")
+    for i in range(len(parts) - 1, 0, -1):
+        src = sources.get(".".join(parts[:i]))
+        if src is not None:
+            return src
+    return None
+
+
+def load_config(path: Sequence[str | Path] | str | Path | None = None, overrides: Sequence[str] = (),
+                base: Config | None = None, cell: str | CellProfile | None = None) -> Config:
+    """:func:`compose`'s config: the defaults (or ``base``), the cell profile, the YAML
+    file(s) at ``path`` in order, then ``section.key=value`` overrides."""
+    return compose(path, overrides, cell=cell, base=base).config
 
 
 def with_overrides(cfg: Config, overrides: dict) -> Config:
@@ -481,10 +671,14 @@ def with_overrides(cfg: Config, overrides: dict) -> Config:
     return _validated(_merge(cfg.model_dump(), overrides))
 
 
-def _validated(data: dict, src: str = "") -> Config:
+def _validated(data: dict, sources: dict[str, str] | None = None) -> Config:
     try:
         return Config.model_validate(data)
     except ValidationError as e:
         err = e.errors()[0]
-        raise ConfigError(f"{src}config key {'.'.join(map(str, err['loc']))!r}: {err['msg']}") from None
-
+        key = ".".join(map(str, err["loc"]))
+        src = (sources or {}).get(key) or _inherited(key, sources or {})
+        if src is None and sources:  # a value set as a section (``--set cell={...}``)
+            src = next((s for k, s in sources.items() if key.startswith(k + ".") or k.startswith(key + ".")), None)
+        where = f"{src}: " if src and src != SET else ("--set: " if src == SET else "")
+        raise ConfigError(f"{where}config key {key!r}: {err['msg']}") from None

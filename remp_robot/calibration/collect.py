@@ -26,7 +26,7 @@ from remp_robot.calibration.hand_eye import CalibrationFailed, HandEyeData, View
 from remp_robot.calibration.poses import calibration_poses
 from remp_robot.calibration.table import (TableResult, board_in_base_per_view, table_error, table_yaml,
                                           workspace_from_board)
-from remp_robot.config import Config
+from remp_robot.config import PROFILE_CALIBRATIONS, CellProfile, Config, read_fragment
 from remp_robot.execution.survey import grab_frame
 from remp_robot.model.files import atomic_write
 from remp_robot.model.scene import Scene, Workspace
@@ -108,6 +108,10 @@ class CalibrationRun:
     payload: dict = field(default_factory=dict)
     summary: str = ""
     error: str | None = None
+    notes: list[str] = field(default_factory=list)  # lines after the summary
+
+    def text(self) -> str:
+        return "\n".join([self.summary, *(f"  {n}" for n in self.notes)])
 
     def failed(self, message: str, **keys) -> "CalibrationRun":
         self.payload.update(keys, error=message)
@@ -115,12 +119,27 @@ class CalibrationRun:
         return self
 
 
+def write_result(out: Path | CellProfile, kind: str, text: str, run: CalibrationRun) -> Path:
+    """Write a calibration's fragment to a file, or into a cell profile, where the result
+    it replaces is kept under ``history/`` with its date and figures (named in the run's
+    payload as ``previous`` and in its summary)."""
+    if not isinstance(out, CellProfile):
+        return atomic_write(out, text)
+    path, previous = out.store(PROFILE_CALIBRATIONS[kind], text)
+    run.payload["previous"] = str(previous) if previous else None
+    if previous is not None:
+        prov = read_fragment(previous).provenance or {}
+        run.notes.append(f"the previous {kind} result ({prov.get('date', 'undated')}; "
+                         f"{prov.get('quality', 'no figures')}) is kept as {previous}")
+    return path
+
+
 def _truth_error(run: CalibrationRun, em: float, er: float, what: str, notes: list[str]) -> None:
     run.payload.update(ground_truth_error_m=em, ground_truth_error_rad=er)
     notes.append(f"sim: {em * 1e3:.3f} mm / {math.degrees(er):.4f} deg {what}")
 
 
-def hand_eye_run(data: HandEyeData, out: Path, source: str, skipped: Sequence[str] = (),
+def hand_eye_run(data: HandEyeData, out: Path | CellProfile, source: str, skipped: Sequence[str] = (),
                  data_dir: Path | None = None, backend: str = "sim") -> CalibrationRun:
     """Solve the hand-eye data and write ``cell.camera_in_flange`` to ``out``."""
     truth = (data.sim_truth or {}).get("camera_in_flange_true")
@@ -137,7 +156,7 @@ def hand_eye_run(data: HandEyeData, out: Path, source: str, skipped: Sequence[st
     if truth is not None:
         em, er = pose_error(b.T_camera_in_flange, pose6_to_T(np.asarray(truth, dtype=float)))
         _truth_error(run, em, er, "from the sim's true mounting (sim.camera_in_flange_true)", notes)
-    path = atomic_write(out, hand_eye_yaml(result, source, notes))
+    path = write_result(out, "hand-eye", hand_eye_yaml(result, source, notes), run)
     run.payload.update({
         "residual": b.residual_m, "residual_m": b.residual_m, "residual_rad": b.residual_rad, "method": b.method,
         "camera_in_flange": result.camera_in_flange, "methods": {m: r.to_json() for m, r in result.methods.items()},
@@ -151,7 +170,8 @@ def hand_eye_run(data: HandEyeData, out: Path, source: str, skipped: Sequence[st
     return run
 
 
-def table_run_from_board(data: HandEyeData, T_board_in_workspace: np.ndarray, cfg: Config, out: Path, source: str,
+def table_run_from_board(data: HandEyeData, T_board_in_workspace: np.ndarray, cfg: Config, out: Path | CellProfile,
+                         source: str,
                          payload: dict | None = None) -> CalibrationRun:
     """The workspace frame from views of the board lying at ``T_board_in_workspace``,
     through the configured hand-eye (``cell.camera_in_flange``); written to ``out``."""
@@ -166,19 +186,19 @@ def table_run_from_board(data: HandEyeData, T_board_in_workspace: np.ndarray, cf
     return _table_result(run, workspace_from_board(seen, T_board_in_workspace), out, source, truth)
 
 
-def table_run_from_points(points: Sequence[Sequence[float]], out: Path) -> CalibrationRun:
+def table_run_from_points(points: Sequence[Sequence[float]], out: Path | CellProfile) -> CalibrationRun:
     """The workspace frame from three taught TCP points (origin, +x, y > 0); no robot."""
     from remp_robot.calibration.table import workspace_from_points
 
     return _table_result(CalibrationRun({"backend": None}), workspace_from_points(*points), out, "three points", None)
 
 
-def _table_result(run: CalibrationRun, result: TableResult, out: Path, source: str, truth) -> CalibrationRun:
+def _table_result(run: CalibrationRun, result: TableResult, out: Path | CellProfile, source: str, truth) -> CalibrationRun:
     notes: list[str] = []
     if truth is not None:
         em, er = table_error(result.workspace_in_base, truth)
         _truth_error(run, em, er, "(yaw) from the sim's table", notes)
-    path = atomic_write(out, table_yaml(result, source, notes))
+    path = write_result(out, "table", table_yaml(result, source, notes), run)
     run.payload.update(result.to_json(), path=str(path))
     x, y, z, yaw = result.workspace_in_base
     run.summary = (f"table ({result.source}): workspace_in_base [{x:.4f}, {y:.4f}, {z:.4f}, {yaw:.4f}], tilt "

@@ -238,13 +238,28 @@ def pose_error(T_a: np.ndarray, T_b: np.ndarray) -> tuple[float, float]:
 
 
 # --- the result file ------------------------------------------------------------------------
-def fragment_yaml(section: str, key: str, values: Sequence[float], comments: Sequence[str]) -> str:
+def fragment_yaml(section: str, key: str, values: Sequence[float], comments: Sequence[str],
+                  provenance: dict | None = None) -> str:
     """A config fragment ``{section: {key: [...]}}`` with ``#`` comment lines above it
-    (``load_config`` reads it; comments carry what the config has no key for)."""
+    (``load_config`` reads it; comments carry what the config has no key for) and, when
+    given, a ``provenance`` block: the kind, date and quality figures the loader keeps
+    aside (``remp-robot config show`` and ``run`` print them)."""
+    import yaml
+
     lines = [f"# {c}" if c else "#" for c in comments]
     nums = ", ".join(f"{float(v):.6f}" for v in values)
     lines += [f"{section}:", f"  {key}: [{nums}]", ""]
-    return "\n".join(lines)
+    text = "\n".join(lines)
+    if provenance:
+        text += yaml.safe_dump({"provenance": provenance}, sort_keys=False, width=1000)
+    return text
+
+
+def now_utc() -> str:
+    """The date a calibration is stamped with (UTC, to the second)."""
+    from datetime import datetime, timezone
+
+    return datetime.now(timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ")
 
 
 def hand_eye_yaml(result: HandEyeResult, source: str, notes: Sequence[str] = ()) -> str:
@@ -266,4 +281,10 @@ def hand_eye_yaml(result: HandEyeResult, source: str, notes: Sequence[str] = ())
     if result.views_rejected:
         comments.append(f"views without the board: {', '.join(sorted(result.views_rejected))}")
     comments += list(notes)
-    return fragment_yaml("cell", "camera_in_flange", result.camera_in_flange, comments)
+    prov = {"kind": "hand-eye", "date": now_utc(), "source": source,
+            "quality": f"AX = XB residual {b.residual_m * 1e3:.3f} mm / {math.degrees(b.residual_rad):.4f} deg, "
+                       f"board reprojection {result.reprojection_px:.3f} px, {len(result.views_used)} views",
+            "figures": {"residual_m": round(b.residual_m, 9), "residual_rad": round(b.residual_rad, 9),
+                        "reprojection_px": round(result.reprojection_px, 4), "views": len(result.views_used),
+                        "method": b.method}}
+    return fragment_yaml("cell", "camera_in_flange", result.camera_in_flange, comments, prov)

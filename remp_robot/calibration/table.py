@@ -21,7 +21,7 @@ from typing import Sequence
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from remp_robot.calibration.hand_eye import fragment_yaml
+from remp_robot.calibration.hand_eye import fragment_yaml, now_utc
 from remp_robot.errors import InputError
 from remp_robot.model.pose import wrap_angle
 from remp_robot.model.transform import make_T, rotation_angle_between
@@ -130,4 +130,13 @@ def table_yaml(result: TableResult, source: str, notes: Sequence[str] = ()) -> s
         comments.append(f"spread over {result.n} views: {result.spread_m * 1e3:.3f} mm / "
                         f"{math.degrees(result.spread_rad):.4f} deg")
     comments += list(notes)
-    return fragment_yaml("cell", "workspace_in_base", result.workspace_in_base, comments)
+    quality = f"tilt {math.degrees(result.tilt_rad):.3f} deg"
+    if result.source == "board":
+        quality += (f", spread {result.spread_m * 1e3:.3f} mm / {math.degrees(result.spread_rad):.4f} deg over "
+                    f"{result.n} views")
+    else:
+        quality += ", three taught points"
+    prov = {"kind": "table", "date": now_utc(), "source": source, "quality": quality,
+            "figures": {"tilt_rad": round(result.tilt_rad, 9), "spread_m": round(result.spread_m, 9),
+                        "spread_rad": round(result.spread_rad, 9), "views": result.n, "method": result.source}}
+    return fragment_yaml("cell", "workspace_in_base", result.workspace_in_base, comments, prov)

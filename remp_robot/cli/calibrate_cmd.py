@@ -1,7 +1,10 @@
 """``remp-robot calibrate hand-eye``, ``calibrate table`` and ``calibrate board``.
 
-Hand-eye and table write a config fragment (``calibration/hand_eye.yaml``,
-``calibration/table.yaml`` by default) that ``--config`` reads.  The views of the board
+Hand-eye and table write a config fragment: into the cell profile with ``--cell NAME``
+(``cells/NAME/hand_eye.yaml``, ``table.yaml``; the result replaced is kept under
+``cells/NAME/history/`` with its date and figures), else to ``--out``
+(``calibration/hand_eye.yaml``, ``calibration/table.yaml`` by default), a file
+``--config`` reads.  The views of the board
 come from the lab cell (``--backend ur``, after the operator's confirmation), the sim
 cell with a ChArUco board on its table (``--backend sim``, also reporting the error
 against the simulator's truth) or a saved data folder (``--from-dir``); the procedure is
@@ -19,7 +22,7 @@ import typer
 
 from remp_robot.cli.common import Typer, fail_input, finish, stderr
 from remp_robot.cli.main import app
-from remp_robot.cli.options import (Backend, BackendOpt, ConfigFile, FromDir, Json, Overrides, RobotIp, SaveDir,
+from remp_robot.cli.options import (Backend, BackendOpt, CellName, ConfigFile, FromDir, Json, Overrides, RobotIp, SaveDir,
                                     Seed, Verbose, Yes, setup)
 from remp_robot.config import Config
 
@@ -87,16 +90,34 @@ def _views(backend: Backend, cfg: Config, spec, T_board, n_poses: int, robot_ip,
     return data, skipped, T_board
 
 
-def _outputs(out: Path, save_dir: Optional[Path], from_dir: Optional[Path]) -> None:
-    """Refuse an output that cannot be written before any robot moves (exit 2), and
-    ``--save-dir`` with ``--from-dir`` before either folder is made."""
+def _outputs(out: Optional[Path], default: str, cell: Optional[str], save_dir: Optional[Path],
+             from_dir: Optional[Path]):
+    """Where the result goes (a file, or the cell profile), refused before any robot
+    moves when it cannot be written (exit 2); and ``--save-dir`` with ``--from-dir``
+    refused before either folder is made."""
+    from remp_robot.config import cell_profile
     from remp_robot.model.files import ensure_dir, ensure_file_target
 
     if from_dir is not None and save_dir is not None:
         fail_input("--from-dir and --save-dir: the data are already saved")
-    ensure_file_target(out)
+    if cell and out is not None:
+        fail_input(f"--cell {cell} and --out {out}: the result goes into the cell profile; give one")
+    if cell:
+        target = cell_profile(cell, must_exist=False)
+        ensure_dir(target.dir)
+    else:
+        target = ensure_file_target(out or Path(default))
     if save_dir is not None:
         ensure_dir(save_dir)
+    return target
+
+
+def _cfg(verbose, cell: Optional[str], config, overrides):
+    """The config, with the profile when it exists (a first calibration makes it)."""
+    from remp_robot.config import cell_profile
+
+    return setup(verbose, config, overrides, cell=cell if cell and cell_profile(cell, must_exist=False).exists()
+                 else None)
 
 
 def _saved(from_dir: Path):
@@ -111,14 +132,15 @@ def _saved(from_dir: Path):
 def _emit(run, as_json: bool) -> NoReturn:
     if run.error is not None:
         print(f"remp-robot: calibration failed: {run.error}", file=sys.stderr)
-    finish(run.payload, as_json, None if run.error is not None else run.summary, run.error is None)
+    finish(run.payload, as_json, None if run.error is not None else run.text(), run.error is None)
 
 
 @calibrate_app.command("hand-eye")
 def hand_eye_cmd(
     backend: BackendOpt = Backend.sim,
     n_poses: int = typer.Option(12, "--poses", min=3, help="robot poses to visit"),
-    out: Path = typer.Option(Path("calibration/hand_eye.yaml"), "--out", help="config fragment to write"),
+    out: Optional[Path] = typer.Option(None, "--out", help="config fragment to write (default: into the --cell "
+                                                           "profile, else calibration/hand_eye.yaml)"),
     save_dir: SaveDir = None,
     from_dir: FromDir = None,
     squares: Squares = "7,5",
@@ -130,6 +152,7 @@ def hand_eye_cmd(
     board_at: Optional[str] = typer.Option(None, "--board-at", help="ur: X,Y,YAW of the board's centre on the "
                                                                      "table (workspace frame; default: centred)"),
     yes: Yes = False,
+    cell: CellName = None,
     config: ConfigFile = None,
     overrides: Overrides = [],
     as_json: Json = False,
@@ -142,8 +165,8 @@ def hand_eye_cmd(
     from remp_robot.calibration.board import centred_board_pose
     from remp_robot.calibration.collect import hand_eye_run
 
-    cfg = setup(verbose, config, overrides)
-    _outputs(out, save_dir, from_dir)
+    cfg = _cfg(verbose, cell, config, overrides)
+    out = _outputs(out, "calibration/hand_eye.yaml", cell, save_dir, from_dir)
     skipped: list[str] = []
     if from_dir is not None:
         data, source = _saved(from_dir), f"data {from_dir}"
@@ -168,7 +191,8 @@ def table_cmd(
                                                 "sim default: the board centred on the table; ur: needed"),
     board_thickness_m: float = typer.Option(0.002, "--board-thickness-m", min=0.0),
     n_poses: int = typer.Option(4, "--poses", min=1, help="views of the board"),
-    out: Path = typer.Option(Path("calibration/table.yaml"), "--out", help="config fragment to write"),
+    out: Optional[Path] = typer.Option(None, "--out", help="config fragment to write (default: into the --cell "
+                                                           "profile, else calibration/table.yaml)"),
     save_dir: SaveDir = None,
     from_dir: FromDir = None,
     squares: Squares = "7,5",
@@ -178,6 +202,7 @@ def table_cmd(
     seed: Seed = None,
     robot_ip: RobotIp = None,
     yes: Yes = False,
+    cell: CellName = None,
     config: ConfigFile = None,
     overrides: Overrides = [],
     as_json: Json = False,
@@ -190,8 +215,8 @@ def table_cmd(
     from remp_robot.calibration.board import board_on_table
     from remp_robot.calibration.collect import table_run_from_board, table_run_from_points
 
-    cfg = setup(verbose, config, overrides)
-    _outputs(out, save_dir, from_dir)
+    cfg = _cfg(verbose, cell, config, overrides)
+    out = _outputs(out, "calibration/table.yaml", cell, save_dir, from_dir)
     if points:
         if len(points) != 3:
             fail_input(f"--point: give exactly three (origin, +x, y > 0), got {len(points)}")

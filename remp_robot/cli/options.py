@@ -13,7 +13,7 @@ from typing import Annotated, List, Optional
 import typer
 
 from remp_robot.cli.common import setup_logging
-from remp_robot.config import Config, load_config
+from remp_robot.config import CELL_ENV, CELLS_DIR_DEFAULT, CELLS_DIR_ENV, Config, LoadedConfig, compose
 
 
 class Backend(str, enum.Enum):
@@ -26,12 +26,19 @@ class State(str, enum.Enum):
     goal = "goal"
 
 
-ConfigFile = Annotated[Optional[Path], typer.Option("--config", metavar="YAML",
-                                                    help="YAML config overriding the defaults")]
+ConfigFile = Annotated[Optional[List[Path]], typer.Option(
+    "--config", metavar="YAML", help="YAML config file (repeatable: merged in order, key by key, over the defaults "
+                                     "and the cell profile; `remp-robot config show` prints the result)")]
 Overrides = Annotated[List[str], typer.Option("--set", metavar="KEY=VALUE",
-                                              help="override a config key: section.key=value (repeatable)")]
+                                              help="override one config key, section.key=value (repeatable; "
+                                                   "after every --config file)")]
+CellName = Annotated[Optional[str], typer.Option(
+    "--cell", metavar="NAME", envvar=CELL_ENV, show_envvar=True,
+    help=f"cell profile: the folder {CELLS_DIR_DEFAULT}/NAME/ (or under ${CELLS_DIR_ENV}) with the cell's "
+         "settings and calibrations, merged before --config and --set")]
 Json = Annotated[bool, typer.Option("--json", help="print one JSON object on stdout")]
-Verbose = Annotated[int, typer.Option("--verbose", "-v", count=True, help="more logging on stderr")]
+Verbose = Annotated[int, typer.Option("--verbose", "-v", count=True, metavar="",
+                                      help="more logging on stderr: -v info, -vv debug (counted)")]
 Seed = Annotated[Optional[int], typer.Option("--seed", help="random seed (default: the config's seed)")]
 Workers = Annotated[Optional[int], typer.Option("--workers", "-j", min=0,
                                                 help="planner worker processes; 0 = every core "
@@ -50,8 +57,14 @@ FromDir = Annotated[Optional[Path], typer.Option("--from-dir", help="use a saved
 Session = Annotated[Path, typer.Argument(metavar="SESSION", help="a session folder (or its session.mcap)")]
 
 
-def setup(verbose: int, config: Optional[Path], overrides: List[str], *flags: str) -> Config:
-    """Logging at ``-v`` and the config: the defaults, ``--config``, ``--set`` and then
-    the verb's own option flags (``section.key=value``)."""
+def setup(verbose: int, config, overrides: List[str], *flags: str, cell: Optional[str] = None) -> Config:
+    """Logging at ``-v`` and the config: the defaults, the cell profile, each ``--config``
+    file, ``--set`` and then the verb's own option flags (``section.key=value``)."""
+    return setup_loaded(verbose, config, overrides, *flags, cell=cell).config
+
+
+def setup_loaded(verbose: int, config, overrides: List[str], *flags: str,
+                 cell: Optional[str] = None) -> LoadedConfig:
+    """As :func:`setup`, with the layer each key came from and the cell profile."""
     setup_logging(verbose)
-    return load_config(config, [*overrides, *flags])
+    return compose(config or (), [*(overrides or ()), *flags], cell=cell or None)
