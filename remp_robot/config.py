@@ -435,6 +435,11 @@ LEGACY_PLANNING_KEYS = {
 }
 
 
+def merge_data(base: dict, over: dict) -> dict:
+    """``over``'s keys merged into ``base`` key by key (nested mappings too)."""
+    return _merge(base, over)
+
+
 def _merge(base: dict, over: dict) -> dict:
     out = dict(base)
     for k, v in over.items():
@@ -458,6 +463,7 @@ CELLS_DIR_DEFAULT = "cells"
 PROFILE_SETTINGS = "cell.yaml"
 PROFILE_CALIBRATIONS = {"hand-eye": "hand_eye.yaml", "table": "table.yaml"}
 PROFILE_FILES = (PROFILE_SETTINGS, *PROFILE_CALIBRATIONS.values())
+CALIBRATION_KEYS = {"hand-eye": "cell.camera_in_flange", "table": "cell.workspace_in_base"}
 HISTORY_DIR = "history"
 
 
@@ -609,11 +615,12 @@ class LoadedConfig:
         if self.cell is None:
             return {}
         out = {}
-        for kind in PROFILE_CALIBRATIONS:
+        for kind, key in CALIBRATION_KEYS.items():
             path = str(self.cell.calibration_file(kind))
-            for f in self.fragments:
-                if f.source == path:
-                    out[kind] = {**(f.provenance or {}), "file": path}
+            if self.sources.get(key) != path:  # absent, or overridden by a later layer
+                continue
+            prov = next((f.provenance for f in self.fragments if f.source == path), None)
+            out[kind] = {**(prov or {}), "file": path}
         return out
 
 

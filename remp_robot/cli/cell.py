@@ -23,10 +23,13 @@ def open_cell(backend: str, cfg: Config, *, dry_run: bool = False, **options):
         fail_input(str(e))
 
 
-def confirm_motion(cell, cfg: Config, what: str, yes: bool) -> None:
-    """A summary of what is about to move, and a yes from the operator (or ``--yes``)."""
+def confirm_motion(cell, cfg: Config, what: str, yes: bool, about: list[str] | tuple[str, ...] = ()) -> None:
+    """A summary of what is about to move (with ``about``: the profile and calibrations),
+    and a yes from the operator (or ``--yes``)."""
     state = cell.robot.state()
     rt = cfg.robot_time
+    for line in about:
+        stderr.print(line, markup=False, highlight=False)
     stderr.print(f"About to {what} with {cell.describe()} (mode {state.mode}).\n"
                  f"  {cell.fence.describe()}; speeds travel {rt.speed_m_s} m/s, drag {rt.push_speed_m_s} m/s\n"
                  f"  Ctrl-C stops the arm at once; the vacuum is kept on.")
@@ -36,3 +39,23 @@ def confirm_motion(cell, cfg: Config, what: str, yes: bool) -> None:
         fail_input("refusing to move a real arm without confirmation: run in a terminal, or pass --yes")
     if not typer.confirm("Start moving the arm?", default=False):
         fail_input("not confirmed: nothing moved")
+
+
+def profile_lines(loaded) -> list[str]:
+    """What the run's settings come from: the cell profile and its calibrations' dates
+    and figures (or a warning that the cell is uncalibrated)."""
+    from remp_robot.config import CALIBRATION_KEYS
+
+    lines = []
+    if loaded.cell is not None:
+        lines.append(f"cell profile {loaded.cell.name} ({loaded.cell.dir}/)")
+    cals = loaded.calibrations()
+    for kind, key in CALIBRATION_KEYS.items():
+        if kind in cals:
+            c = cals[kind]
+            lines.append(f"  {kind} calibration {c.get('date', 'undated')}: {c.get('quality', 'no figures')}")
+        else:
+            src = loaded.sources.get(key, "default")
+            lines.append(f"  {kind} calibration: {key} from {src}"
+                         + (" (the sim cell's value: calibrate this cell first)" if src == "default" else ""))
+    return lines

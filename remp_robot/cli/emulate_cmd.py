@@ -37,6 +37,10 @@ def serve(
     state: State = typer.Option(State.start, "--state", help="objects at the case's start or goal"),
     config_out: Optional[Path] = typer.Option(None, "--config-out", help="write the config fragment for "
                                               "`run --backend ur --config FILE` here once every port listens"),
+    cell_out: Optional[str] = typer.Option(None, "--cell-out", metavar="NAME",
+                                           help="write the cell profile NAME (its cell.yaml: this emulator's "
+                                                "addresses and a push rule matching the case) once every port "
+                                                "listens; a cell.yaml already there is kept under history/"),
     rate: int = typer.Option(500, "--rate", help="controller / RTDE rate: 500 (e-Series) or 125"),
     version: str = typer.Option("5.15.0", "--version", help="the controller software version reported"),
     unlock_delay: float = typer.Option(5.0, "--unlock-delay", min=0.0,
@@ -70,6 +74,9 @@ def serve(
                         EmulatorOptions(host, float(rate), ver, unlock_delay, modbus_port, frames_port, seed=seed))
     try:
         cell.start()
+        if cell_out is not None:
+            path, previous = write_profile(cell_out, cell.config_fragment(), scene, cfg)
+            stderr.print(f"cell profile {cell_out}: {path}" + (f" (the previous one: {previous})" if previous else ""))
         if config_out is not None:
             write_config(config_out, cell.config_fragment())
         stderr.print(f"emulating UR5e {version} + VGC-10 + D455 on {host} ({rate} Hz; case {scene.name}, "
@@ -79,6 +86,36 @@ def serve(
     finally:
         cell.close()
     raise typer.Exit(EXIT_OK)
+
+
+def push_rule_for(scene, cfg) -> str:
+    """The rule that gives the case's own primitives from what a camera sees (the
+    emulated cell's profile; a lab chooses its own), ``height`` when none does."""
+    from shapely.geometry import Polygon
+
+    pushed = [o.pushed for o in scene.objects]
+    if not any(pushed):
+        return "none"
+    if all(pushed):
+        return "all"
+    by = {"height": [o.height >= cfg.loop.push_min_height_m for o in scene.objects],
+          "size": [Polygon(o.polygon).area >= cfg.loop.push_min_area_m2 for o in scene.objects]}
+    return next((rule for rule, got in by.items() if got == pushed), "height")
+
+
+def write_profile(name: str, fragment: dict, scene, cfg):
+    """The emulator's fragment merged into the profile's cell.yaml (made if missing)."""
+    import yaml
+
+    from remp_robot.config import PROFILE_SETTINGS, cell_profile, merge_data, read_fragment
+
+    profile = cell_profile(name, must_exist=False)
+    current = profile.dir / PROFILE_SETTINGS
+    data = read_fragment(current).data if current.is_file() else {}
+    data = merge_data(data, {**fragment, "loop": {"push_rule": push_rule_for(scene, cfg)}})
+    head = ("# Cell profile settings written by `remp-robot emulate serve --cell-out` (the emulated cell's\n"
+            "# addresses); edit freely: calibrations go beside it (hand_eye.yaml, table.yaml).\n")
+    return profile.store(PROFILE_SETTINGS, head + yaml.safe_dump(data, sort_keys=False))
 
 
 @emulate.command("fault")

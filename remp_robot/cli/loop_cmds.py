@@ -11,8 +11,9 @@ import typer
 
 from remp_robot.cli.common import EXIT_FAILED, check_planners, emit, fail_input, finish, stderr
 from remp_robot.cli.main import app
-from remp_robot.cli.options import (Backend, BackendOpt, Budget, ConfigFile, Json, Overrides, Planner, RobotIp,
-                                    Scene, Seed, Segmenter, State, Verbose, Workers, Yes, setup)
+from remp_robot.cli.options import (Backend, BackendOpt, Budget, CellName, ConfigFile, Json, Overrides, Planner,
+                                    PushRule, RobotIp, Scene, Seed, Segmenter, State, Verbose, Workers, Yes, setup,
+                                    setup_loaded)
 from remp_robot.config import Config
 from remp_robot.geometry.scene_rules import load_scene
 from remp_robot.session.resume import RESUME_HELP
@@ -55,23 +56,25 @@ def capture(
     frame_dir: Optional[Path] = typer.Option(None, "--frame", help="also save the raw remp-frame/1 here"),
     robot_ip: RobotIp = None,
     yes: Yes = False,
+    cell: CellName = None,
     config: ConfigFile = None,
     overrides: Overrides = [],
     as_json: Json = False,
     verbose: Verbose = 0,
 ):
     """Write the top-down colour view of the table with its scale (a goal photo)."""
-    from remp_robot.cli.cell import confirm_motion, open_cell
+    from remp_robot.cli.cell import confirm_motion, open_cell, profile_lines
     from remp_robot.model.files import ensure_dir, ensure_file_target
 
-    cfg = setup(verbose, config, overrides)
+    loaded = setup_loaded(verbose, config, overrides, cell=cell)
+    cfg = loaded.config
     ensure_file_target(out)  # an output that cannot be written: exit 2 before the camera moves
     if frame_dir is not None:
         ensure_dir(frame_dir)
     if backend is Backend.ur:
         cell = open_cell("ur", cfg, host=robot_ip)
         try:
-            confirm_motion(cell, cfg, "move the camera over the table for a goal photo", yes)
+            confirm_motion(cell, cfg, "move the camera over the table for a goal photo", yes, profile_lines(loaded))
         except BaseException:
             cell.disconnect()
             raise
@@ -99,7 +102,8 @@ def _progress(quiet: bool, cfg: Config):
 
 def run_loop(goal: Path, backend: Backend, scene_path: Optional[Path], cfg: Config, quiet: bool, seed: int,
              robot_ip: Optional[str] = None, dry_run: bool = False, yes: bool = False,
-             record: Optional[Path] = None, no_record: bool = False, meta: Optional[dict] = None):
+             record: Optional[Path] = None, no_record: bool = False, meta: Optional[dict] = None,
+             about: tuple[str, ...] | list[str] = ()):
     """Open the cell, confirm, run the loop; returns ``(result, session folder or None)``.
     Records a session unless ``no_record`` (to ``record``, else under ``loop.record_dir``).
     Ctrl-C / SIGTERM / SIGHUP: the arm stopped, the session closed, exit 1."""
@@ -117,10 +121,14 @@ def run_loop(goal: Path, backend: Backend, scene_path: Optional[Path], cfg: Conf
     recorder = None
     try:
         if declared is None and cfg.loop.push_rule == "scene":  # refused before the arm moves, not after a look
-            fail_input("loop.push_rule=scene needs a case file (--scene); use --push-rule size, height, none or all")
+            fail_input("loop.push_rule=scene needs a case file (--scene): set loop.push_rule (size, height, none "
+                       "or all) in the cell profile's cell.yaml, or pass --push-rule")
         if backend is Backend.ur and not dry_run:
-            confirm_motion(cell, cfg, f"run the loop towards {goal} (planner {cfg.loop.planner}, at most "
-                                      f"{cfg.planning.max_actions} actions)", yes)
+            confirm_motion(cell, cfg, f"run the loop towards {goal} (planner {cfg.loop.planner}, push rule "
+                                      f"{cfg.loop.push_rule}, at most {cfg.planning.max_actions} actions)", yes, about)
+        elif not quiet:
+            for line in about:
+                stderr.print(line, markup=False, highlight=False)
         if not no_record:
             from remp_robot.session.recorder import SessionRecorder, session_dir
 
@@ -157,16 +165,28 @@ def _finish(result, session: Optional[Path], as_json: bool, dry_run: bool = Fals
 
 
 def _loop_cfg(verbose, config, overrides, planner=None, budget=None, segmenter=None, push_rule=None,
-              workers=None) -> Config:
+              workers=None, cell=None) -> Config:
+    return _loop_loaded(verbose, config, overrides, planner, budget, segmenter, push_rule, workers, cell).config
+
+
+def _loop_loaded(verbose, config, overrides, planner=None, budget=None, segmenter=None, push_rule=None,
+                 workers=None, cell=None):
     keys = {"loop.planner": planner, "planning.budget_s": budget, "perception.segmenter": segmenter,
             "loop.push_rule": push_rule, "planning.workers": workers}
-    cfg = setup(verbose, config, overrides, *(f"{k}={v}" for k, v in keys.items() if v is not None))
+    loaded = setup_loaded(verbose, config, overrides, *(f"{k}={_value(v)}" for k, v in keys.items() if v is not None),
+                          cell=cell)
+    cfg = loaded.config
     check_planners([cfg.loop.planner])  # exit 2 before the cell is opened, not a traceback after it moved
     from remp_robot.perception.segment import segmenter_names
 
     if cfg.perception.segmenter not in segmenter_names():  # else refused only after the first look
         fail_input(f"unknown segmenter {cfg.perception.segmenter!r} (known: {', '.join(segmenter_names())})")
-    return cfg
+    return loaded
+
+
+def _value(v):
+    """An option's value as ``--set`` text (a choice's name, not ``Enum.member``)."""
+    return getattr(v, "value", v)
 
 
 @app.command("run")
@@ -177,7 +197,7 @@ def run(
     planner: Planner = None,
     budget: Budget = None,
     segmenter: Segmenter = None,
-    push_rule: Optional[str] = typer.Option(None, "--push-rule", help="scene, size, height, none or all"),
+    push_rule: PushRule = None,
     workers: Workers = None,
     seed: Seed = None,
     robot_ip: RobotIp = None,
@@ -188,6 +208,7 @@ def run(
                                                                 "(default: a new folder under loop.record_dir)"),
     no_record: NoRecord = False,
     resume: Optional[Path] = typer.Option(None, "--resume", metavar="SESSION", help=RESUME_HELP),
+    cell: CellName = None,
     config: ConfigFile = None,
     overrides: Overrides = [],
     as_json: Json = False,
@@ -209,9 +230,13 @@ def run(
         backend, seed = Backend(resumed.backend), resumed.seed if seed is None else seed
     elif goal is None:
         fail_input("missing --goal PNG (or --resume SESSION)")
-    cfg = _loop_cfg(verbose, config, overrides, planner, budget, segmenter, push_rule, workers)
+    loaded = _loop_loaded(verbose, config, overrides, planner, budget, segmenter, push_rule, workers, cell)
+    from remp_robot.cli.cell import profile_lines
+
+    cfg = loaded.config
     result, session = run_loop(goal, backend, scene_path, cfg, as_json, cfg.seed if seed is None else seed,
-                               robot_ip, dry_run, yes, record, no_record, resumed.meta if resumed else None)
+                               robot_ip, dry_run, yes, record, no_record, resumed.meta if resumed else None,
+                               profile_lines(loaded))
     _finish(result, session, as_json, dry_run)
 
 

@@ -13,7 +13,8 @@ app = Typer(
     name="remp-robot",
     help="Tabletop rearrangement with pick-n-place and push: plan, check, benchmark.",
     no_args_is_help=True,
-    add_completion=False,
+    add_completion=True,   # --install-completion / --show-completion (bash, zsh, fish, PowerShell)
+    context_settings={"help_option_names": ["-h", "--help"]},  # inherited by every verb
     pretty_exceptions_enable=False,
 )
 

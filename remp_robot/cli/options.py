@@ -8,12 +8,17 @@ from __future__ import annotations
 
 import enum
 from pathlib import Path
-from typing import Annotated, List, Optional
+from typing import Annotated, List, Optional, get_args
 
 import typer
 
 from remp_robot.cli.common import setup_logging
-from remp_robot.config import CELL_ENV, CELLS_DIR_DEFAULT, CELLS_DIR_ENV, Config, LoadedConfig, compose
+from remp_robot.config import CELL_ENV, CELLS_DIR_DEFAULT, CELLS_DIR_ENV, Config, LoadedConfig, LoopConfig, compose
+
+# The registered planners and segmenters (planning.api, perception.segment: importing them
+# here would slow every command's start); a verb still checks the registry.
+PLANNERS = ("hbfs", "pmmr")
+SEGMENTERS = ("depth", "sam")
 
 
 class Backend(str, enum.Enum):
@@ -45,9 +50,16 @@ Workers = Annotated[Optional[int], typer.Option("--workers", "-j", min=0,
                                                      "(default: planning.workers)")]
 Budget = Annotated[Optional[float], typer.Option("--budget", min=0.001,
                                                  help="planner seconds per decision (default: planning.budget_s)")]
-Planner = Annotated[Optional[str], typer.Option("--planner", "-p", help="hbfs or pmmr")]
-Segmenter = Annotated[Optional[str], typer.Option("--segmenter",
-                                                  help="depth or sam (default: perception.segmenter)")]
+# Choices shown in --help.  A verb receives the StrEnum member, which is its name as a str.
+PlannerName = enum.StrEnum("PlannerName", {n: n for n in PLANNERS})
+SegmenterName = enum.StrEnum("SegmenterName", {n: n for n in SEGMENTERS})
+PushRuleName = enum.StrEnum("PushRuleName", {n: n for n in get_args(LoopConfig.model_fields["push_rule"].annotation)})
+Planner = Annotated[Optional[PlannerName], typer.Option("--planner", "-p", help="the planner (default: loop.planner)")]
+Segmenter = Annotated[Optional[SegmenterName], typer.Option("--segmenter",
+                                                            help="default: perception.segmenter")]
+PushRule = Annotated[Optional[PushRuleName], typer.Option(
+    "--push-rule", help="which objects are pushed: as the case file says (scene), by footprint (size), by height, "
+                        "none or all (default: loop.push_rule, e.g. from the cell profile)")]
 BackendOpt = Annotated[Backend, typer.Option("--backend", help="sim (the PyBullet cell) or ur (the lab cell)")]
 Scene = Annotated[Optional[Path], typer.Option("--scene", help="sim: the case that sets the table")]
 RobotIp = Annotated[Optional[str], typer.Option("--robot-ip", help="ur: the robot's address (else ur.host)")]

@@ -8,7 +8,7 @@ import typer
 
 from remp_robot.cli.common import check_planners, finish
 from remp_robot.cli.main import app
-from remp_robot.cli.options import Budget, ConfigFile, Json, Overrides, Seed, Verbose, Workers, setup
+from remp_robot.cli.options import Budget, ConfigFile, Json, Overrides, PlannerName, Seed, Verbose, Workers, setup
 from remp_robot.geometry.plan_check import check_plan
 from remp_robot.geometry.scene_rules import load_scene
 from remp_robot.model.files import ensure_file_target
@@ -19,7 +19,7 @@ from remp_robot.planning.api import Mode, PlanOptions, plan_scene
 @app.command("plan")
 def plan(
     scene_path: Path = typer.Argument(..., metavar="SCENE", help="remp-scene/1 case"),
-    planner: str = typer.Option("hbfs", "--planner", "-p", help="hbfs or pmmr"),
+    planner: PlannerName = typer.Option(PlannerName.hbfs, "--planner", "-p", help="the planner"),
     out: Optional[Path] = typer.Option(None, "--out", "-o", help="where to write the remp-plan/1 file"),
     seed: Seed = None,
     workers: Workers = None,
