@@ -18,10 +18,12 @@ def _run(*args: str) -> subprocess.CompletedProcess:
 
 @pytest.mark.parametrize("args, said", [
     (["run", "--goal", "/nonexistent/goal.png", "--scene", str(DATA / "scene-5.1.json"), "--planner", "bogus",
-      "--no-record"], "unknown planner 'bogus'"),
+      "--no-record"], "'--planner' / '-p': 'bogus' is not one of 'hbfs', 'pmmr'"),  # a choice of --help
     (["demo", "--set", "loop.planner=bogus", "--no-record", "--json"], "unknown planner 'bogus'"),
     (["run", "--goal", "/nonexistent/goal.png", "--backend", "ur", "--robot-ip", "10.0.0.2", "--segmenter", "bogus"],
-     "unknown segmenter 'bogus'"),
+     "'--segmenter': 'bogus' is not one of 'depth', 'sam'"),
+    (["run", "--goal", "/nonexistent/goal.png", "--backend", "ur", "--robot-ip", "10.0.0.2", "--set",
+      "perception.segmenter=bogus"], "unknown segmenter 'bogus'"),
 ])
 def test_an_unknown_planner_or_segmenter_is_exit_2_with_one_line(args, said):
     r = _run(*args)
@@ -72,7 +74,8 @@ def test_the_scene_push_rule_without_a_case_is_refused_before_the_arm_moves(goal
                                    "--yes", "--no-record"])
     assert res.exit_code == 2, res.output
     assert res.stderr.strip().splitlines() == [
-        "remp-robot: error: loop.push_rule=scene needs a case file (--scene); use --push-rule size, height, none or all"]
+        "remp-robot: error: loop.push_rule=scene needs a case file (--scene): set loop.push_rule (size, height, none "
+        "or all) in the cell profile's cell.yaml, or pass --push-rule"]
     assert calls == ["disconnect"]
 
 
