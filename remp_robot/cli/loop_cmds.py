@@ -108,6 +108,7 @@ def run_loop(goal: Path, backend: Backend, scene_path: Optional[Path], cfg: Conf
     Records a session unless ``no_record`` (to ``record``, else under ``loop.record_dir``).
     Ctrl-C / SIGTERM / SIGHUP: the arm stopped, the session closed, exit 1."""
     from remp_robot.backends.cell import Table
+    from remp_robot.backends.interfaces import BackendError
     from remp_robot.cli.cell import confirm_motion, open_cell
     from remp_robot.loop.observe import run_on_cell
     from remp_robot.loop.signals import stopped_by
@@ -140,27 +141,45 @@ def run_loop(goal: Path, backend: Backend, scene_path: Optional[Path], cfg: Conf
             result = run_on_cell(cell, cfg, view, declared=declared, name=name, seed=seed, recorder=recorder,
                                  progress=_progress(quiet, cfg))
         except KeyboardInterrupt as e:
+            from remp_robot.cli.stops import interrupt_notice
+
             why = f"stopped by {stopped_by(e)}: the arm was stopped where it was; the vacuum was left as it was"
-            stderr.print(why + (f"; session {recorder.dir}" if recorder else ""))
+            note = interrupt_notice(stopped_by(e), recorder.dir if recorder else None, yes)
+            stderr.print(note.text(), markup=False, highlight=False)
             if quiet:  # --json: one object on stdout, as for every run that ends with exit 1
                 emit({"success": False, "actions": recorder.actions if recorder else None, "objects": {},
-                      "stopped": why, "session": str(recorder.dir) if recorder else None}, True)
+                      "stopped": why, "stop": note.to_json(), "session": str(recorder.dir) if recorder else None},
+                     True)
+            raise typer.Exit(EXIT_FAILED)
+        except BackendError as e:  # a part failed outside a move (the camera): a notice, not a traceback
+            from remp_robot.cli.stops import error_notice
+
+            note = error_notice(str(e), recorder.dir if recorder else None, yes)
+            stderr.print(note.text(), markup=False, highlight=False)
+            if quiet:
+                emit({"success": False, "actions": recorder.actions if recorder else None, "objects": {},
+                      "stopped": str(e), "stop": note.to_json(), "session": str(recorder.dir) if recorder else None},
+                     True)
             raise typer.Exit(EXIT_FAILED)
         return result, (recorder.dir if recorder else None)
     finally:
         cell.disconnect()
 
 
-def _finish(result, session: Optional[Path], as_json: bool, dry_run: bool = False) -> None:
+def _finish(result, session: Optional[Path], as_json: bool, dry_run: bool = False, yes: bool = False) -> None:
+    from remp_robot.cli.stops import notice
+
     payload = {**result.to_json(), "session": str(session) if session else None}
     if dry_run:
         payload["dry_run_commands"] = result.dry_run_commands
         finish(payload, as_json, "\n".join(json.dumps(c) for c in result.dry_run_commands) + f"\n{result.stopped}",
                bool(result.dry_run_commands))
     worst = max((e.position_m for e in result.final_errors().values()), default=0.0)
+    note = None if result.success else notice(result, session, yes)
+    payload["stop"] = note.to_json() if note else None
     human = (f"{'SUCCESS' if result.success else 'FAILED'}: {result.actions} actions, worst object error "
-             f"{worst * 1e3:.1f} mm" + (f"; {result.stopped}" if result.stopped else "")
-             + (f"\nsession: {session}" if session else ""))
+             f"{worst * 1e3:.1f} mm" + (f"; {result.stopped}" if result.stopped and note is None else "")
+             + (f"\nsession: {session}" if session else "") + (f"\n{note.text()}" if note else ""))
     finish(payload, as_json, human, result.success)
 
 
@@ -237,7 +256,7 @@ def run(
     result, session = run_loop(goal, backend, scene_path, cfg, as_json, cfg.seed if seed is None else seed,
                                robot_ip, dry_run, yes, record, no_record, resumed.meta if resumed else None,
                                profile_lines(loaded))
-    _finish(result, session, as_json, dry_run)
+    _finish(result, session, as_json, dry_run, yes)
 
 
 DEMO_CASE = "scene-demo.json"

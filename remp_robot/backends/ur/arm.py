@@ -257,21 +257,23 @@ class URRobot(Robot):
             if why is None:
                 return
             if time.monotonic() > deadline:
-                raise BackendError(f"{why}; then connect again")
+                raise BackendError(f"{why}, then run the same command again (nothing moved)")
             time.sleep(0.02)
 
     def _not_ready(self) -> str | None:
         r = self._rr
         sm, rm = int(r.getSafetyMode()), int(r.getRobotMode())
         if r.isEmergencyStopped() or sm in _EMERGENCY:
-            return (f"{self.where} is in an emergency stop (safety mode {sm}): release the e-stop, power the arm on "
-                    f"and release the brakes on the pendant")
+            log.info("%s: safety mode %s (emergency stop)", self.where, sm)
+            return (f"{self.where} is in an emergency stop, held by the safety system: release the e-stop, power the "
+                    f"arm on and release the brakes on the pendant")
         if r.isProtectiveStopped() or sm in _PROTECTIVE:
-            return (f"{self.where} is in a protective stop (safety mode {sm}): find its cause, unlock it on the "
-                    f"pendant")
+            log.info("%s: safety mode %s (protective stop)", self.where, sm)
+            return (f"{self.where} is in a protective stop, held by the safety system: find its cause, unlock it on "
+                    f"the pendant")
         if rm != ROBOT_MODE_RUNNING:
-            return (f"{self.where}: robot mode is {ROBOT_MODES.get(rm, rm)}: power the arm on and release the "
-                    f"brakes on the pendant")
+            return (f"{self.where} is {str(ROBOT_MODES.get(rm, rm)).replace('_', ' ')} (not running): power the arm on "
+                    f"and release the brakes on the pendant")
         return None
 
     def _make(self, what: str, fn: Callable[[str], Any]):
@@ -484,7 +486,8 @@ class URRobot(Robot):
     def _refused_after_loss(self) -> CommandResult | None:
         if self._control_lost or self._rc is None or self._rr is None:
             return CommandResult(Status.CONNECTION_LOST, 0.0,
-                                 f"{self.where}: the control connection was lost earlier: connect() again first")
+                                 f"{self.where}: the connection to the controller was lost earlier: start the run "
+                                 f"again to reconnect")
         return None
 
     def _run(self, start: Callable[[], bool], nominal: Callable[[], float], watch: Watch | None, joint: bool,

@@ -52,6 +52,15 @@ _OWN_PROCESS_GROUP: dict[str, Any] = ({"process_group": 0} if sys.version_info >
 PIPE_FAILURE_REAP_S = 1.0
 
 
+def _log_lines(stream, prefix: str) -> None:
+    """Each line the child prints, logged at info until the child's end closes the pipe."""
+    with stream:
+        for raw in iter(stream.readline, b""):
+            line = raw.decode("utf-8", "replace").rstrip()
+            if line:
+                log.info("%s: %s", prefix, line)
+
+
 def _exception(type_name: str, message: str) -> Exception:
     """The child's exception as the same builtin type (ur-rtde's are ``RuntimeError``)."""
     cls = getattr(builtins, type_name, None)
@@ -82,11 +91,16 @@ class HostedInterface:
             # kernel groups by session (CONFIG_SCHED_AUTOGROUP), and there, on a loaded machine,
             # the child woke up to 1 s late (missed watchdog kicks); nor would the driver's nice
             # reach it
+            # its console output (ur-rtde's "Reconnecting...", exception texts) is the log's, at
+            # info (-v), never the operator's terminal: read line by line from a pipe
             self._proc = subprocess.Popen([sys.executable, "-I", str(CHILD), str(theirs.fileno())],
                                           pass_fds=(theirs.fileno(),), stdin=subprocess.DEVNULL,
+                                          stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                                           **_OWN_PROCESS_GROUP)
         finally:
             theirs.close()
+        threading.Thread(target=_log_lines, args=(self._proc.stdout, f"ur-rtde {kind} ({host})"),
+                         name=f"ur-rtde-{kind}-output", daemon=True).start()
         self._conn = Connection(mine.detach())
         try:
             self._exchange(("make", kind, host, float(frequency_hz)), 0, start_timeout_s, "connecting")

@@ -226,7 +226,7 @@ def test_lost_connection_then_read_only_state():
         assert res.status is Status.CONNECTION_LOST
         assert "connection was lost during the move" in res.message
         again = robot.move_linear(PUSH)
-        assert again.status is Status.CONNECTION_LOST and "connect() again first" in again.message
+        assert again.status is Status.CONNECTION_LOST and "start the run again to reconnect" in again.message
         # both interfaces were dropped at the loss (hosted ones are killed: no ur-rtde reconnects)
         assert ("control.disconnect",) in ctrl.calls and ("receive.disconnect",) in ctrl.calls
         st = robot.state()  # a new receive interface, read-only
@@ -281,7 +281,8 @@ def test_connecting_in_a_protective_stop_says_what_to_do_and_uploads_nothing():
     ctrl = FakeController()
     ctrl.safety_mode, ctrl.protective = 3, True
     robot = fake_robot(ctrl, ready_timeout_s=0.1)
-    with pytest.raises(BackendError, match="is in a protective stop .*unlock it on the pendant; then connect again"):
+    with pytest.raises(BackendError, match="is in a protective stop.*unlock it on the pendant, then run the same "
+                                          "command again"):
         robot.connect()
     assert not any(c[0] in ("setTcp", "moveL", "moveJ") for c in ctrl.calls)
 
