@@ -10,3 +10,4 @@ from remp_robot.cli import calibrate_cmd  # noqa: F401
 from remp_robot.cli import session_cmds  # noqa: F401
 from remp_robot.cli import emulate_cmd  # noqa: F401
 from remp_robot.cli import config_cmd  # noqa: F401
+from remp_robot.cli import cell_cmd  # noqa: F401

@@ -99,6 +99,24 @@ def dashboard(host: str, command: str) -> str:
         return f.readline().decode().strip()
 
 
+def notice_of(text: str) -> tuple[str, str]:
+    """The run's two-line stop notice (``Stopped: ...`` / ``Next: ...``); no driver words in it."""
+    lines = text.splitlines()
+    i = next(i for i, line in enumerate(lines) if line.startswith("Stopped: "))
+    stopped, nxt = lines[i], lines[i + 1]
+    assert nxt.startswith("Next: ") and not any(w in stopped + nxt for w in ("RTDE", "moveL", "connect()")), lines
+    return stopped, nxt
+
+
+def printed_command(nxt: str) -> list[str]:
+    """The command the notice prints (between backticks), as the CLI of the tests runs it."""
+    import shlex
+
+    cmd = shlex.split(nxt.rsplit("`", 2)[1])
+    assert cmd[0] == "remp-robot"
+    return CLI + cmd[1:]
+
+
 def in_push(st) -> bool:
     m = st["motion"]
     return m is not None and m["kind"] == "moveL" and abs(m["speed"] - PUSH_SPEED) < 1e-6
@@ -114,7 +132,10 @@ def test_protective_stop_mid_push_then_resume_goes_on(emulator, runs, tmp_path):
     emu.fault("pstop")
     code, text = run.finish(60)
     assert code == 1, text[-2000:]
-    assert "protective stop" in text and "vacuum left on, still holding the object" in text, text[-2000:]
+    stopped, nxt = notice_of(text)
+    assert "protective stop during action" in stopped and "the safety system stopped the arm" in stopped
+    assert "the vacuum is on, holding the object" in stopped, stopped
+    assert "unlock the protective stop on the pendant" in nxt and f"--resume {s1} --yes" in nxt, nxt
     st = emu.state()
     assert st["safety_mode"] == "protective_stop" and not st["program_running"] and st["motion"] is None
     assert max(st["vacuum_pct"].values()) > 40 and st["held"] == "b"    # the drag's grip kept, as said
@@ -122,8 +143,8 @@ def test_protective_stop_mid_push_then_resume_goes_on(emulator, runs, tmp_path):
     assert session.outcome in ("failed", "stopped") and session.steps
     done = len(session.steps)
     assert session.steps[-1].action["status"] == "protective_stop"     # the stopped step is in the session
-    # the session's goal, config and seed, with no --goal or --config
-    resume = CLI + ["run", "--resume", str(s1), "--yes", "--json"]
+    # the session's goal, config and seed, with no --goal or --config: the command as printed
+    resume = printed_command(nxt) + ["--json"]
     # not unlocked yet: refused with what to do, nothing moves, no session started
     code, text = runs(emu, None, None, cmd=resume).finish(60)
     assert code == 2 and "protective stop" in text and "unlock it on the pendant" in text, text[-2000:]
@@ -157,8 +178,10 @@ def test_cable_pull_during_a_move_the_watchdog_stops_the_arm(emulator, runs, tmp
     assert time.monotonic() - t0 < 1.0 and any("RTDE watchdog" in e for e in st["events"])
     code, text = run.finish(60)
     assert code == 1, text[-2000:]
-    assert "connection was lost" in text and "no stop could be sent" in text and "watchdog stops the arm" in text
-    assert "arm stopped," not in text                          # no stop is claimed that was not sent
+    stopped, nxt = notice_of(text)
+    assert "link to the arm's controller was lost" in stopped and "the controller's watchdog stopped the arm" in stopped
+    assert "vacuum" in stopped and "check the network cable" in nxt and "--resume" in nxt, (stopped, nxt)
+    assert "remp-robot stopped the arm" not in text            # no stop is claimed that was not sent
     session = read_session(tmp_path / "s1")      # closed, with the reason
     assert session.outcome in ("failed", "stopped") and "no stop could be sent" in json.dumps(session.summary)
 
@@ -202,7 +225,9 @@ def test_camera_frames_that_stop_end_the_run_with_a_message(emulator, runs, tmp_
     emu.fault("camera-stop")                                 # no frame ever again
     t0 = time.monotonic()
     code, text = run.finish(120)
-    assert code != 0 and "no frame within" in text, text[-3000:]
+    assert code != 0, text[-3000:]
+    stopped, nxt = notice_of(text)
+    assert "the camera sent no picture" in stopped and "check the camera" in nxt, (stopped, nxt)
     assert time.monotonic() - t0 < 90                        # a bounded wait, not a hang
     assert read_session(tmp_path / "s1").outcome != "interrupted"
 
@@ -211,7 +236,10 @@ def test_emergency_stop_then_release_power_on_brake_release(emulator, runs, tmp_
     emu, goal, run = in_first_action(emulator, runs, tmp_path)
     emu.fault("estop")
     code, text = run.finish(60)
-    assert code == 1 and "emergency stop" in text and "vacuum left as it was" in text, text[-3000:]
+    assert code == 1, text[-3000:]
+    stopped, nxt = notice_of(text)
+    assert "emergency stop" in stopped and "the safety system stopped the arm" in stopped and "vacuum" in stopped
+    assert "release the e-stop" in nxt and "--resume" in nxt, nxt
     code, text = runs(emu, goal, tmp_path / "s2").finish(60)
     assert code == 2 and "emergency stop" in text and "release the e-stop" in text, text[-3000:]
     emu.fault("release")
@@ -230,7 +258,9 @@ def test_sigterm_stops_the_arm_and_closes_the_session(emulator, runs, tmp_path):
     emu.wait_for(lambda s: s["motion"] is None, 3.0, "the arm stopped")
     assert time.monotonic() - t0 < 3.0
     code, text = run.finish(60)
-    assert code == 1 and "SIGTERM" in text and "the arm was stopped" in text, text[-3000:]
+    assert code == 1, text[-3000:]
+    stopped, nxt = notice_of(text)
+    assert "SIGTERM" in stopped and "stopped the arm" in stopped and "--resume" in nxt, (stopped, nxt)
     assert read_session(tmp_path / "s1").outcome != "interrupted"
 
 
@@ -238,8 +268,10 @@ def test_connection_reset_during_a_move(emulator, runs, tmp_path):
     emu, goal, run = in_first_action(emulator, runs, tmp_path)
     emu.fault("drop", 8.0)                  # reset, refused for 8 s (ur-rtde's own reconnect fails)
     code, text = run.finish(90)
-    assert code == 1 and "connection_lost" in text and "no stop could be sent" in text, text[-3000:]
-    assert "arm stopped," not in text                      # the stop could not be sent, and is not claimed
+    assert code == 1 and "connection_lost" in text, text[-3000:]
+    stopped, nxt = notice_of(text)
+    assert "link to the arm's controller was lost" in stopped and "check the network cable" in nxt
+    assert "remp-robot stopped the arm" not in stopped     # the stop could not be sent, and is not claimed
     assert read_session(tmp_path / "s1").outcome != "interrupted"
 
 
@@ -248,6 +280,8 @@ def test_controller_restart_then_power_on(emulator, runs, tmp_path):
     emu.fault("restart", 6.0)
     code, text = run.finish(90)
     assert code == 1 and "connection_lost" in text, text[-3000:]
+    stopped, nxt = notice_of(text)
+    assert "lost" in stopped and "power the arm on and release the brakes" in nxt, (stopped, nxt)
     st = emu.wait_for(lambda s: s["robot_mode"] == "power_off", 10, "the restarted controller")
     assert not st["program_running"] and st["motion"] is None
     time.sleep(6.5)                                          # the controller is back
