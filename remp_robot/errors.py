@@ -20,3 +20,21 @@ class PlanFormatError(InputError):
 
 class ConfigError(InputError):
     """A configuration file or override is invalid."""
+
+
+class MissingExtraError(InputError):
+    """An optional part of remp-robot is used without the packages of its install extra."""
+
+
+def missing_extra(what: str, packages: str, extra: str) -> str:
+    """One line: what needs which packages, and the ``pip install`` that adds them
+    (extras in pyproject.toml: ``lab``, ``cluster``, ``sam``; ``dev`` has them all)."""
+    return f"{what} needs {packages}, which is not installed: pip install 'remp-robot[{extra}]'"
+
+
+def require_modules(modules: tuple[str, ...], what: str, packages: str, extra: str) -> None:
+    """Raise :class:`MissingExtraError` unless every module can be imported."""
+    import importlib.util
+
+    if any(importlib.util.find_spec(m) is None for m in modules):
+        raise MissingExtraError(missing_extra(what, packages, extra))

@@ -85,7 +85,9 @@ def connect(address: str, runtime_env: dict[str, Any] | None = None):
     try:
         import ray
     except ImportError as e:
-        raise InputError(f"--ray-address needs Ray ({e}); ./setup.sh installs it") from e
+        from remp_robot.errors import missing_extra
+
+        raise InputError(missing_extra("--ray-address", "Ray", "cluster")) from e
     env_address = os.environ.get("RAY_ADDRESS", "")
     if env_address and address not in ("auto", env_address):
         log.warning("RAY_ADDRESS=%s wins over --ray-address %s (Ray's rule)", env_address, address)

@@ -34,9 +34,10 @@ def _import_sam():
         import torch  # noqa: PLC0415
         from segment_anything import SamPredictor, sam_model_registry  # noqa: PLC0415
     except ImportError as e:
-        raise MissingDependencyError(
-            f"the 'sam' segmenter needs torch, torchvision and segment-anything ({e}); "
-            "pip install torch==2.14.1 torchvision==0.29.1 segment-anything") from None
+        from remp_robot.errors import missing_extra
+
+        raise MissingDependencyError(missing_extra(f"the 'sam' segmenter ({e})", "torch, torchvision and "
+                                                   "segment-anything", "sam")) from None
     return torch, SamPredictor, sam_model_registry
 
 

@@ -134,7 +134,9 @@ class RealSenseCamera(Camera):
         try:
             import pyrealsense2 as rs
         except ImportError:
-            raise BackendError("pyrealsense2 is not installed: pip install pyrealsense2") from None
+            from remp_robot.errors import missing_extra
+
+            raise BackendError(missing_extra("the RealSense camera", "pyrealsense2", "lab")) from None
         self.serial = self._find_device(rs)
         factory = self._source_factory or _PipelineSource
         source = factory(rs, self.serial, s, self.width, self.height)

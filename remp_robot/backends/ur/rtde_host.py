@@ -193,10 +193,18 @@ class HostedInterface:
         self.kill("closed")
 
 
+def _require_ur_rtde() -> None:
+    """One line naming the extra when ur-rtde is missing (else the child's import error)."""
+    from remp_robot.errors import require_modules
+
+    require_modules(("rtde_receive", "rtde_control"), "the lab arm (--backend ur)", "ur-rtde", "lab")
+
+
 class HostedRtdeFactory:
     """The real ur-rtde interfaces, each in a child process (:class:`HostedInterface`)."""
 
     def __init__(self, frequency_hz: float = -1.0, timeout_s: float = 5.0):
+        _require_ur_rtde()
         self.frequency_hz = frequency_hz
         self.timeout_s = float(timeout_s)
 

@@ -95,7 +95,12 @@ class VGC10Gripper(Gripper):
             return
         s = self.settings
         if self._client_factory is None:
-            from pymodbus.client import ModbusTcpClient
+            try:
+                from pymodbus.client import ModbusTcpClient
+            except ImportError:
+                from remp_robot.errors import missing_extra
+
+                raise BackendError(missing_extra("the VGC-10 gripper", "pymodbus", "lab")) from None
 
             client = ModbusTcpClient(s.host, port=s.port, timeout=s.timeout_s, retries=0,
                                      reconnect_delay=0.0)
