@@ -20,8 +20,11 @@ from remp_robot.cli.options import Json, Session, Verbose
 @app.command("replay")
 def replay(
     session: Session,
-    config: Optional[Path] = typer.Option(None, "--config", help="YAML keys to change from the recorded config"),
-    overrides: List[str] = typer.Option([], "--set", help="section.key=value on top of the recorded config"),
+    config: Optional[List[Path]] = typer.Option(None, "--config", metavar="YAML",
+                                                help="YAML keys to change from the recorded config (repeatable, "
+                                                     "merged in order)"),
+    overrides: List[str] = typer.Option([], "--set", metavar="KEY=VALUE",
+                                        help="section.key=value on top of the recorded config (repeatable)"),
     no_plan: bool = typer.Option(False, "--no-plan", help="perception only; do not plan again"),
     tol_m: float = typer.Option(0.002, "--tol-m", min=0.0, help="pose differences up to this are equal (m)"),
     tol_rad: float = typer.Option(0.02, "--tol-rad", min=0.0, help="angle differences up to this are equal (rad)"),
