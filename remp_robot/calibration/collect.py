@@ -193,7 +193,8 @@ def table_run_from_points(points: Sequence[Sequence[float]], out: Path | CellPro
     return _table_result(CalibrationRun({"backend": None}), workspace_from_points(*points), out, "three points", None)
 
 
-def _table_result(run: CalibrationRun, result: TableResult, out: Path | CellProfile, source: str, truth) -> CalibrationRun:
+def _table_result(run: CalibrationRun, result: TableResult, out: Path | CellProfile, source: str,
+                  truth) -> CalibrationRun:
     notes: list[str] = []
     if truth is not None:
         em, er = table_error(result.workspace_in_base, truth)

@@ -6,7 +6,7 @@ control script, watchdog, protective and emergency stops, power and brake states
 OnRobot VGC-10 over Modbus TCP and a frame server for the wrist camera, all driving one
 PyBullet world of the sim backend (arm, suction cups, objects).  The lab side
 (``remp_robot.backends.ur``) reaches it only over sockets; nothing there imports this
-package.  See ``docs/cell-setup.md`` ("Trying a config against the emulator").
+package.  See ``docs/lab-backends.md`` ("Trying a config against the emulator").
 
 Modules: :mod:`.rtde_wire` (packets, recipes, types), :mod:`.controller` (robot, safety
 and program state; the control script's registers), :mod:`.arm` (the arm in the world),
