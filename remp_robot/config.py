@@ -606,6 +606,12 @@ class LoadedConfig:
     fragments: tuple[Fragment, ...] = ()
     cell: CellProfile | None = None
 
+    def relabel(self, old: str, new: str) -> "LoadedConfig":
+        """The same config with the layer ``old`` named ``new`` (a temporary file by what it holds)."""
+        from dataclasses import replace
+
+        return replace(self, sources={k: new if v == old else v for k, v in self.sources.items()})
+
     def provenance(self) -> dict[str, dict]:
         """Each layer's ``provenance`` block, by its file."""
         return {f.source: f.provenance for f in self.fragments if f.provenance}
@@ -651,8 +657,12 @@ def compose(files: Sequence[str | Path] | str | Path | None = (), overrides: Seq
             sources[key] = layer.source
     cfg = _validated(data, sources)
     full = {k: sources.get(k) or _inherited(k, sources) or base_label for k in _leaves(cfg.model_dump(mode="json"))}
-    for key in sources:  # legacy keys (moved into planning) keep their own line
+    for key in sources:  # legacy keys (moved into planning) keep their own line, and name the new key's layer
         full.setdefault(key, sources[key])
+        section, _, name = key.partition(".")
+        new = LEGACY_PLANNING_KEYS.get(section, {}).get(name)
+        if new is not None and full.get(f"planning.{new}") == base_label:
+            full[f"planning.{new}"] = sources[key]
     return LoadedConfig(cfg, full, tuple(layers), profile)
 
 

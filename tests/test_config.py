@@ -111,3 +111,27 @@ def test_config_show_prints_each_key_with_its_file(tmp_path):
     assert got["sources"]["planning.max_actions"] == str(a) and got["sources"]["seed"] == "--set"
     human = CliRunner().invoke(app, ["config", "show", "--config", str(a), "--config", str(b)]).stdout
     assert any(line.startswith("planning.max_actions") and str(a) in line for line in human.splitlines())
+
+
+def test_a_legacy_key_names_its_file_for_the_planning_key_it_sets(tmp_path):
+    old = _write(tmp_path / "old.yaml", "pmmr:\n  budget_s: 7\n")
+    lc = compose([old])
+    assert lc.config.planning.budget_s == 7 and lc.sources["planning.budget_s"] == str(old)
+
+
+def test_calibrate_table_into_a_profile_twice_keeps_the_first(tmp_path, monkeypatch):
+    monkeypatch.setenv("REMP_ROBOT_CELLS", str(tmp_path))
+    points = [a for p in ("0.39,-0.24,0", "0.09,-0.24,0", "0.39,-0.54,0") for a in ("--point", p)]
+    first = CliRunner().invoke(app, ["calibrate", "table", "--cell", "lab", *points, "--json"])
+    assert first.exit_code == 0, first.stderr
+    assert json.loads(first.stdout)["previous"] is None
+    again = CliRunner().invoke(app, ["calibrate", "table", "--cell", "lab", *points])
+    assert again.exit_code == 0, again.stderr
+    kept = list((tmp_path / "lab" / "history").glob("table-*.yaml"))
+    assert len(kept) == 1 and f"kept as {kept[0]}" in again.stdout and "three taught points" in again.stdout
+    lc = compose([], cell="lab")
+    assert lc.sources["cell.workspace_in_base"] == str(tmp_path / "lab" / "table.yaml")
+    assert lc.calibrations()["table"]["kind"] == "table"
+    both = CliRunner().invoke(app, ["calibrate", "table", "--cell", "lab", "--out", str(tmp_path / "t.yaml"),
+                                    *points])
+    assert both.exit_code == 2 and "give one" in both.stderr

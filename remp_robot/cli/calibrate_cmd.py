@@ -23,8 +23,7 @@ import typer
 from remp_robot.cli.common import Typer, fail_input, finish, stderr
 from remp_robot.cli.main import app
 from remp_robot.cli.options import (Backend, BackendOpt, CellName, ConfigFile, FromDir, Json, Overrides, RobotIp,
-                                    SaveDir,
-                                    Seed, Verbose, Yes, setup)
+                                    SaveDir, Seed, Verbose, Yes, setup)
 from remp_robot.config import Config
 
 calibrate_app = Typer(name="calibrate", help="Hand-eye and table calibration of the cell.",

@@ -250,6 +250,8 @@ def run(
     elif goal is None:
         fail_input("missing --goal PNG (or --resume SESSION)")
     loaded = _loop_loaded(verbose, config, overrides, planner, budget, segmenter, push_rule, workers, cell)
+    if resumed is not None:  # its config file is a temporary copy of the session's
+        loaded = loaded.relabel(str(resumed.config), f"the session {resumed.session}")
     from remp_robot.cli.cell import profile_lines
 
     cfg = loaded.config
