@@ -29,10 +29,10 @@ def confirm_motion(cell, cfg: Config, what: str, yes: bool, about: list[str] | t
     state = cell.robot.state()
     rt = cfg.robot_time
     for line in about:
-        stderr.print(line, markup=False, highlight=False)
+        stderr.print(line, markup=False, highlight=False, soft_wrap=True)
     stderr.print(f"About to {what} with {cell.describe()} (mode {state.mode}).\n"
                  f"  {cell.fence.describe()}; speeds travel {rt.speed_m_s} m/s, drag {rt.push_speed_m_s} m/s\n"
-                 f"  Ctrl-C stops the arm at once; the vacuum is kept on.")
+                 f"  Ctrl-C stops the arm at once; the vacuum is kept on.", soft_wrap=True)
     if yes:
         return
     if not sys.stdin.isatty():

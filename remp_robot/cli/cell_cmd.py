@@ -80,7 +80,7 @@ def check(
             raise
     else:
         for line in profile_lines(loaded):
-            stderr.print(line, markup=False, highlight=False)
+            stderr.print(line, markup=False, highlight=False, soft_wrap=True)
         the_cell = _sim_cell(cfg, spec, T_board, cfg.seed if seed is None else seed)
     try:
         with interrupt_on_signals():

@@ -129,7 +129,7 @@ def run_loop(goal: Path, backend: Backend, scene_path: Optional[Path], cfg: Conf
                                       f"{cfg.loop.push_rule}, at most {cfg.planning.max_actions} actions)", yes, about)
         elif not quiet:
             for line in about:
-                stderr.print(line, markup=False, highlight=False)
+                stderr.print(line, markup=False, highlight=False, soft_wrap=True)
         if not no_record:
             from remp_robot.session.recorder import SessionRecorder, session_dir
 
@@ -145,7 +145,7 @@ def run_loop(goal: Path, backend: Backend, scene_path: Optional[Path], cfg: Conf
 
             why = f"stopped by {stopped_by(e)}: the arm was stopped where it was; the vacuum was left as it was"
             note = interrupt_notice(stopped_by(e), recorder.dir if recorder else None, yes)
-            stderr.print(note.text(), markup=False, highlight=False)
+            stderr.print(note.text(), markup=False, highlight=False, soft_wrap=True)
             if quiet:  # --json: one object on stdout, as for every run that ends with exit 1
                 emit({"success": False, "actions": recorder.actions if recorder else None, "objects": {},
                       "stopped": why, "stop": note.to_json(), "session": str(recorder.dir) if recorder else None},
@@ -155,7 +155,7 @@ def run_loop(goal: Path, backend: Backend, scene_path: Optional[Path], cfg: Conf
             from remp_robot.cli.stops import error_notice
 
             note = error_notice(str(e), recorder.dir if recorder else None, yes)
-            stderr.print(note.text(), markup=False, highlight=False)
+            stderr.print(note.text(), markup=False, highlight=False, soft_wrap=True)
             if quiet:
                 emit({"success": False, "actions": recorder.actions if recorder else None, "objects": {},
                       "stopped": str(e), "stop": note.to_json(), "session": str(recorder.dir) if recorder else None},
