@@ -171,5 +171,6 @@ def error_notice(text: str, session: Path | None, yes: bool = False) -> StopNoti
 def interrupt_notice(by: str, session: Path | None, yes: bool = False) -> StopNotice:
     """The notice for Ctrl-C, SIGTERM or SIGHUP."""
     cmd = resume_command(session, yes)
-    return StopNotice(f"stopped by {by}", "remp-robot stopped the arm where it was", "the vacuum was left as it was",
+    return StopNotice(f"the run was stopped by {by}", "remp-robot stopped the arm where it was",
+                      "the vacuum was left as it was",
                       _then("when ready", cmd), cmd)

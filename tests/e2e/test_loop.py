@@ -167,7 +167,7 @@ def test_sigterm_stops_a_sim_run_and_closes_its_session_like_ctrl_c(goal_photo, 
             os.killpg(proc.pid, signal.SIGKILL)
             proc.wait(timeout=30)
     assert proc.returncode == 1, err
-    assert "stopped by SIGTERM: the arm was stopped where it was" in err
+    assert "the run was stopped by SIGTERM; remp-robot stopped the arm where it was" in err
     got = json.loads(out)  # --json: still exactly one object on stdout
     assert got["success"] is False and got["session"] == str(session) and got["stopped"].startswith("stopped by SIGTERM")
     doc = json.loads((session / "session.json").read_text())
