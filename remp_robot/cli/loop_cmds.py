@@ -12,7 +12,7 @@ import typer
 from remp_robot.cli.common import EXIT_FAILED, check_planners, emit, fail_input, finish, stderr
 from remp_robot.cli.main import app
 from remp_robot.cli.options import (Backend, BackendOpt, Budget, CellName, ConfigFile, Json, Overrides, Planner,
-                                    PushRule, RobotIp, Scene, Seed, Segmenter, State, Verbose, Workers, Yes, setup,
+                                    PushRule, RobotIp, Scene, Seed, Segmenter, State, Verbose, Workers, Yes,
                                     setup_loaded)
 from remp_robot.config import Config
 from remp_robot.geometry.scene_rules import load_scene
