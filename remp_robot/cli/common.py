@@ -6,6 +6,7 @@ go to stderr.
 """
 from __future__ import annotations
 
+import contextlib
 import json
 import logging
 import sys
@@ -46,9 +47,34 @@ def finish(payload: dict[str, Any], as_json: bool, human: str | None = None, ok:
 
 
 def setup_logging(verbose: int) -> None:
-    level = logging.WARNING - 10 * verbose
-    logging.basicConfig(level=max(level, logging.DEBUG), stream=sys.stderr,
-                        format="%(levelname)s %(name)s: %(message)s")
+    """Logging on stderr at ``-v`` (info) / ``-vv`` (debug), else warnings only.  The
+    stderr handler has the level itself, so a logger turned up for a file (see
+    :func:`log_to_file`) does not reach the terminal."""
+    level = max(logging.WARNING - 10 * verbose, logging.DEBUG)
+    logging.basicConfig(level=level, stream=sys.stderr, format="%(levelname)s %(name)s: %(message)s")
+    for handler in logging.getLogger().handlers:
+        if isinstance(handler, logging.StreamHandler) and not isinstance(handler, logging.FileHandler):
+            handler.setLevel(level)
+
+
+@contextlib.contextmanager
+def log_to_file(path, logger: str = "remp_robot", level: int = logging.INFO):
+    """``logger``'s records from ``level`` up also go to the file ``path`` while inside
+    (a session's ``run.log``: the drivers' words and the robot library's own lines)."""
+    log = logging.getLogger(logger)
+    handler = logging.FileHandler(path, encoding="utf-8")
+    handler.setLevel(level)
+    handler.setFormatter(logging.Formatter("%(asctime)s %(levelname)s %(name)s: %(message)s"))
+    old = log.level
+    log.addHandler(handler)
+    if log.getEffectiveLevel() > level:
+        log.setLevel(level)
+    try:
+        yield path
+    finally:
+        log.removeHandler(handler)
+        log.setLevel(old)
+        handler.close()
 
 
 def check_planners(names) -> None:

@@ -1,7 +1,9 @@
 """``capture``, ``run`` and ``demo``: the goal photo and the percept-plan-act loop."""
 from __future__ import annotations
 
+import contextlib
 import json
+import logging
 import tempfile
 from importlib import resources
 from pathlib import Path
@@ -9,7 +11,7 @@ from typing import Annotated, Optional
 
 import typer
 
-from remp_robot.cli.common import EXIT_FAILED, check_planners, emit, fail_input, finish, stderr
+from remp_robot.cli.common import EXIT_FAILED, check_planners, emit, fail_input, finish, log_to_file, stderr
 from remp_robot.cli.main import app
 from remp_robot.cli.options import (Backend, BackendOpt, Budget, CellName, ConfigFile, Json, Overrides, Planner,
                                     PushRule, RobotIp, Scene, Seed, Segmenter, State, Verbose, Workers, Yes,
@@ -18,6 +20,8 @@ from remp_robot.config import Config
 from remp_robot.geometry.scene_rules import load_scene
 from remp_robot.session.resume import RESUME_HELP
 
+log = logging.getLogger(__name__)
+RUN_LOG = "run.log"   # in a session's folder: the run's log at info (the drivers' words, ur-rtde's console output)
 NoRecord = Annotated[bool, typer.Option("--no-record", help="do not record a session")]
 
 
@@ -138,8 +142,11 @@ def run_loop(goal: Path, backend: Backend, scene_path: Optional[Path], cfg: Conf
                                        declared=declared, seed=seed, color_format=cfg.loop.record_color,
                                        meta={"backend": backend.value, "dry_run": dry_run, **(meta or {})})
         try:
-            result = run_on_cell(cell, cfg, view, declared=declared, name=name, seed=seed, recorder=recorder,
-                                 progress=_progress(quiet, cfg))
+            with log_to_file(recorder.dir / RUN_LOG) if recorder else contextlib.nullcontext():
+                result = run_on_cell(cell, cfg, view, declared=declared, name=name, seed=seed, recorder=recorder,
+                                     progress=_progress(quiet, cfg))
+                if result.stopped:
+                    log.info("the run ended: %s", result.stopped)
         except KeyboardInterrupt as e:
             from remp_robot.cli.stops import interrupt_notice
 

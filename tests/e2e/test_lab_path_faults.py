@@ -184,6 +184,7 @@ def test_cable_pull_during_a_move_the_watchdog_stops_the_arm(emulator, runs, tmp
     assert "remp-robot stopped the arm" not in text            # no stop is claimed that was not sent
     session = read_session(tmp_path / "s1")      # closed, with the reason
     assert session.outcome in ("failed", "stopped") and "no stop could be sent" in json.dumps(session.summary)
+    assert "no stop could be sent" in (tmp_path / "s1" / "run.log").read_text()   # the driver's words, kept
 
 
 def moving_in_action(st) -> bool:
@@ -272,6 +273,7 @@ def test_connection_reset_during_a_move(emulator, runs, tmp_path):
     stopped, nxt = notice_of(text)
     assert "link to the arm's controller was lost" in stopped and "check the network cable" in nxt
     assert "remp-robot stopped the arm" not in stopped     # the stop could not be sent, and is not claimed
+    assert "Reconnecting" not in text and "Traceback" not in text  # the library's console lines: the log's
     assert read_session(tmp_path / "s1").outcome != "interrupted"
 
 
