@@ -173,7 +173,23 @@ def run_loop(goal: Path, backend: Backend, scene_path: Optional[Path], cfg: Conf
         cell.disconnect()
 
 
-def _finish(result, session: Optional[Path], as_json: bool, dry_run: bool = False, yes: bool = False) -> None:
+def rerun_command(argv: list[str]) -> str:
+    """This command line again, without ``--record DIR`` (a new run records a new session)."""
+    import shlex
+
+    out, skip = [], False
+    for arg in argv:
+        if skip:
+            skip = False
+        elif arg == "--record":
+            skip = True
+        elif not arg.startswith("--record="):
+            out.append(arg)
+    return "remp-robot " + shlex.join(out)
+
+
+def _finish(result, session: Optional[Path], as_json: bool, dry_run: bool = False, yes: bool = False,
+            rerun: Optional[str] = None) -> None:
     from remp_robot.cli.stops import notice
 
     payload = {**result.to_json(), "session": str(session) if session else None}
@@ -182,7 +198,7 @@ def _finish(result, session: Optional[Path], as_json: bool, dry_run: bool = Fals
         finish(payload, as_json, "\n".join(json.dumps(c) for c in result.dry_run_commands) + f"\n{result.stopped}",
                bool(result.dry_run_commands))
     worst = max((e.position_m for e in result.final_errors().values()), default=0.0)
-    note = None if result.success else notice(result, session, yes)
+    note = None if result.success else notice(result, session, yes, rerun)
     payload["stop"] = note.to_json() if note else None
     human = (f"{'SUCCESS' if result.success else 'FAILED'}: {result.actions} actions, worst object error "
              f"{worst * 1e3:.1f} mm" + (f"; {result.stopped}" if result.stopped and note is None else "")
@@ -265,7 +281,9 @@ def run(
     result, session = run_loop(goal, backend, scene_path, cfg, as_json, cfg.seed if seed is None else seed,
                                robot_ip, dry_run, yes, record, no_record, resumed.meta if resumed else None,
                                profile_lines(loaded))
-    _finish(result, session, as_json, dry_run, yes)
+    import sys
+
+    _finish(result, session, as_json, dry_run, yes, None if resumed else rerun_command(sys.argv[1:]))
 
 
 DEMO_CASE = "scene-demo.json"

@@ -124,9 +124,19 @@ def _arm_parts(status: Status, detail: str) -> tuple[str, str, str]:
     return (f"a move ended with {status.value.replace('_', ' ')}", by, "look at the arm and the pendant")
 
 
-def notice(result, session: Path | None, yes: bool = False) -> StopNotice | None:
+def _settings_fault(status: Status, before: str, cmd: str | None, rerun: str | None) -> tuple[str, str | None]:
+    """A fence refusal is fixed in the settings, which a resume does not read again (it
+    keeps the stopped run's): the next step is the run started afresh, when known."""
+    if status is Status.FENCE and rerun is not None:
+        return f"{before} in the cell profile, then start the run again (a resume keeps the old settings): " \
+               f"`{rerun}`", rerun
+    return _then(before, cmd), cmd
+
+
+def notice(result, session: Path | None, yes: bool = False, rerun: str | None = None) -> StopNotice | None:
     """The notice for a loop result that ended by a fault (None when it ended otherwise:
-    at goal, out of actions, nothing to plan)."""
+    at goal, out of actions, nothing to plan).  ``rerun``: the command that starts the
+    run afresh (after a fault of the settings)."""
     cmd = resume_command(session, yes)
     steps = getattr(result, "steps", []) or []
     stopped = getattr(result, "stopped", "") or ""
@@ -137,13 +147,14 @@ def notice(result, session: Path | None, yes: bool = False) -> StopNotice | None
         what, by, before = _arm_parts(report.status, report.message or "")
         where = f" during action {last.index} ({action.object_id} {action.primitive.value.replace('_', '-')})"
         log.info("the stop in the driver's words: %s", report.message)
-        return StopNotice(what + where, by, _vacuum(report.message or ""), _then(before, cmd), cmd)
+        step, command = _settings_fault(report.status, before, cmd, rerun)
+        return StopNotice(what + where, by, _vacuum(report.message or ""), step, command)
     if "could not be gripped" in stopped:
         log.info("the stop in the loop's words: %s", stopped)
         name = stopped.split(" could not be gripped")[0]
         return StopNotice(f"{name} could not be gripped, several times in a row", "remp-robot stopped the arm",
                           _vacuum(stopped), _then("check the cups, the vacuum and the object's top face", cmd), cmd)
-    return error_notice(stopped, session, yes) if _is_fault(stopped) else None
+    return error_notice(stopped, session, yes, rerun) if _is_fault(stopped) else None
 
 
 def _is_fault(text: str) -> bool:
@@ -151,7 +162,7 @@ def _is_fault(text: str) -> bool:
     return t.startswith("survey move:") or any(w in t for w in CAMERA_WORDS)
 
 
-def error_notice(text: str, session: Path | None, yes: bool = False) -> StopNotice:
+def error_notice(text: str, session: Path | None, yes: bool = False, rerun: str | None = None) -> StopNotice:
     """The notice for a run ended by a device error outside a move (the camera, the
     survey move, a part that could not be reached)."""
     cmd = resume_command(session, yes)
@@ -159,8 +170,10 @@ def error_notice(text: str, session: Path | None, yes: bool = False) -> StopNoti
     t = text.lower()
     m = re.match(r"survey move: ([a-z_]+): (.*)", text)
     if m and m.group(1) in Status._value2member_map_:
-        what, by, before = _arm_parts(Status(m.group(1)), m.group(2))
-        return StopNotice(what + " on the way to the survey pose", by, _vacuum(m.group(2)), _then(before, cmd), cmd)
+        status = Status(m.group(1))
+        what, by, before = _arm_parts(status, m.group(2))
+        step, command = _settings_fault(status, before, cmd, rerun)
+        return StopNotice(what + " on the way to the survey pose", by, _vacuum(m.group(2)), step, command)
     if any(w in t for w in CAMERA_WORDS):
         return StopNotice("the camera sent no picture", "the arm was not moving (the camera looks between actions)",
                           "nothing is held", _then("check the camera's USB cable (or its frame server)", cmd), cmd)

@@ -114,3 +114,19 @@ def test_without_a_session_the_next_step_says_that_it_cannot_be_resumed():
     assert note.command is None and "cannot be resumed" in note.next_step
     note = interrupt_notice("SIGTERM", Path("s1"))
     assert "SIGTERM" in note.what and note.command == "remp-robot run --resume s1"
+
+
+def test_a_fence_refusal_is_fixed_in_the_settings_so_the_next_step_starts_the_run_afresh(tmp_path):
+    from remp_robot.cli.loop_cmds import rerun_command
+
+    argv = ["run", "--backend", "ur", "--cell", "lab", "--goal", "my goal.png", "--record", "s1", "--yes"]
+    rerun = rerun_command(argv)
+    assert shlex.split(rerun) == ["remp-robot", "run", "--backend", "ur", "--cell", "lab", "--goal", "my goal.png",
+                                  "--yes"]
+    result = CASES["fence"][0]
+    note = notice(result, tmp_path / "s1", True, rerun)
+    assert note.command == rerun and "a resume keeps the old settings" in note.next_step
+    assert note.lines()[1].endswith(f"`{rerun}`.")
+    survey = notice(Result("survey move: fence: o1: refused by the safety fence: TCP z 0.9 m; nothing was sent"),
+                    tmp_path / "s1", True, rerun)
+    assert "on the way to the survey pose" in survey.what and survey.command == rerun

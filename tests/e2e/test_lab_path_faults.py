@@ -269,7 +269,7 @@ def test_connection_reset_during_a_move(emulator, runs, tmp_path):
     emu, goal, run = in_first_action(emulator, runs, tmp_path)
     emu.fault("drop", 8.0)                  # reset, refused for 8 s (ur-rtde's own reconnect fails)
     code, text = run.finish(90)
-    assert code == 1 and "connection_lost" in text, text[-3000:]
+    assert code == 1, text[-3000:]          # a lost link, said in the notice below
     stopped, nxt = notice_of(text)
     assert "link to the arm's controller was lost" in stopped and "check the network cable" in nxt
     assert "remp-robot stopped the arm" not in stopped     # the stop could not be sent, and is not claimed
@@ -281,7 +281,7 @@ def test_controller_restart_then_power_on(emulator, runs, tmp_path):
     emu, goal, run = in_first_action(emulator, runs, tmp_path)
     emu.fault("restart", 6.0)
     code, text = run.finish(90)
-    assert code == 1 and "connection_lost" in text, text[-3000:]
+    assert code == 1, text[-3000:]          # a lost link, said in the notice below
     stopped, nxt = notice_of(text)
     assert "lost" in stopped and "power the arm on and release the brakes" in nxt, (stopped, nxt)
     st = emu.wait_for(lambda s: s["robot_mode"] == "power_off", 10, "the restarted controller")
@@ -289,3 +289,31 @@ def test_controller_restart_then_power_on(emulator, runs, tmp_path):
     time.sleep(6.5)                                          # the controller is back
     code, text = runs(emu, goal, tmp_path / "s2").finish(90)
     assert code == 2 and "power the arm on and release the brakes" in text, text[-3000:]
+
+
+def test_a_fence_refusal_says_so_and_the_printed_command_runs_once_the_profile_is_fixed(emulator, tmp_path,
+                                                                                        monkeypatch):
+    import yaml
+
+    monkeypatch.setenv("REMP_ROBOT_CELLS", str(tmp_path / "cells"))
+    scene = lab_case(tmp_path)
+    emu = emulator(scene, "--cell-out", "emu")
+    settings_file = tmp_path / "cells" / "emu" / "cell.yaml"
+    settings = yaml.safe_load(settings_file.read_text())
+    settings.update(cell={"fence_max_z_m": 0.35}, loop={**settings["loop"], "planner": "hbfs"},
+                    planning={"budget_s": 2, "workers": 1}, ur={**settings["ur"], "watchdog_hz": 1})
+    settings_file.write_text(yaml.safe_dump(settings))       # a fence too low for the survey pose
+    goal = goal_photo(scene, tmp_path)
+    cmd = CLI + ["run", "--backend", "ur", "--cell", "emu", "--goal", str(goal), "--yes", "--record",
+                 str(tmp_path / "s1")]
+    r = subprocess.run(cmd, capture_output=True, text=True, timeout=240)
+    assert r.returncode == 1, r.stderr[-3000:]
+    stopped, nxt = notice_of(r.stdout + r.stderr)
+    assert "outside the safety fence was refused" in stopped and "nothing moved" in stopped, stopped
+    assert "the vacuum was left as it was" in stopped and "start the run again" in nxt, nxt
+    assert emu.state()["motion"] is None
+    settings["cell"]["fence_max_z_m"] = 0.8
+    settings_file.write_text(yaml.safe_dump(settings))
+    again = subprocess.run(printed_command(nxt) + ["--json"], capture_output=True, text=True, timeout=400)
+    assert again.returncode == 0, again.stderr[-3000:]
+    assert json.loads(again.stdout)["success"] and emu.state()["success"]
