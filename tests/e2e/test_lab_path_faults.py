@@ -306,7 +306,7 @@ def test_a_fence_refusal_says_so_and_the_printed_command_runs_once_the_profile_i
     goal = goal_photo(scene, tmp_path)
     cmd = CLI + ["run", "--backend", "ur", "--cell", "emu", "--goal", str(goal), "--yes", "--record",
                  str(tmp_path / "s1")]
-    r = subprocess.run(cmd, capture_output=True, text=True, timeout=240)
+    r = subprocess.run(cmd, capture_output=True, text=True, timeout=240, cwd=tmp_path)   # recordings/ there
     assert r.returncode == 1, r.stderr[-3000:]
     stopped, nxt = notice_of(r.stdout + r.stderr)
     assert "outside the safety fence was refused" in stopped and "nothing moved" in stopped, stopped
@@ -314,6 +314,7 @@ def test_a_fence_refusal_says_so_and_the_printed_command_runs_once_the_profile_i
     assert emu.state()["motion"] is None
     settings["cell"]["fence_max_z_m"] = 0.8
     settings_file.write_text(yaml.safe_dump(settings))
-    again = subprocess.run(printed_command(nxt) + ["--json"], capture_output=True, text=True, timeout=400)
+    again = subprocess.run(printed_command(nxt) + ["--json"], capture_output=True, text=True, timeout=400,
+                           cwd=tmp_path)
     assert again.returncode == 0, again.stderr[-3000:]
     assert json.loads(again.stdout)["success"] and emu.state()["success"]
