@@ -36,6 +36,7 @@ import os
 import socket
 import subprocess
 import sys
+import tempfile
 import threading
 import time
 from multiprocessing.connection import Connection
@@ -53,9 +54,10 @@ PIPE_FAILURE_REAP_S = 1.0
 
 
 def _log_lines(stream, prefix: str) -> None:
-    """Each line the child prints, logged at info until the child's end closes the pipe."""
+    """Each line a child printed (its output file, read from the start), logged at info."""
     with stream:
-        for raw in iter(stream.readline, b""):
+        stream.seek(0)
+        for raw in stream:
             line = raw.decode("utf-8", "replace").rstrip()
             if line:
                 log.info("%s: %s", prefix, line)
@@ -92,15 +94,15 @@ class HostedInterface:
             # the child woke up to 1 s late (missed watchdog kicks); nor would the driver's nice
             # reach it
             # its console output (ur-rtde's "Reconnecting...", exception texts) is the log's, at
-            # info (-v), never the operator's terminal: read line by line from a pipe
+            # info (-v), never the operator's terminal: into a file, logged when the child ends (a
+            # pipe and a reader thread stalled the RTDE streams for seconds on a loaded box)
+            self._output = tempfile.TemporaryFile()
             self._proc = subprocess.Popen([sys.executable, "-I", str(CHILD), str(theirs.fileno())],
                                           pass_fds=(theirs.fileno(),), stdin=subprocess.DEVNULL,
-                                          stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                                          stdout=self._output, stderr=subprocess.STDOUT,
                                           **_OWN_PROCESS_GROUP)
         finally:
             theirs.close()
-        threading.Thread(target=_log_lines, args=(self._proc.stdout, f"ur-rtde {kind} ({host})"),
-                         name=f"ur-rtde-{kind}-output", daemon=True).start()
         self._conn = Connection(mine.detach())
         try:
             self._exchange(("make", kind, host, float(frequency_hz)), 0, start_timeout_s, "connecting")
@@ -180,6 +182,12 @@ class HostedInterface:
             self._conn.close()
         except OSError:
             pass
+        output, self._output = getattr(self, "_output", None), None
+        if output is not None:
+            try:
+                _log_lines(output, f"ur-rtde {self.kind} ({self.host})")
+            except (OSError, ValueError):
+                pass
 
     def close(self, timeout_s: float = 2.0) -> None:
         """Let the child end by itself within ``timeout_s`` (after ``disconnect()``), else kill it."""
