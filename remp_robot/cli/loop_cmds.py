@@ -1,7 +1,9 @@
 """``capture``, ``run`` and ``demo``: the goal photo and the percept-plan-act loop."""
 from __future__ import annotations
 
+import contextlib
 import json
+import logging
 import tempfile
 from importlib import resources
 from pathlib import Path
@@ -9,14 +11,17 @@ from typing import Annotated, Optional
 
 import typer
 
-from remp_robot.cli.common import EXIT_FAILED, check_planners, emit, fail_input, finish, stderr
+from remp_robot.cli.common import EXIT_FAILED, check_planners, emit, fail_input, finish, log_to_file, stderr
 from remp_robot.cli.main import app
-from remp_robot.cli.options import (Backend, BackendOpt, Budget, ConfigFile, Json, Live, Overrides, Planner,
-                                    RobotIp, Scene, Seed, Segmenter, State, Verbose, Workers, Yes, setup)
+from remp_robot.cli.options import (Backend, BackendOpt, Budget, CellName, ConfigFile, Json, Live, Overrides,
+                                    Planner, PushRule, RobotIp, Scene, Seed, Segmenter, State, Verbose, Workers, Yes,
+                                    setup_loaded)
 from remp_robot.config import Config
 from remp_robot.geometry.scene_rules import load_scene
 from remp_robot.session.resume import RESUME_HELP
 
+log = logging.getLogger(__name__)
+RUN_LOG = "run.log"   # in a session's folder: the run's log at info (the drivers' words, ur-rtde's console output)
 NoRecord = Annotated[bool, typer.Option("--no-record", help="do not record a session")]
 
 
@@ -55,23 +60,25 @@ def capture(
     frame_dir: Optional[Path] = typer.Option(None, "--frame", help="also save the raw remp-frame/1 here"),
     robot_ip: RobotIp = None,
     yes: Yes = False,
+    cell: CellName = None,
     config: ConfigFile = None,
     overrides: Overrides = [],
     as_json: Json = False,
     verbose: Verbose = 0,
 ):
     """Write the top-down colour view of the table with its scale (a goal photo)."""
-    from remp_robot.cli.cell import confirm_motion, open_cell
+    from remp_robot.cli.cell import confirm_motion, open_cell, profile_lines
     from remp_robot.model.files import ensure_dir, ensure_file_target
 
-    cfg = setup(verbose, config, overrides)
+    loaded = setup_loaded(verbose, config, overrides, cell=cell)
+    cfg = loaded.config
     ensure_file_target(out)  # an output that cannot be written: exit 2 before the camera moves
     if frame_dir is not None:
         ensure_dir(frame_dir)
     if backend is Backend.ur:
         cell = open_cell("ur", cfg, host=robot_ip)
         try:
-            confirm_motion(cell, cfg, "move the camera over the table for a goal photo", yes)
+            confirm_motion(cell, cfg, "move the camera over the table for a goal photo", yes, profile_lines(loaded))
         except BaseException:
             cell.disconnect()
             raise
@@ -122,13 +129,14 @@ def announce_live(quiet: bool):
 def run_loop(goal: Path, backend: Backend, scene_path: Optional[Path], cfg: Config, quiet: bool, seed: int,
              robot_ip: Optional[str] = None, dry_run: bool = False, yes: bool = False,
              record: Optional[Path] = None, no_record: bool = False, meta: Optional[dict] = None,
-             feed=None):
+             feed=None, about: tuple[str, ...] | list[str] = ()):
     """Open the cell, confirm, run the loop; returns ``(result, session folder or None)``.
     Records a session unless ``no_record`` (to ``record``, else under ``loop.record_dir``).
     Ctrl-C / SIGTERM / SIGHUP: the arm stopped, the session closed, exit 1.  ``feed``: the
     live view's :class:`~remp_robot.session.feed.SessionFeed` (the session goes to it too;
     with ``no_record`` only to it)."""
     from remp_robot.backends.cell import Table
+    from remp_robot.backends.interfaces import BackendError
     from remp_robot.cli.cell import confirm_motion, open_cell
     from remp_robot.loop.observe import run_on_cell
     from remp_robot.loop.signals import stopped_by
@@ -142,10 +150,14 @@ def run_loop(goal: Path, backend: Backend, scene_path: Optional[Path], cfg: Conf
     recorder = None
     try:
         if declared is None and cfg.loop.push_rule == "scene":  # refused before the arm moves, not after a look
-            fail_input("loop.push_rule=scene needs a case file (--scene); use --push-rule size, height, none or all")
+            fail_input("loop.push_rule=scene needs a case file (--scene): set loop.push_rule (size, height, none "
+                       "or all) in the cell profile's cell.yaml, or pass --push-rule")
         if backend is Backend.ur and not dry_run:
-            confirm_motion(cell, cfg, f"run the loop towards {goal} (planner {cfg.loop.planner}, at most "
-                                      f"{cfg.planning.max_actions} actions)", yes)
+            confirm_motion(cell, cfg, f"run the loop towards {goal} (planner {cfg.loop.planner}, push rule "
+                                      f"{cfg.loop.push_rule}, at most {cfg.planning.max_actions} actions)", yes, about)
+        elif not quiet:
+            for line in about:
+                stderr.print(line, markup=False, highlight=False, soft_wrap=True)
         if not no_record or feed is not None:
             from remp_robot.session.recorder import SessionRecorder, session_dir
 
@@ -155,22 +167,57 @@ def run_loop(goal: Path, backend: Backend, scene_path: Optional[Path], cfg: Conf
                                        declared=declared, seed=seed, color_format=cfg.loop.record_color,
                                        meta={"backend": backend.value, "dry_run": dry_run, **(meta or {})}, feed=feed)
         try:
-            result = run_on_cell(cell, cfg, view, declared=declared, name=name, seed=seed, recorder=recorder,
-                                 progress=_progress(quiet, cfg, recorder))
+            with log_to_file(recorder.dir / RUN_LOG) if recorder and recorder.dir else contextlib.nullcontext():
+                result = run_on_cell(cell, cfg, view, declared=declared, name=name, seed=seed, recorder=recorder,
+                                     progress=_progress(quiet, cfg, recorder))
+                if result.stopped:
+                    log.info("the run ended: %s", result.stopped)
         except KeyboardInterrupt as e:
+            from remp_robot.cli.stops import interrupt_notice
+
             why = f"stopped by {stopped_by(e)}: the arm was stopped where it was; the vacuum was left as it was"
             folder = recorder.dir if recorder else None
-            stderr.print(why + (f"; session {folder}" if folder else ""))
+            note = interrupt_notice(stopped_by(e), folder, yes)
+            stderr.print(note.text(), markup=False, highlight=False, soft_wrap=True)
             if quiet:  # --json: one object on stdout, as for every run that ends with exit 1
                 emit({"success": False, "actions": recorder.actions if recorder else None, "objects": {},
-                      "stopped": why, "session": str(folder) if folder else None}, True)
+                      "stopped": why, "stop": note.to_json(), "session": str(folder) if folder else None}, True)
+            raise typer.Exit(EXIT_FAILED)
+        except BackendError as e:  # a part failed outside a move (the camera): a notice, not a traceback
+            from remp_robot.cli.stops import error_notice
+
+            folder = recorder.dir if recorder else None
+            note = error_notice(str(e), folder, yes)
+            stderr.print(note.text(), markup=False, highlight=False, soft_wrap=True)
+            if quiet:
+                emit({"success": False, "actions": recorder.actions if recorder else None, "objects": {},
+                      "stopped": str(e), "stop": note.to_json(), "session": str(folder) if folder else None},
+                     True)
             raise typer.Exit(EXIT_FAILED)
         return result, (recorder.dir if recorder else None)
     finally:
         cell.disconnect()
 
 
-def _finish(result, session: Optional[Path], as_json: bool, dry_run: bool = False, feed=None) -> None:
+def rerun_command(argv: list[str]) -> str:
+    """This command line again, without ``--record DIR`` (a new run records a new session)."""
+    import shlex
+
+    out, skip = [], False
+    for arg in argv:
+        if skip:
+            skip = False
+        elif arg == "--record":
+            skip = True
+        elif not arg.startswith("--record="):
+            out.append(arg)
+    return "remp-robot " + shlex.join(out)
+
+
+def _finish(result, session: Optional[Path], as_json: bool, dry_run: bool = False, yes: bool = False,
+            rerun: Optional[str] = None, feed=None) -> None:
+    from remp_robot.cli.stops import notice
+
     payload = {**result.to_json(), "session": str(session) if session else None}
     server = feed.server if feed is not None else None
     if server is not None:
@@ -182,23 +229,37 @@ def _finish(result, session: Optional[Path], as_json: bool, dry_run: bool = Fals
         finish(payload, as_json, "\n".join(json.dumps(c) for c in result.dry_run_commands) + f"\n{result.stopped}",
                bool(result.dry_run_commands))
     worst = max((e.position_m for e in result.final_errors().values()), default=0.0)
+    note = None if result.success else notice(result, session, yes, rerun)
+    payload["stop"] = note.to_json() if note else None
     human = (f"{'SUCCESS' if result.success else 'FAILED'}: {result.actions} actions, worst object error "
-             f"{worst * 1e3:.1f} mm" + (f"; {result.stopped}" if result.stopped else "")
-             + (f"\nsession: {session}" if session else "") + live_line)
+             f"{worst * 1e3:.1f} mm" + (f"; {result.stopped}" if result.stopped and note is None else "")
+             + (f"\nsession: {session}" if session else "") + live_line + (f"\n{note.text()}" if note else ""))
     finish(payload, as_json, human, result.success)
 
 
 def _loop_cfg(verbose, config, overrides, planner=None, budget=None, segmenter=None, push_rule=None,
-              workers=None) -> Config:
+              workers=None, cell=None) -> Config:
+    return _loop_loaded(verbose, config, overrides, planner, budget, segmenter, push_rule, workers, cell).config
+
+
+def _loop_loaded(verbose, config, overrides, planner=None, budget=None, segmenter=None, push_rule=None,
+                 workers=None, cell=None):
     keys = {"loop.planner": planner, "planning.budget_s": budget, "perception.segmenter": segmenter,
             "loop.push_rule": push_rule, "planning.workers": workers}
-    cfg = setup(verbose, config, overrides, *(f"{k}={v}" for k, v in keys.items() if v is not None))
+    loaded = setup_loaded(verbose, config, overrides, *(f"{k}={_value(v)}" for k, v in keys.items() if v is not None),
+                          cell=cell)
+    cfg = loaded.config
     check_planners([cfg.loop.planner])  # exit 2 before the cell is opened, not a traceback after it moved
     from remp_robot.perception.segment import segmenter_names
 
     if cfg.perception.segmenter not in segmenter_names():  # else refused only after the first look
         fail_input(f"unknown segmenter {cfg.perception.segmenter!r} (known: {', '.join(segmenter_names())})")
-    return cfg
+    return loaded
+
+
+def _value(v):
+    """An option's value as ``--set`` text (a choice's name, not ``Enum.member``)."""
+    return getattr(v, "value", v)
 
 
 @app.command("run")
@@ -209,7 +270,7 @@ def run(
     planner: Planner = None,
     budget: Budget = None,
     segmenter: Segmenter = None,
-    push_rule: Optional[str] = typer.Option(None, "--push-rule", help="scene, size, height, none or all"),
+    push_rule: PushRule = None,
     workers: Workers = None,
     seed: Seed = None,
     robot_ip: RobotIp = None,
@@ -221,6 +282,7 @@ def run(
     no_record: NoRecord = False,
     resume: Optional[Path] = typer.Option(None, "--resume", metavar="SESSION", help=RESUME_HELP),
     live: Live = None,
+    cell: CellName = None,
     config: ConfigFile = None,
     overrides: Overrides = [],
     as_json: Json = False,
@@ -242,14 +304,20 @@ def run(
         backend, seed = Backend(resumed.backend), resumed.seed if seed is None else seed
     elif goal is None:
         fail_input("missing --goal PNG (or --resume SESSION)")
-    cfg = _loop_cfg(verbose, config, overrides, planner, budget, segmenter, push_rule, workers)
+    loaded = _loop_loaded(verbose, config, overrides, planner, budget, segmenter, push_rule, workers, cell)
+    if resumed is not None:  # its config file is a temporary copy of the session's
+        loaded = loaded.relabel(str(resumed.config), f"the session {resumed.session}")
+    import sys
+
+    from remp_robot.cli.cell import profile_lines
     from remp_robot.session.feed import live_feed
 
+    cfg = loaded.config
     with live_feed(live, "remp-robot run", announce_live(as_json)) as feed:
         result, session = run_loop(goal, backend, scene_path, cfg, as_json, cfg.seed if seed is None else seed,
                                    robot_ip, dry_run, yes, record, no_record, resumed.meta if resumed else None,
-                                   feed=feed if live is not None else None)
-        _finish(result, session, as_json, dry_run, feed)
+                                   feed=feed if live is not None else None, about=profile_lines(loaded))
+        _finish(result, session, as_json, dry_run, yes, None if resumed else rerun_command(sys.argv[1:]), feed)
 
 
 DEMO_CASE = "scene-demo.json"

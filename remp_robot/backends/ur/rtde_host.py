@@ -37,6 +37,7 @@ import logging
 import socket
 import subprocess
 import sys
+import tempfile
 import threading
 import time
 from multiprocessing.connection import Connection
@@ -50,6 +51,16 @@ log = logging.getLogger(__name__)
 CHILD = Path(__file__).with_name("rtde_child.py")
 #: how long a broken pipe waits for the child to be reaped before blaming the pipe itself
 PIPE_FAILURE_REAP_S = 1.0
+
+
+def _log_lines(stream, prefix: str) -> None:
+    """Each line a child printed (its output file, read from the start), logged at info."""
+    with stream:
+        stream.seek(0)
+        for raw in stream:
+            line = raw.decode("utf-8", "replace").rstrip()
+            if line:
+                log.info("%s: %s", prefix, line)
 
 
 def _exception(type_name: str, message: str) -> Exception:
@@ -82,9 +93,13 @@ class HostedInterface:
             # kernel groups by session (CONFIG_SCHED_AUTOGROUP), and there, on a loaded machine,
             # the child woke up to 1 s late (missed watchdog kicks); nor would the driver's nice
             # reach it
+            # its console output (ur-rtde's "Reconnecting...", exception texts) is the log's, at
+            # info (-v), never the operator's terminal: into a file, logged when the child ends (a
+            # pipe and a reader thread stalled the RTDE streams for seconds on a loaded box)
+            self._output = tempfile.TemporaryFile()
             self._proc = subprocess.Popen([sys.executable, "-I", str(CHILD), str(theirs.fileno()), str(os.getpid())],
                                           pass_fds=(theirs.fileno(),), stdin=subprocess.DEVNULL,
-                                          **procs.OWN_GROUP)
+                                          stdout=self._output, stderr=subprocess.STDOUT, **procs.OWN_GROUP)
         finally:
             theirs.close()
         self._conn = Connection(mine.detach())
@@ -160,6 +175,10 @@ class HostedInterface:
             log.warning("%s: pid %d not reaped after SIGKILL", self.what, self._proc.pid)
         with contextlib.suppress(OSError):
             self._conn.close()
+        output, self._output = getattr(self, "_output", None), None
+        if output is not None:
+            with contextlib.suppress(OSError, ValueError):
+                _log_lines(output, f"ur-rtde {self.kind} ({self.host})")
 
     def close(self, timeout_s: float = 2.0) -> None:
         """Let the child end by itself within ``timeout_s`` (after ``disconnect()``), else kill it."""
@@ -170,10 +189,18 @@ class HostedInterface:
         self.kill("closed", grace_s=timeout_s)
 
 
+def _require_ur_rtde() -> None:
+    """One line naming the extra when ur-rtde is missing (else the child's import error)."""
+    from remp_robot.errors import require_modules
+
+    require_modules(("rtde_receive", "rtde_control"), "the lab arm (--backend ur)", "ur-rtde", "lab")
+
+
 class HostedRtdeFactory:
     """The real ur-rtde interfaces, each in a child process (:class:`HostedInterface`)."""
 
     def __init__(self, frequency_hz: float = -1.0, timeout_s: float = 5.0):
+        _require_ur_rtde()
         self.frequency_hz = frequency_hz
         self.timeout_s = float(timeout_s)
 
