@@ -27,7 +27,7 @@ BASE = {"errors", "procs", "config", "model"}
 ALLOWED: dict[str, set[str]] = {
     "errors": set(),
     "procs": set(),
-    "config": {"errors"},
+    "config": {"errors", "model"},  # model.files: the atomic write of a calibration into a profile
     "model": {"errors"},
     "geometry": BASE,
     "planning": BASE | {"geometry"},
