@@ -329,13 +329,14 @@ def demo(
     budget: Budget = None,
     no_record: NoRecord = False,
     live: Live = None,
+    cell: CellName = None,
     config: ConfigFile = None,
     overrides: Overrides = [],
     as_json: Json = False,
     verbose: Verbose = 0,
 ):
     """The whole loop on a bundled case in the sim, headless: capture the goal, then run."""
-    cfg = _loop_cfg(verbose, config, overrides, planner, budget)
+    cfg = _loop_cfg(verbose, config, overrides, planner, budget, cell=cell)
     case = resources.files("remp_robot") / "data" / DEMO_CASE
     with resources.as_file(case) as scene_path, tempfile.TemporaryDirectory(prefix="remp-demo-") as tmp:
         goal = capture_goal(_sim_at(load_scene(scene_path), cfg, State.goal), cfg, Path(tmp) / "goal.png")

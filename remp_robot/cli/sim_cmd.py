@@ -9,7 +9,8 @@ import typer
 
 from remp_robot.cli.common import check_planners, fail_input, finish, stderr
 from remp_robot.cli.main import app
-from remp_robot.cli.options import Budget, ConfigFile, Json, Live, Overrides, Planner, Seed, Verbose, Workers, setup
+from remp_robot.cli.options import (Budget, CellName, ConfigFile, Json, Live, Overrides, Planner, Seed, Verbose, Workers,
+                                    setup)
 from remp_robot.geometry.plan_check import check_plan
 from remp_robot.geometry.scene_rules import load_scene
 from remp_robot.model.files import ensure_file_target
@@ -29,6 +30,7 @@ def sim(
     mode: Mode = typer.Option(Mode.RECEDING, "--mode"),
     report: Optional[Path] = typer.Option(None, "--report", help="write the full run report (JSON) here"),
     live: Live = None,
+    cell: CellName = None,
     config: ConfigFile = None,
     overrides: Overrides = [],
     as_json: Json = False,
@@ -39,7 +41,7 @@ def sim(
 
     if (plan_path is None) == (planner is None):
         fail_input("give exactly one of --plan PLAN or --planner hbfs|pmmr")
-    cfg = setup(verbose, config, overrides)
+    cfg = setup(verbose, config, overrides, cell=cell)
     scene = load_scene(scene_path)
     if report is not None:  # refuse an unwritable report before the run, not after it
         ensure_file_target(report)

@@ -68,3 +68,17 @@ def test_sim_failed_plan_exits_1_and_bad_input_exits_2(tmp_path):
     bad.write_text('{"format": "remp-plan/1", "actions": [{"object": "zz"}]}')
     res = _invoke(["sim", str(path), "--plan", str(bad)])
     assert res.exit_code == 2 and "Traceback" not in res.output
+
+
+def test_sim_reads_its_settings_from_a_cell_profile(tmp_path, monkeypatch):
+    """`--cell NAME` on `sim`: the profile's keys apply (here: at most one action)."""
+    monkeypatch.setenv("REMP_ROBOT_CELLS", str(tmp_path / "cells"))
+    (tmp_path / "cells" / "bench").mkdir(parents=True)
+    (tmp_path / "cells" / "bench" / "cell.yaml").write_text("planning:\n  max_actions: 1\n")
+    args = ["sim", str(DATA / "scene-5.1.json"), "--planner", "hbfs", "--workers", "1", "--json"]
+    res = _invoke(args + ["--cell", "bench"])
+    assert res.exit_code == 1, res.output  # no plan of one action solves 5.1: nothing is executed
+    assert json.loads(res.stdout)["actions_executed"] == 0
+    res = _invoke(args + ["--cell", "bench", "--set", "planning.max_actions=40"])  # --set comes after the profile
+    assert res.exit_code == 0, res.output
+    assert json.loads(res.stdout)["actions_executed"] > 1
