@@ -196,7 +196,9 @@ def run_loop(goal: Path, backend: Backend, scene_path: Optional[Path], cfg: Conf
             raise typer.Exit(EXIT_FAILED)
         return result, (recorder.dir if recorder else None)
     finally:
-        cell.disconnect()
+        folder = recorder.dir if recorder is not None else None
+        with log_to_file(folder / RUN_LOG) if folder else contextlib.nullcontext():  # the drivers' last words
+            cell.disconnect()
 
 
 def rerun_command(argv: list[str]) -> str:
