@@ -94,7 +94,8 @@ def test_plan_cli_rejects_bad_input(tmp_path):
     assert "Traceback" not in r.stderr and len(r.stderr.strip().splitlines()) == 1
     r = subprocess.run([sys.executable, "-m", "remp_robot.cli.main", "plan", str(DATA / "scene-5.1.json"),
                         "--planner", "nope"], capture_output=True, text=True, timeout=60)
-    assert r.returncode == 2 and "unknown planner" in r.stderr
+    assert r.returncode == 2 and "'nope' is not one of 'hbfs', 'pmmr'" in r.stderr  # the planners as choices
+    assert len(r.stderr.strip().splitlines()) == 1
 
 
 def test_tier_one_keeps_a_waiting_push_corridor_clear():
