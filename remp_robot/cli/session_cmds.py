@@ -29,12 +29,15 @@ def replay(
     tol_m: float = typer.Option(0.002, "--tol-m", min=0.0, help="pose differences up to this are equal (m)"),
     tol_rad: float = typer.Option(0.02, "--tol-rad", min=0.0, help="angle differences up to this are equal (rad)"),
     live: Live = None,
+    speed: float = typer.Option(1.0, "--speed", min=0.01, max=100.0,
+                                help="with --live: play the session this many times as fast as it was recorded"),
     as_json: Json = False,
     verbose: Verbose = 0,
 ):
     """Re-run perception and planning on a recorded session; report what differs.  With
     ``--live`` the session's own channels are also played to a Foxglove live view at their
-    recorded pace, and the command ends once the whole session was played."""
+    recorded pace (``--speed`` times as fast), and the command ends once the whole session
+    was played."""
     from remp_robot.session.reader import read_session
     from remp_robot.config import load_config
     from remp_robot.session.replay import replay_session
@@ -55,11 +58,11 @@ def replay(
     from remp_robot.session.playback import Playback
 
     with live_feed(live, "remp-robot replay", announce_live(as_json), channels=False) as feed:
-        with Playback(feed.context, s.path) if live is not None else nullcontext() as playing:
+        with Playback(feed.context, s.path, speed) if live is not None else nullcontext() as playing:
             result = replay_session(s, cfg, plan=not no_plan, tol_m=tol_m, tol_rad=tol_rad,
                                     progress=None if as_json else show)
             if playing is not None:
-                bound = (s.duration_s or 60.0) + 30.0
+                bound = (s.duration_s or 60.0) / speed + 30.0
                 if not playing.wait(bound):
                     stderr.print(f"live view: the session did not finish playing within {bound:.0f} s; stopped")
     if result.ok:

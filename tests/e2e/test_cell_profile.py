@@ -16,6 +16,8 @@ from remp_robot.config import Config  # noqa: E402
 from tests.e2e.test_lab_path import goal_photo, lab_case  # noqa: E402
 from tests.emulator.support import CLI, Emulator  # noqa: E402
 
+pytestmark = pytest.mark.slow  # a whole run on the emulated cell: started first when run in parallel
+
 # three taught TCP points that give the default table (the emulator's): origin, +x, y > 0
 TABLE_POINTS = ["0.39,-0.24,0", "0.09,-0.24,0", "0.39,-0.54,0"]
 

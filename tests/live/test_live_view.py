@@ -12,6 +12,8 @@ from tests.conftest import DATA
 from tests.emulator.support import CLI, Emulator
 from tests.live.client import collect, free_port
 
+pytestmark = pytest.mark.slow  # whole runs with a viewer: started first when run in parallel
+
 CASE = DATA / "paper40-4.1.json"
 SMALL = ["camera.width=848", "camera.height=480", "camera.fx=424", "camera.fy=424", "camera.cx=424",
          "camera.cy=240", "loop.planner=hbfs", "planning.workers=1"]
@@ -145,7 +147,7 @@ SAMPLE = Path(__file__).resolve().parents[2] / "recordings" / "sample-4.1"
 
 
 def test_replay_live_plays_the_sessions_own_channels(tmp_path):
-    cmd = CLI + ["replay", str(SAMPLE), "--no-plan"]
+    cmd = CLI + ["replay", str(SAMPLE), "--no-plan", "--speed", "4"]  # a quarter of the recorded time
     out, got, _ = _run_live(cmd, tmp_path)
     assert out["ok"] and out["steps"] == 7
     _check_stream(got, arm=False)
