@@ -29,7 +29,7 @@ import numpy as np
 import pybullet as p
 import shapely
 
-from remp_robot.backends.cell import make_cell
+from remp_robot.backends.cell import make_cell, true_world
 from remp_robot.execution.survey import grab_frame
 from remp_robot.geometry.collision import symmetry_angles
 from remp_robot.geometry.footprint import place_vertices
@@ -55,11 +55,11 @@ def render(scene, cfg, state):
     """A frame from the survey pose: the arm is put at ``cell.survey_q`` directly (where
     the survey move ends; simulating the move took most of a render's time)."""
     with make_cell("sim", cfg, scene=scene, state=state) as cell:
-        w = cell.world
+        w = true_world(cell)
         for j, q in zip(w.arm_joints, cfg.cell.survey_q):
             p.resetJointState(w.robot, j, q, physicsClientId=w.client)
         frame = grab_frame(cell.camera, cell.robot, cfg)
-        truth = cell.world.state()
+        truth = w.state()
     return frame, truth
 
 

@@ -14,9 +14,8 @@ from remp_robot.geometry.collision import symmetry_angles
 pytest.importorskip("open3d")
 pytest.importorskip("pybullet")
 
-from remp_robot.backends.sim.cell import SimCell  # noqa: E402
+from remp_robot.bench.perception import render as _render  # noqa: E402  (the benchmark's own render)
 from remp_robot.config import Config  # noqa: E402
-from remp_robot.execution.survey import grab_frame  # noqa: E402
 from remp_robot.geometry.footprint import place_vertices  # noqa: E402
 from remp_robot.geometry.scene_rules import load_scene  # noqa: E402
 from remp_robot.model.frame import write_frame  # noqa: E402
@@ -27,20 +26,6 @@ from remp_robot.perception.polygons import area_centroid, signed_area  # noqa: E
 from remp_robot.model.pose import wrap_angle as wrap  # noqa: E402
 
 from tests.conftest import DATA
-
-
-def _render(scene, cfg, state):
-    """A frame from the survey pose (the arm put at ``cell.survey_q`` directly: the survey
-    move itself is the loop tests' business, and simulating it costs most of a render)."""
-    import pybullet as p
-
-    with SimCell(scene, cfg, state=state) as cell:
-        w = cell.world
-        for j, q in zip(w.arm_joints, cfg.cell.survey_q):
-            p.resetJointState(w.robot, j, q, physicsClientId=w.client)
-        frame = grab_frame(cell.camera, cell.robot, cfg)
-        truth = cell.world.state()
-    return frame, truth
 
 
 @pytest.fixture(scope="module")
