@@ -11,7 +11,7 @@ mounted, from the hand-eye calibration), each joint from the arm's measured angl
 
 
 :class:`ArmSampler` reads the arm on its own thread, :data:`RATE_HZ` times a second, and
-publishes those transforms: the sim's joints (``Robot.state()``, no I/O), or on the lab
+publishes those transforms (while the arm stands still, once a second only): the sim's joints (``Robot.state()``, no I/O), or on the lab
 cell RTDE's actual joints as the driver's own move loop last polled them
 (``joints_seen``; the viewer never calls the driver, so it adds nothing to the robot's
 link; between moves the arm stands still and nothing new is sent).  A failed read is
@@ -32,6 +32,7 @@ from remp_robot.model.transform import pose6_to_T
 log = logging.getLogger(__name__)
 
 RATE_HZ = 25.0
+STILL_REFRESH_S = 1.0  # while the arm stands still its frames are sent again this often (a viewer that joins late)
 URDF_NAME = "ur5e_vgc10.urdf"
 
 
@@ -123,11 +124,17 @@ class ArmSampler:
     def _run(self) -> None:
         failures = 0
         self._last_at = None
+        sent, sent_at = None, 0.0
         while not self._stop.wait(self.period):
             try:
                 q = self._joints()
-                if q is not None and q.shape == (6,) and np.all(np.isfinite(q)):
-                    self.publish(q)
+                if q is None or q.shape != (6,) or not np.all(np.isfinite(q)):
+                    continue
+                now = time.monotonic()
+                if sent is not None and np.array_equal(q, sent) and now - sent_at < STILL_REFRESH_S:
+                    continue  # standing still: nothing new for the viewer, no work taken from the run
+                self.publish(q)
+                sent, sent_at = q.copy(), now
             except Exception as e:  # noqa: BLE001 - a viewer's read must never break the run
                 failures += 1
                 if failures == 1:

@@ -63,21 +63,29 @@ def hex_color(c: str | None, a: float = 1.0) -> Color:
     return Color(r=int(c[1:3], 16) / 255, g=int(c[3:5], 16) / 255, b=int(c[5:7], 16) / 255, a=a)
 
 
-def _quat(R: np.ndarray) -> Quaternion:
-    x, y, z, w = (float(v) for v in matrix_to_quat_xyzw(np.asarray(R, float)))
-    return Quaternion(x=x, y=y, z=z, w=w)
-
-
 def _yaw_quat(theta: float) -> Quaternion:
     return Quaternion(x=0.0, y=0.0, z=math.sin(theta / 2), w=math.cos(theta / 2))
 
 
 def transform(parent: str, child: str, T: np.ndarray, t_ns: int) -> FrameTransform:
     """``T``: 4x4, the child frame in the parent frame."""
-    T = np.asarray(T, float)
-    return FrameTransform(timestamp=stamp(t_ns), parent_frame_id=parent, child_frame_id=child,
-                          translation=Vector3(x=float(T[0, 3]), y=float(T[1, 3]), z=float(T[2, 3])),
-                          rotation=_quat(T[:3, :3]))
+    return transforms([(parent, child, T)], t_ns)[0]
+
+
+def transforms(frames: Iterable[tuple[str, str, np.ndarray]], t_ns: int) -> list[FrameTransform]:
+    """``(parent, child, T)`` each as a :class:`FrameTransform`.  The rotations are converted
+    in one batch: the arm's frames are sent 25 times a second, and one conversion per frame
+    cost the run more than the rest of the recording."""
+    frames = list(frames)
+    if not frames:
+        return []
+    Ts = np.asarray([T for _, _, T in frames], float).reshape(-1, 4, 4)
+    quats = matrix_to_quat_xyzw(Ts[:, :3, :3]).reshape(-1, 4).tolist()
+    ts = stamp(t_ns)
+    return [FrameTransform(timestamp=ts, parent_frame_id=p, child_frame_id=c,
+                           translation=Vector3(x=float(T[0, 3]), y=float(T[1, 3]), z=float(T[2, 3])),
+                           rotation=Quaternion(x=q[0], y=q[1], z=q[2], w=q[3]))
+            for (p, c, _), T, q in zip(frames, Ts, quats)]
 
 
 def workspace_in_base(xyz_yaw: Iterable[float]) -> np.ndarray:
@@ -93,11 +101,11 @@ def cell_transforms(ws_in_base: Iterable[float], T_camera_in_workspace: np.ndarr
                     links: list[tuple[str, str, np.ndarray]] = ()) -> FrameTransforms:
     """world -> base -> workspace (and -> camera when the camera's pose is known); ``links``:
     further ``(parent, child, T)`` (the arm's chain)."""
-    tfs = [transform("world", "base", np.eye(4), t_ns), transform("base", "workspace", workspace_in_base(ws_in_base), t_ns)]
+    frames = [("world", "base", np.eye(4)), ("base", "workspace", workspace_in_base(ws_in_base))]
     if T_camera_in_workspace is not None:
-        tfs.append(transform("workspace", "camera", T_camera_in_workspace, t_ns))
-    tfs.extend(transform(p, c, T, t_ns) for p, c, T in links)
-    return FrameTransforms(transforms=tfs)
+        frames.append(("workspace", "camera", T_camera_in_workspace))
+    frames.extend(links)
+    return FrameTransforms(transforms=transforms(frames, t_ns))
 
 
 # -- images -------------------------------------------------------------------------------

@@ -81,3 +81,72 @@ def test_the_tcp_length_is_the_configs():
     cfg = Config()
     (tcp,) = [M for p, c, M in arm_links(np.zeros(6), cfg) if c == "tcp"]
     assert tcp[2, 3] == cfg.cell.tcp_length_m
+
+
+def test_the_frames_sent_compose_to_the_dh_model():
+    """What goes on /tf (quaternion and translation per frame, converted in one batch) puts
+    the tool where the DH model does."""
+    import foxglove.messages
+
+    from remp_robot.model.transform import quat_xyzw_to_matrix
+    from remp_robot.session.reader import protobuf_class
+    from remp_robot.session.view3d import cell_transforms
+
+    cfg = Config()
+    q = np.array([0.4, -1.3, 1.2, -0.6, 0.8, -0.3])
+    schema = foxglove.messages.FrameTransforms.get_schema()
+    sent = protobuf_class(schema.name, schema.data).FromString(
+        cell_transforms(cfg.cell.workspace_in_base, None, 7, links=arm_links(q, cfg)).encode())
+    T = {"base": np.eye(4)}
+    for tf in sent.transforms:
+        r, t = tf.rotation, tf.translation
+        M = np.eye(4)
+        M[:3, :3] = quat_xyzw_to_matrix([r.x, r.y, r.z, r.w])
+        M[:3, 3] = [t.x, t.y, t.z]
+        if tf.parent_frame_id in T:
+            T[tf.child_frame_id] = T[tf.parent_frame_id] @ M
+        assert tf.timestamp.nanos == 7
+    np.testing.assert_allclose(T["tcp"], UR5E.with_tool(cfg.cell.tcp_length_m).fk_tcp(q), atol=1e-9)
+
+
+class _Arm:
+    """A robot whose joints move while ``moving`` is set."""
+
+    def __init__(self):
+        import threading
+
+        self.q, self.moving, self.lock = np.zeros(6), threading.Event(), threading.Lock()
+
+    def state(self):
+        from types import SimpleNamespace
+
+        with self.lock:
+            if self.moving.is_set():
+                self.q = self.q + 0.001
+            return SimpleNamespace(q=self.q.copy())
+
+
+class _Feed:
+    def __init__(self):
+        self.sent = []
+
+    def log(self, topic, msg, t_ns):
+        self.sent.append((topic, t_ns))
+
+
+def test_the_arm_frames_flow_while_it_moves_and_rest_while_it_stands():
+    import time
+
+    from remp_robot.session.arm import RATE_HZ, STILL_REFRESH_S, ArmSampler
+
+    arm, feed = _Arm(), _Feed()
+    with ArmSampler(feed, arm, Config()):
+        arm.moving.set()
+        time.sleep(1.0)
+        arm.moving.clear()
+        moving = len(feed.sent)
+        time.sleep(2.5)
+    still = len(feed.sent) - moving
+    assert moving >= RATE_HZ / 3  # a loaded machine stretches the period; it still streams
+    assert 1 <= still <= 2.5 / STILL_REFRESH_S + 2  # standing still: about once a second, not 25 times
+    assert all(topic == "/tf" for topic, _ in feed.sent)
