@@ -1,21 +1,22 @@
 """What recording and ``--live`` (with a viewer connected) cost a ``demo``: wall time and
 the session's size.  A benchmark, not a test.
 
-    PYTHONPATH=. .venv/bin/python tools/live_overhead.py [--repeats 3] [--out DIR]
+    PYTHONPATH=. .venv/bin/python tools/live_overhead.py --repeats 5 --out docs/results/live-overhead
 
 Runs ``remp-robot demo --json`` (planning.workers=1) as: ``--no-record``; recording;
 recording with ``--live`` on a free loopback port and a Foxglove WebSocket client
-subscribed to every channel (tests/live/client.py).  Prints one JSON object: per variant
-the wall times and the demo's CPU time (user + system; steadier than the wall time on a
-shared machine), their medians, and the session size; and the overheads against
-``--no-record`` in %.
+subscribed to every channel (tests/live/client.py), the three in turn, ``--repeats``
+times.  Each run is a ``live`` row (``remp-bench-row/1``) in ``DIR/rows.jsonl``: the
+demo's wall time and its CPU time (user + system; steadier than the wall time on a
+shared machine), the session's size, the messages the viewer decoded.  Prints the table
+``bench summary`` makes of them (medians, and what each variant adds to ``no_record``).
 """
 from __future__ import annotations
 
 import argparse
 import json
 import resource
-import statistics
+import shlex
 import subprocess
 import sys
 import tempfile
@@ -28,6 +29,9 @@ sys.path.insert(0, str(ROOT))
 
 from tests.emulator.support import CLI  # noqa: E402
 from tests.live.client import collect, free_port  # noqa: E402
+from remp_robot.bench.rows import RowContext, RowSink, Status  # noqa: E402
+from remp_robot.bench.summary import live_tables  # noqa: E402
+from remp_robot.bench.table import markdown_table  # noqa: E402
 
 SETTINGS = ["--set", "planning.workers=1"]
 ALL_TOPICS = ["/scene", "/tf", "/camera/color", "/camera/depth", "/camera/calibration", "/perception/ortho",
@@ -61,30 +65,34 @@ def _demo(extra: list[str], live: bool) -> tuple[float, float, dict, int]:
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=3)
-    ap.add_argument("--out", type=Path, default=None)
+    ap.add_argument("--out", type=Path, required=True, help="the rows' folder (rows.jsonl, command.txt)")
     args = ap.parse_args()
-    out_dir = args.out or Path(tempfile.mkdtemp(prefix="remp-live-bench-"))
     variants = {"no_record": (["--no-record"], False), "record": ([], False), "record_live": ([], True)}
-    rows: dict[str, dict] = {k: {"wall_s": [], "cpu_s": [], "session_mb": [], "received": []} for k in variants}
-    for r in range(args.repeats):
-        for name, (extra, live) in variants.items():  # interleaved: drift in the machine's load hits all alike
-            extra = list(extra)
-            if name != "no_record":
-                extra += ["--set", f"loop.record_dir={out_dir / name / str(r)}"]
-            wall, cpu, res, received = _demo(extra, live)
-            row = rows[name]
-            row["wall_s"].append(round(wall, 2))
-            row["cpu_s"].append(round(cpu, 2))
-            row["received"].append(received)
-            if res.get("session"):
-                row["session_mb"].append(round((Path(res["session"]) / "session.mcap").stat().st_size / 1e6, 2))
-            row.setdefault("success", []).append(res.get("success"))
-    for row in rows.values():
-        row["median_wall_s"] = statistics.median(row["wall_s"])
-        row["median_cpu_s"] = statistics.median(row["cpu_s"])
-    over = {m: {k: round(100 * (v[f"median_{m}"] / rows["no_record"][f"median_{m}"] - 1), 1)
-                for k, v in rows.items() if k != "no_record"} for m in ("wall_s", "cpu_s")}
-    print(json.dumps({"variants": rows, "overhead_pct": over, "repeats": args.repeats}, indent=1))
+    sessions = Path(tempfile.mkdtemp(prefix="remp-live-bench-"))
+    ctx = RowContext.here("live", {"bench": "live", "settings": " ".join(SETTINGS)},
+                          command=shlex.join(["tools/live_overhead.py", *sys.argv[1:]]))
+    with RowSink(args.out, context=ctx) as sink:
+        for r in range(args.repeats):
+            for name, (extra, live) in variants.items():  # interleaved: drift in the machine's load hits all alike
+                extra = list(extra)
+                if name != "no_record":
+                    extra += ["--set", f"loop.record_dir={sessions / name / str(r)}"]
+                try:
+                    wall, cpu, res, received = _demo(extra, live)
+                except Exception as e:  # noqa: BLE001 - a failed run is a row too
+                    sink.write(ctx.row(case="demo", planner=name, trial=r, seed=r, outcome=Status.CRASHED,
+                                       error=str(e).splitlines()[0] if str(e) else type(e).__name__,
+                                       figures={"wall_s": 0.0, "cpu_s": 0.0}))
+                    continue
+                mb = (round((Path(res["session"]) / "session.mcap").stat().st_size / 1e6, 2)
+                      if res.get("session") else None)
+                sink.write(ctx.row(case="demo", planner=name, trial=r, seed=r,
+                                   outcome=Status.SOLVED if res.get("success") else Status.UNSOLVED,
+                                   figures={"wall_s": round(wall, 2), "cpu_s": round(cpu, 2), "session_mb": mb,
+                                            "received": received}))
+        rows = sink.rows
+    for t in live_tables(args.out.name, rows):
+        print(markdown_table(t.header, t.rows))
     return 0
 
 

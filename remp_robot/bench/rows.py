@@ -6,8 +6,8 @@ decide a row's meaning: limits, budget, workers, the full config).  Every row al
 what made it: the command, the commit of the code and the machine, taken at run time.
 
 A row's ``figures`` are checked against the schema of its benchmark
-(:data:`FIGURES`): :class:`PlanFigures`, :class:`SimFigures`, :class:`LoopFigures` or
-:class:`PerceptionFigures`.  Numbers that do not apply are ``None``.
+(:data:`FIGURES`): :class:`PlanFigures`, :class:`SimFigures`, :class:`LoopFigures`,
+:class:`PerceptionFigures` or :class:`LiveFigures`.  Numbers that do not apply are ``None``.
 
 ``--resume`` appends to ``rows.jsonl`` and skips every (case, planner, seed) already in
 it, whatever its outcome; it refuses a folder whose ``bench.json`` says the rows were
@@ -43,7 +43,7 @@ ROWS_FILE = "rows.jsonl"
 SETTINGS_JSON = "bench.json"
 COMMAND_TXT = "command.txt"  # every command that wrote rows into the folder, one a line
 
-Bench = Literal["plan", "sim", "loop", "perception"]
+Bench = Literal["plan", "sim", "loop", "perception", "live"]
 Value = Union[bool, int, float, str, None]
 
 
@@ -135,8 +135,18 @@ class PerceptionFigures(_Figures):
     wall_s: float | None = None
 
 
+class LiveFigures(_Figures):
+    """``tools/live_overhead.py``: one ``demo`` as one variant (``no_record``, ``record``,
+    ``record_live``: recording with ``--live`` and a viewer subscribed to every channel)."""
+
+    wall_s: float
+    cpu_s: float  # the demo's own user + system time
+    session_mb: float | None = None
+    received: int = 0  # messages the viewer decoded
+
+
 FIGURES: dict[str, type[_Figures]] = {"plan": PlanFigures, "sim": SimFigures, "loop": LoopFigures,
-                                      "perception": PerceptionFigures}
+                                      "perception": PerceptionFigures, "live": LiveFigures}
 
 
 class Row(BaseModel):

@@ -1,8 +1,8 @@
 """Tables from result rows: ``bench summary DIR...`` and ``bench compare DIR...``.
 
 Each folder's rows give one table per benchmark in it (the ``plan`` rows Table I and a
-per-case table; ``sim``, ``loop`` and ``perception`` rows a table per planner or
-condition, and every failed run with its reason).  ``compare`` puts folders side by
+per-case table; ``sim``, ``loop``, ``perception`` and ``live`` rows a table per planner,
+condition or variant, and every failed run with its reason).  ``compare`` puts folders side by
 side: every folder's rows under its name (``NAME=DIR`` to choose it), optionally only
 the (case, seed) pairs that every folder has.
 """
@@ -155,7 +155,30 @@ def perception_tables(name: str, rows: Sequence[Row]) -> list[Table]:
     return [Table(f"{name}: perception", head, body, name, "perception"), *_failed(rows, name, "perception")]
 
 
-TABLES = {"plan": plan_tables, "sim": sim_tables, "loop": loop_tables, "perception": perception_tables}
+def live_tables(name: str, rows: Sequence[Row]) -> list[Table]:
+    """Per variant the median wall and CPU time of a ``demo`` and what it adds to ``no_record``'s."""
+    groups = _groups(rows)
+    base = groups.get("no_record", [])
+    base_wall, base_cpu = _med(_vals(base, "wall_s")), _med(_vals(base, "cpu_s"))
+
+    def over(v: float | None, b: float | None) -> str:
+        return f"{100 * (v / b - 1):+.1f} %" if v is not None and b else "–"
+
+    body = []
+    for p, rs in groups.items():
+        wall, cpu = _med(_vals(rs, "wall_s")), _med(_vals(rs, "cpu_s"))
+        body.append([p, str(len(rs)), _pct(sum(r.ok for r in rs), len(rs)), fmt(wall, " s", 1),
+                     "" if p == "no_record" else over(wall, base_wall), fmt(cpu, " s", 1),
+                     "" if p == "no_record" else over(cpu, base_cpu), fmt(_max(rs, "session_mb"), " MB", 1),
+                     fmt(_med(_vals(rs, "received")), digits=0)])
+    head = ["variant", "runs", "demo at goal", "wall (median)", "wall added", "CPU (median)", "CPU added",
+            "session (largest)", "messages to the viewer (median)"]
+    return [Table(f"{name}: what recording and the live view add to a demo", head, body, name, "live"),
+            *_failed(rows, name, "live")]
+
+
+TABLES = {"plan": plan_tables, "sim": sim_tables, "loop": loop_tables, "perception": perception_tables,
+          "live": live_tables}
 
 
 def tables(name: str, rows: Sequence[Row]) -> list[Table]:
