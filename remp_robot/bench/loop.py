@@ -115,7 +115,14 @@ def loop_in_sim(scene, cfg: Config, seed: int, photo: Path, session: Path | None
     return {"truth": {k: (e.position_m, e.angle_rad) for k, e in truth.items()},
             "loop_says_at_goal": result.at_goal, "actions": result.actions, "replans": result.replans,
             "failed_actions": sum(not r.ok for r in reports),
-            "robot_time_s": sum(r.robot_time_s for r in reports), "stopped": result.stopped}
+            "robot_time_s": sum(r.robot_time_s for r in reports), "stopped": result.stopped,
+            "timings_s": result.timings()}
+
+
+def loop_times(timings: dict[str, float] | None) -> dict[str, float]:
+    """The loop's own times as row figures (``LoopResult.timings`` or ``run --json``'s ``timings_s``)."""
+    t = timings or {}
+    return {f"{k}_s": t[k] for k in ("look", "plan", "first_plan", "replan_max") if k in t}
 
 
 # ----------------------------------------------------------------------- one run
@@ -158,6 +165,7 @@ def _sim(task: Task, spec: LoopSpec, cfg: Config, folder: Path, figures: dict, t
         return Outcome(Status.CRASHED, figures, f"left {res.left_behind} behind")
     figures.update({k: got[k] for k in ("loop_says_at_goal", "actions", "replans", "failed_actions", "stopped")})
     figures["robot_time_s"] = round(got["robot_time_s"], 2)
+    figures.update(loop_times(got["timings_s"]))
     return _judge(figures, got["truth"], spec.cfg, got["stopped"])
 
 
@@ -249,7 +257,8 @@ def _emulated(task: Task, spec: LoopSpec, folder: Path, figures: dict, t0: float
         with contextlib.suppress(ValueError):
             result = json.loads(r.stdout)
     figures.update(loop_says_at_goal=result.get("success"), actions=result.get("actions"),
-                   replans=result.get("replans"), stopped=one_line(result.get("stopped") or ""))
+                   replans=result.get("replans"), stopped=one_line(result.get("stopped") or ""),
+                   **loop_times(result.get("timings_s")))
     if r is None:
         status, why = Status.TIMEOUT, f"run killed after {spec.timeout_s:g} s"
     elif not result:

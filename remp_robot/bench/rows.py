@@ -113,6 +113,10 @@ class LoopFigures(_Figures):
     failed_actions: int | None = None
     robot_time_s: float | None = None
     wall_s: float
+    look_s: float | None = None  # the loop's own time: every look with its perception
+    plan_s: float | None = None  # every plan, the first included
+    first_plan_s: float | None = None
+    replan_max_s: float | None = None  # the longest plan after the first
     worst_object: str = ""
     worst_position_error_m: float | None = None
     worst_angle_error_rad: float | None = None

@@ -127,16 +127,19 @@ def loop_tables(name: str, rows: Sequence[Row]) -> list[Table]:
         within = sum(a <= b + 1 for a, b in pairs)
         over = sum(a > 2 * b for a, b in pairs)
         settings = rs[0].settings
+        own = [(r.fig("look_s") + r.fig("plan_s")) / r.fig("robot_time_s") for r in rs
+               if r.fig("look_s") is not None and r.fig("plan_s") is not None and r.fig("robot_time_s")]
         body.append([p, str(settings.get("backend", "")), str(settings.get("appearance", "")), str(len(rs)),
                      _pct(sum(r.ok for r in rs), len(rs)), fmt(_mean(_vals([r for r in rs if r.ok], "actions")),
                                                                digits=2),
                      _pct(within, len(pairs)), str(over), fmt(_mean(_vals(rs, "replans")), digits=2),
                      fmt(_med(_vals(rs, "robot_time_s")), " s", 1), fmt(_med(_vals(rs, "wall_s")), " s", 1),
+                     fmt(None if not own else 100 * _med(own), " %", 0), fmt(_max(rs, "replan_max_s"), " s", 1),
                      _mm(_max([r for r in rs if r.ok], "worst_position_error_m")),
                      _deg(_max([r for r in rs if r.ok], "worst_angle_error_rad"))])
     head = ["planner", "backend", "appearance", "runs", "at goal in truth", "actions (at goal)",
             "within +1 of open loop", "over 2 × open loop", "replans", "robot time (median)", "wall (median)",
-            "worst position error (at goal)", "worst angle error (at goal)"]
+            "looking and planning ÷ robot time (median)", "longest replan", "worst position error (at goal)", "worst angle error (at goal)"]
     return [Table(f"{name}: the closed loop", head, body, name, "loop"), *_failed(rows, name, "loop")]
 
 

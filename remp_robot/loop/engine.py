@@ -194,6 +194,16 @@ class LoopResult:
     def final_errors(self) -> dict[str, PoseError]:
         return self.steps[-1].errors if self.steps else {}
 
+    def timings(self) -> dict[str, float]:
+        """The loop's own time (wall seconds) against the arm's: ``look`` (every survey look
+        and its perception), ``plan`` (every plan, the first included), ``first_plan``,
+        ``replan_max`` (the longest plan after the first) and ``act`` (the actions)."""
+        plans = [s.timings_s["plan_s"] for s in self.steps if "plan_s" in s.timings_s]
+        return {"look": round(sum(s.timings_s.get("look_s", 0.0) for s in self.steps), 3),
+                "plan": round(sum(plans), 3), "first_plan": round(plans[0], 3) if plans else 0.0,
+                "replan_max": round(max(plans[1:]), 3) if len(plans) > 1 else 0.0,
+                "act": round(sum(s.timings_s.get("act_s", 0.0) for s in self.steps), 3)}
+
     def to_json(self) -> dict:
         return {
             "success": self.success,
@@ -203,6 +213,7 @@ class LoopResult:
             "stopped": self.stopped,
             "replans": self.replans,
             "steps": len(self.steps),
+            "timings_s": self.timings(),
         }
 
 

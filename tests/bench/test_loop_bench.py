@@ -36,6 +36,7 @@ def test_loop_in_sim_gives_a_row_scored_by_the_truth(tmp_path):
     f = row.figures
     assert f["at_goal"] and f["open_loop_actions"] == 1 and f["actions"] >= 1 and f["robot_time_s"] > 0
     assert f["worst_position_error_m"] <= 0.005 and f["worst_object"] == "o0"
+    assert f["look_s"] > 0 and 0 < f["first_plan_s"] <= f["plan_s"] < f["wall_s"]  # the loop's own time
     assert (out / "runs" / "one.s0" / "goal.png").is_file()
     # Resuming a finished folder runs nothing and keeps the row.
     again = _bench("loop", str(case), "--backend", "sim", "--resume", str(out), "--timeout", "240", "--json",

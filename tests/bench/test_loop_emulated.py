@@ -40,6 +40,7 @@ def test_loop_on_the_emulated_cell_gives_a_row_scored_by_the_emulator(tmp_path):
     f = row.figures
     assert f["at_goal"] and f["loop_says_at_goal"] and f["open_loop_actions"] == 1 and f["actions"] >= 1
     assert f["worst_object"] == "o0" and f["worst_position_error_m"] <= 0.005
+    assert f["look_s"] > 0 and 0 < f["first_plan_s"] <= f["plan_s"]  # from run --json's timings_s
     state = json.loads((run / "emulator_state.json").read_text())  # the truth came from `emulate state`
     assert state["objects"]["o0"]["position_error_m"] == pytest.approx(f["worst_position_error_m"], abs=1e-6)
     assert state["safety_mode"] == "normal" and state["held"] is None
