@@ -199,6 +199,7 @@ loop:
   push_min_height_m: 0.06
   record_dir: recordings
   record_color: png
+  replan_time_limit_s: 60.0
   settle_fraction: 0.7
 ur:
   host: null

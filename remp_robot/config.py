@@ -301,6 +301,9 @@ class LoopConfig(_Section):
     push_min_height_m: float = Field(0.06, gt=0, description="push_rule=height: objects at least this tall")
     record_dir: str = Field("recordings", description="where `run` records sessions (<dir>/<time>-<name>/)")
     record_color: Literal["png", "jpeg"] = Field("png", description="colour frames in sessions: png is lossless")
+    replan_time_limit_s: float = Field(
+        60.0, gt=0, description="bound on each plan after the first (wall seconds; the first has "
+                                "planning.time_limit_s): the actions a replan found by then are executed")
     settle_fraction: float = Field(
         0.7, gt=0, le=1, description="an object counts as placed when seen within this fraction of the execution "
                                      "tolerance; the rest is left for perception error (1: the whole tolerance)")

@@ -41,7 +41,7 @@ from remp_robot.model.frame import Frame
 from remp_robot.model.plan import Action, Plan
 from remp_robot.model.pose import angle_diff, pose_distance
 from remp_robot.model.scene import Scene
-from remp_robot.planning.api import PlanOptions, plan_scene
+from remp_robot.planning.api import PlanOptions, plan_scene, run_settings
 
 log = logging.getLogger(__name__)
 
@@ -154,9 +154,21 @@ Planner = Callable[[Scene, int, int], Plan]  # (the case from the observed state
 
 def planner_for(cfg: Config, name: str | None = None, options: PlanOptions | None = None) -> Planner:
     """``plan_scene`` with ``name`` (default ``loop.planner``) and ``options`` (workers,
-    budget, mode, time limit; the seed and the number of actions are the loop's)."""
+    budget, mode, time limit; the seed and the number of actions are the loop's).
+
+    Every plan after the first is also bounded by ``loop.replan_time_limit_s``: a replan
+    starts from a table that is mostly done, and an operator waits for it with the arm
+    standing; what it found by its bound is executed, then the loop looks again."""
     name, options = name or cfg.loop.planner, options or PlanOptions()
-    return lambda scene, seed, n: plan_scene(scene, name, cfg, replace(options, seed=seed, max_actions=n))
+    replan_limit = min(run_settings(options, cfg).time_limit_s, cfg.loop.replan_time_limit_s)
+    made = 0
+
+    def plan(scene: Scene, seed: int, n: int) -> Plan:
+        nonlocal made
+        opts = replace(options, seed=seed, max_actions=n, **({"time_limit_s": replan_limit} if made else {}))
+        made += 1
+        return plan_scene(scene, name, cfg, opts)
+    return plan
 
 
 @dataclass

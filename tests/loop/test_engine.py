@@ -230,3 +230,24 @@ def test_objects_within_tolerance_are_snapped_onto_their_goal_unless_that_touche
     state = np.array([[0.602, 0.151, 0.01], [0.30, 0.40, 0.0]])
     snapped = snap_to_goal(SCENE, state, goal_errors(SCENE, state), Config())
     assert np.allclose(snapped[0], [0.60, 0.15, 0.0]) and np.allclose(snapped[1], state[1])
+
+
+def test_plans_after_the_first_are_bounded_by_the_replan_limit(monkeypatch):
+    import remp_robot.loop.engine as engine
+    from remp_robot.config import load_config
+    from remp_robot.loop.engine import planner_for
+    from remp_robot.planning.api import PlanOptions
+
+    limits = []
+    monkeypatch.setattr(engine, "plan_scene", lambda scene, name, cfg, opts: limits.append(opts.time_limit_s)
+                        or Plan(scene.name, name, True, []))
+    cfg = load_config(overrides=["loop.replan_time_limit_s=12", "planning.time_limit_s=200"])
+    plan = planner_for(cfg, "pmmr", PlanOptions(time_limit_s=None))
+    for seed in range(3):
+        plan(SCENE, seed, 5)
+    assert limits == [None, 12.0, 12.0]  # the first: planning.time_limit_s (resolved by plan_scene)
+    short = load_config(overrides=["loop.replan_time_limit_s=90"])
+    limits.clear()
+    plan = planner_for(short, "pmmr", PlanOptions(time_limit_s=30.0))
+    plan(SCENE, 0, 5), plan(SCENE, 1, 5)
+    assert limits == [30.0, 30.0]  # never longer than the run's own limit
