@@ -5,8 +5,10 @@ the session's size.  A benchmark, not a test.
 
 Runs ``remp-robot demo --json`` (planning.workers=1) as: ``--no-record``; recording;
 recording with ``--live`` on a free loopback port and a Foxglove WebSocket client
-subscribed to every channel (tests/live/client.py), the three in turn, ``--repeats``
-times.  Each run is a ``live`` row (``remp-bench-row/1``) in ``DIR/rows.jsonl``: the
+subscribed to every channel (tests/live/client.py) that receives every message
+(``record_live``), and one that also decodes each with its schema in Python
+(``record_live_decoding``: the viewer's own work, on the same two cores), the four in
+turn, ``--repeats`` times.  Each run is a ``live`` row (``remp-bench-row/1``) in ``DIR/rows.jsonl``: the
 demo's wall time and its CPU time (user + system; steadier than the wall time on a
 shared machine), the session's size, the messages the viewer decoded.  Prints the table
 ``bench summary`` makes of them (medians, and what each variant adds to ``no_record``).
@@ -43,7 +45,7 @@ def _children_cpu_s() -> float:
     return ru.ru_utime + ru.ru_stime
 
 
-def _demo(extra: list[str], live: bool) -> tuple[float, float, dict, int]:
+def _demo(extra: list[str], live: str) -> tuple[float, float, dict, int]:
     port = free_port()
     cmd = CLI + ["demo", "--json", *SETTINGS, *extra] + (["--live", f"127.0.0.1:{port}"] if live else [])
     t0, c0 = time.perf_counter(), _children_cpu_s()
@@ -52,7 +54,8 @@ def _demo(extra: list[str], live: bool) -> tuple[float, float, dict, int]:
     viewer = None
     if live:
         viewer = threading.Thread(target=lambda: got.update(collect(
-            f"ws://127.0.0.1:{port}", ALL_TOPICS, want=10 ** 9, timeout_s=900, alive=lambda: proc.poll() is None)))
+            f"ws://127.0.0.1:{port}", ALL_TOPICS, want=10 ** 9, timeout_s=900, alive=lambda: proc.poll() is None,
+            decode=live == "decoding")))
         viewer.start()
     out, _ = proc.communicate(timeout=1800)
     wall, cpu = time.perf_counter() - t0, _children_cpu_s() - c0  # cpu: the demo's own, as it waited for
@@ -67,7 +70,8 @@ def main() -> int:
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--out", type=Path, required=True, help="the rows' folder (rows.jsonl, command.txt)")
     args = ap.parse_args()
-    variants = {"no_record": (["--no-record"], False), "record": ([], False), "record_live": ([], True)}
+    variants = {"no_record": (["--no-record"], ""), "record": ([], ""), "record_live": ([], "receiving"),
+                "record_live_decoding": ([], "decoding")}
     sessions = Path(tempfile.mkdtemp(prefix="remp-live-bench-"))
     ctx = RowContext.here("live", {"bench": "live", "settings": " ".join(SETTINGS)},
                           command=shlex.join(["tools/live_overhead.py", *sys.argv[1:]]))

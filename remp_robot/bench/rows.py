@@ -141,7 +141,8 @@ class PerceptionFigures(_Figures):
 
 class LiveFigures(_Figures):
     """``tools/live_overhead.py``: one ``demo`` as one variant (``no_record``, ``record``,
-    ``record_live``: recording with ``--live`` and a viewer subscribed to every channel)."""
+    ``record_live``: recording with ``--live`` and a viewer subscribed to every channel,
+    ``record_live_decoding``: the viewer also decodes every message)."""
 
     wall_s: float
     cpu_s: float  # the demo's own user + system time

@@ -36,8 +36,9 @@ def _decoder(ch: dict):
     return json.loads
 
 
-async def _collect(url: str, topics: list[str], want: int, timeout_s: float, alive) -> dict:
-    """Per topic, ``[(log_time_ns, decoded, alive())]`` until each has ``want`` or time is up."""
+async def _collect(url: str, topics: list[str], want: int, timeout_s: float, alive, decode: bool = True) -> dict:
+    """Per topic, ``[(log_time_ns, decoded, alive())]`` until each has ``want`` or time is up
+    (``decode=False``: the message's size in bytes instead of the decoded message)."""
     deadline = time.monotonic() + timeout_s
     ws = None
     while ws is None:
@@ -66,7 +67,7 @@ async def _collect(url: str, topics: list[str], want: int, timeout_s: float, ali
                     for ch in msg["channels"]:
                         if ch["topic"] in got:
                             sid = len(subs) + 1
-                            subs[sid] = (ch["topic"], _decoder(ch))
+                            subs[sid] = (ch["topic"], _decoder(ch) if decode else len)
                             new.append({"id": sid, "channelId": ch["id"]})
                     if new:
                         await ws.send(json.dumps({"op": "subscribe", "subscriptions": new}))
@@ -79,5 +80,6 @@ async def _collect(url: str, topics: list[str], want: int, timeout_s: float, ali
     return {"server": info, "messages": got}
 
 
-def collect(url: str, topics: list[str], want: int = 3, timeout_s: float = 180.0, alive=lambda: True) -> dict:
-    return asyncio.run(_collect(url, topics, want, timeout_s, alive))
+def collect(url: str, topics: list[str], want: int = 3, timeout_s: float = 180.0, alive=lambda: True,
+            decode: bool = True) -> dict:
+    return asyncio.run(_collect(url, topics, want, timeout_s, alive, decode))
