@@ -1,5 +1,9 @@
 """Benchmark tables: the paper's Table I per planner, and a per-case table.
 
+The per-case table says what the rows prove of each case's optimum
+(:attr:`CaseSummary.optimum`): ``optimal`` (a plan at the lower bound), ``bound B..U``
+(the optimum is between the bound and the shortest plan found) or ``gap`` (no plan).
+
 Which runs each figure averages over (the paper reports robot time and actions of
 successful runs):
 
@@ -54,6 +58,18 @@ class CaseSummary:
     n_objects: int
     lower_bound: int
     cells: dict[str, CaseCell]
+    best_actions: int | None = None  # the shortest solved plan of any planner and seed
+
+    @property
+    def optimum(self) -> str:
+        """What the rows prove of the case's optimum (the fewest actions any valid plan
+        needs): ``optimal`` when a plan is at the lower bound; ``bound B..U`` when it lies
+        between the bound and the shortest plan found; ``gap`` when no plan was found."""
+        if self.best_actions is None:
+            return "gap"
+        if self.best_actions <= self.lower_bound:
+            return "optimal"
+        return f"bound {self.lower_bound}..{self.best_actions}"
 
 
 def _mean(xs: Sequence[float]) -> float | None:
@@ -95,8 +111,10 @@ def per_case(rows: Sequence[RunRow]) -> list[CaseSummary]:
     out = []
     for case in sorted({r.case for r in rows}, key=natural_key):
         rs = [r for r in rows if r.case == case]
+        solved = [r.actions for r in rs if r.status == Status.SOLVED.value and r.actions is not None]
         out.append(CaseSummary(case, rs[0].n_objects, rs[0].lower_bound,
-                               {p: _case_cell([r for r in rs if r.planner == p]) for p in planners}))
+                               {p: _case_cell([r for r in rs if r.planner == p]) for p in planners},
+                               min(solved) if solved else None))
     return out
 
 
@@ -127,7 +145,7 @@ def table_one_rows(summaries: dict[str, PlannerSummary]) -> list[list[str]]:
 
 
 def per_case_header(planners: Sequence[str]) -> list[str]:
-    head = ["case", "objects", "bound"]
+    head = ["case", "objects", "bound", "optimum"]
     for p in planners:
         head += [f"{p} solved", f"{p} actions", f"{p} robot time", f"{p} plan time"]
     return head
@@ -139,15 +157,15 @@ def _cell_texts(cell: CaseCell) -> list[str]:
 
 
 def per_case_rows(cases: Sequence[CaseSummary], planners: Sequence[str]) -> list[list[str]]:
-    return [[c.case, str(c.n_objects), str(c.lower_bound), *(t for p in planners for t in _cell_texts(c.cells[p]))]
-            for c in cases]
+    return [[c.case, str(c.n_objects), str(c.lower_bound), c.optimum,
+             *(t for p in planners for t in _cell_texts(c.cells[p]))] for c in cases]
 
 
 def per_case_compact(cases: Sequence[CaseSummary], planners: Sequence[str]) -> tuple[list[str], list[list[str]]]:
     """The per-case table with one column per planner: ``solved/trials actions robot-time plan-time``."""
-    return (["case", "objects", "bound", *planners],
-            [[c.case, str(c.n_objects), str(c.lower_bound), *("  ".join(_cell_texts(c.cells[p])) for p in planners)]
-             for c in cases])
+    return (["case", "objects", "bound", "optimum", *planners],
+            [[c.case, str(c.n_objects), str(c.lower_bound), c.optimum,
+              *("  ".join(_cell_texts(c.cells[p])) for p in planners)] for c in cases])
 
 
 def markdown_table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:

@@ -125,8 +125,9 @@ def bench(
         what = "INVALID PLAN" if r.status == Status.INVALID.value else "CRASHED"
         stderr.print(f"[bold red]{what}[/] {r.planner} on {r.case} (seed {r.seed}): {r.error}")
 
+    cases = per_case(rows)
     payload = {"planners": {p: {k: getattr(s, k) for k in _HEADLINE} for p, s in summaries.items()},
-               "runs": len(rows), "invalid": len(invalid), "crashed": len(crashed),
+               "optimum": {c.case: c.optimum for c in cases}, "runs": len(rows), "invalid": len(invalid), "crashed": len(crashed),
                "rows_file": str(out / "rows.jsonl"), "summary": str(out / "summary.md"), "figure": str(fig)}
     if not as_json:
         from rich.console import Console
@@ -136,7 +137,7 @@ def bench(
             console = Console(width=160)  # piped to a file: no need to squeeze the tables
         console.print(_table("Table I", [_SHORT.get(h, h) for h in TABLE_ONE_HEADER], table_one_rows(summaries)))
         console.print(_table("Per case: solved/trials, actions, robot time, plan time",
-                             *per_case_compact(per_case(rows), list(dict.fromkeys(r.planner for r in rows)))))
+                             *per_case_compact(cases, list(dict.fromkeys(r.planner for r in rows)))))
         console.print("u/t/c/i: unsolved/timeout/crashed/invalid runs; robot time and actions over solved runs")
         console.print(f"wrote {out / 'rows.jsonl'}, {out / 'summary.md'}, {fig}")
     finish(payload, as_json, ok=not (invalid or crashed))

@@ -72,3 +72,18 @@ def test_loop_table_counts_runs_against_the_open_loop_plan(tmp_path):
     (table, failed) = summary(load([tmp_path / "l"]))[0].tables
     assert table.rows[0][:8] == ["pmmr", "sim", "plain", "4", "3/4", "6.00", "2/3", "1"]
     assert failed.rows == [["c3", "pmmr", "0", "unsolved", "far"]]
+
+
+def test_the_per_case_table_says_what_is_known_of_each_optimum():
+    from remp_robot.bench.table import per_case, per_case_compact
+
+    rows = [_row("at", 0, "solved", 4), _row("at", 1, "solved", 5),  # one seed at the bound of 4
+            _row("above", 0, "solved", 6), _row("above", 1, "solved", 5),
+            _row("none", 0, "unsolved", None)]
+    cases = {c.case: c for c in per_case(rows)}
+    assert cases["at"].optimum == "optimal"
+    assert cases["above"].optimum == "bound 4..5" and cases["above"].best_actions == 5
+    assert cases["none"].optimum == "gap"
+    head, body = per_case_compact(list(cases.values()), ["pmmr"])
+    assert head[3] == "optimum" and {r[0]: r[3] for r in body} == {"at": "optimal", "above": "bound 4..5",
+                                                                  "none": "gap"}

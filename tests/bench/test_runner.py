@@ -226,6 +226,7 @@ def test_cli_bench_json_and_outputs(case_dir, tmp_path):
                 "robot_time_mean_s"):
         assert key in stats
     assert stats["completion"] == 0.5 and stats["actions_mean"] == 2.0
+    assert payload["optimum"] == {"chain": "optimal", "swap": "gap"}  # t-direct: chain at its bound, swap unsolved
     for f in ("rows.jsonl", "summary.md", "fig4.png"):
         assert (out / f).stat().st_size > 0
     assert (out / "fig4.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
