@@ -20,6 +20,7 @@ from matplotlib.patches import FancyArrowPatch, Polygon as MplPolygon, Rectangle
 
 from remp_robot.geometry.footprint import place_vertices  # noqa: E402
 from remp_robot.model.files import atomic_path  # noqa: E402
+from remp_robot.session.schemas import PerceivedObjectMsg  # noqa: E402
 
 PUSH_COLOR = "#d62728"
 PICK_COLOR = "#1f77b4"
@@ -81,7 +82,7 @@ def draw_polygon(ax, poly: np.ndarray, color: str = "k", fill: str | None = None
                 color="k", bbox=dict(boxstyle="round,pad=0.15", fc="white", ec="none", alpha=0.75))
 
 
-def perceived_names(objects: Sequence[dict], scene, state) -> list[tuple[str, str] | None]:
+def perceived_names(objects: Sequence[PerceivedObjectMsg], scene, state) -> list[tuple[str, str] | None]:
     """For each perceived object, ``(id, colour)`` of the case object observed nearest to it
     (``state``: the step's observed poses, the case's order), or None when none is within 5 cm."""
     if scene is None or state is None or len(state) != scene.n:
@@ -89,24 +90,24 @@ def perceived_names(objects: Sequence[dict], scene, state) -> list[tuple[str, st
     st = np.asarray(state, dtype=float)
     out: list[tuple[str, str] | None] = []
     for o in objects:
-        d = np.hypot(st[:, 0] - o["pose"][0], st[:, 1] - o["pose"][1])
+        d = np.hypot(st[:, 0] - o.pose[0], st[:, 1] - o.pose[1])
         i = int(np.argmin(d)) if len(d) else -1
         out.append((scene.objects[i].id, object_color(scene, i)) if i >= 0 and d[i] < 0.05 else None)
     return out
 
 
-def draw_perceived(ax, objects: Sequence[dict], names: Sequence[tuple[str, str] | None] | None = None) -> None:
+def draw_perceived(ax, objects: Sequence[PerceivedObjectMsg], names: Sequence[tuple[str, str] | None] | None = None) -> None:
     """Perceived outlines (``remp.Perception`` objects: polygon, pose) with their height and,
     where ``names`` gives one, the object's id in its own colour (else the segment's index)."""
     for i, o in enumerate(objects):
-        poly = np.asarray(o["polygon"], dtype=float)
+        poly = np.asarray(o.polygon, dtype=float)
         draw_polygon(ax, poly, color="white", lw=1.6, zorder=3)
         draw_polygon(ax, poly, color="black", lw=0.7, zorder=3)
-        x, y, th = o["pose"]
+        x, y, th = o.pose
         L = 0.025
         ax.plot([x, x + L * np.cos(th)], [y, y + L * np.sin(th)], color="black", lw=1.0, zorder=4)
         ax.plot([x], [y], "o", ms=2.5, color="black", zorder=4)
-        h = o.get("height_m")
+        h = o.height_m
         name = names[i] if names is not None and i < len(names) else None
         tag, col = (name[0], name[1]) if name else (f"#{i}", "black")
         ax.text(x, y - 0.012, tag + (f" {h * 1e3:.0f} mm" if h else ""), ha="center", va="top", fontsize=6.5,

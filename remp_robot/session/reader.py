@@ -25,7 +25,8 @@ import numpy as np
 from remp_robot.config import Config
 from remp_robot.errors import InputError
 from remp_robot.session import INDEX_NAME, MCAP_NAME, SESSION_FORMAT, SessionFormatError
-from remp_robot.session.schemas import TOPICS, parse_message
+from remp_robot.session.schemas import (TOPICS, Action, Command, FrameInfo, ObjectError, Perception, PlanMsg, SceneMsg,
+                                        SessionStart, Step, Summary, parse_message)
 
 log = logging.getLogger(__name__)
 
@@ -45,37 +46,55 @@ def decode_image(data: bytes, *, unchanged: bool = False) -> np.ndarray:
 
 @dataclass
 class RecordedStep:
-    """One complete step of a session.  Images are decoded when first asked for."""
+    """One complete step of a session: its messages as their :mod:`~.schemas` models (the
+    ``remp.Step`` that completed it, and what came before it).  Images are decoded when
+    first asked for."""
 
-    index: int
-    object_ids: list[str]
-    state: np.ndarray
-    errors: dict[str, dict]
-    timings_s: dict[str, float]
-    step_msg: dict
-    perception: dict | None = None
-    plan_msg: dict | None = None
-    action: dict | None = None
-    commands: list[dict] = field(default_factory=list)
-    frame_info: dict | None = None
+    step_msg: Step
+    perception: Perception | None = None
+    plan_msg: PlanMsg | None = None
+    action: Action | None = None
+    commands: list[Command] = field(default_factory=list)
+    frame_info: FrameInfo | None = None
     images: dict[str, tuple[str, bytes]] = field(default_factory=dict)  # topic -> (format, bytes)
 
     @property
+    def index(self) -> int:
+        return self.step_msg.step
+
+    @property
+    def object_ids(self) -> list[str]:
+        return self.step_msg.object_ids or []
+
+    @cached_property
+    def state(self) -> np.ndarray:
+        """``(n, 3)`` observed poses, in :attr:`object_ids` order."""
+        return np.array(self.step_msg.state, dtype=float).reshape(-1, 3)
+
+    @property
+    def errors(self) -> dict[str, ObjectError]:
+        return self.step_msg.errors
+
+    @property
+    def timings_s(self) -> dict[str, float]:
+        return self.step_msg.timings_s
+
+    @property
     def plan_doc(self) -> dict | None:
-        return self.plan_msg["plan"] if self.plan_msg else None
+        return self.plan_msg.plan if self.plan_msg else None
 
     @cached_property
     def plan(self):
         """The :class:`~remp_robot.model.plan.Plan` made at this step, or None."""
         from remp_robot.model.io import plan_from_dict
 
-        return None if self.plan_msg is None else plan_from_dict(self.plan_msg["plan"], f"step {self.index} plan")
+        return None if self.plan_msg is None else plan_from_dict(self.plan_msg.plan, f"step {self.index} plan")
 
     @property
     def perceived_poses(self) -> np.ndarray:
         """``(m, 3)`` canonical poses of the objects perceived at this step (label order)."""
-        objs = (self.perception or {}).get("objects", [])
-        return np.array([o["pose"] for o in objs], dtype=float).reshape(-1, 3)
+        objs = self.perception.objects if self.perception else []
+        return np.array([o.pose for o in objs], dtype=float).reshape(-1, 3)
 
     @cached_property
     def frame(self):
@@ -92,14 +111,12 @@ class RecordedStep:
             raise SessionFormatError(f"step {self.index}: camera image: {e}") from None
         if depth.dtype != np.uint16 or depth.ndim != 2:
             raise SessionFormatError(f"step {self.index}: the depth image is not 16-bit single-channel")
-        ki = info["intrinsics"]
-        k = Intrinsics(int(ki["width"]), int(ki["height"]), float(ki["fx"]), float(ki["fy"]), float(ki["cx"]),
-                       float(ki["cy"]))
-        T = info.get("T_camera_in_workspace")
-        return Frame(color=color, depth_raw=depth, depth_scale_m=float(info["depth_scale_m"]), intrinsics=k,
-                     timestamp=float(info.get("timestamp") or 0.0), camera=str(info.get("camera", "")),
-                     T_camera_in_workspace=None if T is None else np.asarray(T, dtype=float),
-                     extra=dict(info.get("extra") or {}))
+        ki = info.intrinsics
+        k = Intrinsics(int(ki["width"]), int(ki["height"]), ki["fx"], ki["fy"], ki["cx"], ki["cy"])
+        return Frame(color=color, depth_raw=depth, depth_scale_m=info.depth_scale_m, intrinsics=k,
+                     timestamp=info.timestamp or 0.0, camera=info.camera or "",
+                     T_camera_in_workspace=np.asarray(info.T_camera_in_workspace, dtype=float),
+                     extra=dict(info.extra or {}))
 
     @property
     def ortho_color(self) -> np.ndarray | None:
@@ -121,11 +138,11 @@ class Session:
     were cut off (not in :attr:`steps`)."""
 
     path: Path
-    start: dict
+    start: SessionStart
     attachments: dict[str, bytes]
     steps: list[RecordedStep]
-    summary: dict | None
-    scenes: list[dict]
+    summary: Summary | None
+    scenes: list[SceneMsg]
     truncated: bool
     partial_step: int | None = None
     note: str = ""
@@ -133,25 +150,23 @@ class Session:
 
     @property
     def name(self) -> str:
-        return str(self.start.get("name", ""))
+        return self.start.name
 
     @property
     def outcome(self) -> str:
         """``success`` / ``failed`` / ``stopped`` / ``error`` / ``aborted`` from the summary,
         else ``interrupted`` (no summary: the run never closed its session)."""
-        return str(self.summary.get("outcome")) if self.summary else "interrupted"
+        return self.summary.outcome if self.summary else "interrupted"
 
     @property
     def duration_s(self) -> float | None:
-        if self.summary and "duration_s" in self.summary:
-            return float(self.summary["duration_s"])
-        if self.steps:
-            return float(self.steps[-1].step_msg.get("wall_s") or 0.0) or None
-        return None
+        if self.summary and self.summary.duration_s is not None:
+            return self.summary.duration_s
+        return (self.steps[-1].step_msg.wall_s or None) if self.steps else None
 
     @property
     def actions(self) -> int:
-        return sum(1 for s in self.steps if s.action is not None and s.action.get("status") is not None)
+        return sum(1 for s in self.steps if s.action is not None and s.action.status is not None)
 
     @property
     def config(self) -> Config:
@@ -165,7 +180,7 @@ class Session:
             except (UnicodeDecodeError, yaml.YAMLError):
                 data = None
         if not isinstance(data, dict):
-            data = self.start.get("config") or {}
+            data = self.start.config or {}
         try:
             return Config.model_validate(data)
         except Exception as e:  # noqa: BLE001 - a config from another version
@@ -179,7 +194,7 @@ class Session:
 
         if not self.scenes:
             return None
-        return scene_from_dict(self.scenes[-1]["scene"], f"{self.path} scene")
+        return scene_from_dict(self.scenes[-1].scene, f"{self.path} scene")
 
     @property
     def declared(self):
@@ -195,9 +210,9 @@ class Session:
     def workspace(self):
         from remp_robot.model.scene import Workspace
 
-        ws = self.start.get("workspace")
+        ws = self.start.workspace
         if ws:
-            return Workspace(float(ws["width"]), float(ws["depth"]))
+            return Workspace(ws["width"], ws["depth"])
         sc = self.scene or self.declared
         return sc.workspace if sc is not None else None
 
@@ -218,8 +233,8 @@ class Session:
 class _Decoders:
     """Each channel's decoder, from the schema stored in the file: ``foxglove.*`` in
     protobuf (the SDK's schemas: their descriptor sets are in the file) as protobuf
-    messages; ``remp.*`` JSON through its pydantic model (:func:`parse_message`) and
-    handed on as its JSON form; old sessions' JSON-encoded ``foxglove.*`` as plain JSON."""
+    messages; ``remp.*`` JSON as its pydantic model (:func:`parse_message`); old
+    sessions' JSON-encoded ``foxglove.*`` as plain JSON."""
 
     def __init__(self) -> None:
         self.schemas: dict[int, Any] = {}
@@ -230,9 +245,9 @@ class _Decoders:
         if rec.message_encoding == "protobuf" and sch is not None:
             cls = protobuf_class(sch.name, sch.data)
             self.channels[rec.id] = (rec.topic, cls.FromString)
-        elif rec.message_encoding == "json" and rec.topic in TOPICS and TOPICS[rec.topic].startswith("remp."):
+        elif rec.message_encoding == "json" and TOPICS.get(rec.topic, "").startswith("remp."):
             topic = rec.topic
-            self.channels[rec.id] = (topic, lambda b: parse_message(topic, json.loads(b)).model_dump(exclude_unset=True))
+            self.channels[rec.id] = (topic, lambda b: parse_message(topic, json.loads(b)))
         else:
             self.channels[rec.id] = (rec.topic, json.loads)
 
@@ -308,9 +323,8 @@ def decode_depth(fmt: str, data: bytes) -> np.ndarray:
 
 
 _IMAGES = ("/camera/color", "/camera/depth", "/perception/ortho", "/perception/labels")
-# the messages of a step before its /remp/step, by the RecordedStep field they fill
-_STEP_PARTS = {"/camera/info": "frame_info", "/remp/perception": "perception", "/remp/plan": "plan_msg",
-               "/remp/action": "action"}
+# the messages of a step before its remp.Step, by the RecordedStep field they fill
+_STEP_PARTS = {FrameInfo: "frame_info", Perception: "perception", PlanMsg: "plan_msg", Action: "action"}
 
 
 def read_session(session: str | Path) -> Session:
@@ -325,10 +339,10 @@ def read_session(session: str | Path) -> Session:
     if not data.startswith(MAGIC):
         raise SessionFormatError(f"{path}: not an MCAP file (no MCAP magic at the start)")
     notes: list[str] = []
-    start: dict | None = None
+    start: SessionStart | None = None
     attachments: dict[str, bytes] = {}
-    summary: dict | None = None
-    scenes: list[dict] = []
+    summary: Summary | None = None
+    scenes: list[SceneMsg] = []
     pending: dict[str, Any] = {"images": {}, "commands": []}
     steps: list[RecordedStep] = []
     done = {"finished": False}
@@ -343,38 +357,26 @@ def read_session(session: str | Path) -> Session:
             except (KeyError, ValueError, TypeError) as e:
                 notes.append(f"{topic}: bad image message: {e}")
                 break
-            continue
-        if not topic.startswith("/remp/") and topic != "/camera/info":
-            continue  # the viewer's channels (scene, transforms, log ...): nothing the reader needs
-        if not isinstance(msg, dict):
-            notes.append(f"{topic}: a message is not a JSON object")
-            break
-        if topic == "/remp/session":
-            start = msg
-        elif topic in _STEP_PARTS:
-            pending[_STEP_PARTS[topic]] = msg
-        elif topic == "/remp/command":
+        elif type(msg) in _STEP_PARTS:
+            pending[_STEP_PARTS[type(msg)]] = msg
+        elif isinstance(msg, Command):
             pending["commands"].append(msg)
-        elif topic == "/remp/scene":
-            scenes.append(msg)
-        elif topic == "/remp/summary":
-            summary = msg
-        elif topic == "/remp/step":
-            try:
-                steps.append(RecordedStep(
-                    index=int(msg["step"]), object_ids=list(msg.get("object_ids") or []),
-                    state=np.array(msg["state"], dtype=float).reshape(-1, 3), errors=dict(msg.get("errors") or {}),
-                    timings_s=dict(msg.get("timings_s") or {}), step_msg=msg, **pending))
-            except (KeyError, ValueError, TypeError) as e:
-                notes.append(f"/remp/step: bad step message: {e}")
-                break
+        elif isinstance(msg, Step):
+            steps.append(RecordedStep(step_msg=msg, **pending))
             pending = {"images": {}, "commands": []}
-    if start is None or start.get("format") != SESSION_FORMAT:
+        elif isinstance(msg, SessionStart):
+            start = msg
+        elif isinstance(msg, SceneMsg):
+            scenes.append(msg)
+        elif isinstance(msg, Summary):
+            summary = msg
+        # else: the viewer's channels (scene, transforms, log, vacuum ...): nothing the reader needs
+    if start is None or start.format != SESSION_FORMAT:
         why = f" ({notes[0]})" if notes else ""
         raise SessionFormatError(f"{path}: not a readable {SESSION_FORMAT} recording: no session start record{why}")
     partial = None
     if pending.get("frame_info") is not None or pending["images"]:
-        partial = int((pending.get("frame_info") or {}).get("step", len(steps)))
+        partial = pending["frame_info"].step if pending.get("frame_info") else len(steps)
     truncated = not done["finished"]
     if notes:
         log.info("%s: %s", path, "; ".join(notes))
@@ -448,7 +450,7 @@ def list_sessions(root: str | Path) -> list[SessionListing]:
             continue
         try:
             s = read_session(d)
-            out.append(SessionListing(d, s.name, s.start.get("started"), s.outcome, len(s.steps), s.actions,
+            out.append(SessionListing(d, s.name, s.start.started, s.outcome, len(s.steps), s.actions,
                                       s.duration_s))
         except InputError as e:
             out.append(SessionListing(d, d.name, None, "unreadable", 0, 0, None, str(e)))

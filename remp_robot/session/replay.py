@@ -115,10 +115,9 @@ class _Recording:
 
     def execute(self, action: Action, index: int) -> ActionReport:
         rec = self.steps[index].action
-        if rec is None or rec.get("status") is None:
+        if rec is None or rec.status is None:
             raise Stop(f"the recording has no action result at step {index}")
-        return ActionReport(index, action.object_id, action.primitive.value, Status(rec["status"]),
-                            rec.get("message") or "")
+        return ActionReport(index, action.object_id, action.primitive.value, Status(rec.status), rec.message or "")
 
     def go_home(self) -> None:
         return None
@@ -228,7 +227,7 @@ class _Differ:
     def _state(self, k, st, step, row) -> None:
         tol = (self.cfg.execution.position_tolerance_m, self.cfg.execution.angle_tolerance_rad)
         rec_state = {oid: st.state[i] for i, oid in enumerate(st.object_ids) if i < len(st.state)}
-        rec_at_goal = {oid: bool(e) for oid, e in zip(st.object_ids, st.step_msg.get("at_goal") or [])}
+        rec_at_goal = {oid: bool(e) for oid, e in zip(st.object_ids, st.step_msg.at_goal or [])}
         worst_m = worst_rad = 0.0
         for i, o in enumerate(step.scene.objects):
             rid = self.rec.ids_map.get(o.id, o.id)
@@ -252,9 +251,9 @@ class _Differ:
         if recorded != replayed:
             self._diff(k, "plan", "the replay planned here, the loop kept its plan" if replayed else
                        "the loop planned here, the replay kept its plan")
-        if replayed and st.plan_msg is not None and st.plan_msg.get("seed") not in (None, step.seed):
-            self._diff(k, "seed", f"planned with seed {step.seed}, the loop with {st.plan_msg['seed']}",
-                       recorded=st.plan_msg["seed"], replayed=step.seed)
+        if replayed and st.plan_msg is not None and st.plan_msg.seed not in (None, step.seed):
+            self._diff(k, "seed", f"planned with seed {step.seed}, the loop with {st.plan_msg.seed}",
+                       recorded=st.plan_msg.seed, replayed=step.seed)
         new_plan = self.rec.replanned.get(k)
         if not (recorded and new_plan is not None):
             return
@@ -288,9 +287,9 @@ class _Differ:
         if step.action is None or st.action is None:
             return
         new = (self.rec.ids_map.get(step.action.object_id, step.action.object_id), step.action.primitive.value)
-        if new != (st.action.get("object"), st.action.get("primitive")):
-            self._diff(k, "action", f"{new[1]} {new[0]} instead of {st.action.get('primitive')} "
-                       f"{st.action.get('object')}", object=st.action.get("object"))
+        if new != (st.action.object, st.action.primitive):
+            self._diff(k, "action", f"{new[1]} {new[0]} instead of {st.action.primitive} {st.action.object}",
+                       object=st.action.object)
 
 
 def _first(plan_doc: dict | None) -> dict | None:
@@ -333,7 +332,7 @@ def replay_session(session: Session, cfg: Config | None = None, *, plan: bool = 
     differ = _Differ(session, rec, cfg, out, plan, tol_m, tol_rad, progress)
     # a session recorded before loop.settle_fraction existed settled objects on the whole tolerance
     settle = cfg.loop.settle_fraction if "settle_fraction" in cfg.loop.model_fields_set else 1.0
-    result = run_loop(observer, lambda scene: rec, planned, cfg, seed=int(session.start.get("seed") or 0),
+    result = run_loop(observer, lambda scene: rec, planned, cfg, seed=session.start.seed or 0,
                       max_actions=cfg.planning.max_actions, on_step=[differ], settle_fraction=settle)
     if len(result.steps) != len(session.steps):
         out.differences.append(Difference(len(result.steps), "steps", f"the replay ended after {len(result.steps)} "

@@ -37,7 +37,7 @@ def _fmt_s(v) -> str:
 def _step_times(st: RecordedStep) -> dict:
     t = st.timings_s
     return {"step": st.index, "look_s": t.get("look_s"), "perceive_s": t.get("total"), "plan_s": t.get("plan_s"),
-            "act_s": t.get("act_s"), "robot_time_s": (st.action or {}).get("robot_time_s")}
+            "act_s": t.get("act_s"), "robot_time_s": st.action.robot_time_s if st.action else None}
 
 
 def _step_figure(session: Session, scene, st: RecordedStep, out: Path) -> Path:
@@ -46,29 +46,28 @@ def _step_figure(session: Session, scene, st: RecordedStep, out: Path) -> Path:
     ws = session.workspace
     w, d = ws.width, ws.depth
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(11.0, 11.0 / 2 * d / w + 0.9))
-    per = st.perception or {}
-    res = float((per.get("grid") or {}).get("resolution_m") or session.config.perception.resolution_m)
+    per = st.perception
+    objs = per.objects if per else []
+    res = float(((per.grid if per else None) or {}).get("resolution_m") or session.config.perception.resolution_m)
     draw.setup_table(a1, w, d, f"step {st.index}: top-down view, segments (tinted) and outlines "
-                               f"({len(per.get('objects', []))} objects, {per.get('segmenter', '?')})")
+                               f"({len(objs)} objects, {(per.segmenter if per else None) or '?'})")
     ortho = st.ortho_color
     if ortho is not None:
         draw.draw_view(a1, ortho, res)
     labels = st.labels
     if labels is not None:
         draw.draw_labels(a1, labels, res)
-    objs = per.get("objects", [])
     draw.draw_perceived(a1, objs, draw.perceived_names(objs, scene, st.state))
     title = f"step {st.index}: observed vs goal" + (", and the plan" if st.plan_msg else ", and the action")
     draw.setup_table(a2, w, d, title)
     if ortho is not None:
         draw.draw_view(a2, ortho, res, alpha=0.35)
     if scene is not None and len(st.state) == scene.n:
-        draw.draw_scene_state(a2, scene, st.state, at_goal=st.step_msg.get("at_goal"))
+        draw.draw_scene_state(a2, scene, st.state, at_goal=st.step_msg.at_goal)
         if st.plan is not None:
             draw.draw_plan(a2, scene, st.plan)
-        elif st.action is not None and st.action.get("path"):
-            a = st.action
-            draw.draw_action(a2, scene, a["object"], a["primitive"], np.asarray(a["path"]), number=1)
+        elif st.action is not None and st.action.path:
+            draw.draw_action(a2, scene, st.action.object, st.action.primitive, np.asarray(st.action.path), number=1)
         draw.legend(a2)
     fig.tight_layout()
     return draw.save(fig, out)
@@ -95,8 +94,8 @@ def _goal_figure(session: Session, scene, out: Path) -> Path | None:
 def _errors_table(st: RecordedStep, tol_m: float, tol_rad: float) -> str:
     rows = []
     for i, oid in enumerate(st.object_ids):
-        e = st.errors.get(oid) or {}
-        pm, ar = e.get("position_m"), e.get("angle_rad")
+        e = st.errors.get(oid)
+        pm, ar = (e.position_m, e.angle_rad) if e else (None, None)
         ok = pm is not None and ar is not None and pm <= tol_m and ar <= tol_rad
         pose = st.state[i] if i < len(st.state) else None
         pose_s = "" if pose is None else f"{pose[0]:.3f}, {pose[1]:.3f}, {math.degrees(pose[2]):.1f}°"
@@ -113,7 +112,7 @@ def _commands_table(st: RecordedStep) -> str:
         return ""
     rows = []
     for c in st.commands:
-        cmd, res = c.get("command") or {}, c.get("result") or {}
+        cmd, res = c.command, c.result
         kind = cmd.get("kind", "?")
         if kind == "vacuum":
             what = f"vacuum {'on' if cmd.get('on') else 'off'} {','.join(cmd.get('channels') or [])} " \
@@ -130,7 +129,7 @@ def _commands_table(st: RecordedStep) -> str:
         st_cls = "ok" if res.get("status") == "ok" else "bad"
         det = res.get("details") or {}
         det_s = html.escape(", ".join(f"{k}={v:.3g}" if isinstance(v, float) else f"{k}={v}" for k, v in det.items()))
-        rows.append(f"<tr><td>{c.get('seq')}</td><td>{html.escape(what)}</td><td class='{st_cls}'>"
+        rows.append(f"<tr><td>{c.seq}</td><td>{html.escape(what)}</td><td class='{st_cls}'>"
                     f"{html.escape(str(res.get('status')))}</td><td>{_fmt_s(res.get('duration_s'))}</td>"
                     f"<td>{html.escape(str(res.get('message') or ''))} <span class='muted'>{det_s}</span></td></tr>")
     return (f"<details><summary>{len(st.commands)} commands</summary><table><tr><th>#</th><th>command</th>"
@@ -146,13 +145,12 @@ def write_report(session: Session, out: str | Path) -> Path:
     goal_png = _goal_figure(session, scene, out / "goal.png")
     times = [_step_times(s) for s in session.steps]
     timeline = draw.timeline_figure(times, out / "timeline.png") if session.steps else None
-    s = session.summary or {}
+    s = session.summary
     outcome = session.outcome
     cls = "ok" if outcome == "success" else "bad"
     kv = [("outcome", f"<span class='{cls}'>{html.escape(outcome)}</span>"
-                      + (f" — {html.escape(str(s.get('stopped')))}" if s.get("stopped") else "")
-                      + (f" — {html.escape(str(s.get('error')))}" if s.get("error") else "")),
-          ("started", html.escape(str(session.start.get("started", "")))),
+                      + "".join(f" — {html.escape(v)}" for v in ((s.stopped, s.error) if s else ()) if v)),
+          ("started", html.escape(session.start.started)),
           ("steps / actions", f"{len(session.steps)} / {session.actions}"
                               + (f" (a step was cut off: {session.partial_step})" if session.partial_step is not None
                                  else "")),
@@ -161,7 +159,7 @@ def write_report(session: Session, out: str | Path) -> Path:
           ("perception", f"{html.escape(cfg.perception.segmenter)} segmenter, {cfg.perception.resolution_m * 1e3:g} "
                          f"mm/px; camera {cfg.camera.width}×{cfg.camera.height}"),
           ("tolerance", f"{tol_m * 1e3:g} mm, {math.degrees(tol_rad):g}°"),
-          ("software", f"remp-robot {html.escape(str(session.start.get('version', '')))}"),
+          ("software", f"remp-robot {html.escape(session.start.version or '')}"),
           ("file", html.escape(str(session.path)) + (" <span class='bad'>(truncated)</span>" if session.truncated
                                                      else ""))]
     tot = {k: sum(float(t.get(k) or 0.0) for t in times) for k in ("look_s", "perceive_s", "plan_s", "act_s")}
@@ -181,19 +179,17 @@ def write_report(session: Session, out: str | Path) -> Path:
     for st in session.steps:
         png = _step_figure(session, scene, st, out / f"step-{st.index:02d}.png")
         a = st.action
-        if a is not None and a.get("status") is not None:
-            acls = "ok" if a.get("status") == "ok" else "bad"
-            act = (f"executed <b>{html.escape(a['primitive'])} {html.escape(a['object'])}</b>: "
-                   f"<span class='{acls}'>{html.escape(str(a.get('status')))}</span>"
-                   f"{' — ' + html.escape(a['message']) if a.get('message') else ''}, robot time "
-                   f"{_fmt_s(a.get('robot_time_s'))}")
+        if a is not None and a.status is not None:
+            act = (f"executed <b>{html.escape(a.primitive)} {html.escape(a.object)}</b>: "
+                   f"<span class='{'ok' if a.status == 'ok' else 'bad'}'>{html.escape(a.status)}</span>"
+                   f"{' — ' + html.escape(a.message) if a.message else ''}, robot time {_fmt_s(a.robot_time_s)}")
         else:
             act = "no action"
         plan = ""
         if st.plan_msg is not None:
             p = st.plan
             plan = (f"planned {p.n_actions} actions with {html.escape(p.planner)} in "
-                    f"{_fmt_s(st.timings_s.get('plan_s'))} (seed {st.plan_msg.get('seed')}"
+                    f"{_fmt_s(st.timings_s.get('plan_s'))} (seed {st.plan_msg.seed}"
                     f"{'' if p.solved else ', not solved'}); ")
         t = _step_times(st)
         parts.append(f"<div class='step'><h3>Step {st.index}</h3><p>{plan}{act}. <span class='muted'>look "
@@ -201,9 +197,9 @@ def write_report(session: Session, out: str | Path) -> Path:
                      f"{', act ' + _fmt_s(t['act_s']) if t['act_s'] else ''}</span></p>"
                      f"<img src='{png.name}' alt='step {st.index}'>{_errors_table(st, tol_m, tol_rad)}"
                      f"{_commands_table(st)}</div>")
-    if s.get("objects"):
+    if s and s.objects:
         parts.append("<h2>Final errors</h2><table><tr><th>object</th><th>position</th><th>angle</th></tr>" + "".join(
-            f"<tr><td>{html.escape(k)}</td><td>{v['position_m'] * 1e3:.2f} mm</td>"
-            f"<td>{math.degrees(v['angle_rad']):.2f}°</td></tr>" for k, v in s["objects"].items()) + "</table>")
+            f"<tr><td>{html.escape(k)}</td><td>{v.position_m * 1e3:.2f} mm</td>"
+            f"<td>{math.degrees(v.angle_rad):.2f}°</td></tr>" for k, v in s.objects.items()) + "</table>")
     parts.append("</body></html>")
     return atomic_write(out / "index.html", "\n".join(parts))

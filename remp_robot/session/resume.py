@@ -96,7 +96,7 @@ def resume_inputs(session: Path, *, goal: Path | None = None, config: Path | Non
     rec = read_session(session)
     if "goal.png" not in rec.attachments:
         raise InputError(f"--resume {session}: the session has no goal photo (goal.png) to go on towards")
-    meta = rec.start.get("meta") or {}
+    meta = rec.start.meta or {}
     backend = str(meta.get("backend") or "ur")
     tmp = tempfile.TemporaryDirectory(prefix="remp-resume-")
     folder = Path(tmp.name)
@@ -116,6 +116,6 @@ def resume_inputs(session: Path, *, goal: Path | None = None, config: Path | Non
     new_record = None if no_record else (record or resume_folder(session))
     steps = len(rec.steps)
     return ResumeInputs(session=session, goal=goal_path, config=cfg_path, scene=scene_path, backend=backend,
-                        seed=int(rec.start.get("seed") or 0), record=new_record,
+                        seed=rec.start.seed or 0, record=new_record,
                         meta={"resumed_from": str(session.resolve()), "resumed_after_steps": steps,
                               "resumed_outcome": rec.outcome}, _tmp=tmp)

@@ -144,7 +144,7 @@ def test_protective_stop_mid_push_then_resume_goes_on(emulator, runs, tmp_path):
     session = read_session(s1)
     assert session.outcome in ("failed", "stopped") and session.steps
     done = len(session.steps)
-    assert session.steps[-1].action["status"] == "protective_stop"     # the stopped step is in the session
+    assert session.steps[-1].action.status == "protective_stop"        # the stopped step is in the session
     # the session's goal, config and seed, with no --goal or --config: the command as printed
     resume = printed_command(nxt) + ["--json"]
     # not unlocked yet: refused with what to do, nothing moves, no session started
@@ -162,7 +162,7 @@ def test_protective_stop_mid_push_then_resume_goes_on(emulator, runs, tmp_path):
     assert json.loads(out)["session"] == str(tmp_path / "s1-resume")
     assert emu.state()["success"]
     again = read_session(tmp_path / "s1-resume")
-    assert again.outcome == "success" and again.start["meta"]["resumed_from"] == str(s1.resolve())
+    assert again.outcome == "success" and again.start.meta["resumed_from"] == str(s1.resolve())
     assert again.config.loop.planner == "hbfs" and again.config.ur.watchdog_hz == 1   # the session's settings
     assert len(read_session(s1).steps) == done                                       # s1 left as it was
 
@@ -185,7 +185,7 @@ def test_cable_pull_during_a_move_the_watchdog_stops_the_arm(emulator, runs, tmp
     assert "vacuum" in stopped and "check the network cable" in nxt and "--resume" in nxt, (stopped, nxt)
     assert "remp-robot stopped the arm" not in text            # no stop is claimed that was not sent
     session = read_session(tmp_path / "s1")      # closed, with the reason
-    assert session.outcome in ("failed", "stopped") and "no stop could be sent" in json.dumps(session.summary)
+    assert session.outcome in ("failed", "stopped") and "no stop could be sent" in session.summary.model_dump_json()
     assert "no stop could be sent" in (tmp_path / "s1" / "run.log").read_text()   # the driver's words, kept
 
 
@@ -217,7 +217,7 @@ def test_vacuum_leak_while_carrying_is_detected_and_replanned(emulator, runs, tm
     assert "grip_lost" in text, text[-3000:]                # detected and reported ...
     assert code in (0, 1), text[-3000:]
     steps = read_session(tmp_path / "s1").steps
-    assert any((s.action or {}).get("status") == "grip_lost" for s in steps) or "grip_lost" in text
+    assert any(s.action is not None and s.action.status == "grip_lost" for s in steps) or "grip_lost" in text
     assert len(steps) >= 2                                  # ... and the loop went on from there
     if code == 0:
         assert emu.state()["success"], f"{held} dropped, then the run said success"

@@ -22,7 +22,7 @@ def test_an_old_session_reads_like_a_new_one():
         assert f.depth_raw.dtype == np.uint16 and f.depth_raw.shape == (480, 848) and f.color.shape == (480, 848, 3)
         assert st.labels is not None and st.ortho_color is not None and st.perceived_poses.shape[1] == 3
         assert s.actions > 0 and any(x.commands for x in s.steps)
-    assert new.start["format"] == old.start["format"]
+    assert new.start.format == old.start.format
 
 
 def test_sessions_lists_old_and_new(tmp_path):

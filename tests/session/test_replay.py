@@ -30,7 +30,7 @@ def test_the_recorded_plans_replay_step_for_step(sample):
 
 def test_a_grip_lost_in_the_recording_makes_the_replay_plan_again(sample):
     k = next(i for i, st in enumerate(sample.steps) if st.action is not None and st.plan_msg is None and i > 0) - 1
-    sample.steps[k].action["status"] = "grip_lost"  # the loop saw this action fail ...
+    sample.steps[k].action.status = "grip_lost"  # the loop saw this action fail ...
     out = replay_session(sample, plan=False)
     assert (k + 1, "plan") in _kinds(out)  # ... so the engine plans at the next step, the loop did not
 

@@ -71,7 +71,7 @@ def test_a_recorded_run_reads_back_step_for_step(recorded):
         if want.plan is not None:
             assert got.plan_doc == json.loads(json.dumps(plan_to_dict(want.plan)))
         want_cmds = want.report.commands if want.report is not None else []
-        assert [c["command"] for c in got.commands] == [json.loads(json.dumps(c)) for c, _ in want_cmds]
+        assert [c.command for c in got.commands] == [json.loads(json.dumps(c)) for c, _ in want_cmds]
         assert np.array_equal(got.labels, want.perceived.segmentation.labels)
     idx = json.loads((rec.dir / "session.json").read_text())
     assert idx["outcome"] == s.outcome and idx["steps"] == len(s.steps)
