@@ -96,7 +96,8 @@ def perceived_names(objects: Sequence[PerceivedObjectMsg], scene, state) -> list
     return out
 
 
-def draw_perceived(ax, objects: Sequence[PerceivedObjectMsg], names: Sequence[tuple[str, str] | None] | None = None) -> None:
+def draw_perceived(ax, objects: Sequence[PerceivedObjectMsg],
+                   names: Sequence[tuple[str, str] | None] | None = None) -> None:
     """Perceived outlines (``remp.Perception`` objects: polygon, pose) with their height and,
     where ``names`` gives one, the object's id in its own colour (else the segment's index)."""
     for i, o in enumerate(objects):

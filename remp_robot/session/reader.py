@@ -15,7 +15,7 @@ import io
 import json
 import logging
 import tempfile
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from functools import cached_property
 from pathlib import Path
 from typing import Any, Iterator
@@ -25,8 +25,8 @@ import numpy as np
 from remp_robot.config import Config
 from remp_robot.errors import InputError
 from remp_robot.session import INDEX_NAME, MCAP_NAME, SESSION_FORMAT, SessionFormatError
-from remp_robot.session.schemas import (TOPICS, Action, Command, FrameInfo, ObjectError, Perception, PlanMsg, SceneMsg,
-                                        SessionStart, Step, Summary, parse_message)
+from remp_robot.session.schemas import (TOPICS, Action, Command, FrameInfo, Perception, PlanMsg, SceneMsg, SessionStart,
+                                        Step, Summary, parse_message)
 
 log = logging.getLogger(__name__)
 
@@ -70,18 +70,6 @@ class RecordedStep:
     def state(self) -> np.ndarray:
         """``(n, 3)`` observed poses, in :attr:`object_ids` order."""
         return np.array(self.step_msg.state, dtype=float).reshape(-1, 3)
-
-    @property
-    def errors(self) -> dict[str, ObjectError]:
-        return self.step_msg.errors
-
-    @property
-    def timings_s(self) -> dict[str, float]:
-        return self.step_msg.timings_s
-
-    @property
-    def plan_doc(self) -> dict | None:
-        return self.plan_msg.plan if self.plan_msg else None
 
     @cached_property
     def plan(self):
@@ -374,9 +362,8 @@ def read_session(session: str | Path) -> Session:
     if start is None or start.format != SESSION_FORMAT:
         why = f" ({notes[0]})" if notes else ""
         raise SessionFormatError(f"{path}: not a readable {SESSION_FORMAT} recording: no session start record{why}")
-    partial = None
-    if pending.get("frame_info") is not None or pending["images"]:
-        partial = pending["frame_info"].step if pending.get("frame_info") else len(steps)
+    info = pending.get("frame_info")
+    partial = (info.step if info else len(steps)) if info or pending["images"] else None
     truncated = not done["finished"]
     if notes:
         log.info("%s: %s", path, "; ".join(notes))
@@ -404,9 +391,7 @@ class SessionListing:
     error: str = ""
 
     def to_json(self) -> dict:
-        return {"path": str(self.path), "name": self.name, "started": self.started, "outcome": self.outcome,
-                "steps": self.steps, "actions": self.actions, "duration_s": self.duration_s,
-                **({"error": self.error} if self.error else {})}
+        return {k: str(v) if k == "path" else v for k, v in asdict(self).items() if k != "error" or v}
 
 
 def pid_alive(pid: Any, host: Any) -> bool:

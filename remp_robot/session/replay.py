@@ -257,18 +257,14 @@ class _Differ:
         new_plan = self.rec.replanned.get(k)
         if not (recorded and new_plan is not None):
             return
-        rec = row["recorded_first"] = _first(st.plan_doc)
+        rec = row["recorded_first"] = _first(st.plan)
         row["plan_s"] = round(step.timings_s.get("plan_s", 0.0), 3)
-        row["replayed_actions"], row["recorded_actions"] = new_plan.n_actions, len(st.plan_doc["actions"])
-        if not new_plan.actions:
-            row["replayed_first"] = None
+        row["replayed_actions"], row["recorded_actions"] = new_plan.n_actions, st.plan.n_actions
+        new = row["replayed_first"] = _first(new_plan, self.rec.ids_map)
+        if new is None:
             if rec is not None:
                 self._diff(k, "plan", "the replay found no action; the loop did", recorded=rec)
             return
-        a = new_plan.actions[0]
-        new = {"object": self.rec.ids_map.get(a.object_id, a.object_id), "primitive": a.primitive.value,
-               "end": np.round(a.end, 6).tolist()}
-        row["replayed_first"] = new
         if rec is None:
             self._diff(k, "plan", "the replay found an action; the loop did not", replayed=new)
             return
@@ -292,11 +288,13 @@ class _Differ:
                        object=st.action.object)
 
 
-def _first(plan_doc: dict | None) -> dict | None:
-    if not plan_doc or not plan_doc.get("actions"):
+def _first(plan: Plan, ids: dict[str, str] | None = None) -> dict | None:
+    """The first action of ``plan`` (its object through ``ids``: replay id -> recorded id), or None."""
+    if not plan.actions:
         return None
-    a = plan_doc["actions"][0]
-    return {"object": a["object"], "primitive": a["primitive"], "end": a["path"][-1]}
+    a = plan.actions[0]
+    return {"object": (ids or {}).get(a.object_id, a.object_id), "primitive": a.primitive.value,
+            "end": np.round(a.end, 6).tolist()}
 
 
 def replay_session(session: Session, cfg: Config | None = None, *, plan: bool = True, tol_m: float = 0.002,

@@ -35,7 +35,7 @@ def _fmt_s(v) -> str:
 
 
 def _step_times(st: RecordedStep) -> dict:
-    t = st.timings_s
+    t = st.step_msg.timings_s
     return {"step": st.index, "look_s": t.get("look_s"), "perceive_s": t.get("total"), "plan_s": t.get("plan_s"),
             "act_s": t.get("act_s"), "robot_time_s": st.action.robot_time_s if st.action else None}
 
@@ -94,7 +94,7 @@ def _goal_figure(session: Session, scene, out: Path) -> Path | None:
 def _errors_table(st: RecordedStep, tol_m: float, tol_rad: float) -> str:
     rows = []
     for i, oid in enumerate(st.object_ids):
-        e = st.errors.get(oid)
+        e = st.step_msg.errors.get(oid)
         pm, ar = (e.position_m, e.angle_rad) if e else (None, None)
         ok = pm is not None and ar is not None and pm <= tol_m and ar <= tol_rad
         pose = st.state[i] if i < len(st.state) else None
@@ -189,7 +189,7 @@ def write_report(session: Session, out: str | Path) -> Path:
         if st.plan_msg is not None:
             p = st.plan
             plan = (f"planned {p.n_actions} actions with {html.escape(p.planner)} in "
-                    f"{_fmt_s(st.timings_s.get('plan_s'))} (seed {st.plan_msg.seed}"
+                    f"{_fmt_s(st.step_msg.timings_s.get('plan_s'))} (seed {st.plan_msg.seed}"
                     f"{'' if p.solved else ', not solved'}); ")
         t = _step_times(st)
         parts.append(f"<div class='step'><h3>Step {st.index}</h3><p>{plan}{act}. <span class='muted'>look "

@@ -66,10 +66,10 @@ def test_a_recorded_run_reads_back_step_for_step(recorded):
         np.testing.assert_allclose(f.T_camera_in_workspace, want.frame.T_camera_in_workspace, atol=1e-12)
         np.testing.assert_allclose(got.state, want.state, atol=1e-5)
         np.testing.assert_allclose(got.perceived_poses, [o.pose for o in want.perceived.objects], atol=1e-5)
-        assert got.errors.keys() == want.errors.keys()
-        assert (got.plan_doc is None) == (want.plan is None)
+        assert got.step_msg.errors.keys() == want.errors.keys()
+        assert (got.plan_msg is None) == (want.plan is None)
         if want.plan is not None:
-            assert got.plan_doc == json.loads(json.dumps(plan_to_dict(want.plan)))
+            assert got.plan_msg.plan == json.loads(json.dumps(plan_to_dict(want.plan)))
         want_cmds = want.report.commands if want.report is not None else []
         assert [c.command for c in got.commands] == [json.loads(json.dumps(c)) for c, _ in want_cmds]
         assert np.array_equal(got.labels, want.perceived.segmentation.labels)
