@@ -7,6 +7,7 @@ from pathlib import Path
 import numpy as np
 
 from remp_robot.session.reader import list_sessions, read_session
+from remp_robot.session.schemas import Action, Command, FrameInfo, Perception, SessionStart, Step, Summary
 
 LEGACY = Path(__file__).resolve().parent / "data" / "legacy-4.1"
 SAMPLE = Path(__file__).resolve().parents[2] / "recordings" / "sample-4.1"
@@ -22,6 +23,12 @@ def test_an_old_session_reads_like_a_new_one():
         assert f.depth_raw.dtype == np.uint16 and f.depth_raw.shape == (480, 848) and f.color.shape == (480, 848, 3)
         assert st.labels is not None and st.ortho_color is not None and st.perceived_poses.shape[1] == 3
         assert s.actions > 0 and any(x.commands for x in s.steps)
+        # every message as its schema model, the old ones too
+        assert isinstance(s.start, SessionStart) and isinstance(s.summary, Summary)
+        for x in s.steps:
+            assert isinstance(x.step_msg, Step) and isinstance(x.frame_info, FrameInfo)
+            assert isinstance(x.perception, Perception) and all(isinstance(c, Command) for c in x.commands)
+        assert {type(x.action) for x in s.steps} <= {Action, type(None)}
     assert new.start.format == old.start.format
 
 
