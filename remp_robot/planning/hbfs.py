@@ -344,7 +344,7 @@ def _run_hbfs(scene: Scene, cfg: Config, run: RunSettings, refine: bool, pool: J
         status = "solved"
         actions = merge_finished(ctx, scene, actions, run.seed, hard)
     if solved and refine:
-        actions = refine_pushes(ctx, scene, actions, run.seed, deadline=hard)
+        actions = refine_pushes(ctx, scene, actions, run.seed, deadline=hard, pool=pool)
     return Plan(
         scene=scene.name, planner="hbfs", solved=solved, actions=actions,
         plan_time_s=time.monotonic() - t0,

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import time
+from concurrent.futures import Future
 
 import numpy as np
 
@@ -10,37 +11,60 @@ from remp_robot.model.pose import angle_diff
 from remp_robot.model.scene import Primitive, Scene
 from remp_robot.planning.context import PlanningContext, draw_seed
 from remp_robot.planning.costs import action_cost
+from remp_robot.planning.parallel import JobPool
 
 MERGE_TIME_S = 30.0  # wall bound on merging a finished plan's needless moves (it takes < 1 s)
 MAX_WINDOW = 6  # the longest run of actions re-sequenced as one
 RESEQUENCE_PUSH_QUERIES = 30  # push-path searches a re-sequencing pass may make
 RESEQUENCE_PUSH_S = 0.1  # the bound of each
+REFINE_SLACK = 3.0  # refinements side by side: their wall bound, in their expected time, on a loaded machine
 
 
 def refine_pushes(ctx: PlanningContext, scene: Scene, actions: list[Action], seed: int,
-                  deadline: float | None = None) -> list[Action]:
+                  deadline: float | None = None, pool: JobPool | None = None) -> list[Action]:
     """Re-plan each non-straight push of a finished plan with the optimising planner.
 
-    The state before every action is replayed, and a refined path replaces the search
-    path only when it is valid there and cheaper, so the plan stays valid.  No new
-    optimisation starts after ``deadline`` (``time.monotonic()``); each one takes about
-    ``execute_time_s + simplify_time_s``.
+    A refined path replaces the search path only when it is valid in the state before
+    its action and cheaper, so the plan stays valid.  A refinement keeps the action's
+    end, so every action's state is known from the plan up front: with ``pool`` the
+    pushes are refined side by side on its workers, each with the seed it has one after
+    another.  No refinement starts after ``deadline`` (``time.monotonic()``);
+    each takes about ``execute_time_s + simplify_time_s`` of the planner's clock.
     """
-    state = scene.start_state
-    out = []
     rng = np.random.default_rng(np.random.SeedSequence([seed, 7]))
-    for a in actions:
-        i = scene.index(a.object_id)
+    states = _states(scene, actions, None)
+    jobs: dict[int, Future] = {}
+    for k, a in enumerate(actions):
         if a.primitive is Primitive.PUSH and len(a.path) > 2 and (deadline is None or time.monotonic() < deadline):
-            path = ctx.pushes.optimise(state, i, a.end, draw_seed(rng))
-            if path is not None:
-                cost = action_cost(a.primitive, path, ctx.cfg.costs)
-                if cost < a.cost:
-                    a = Action(a.object_id, a.primitive, path, cost)
+            args = (states[k], scene.index(a.object_id), a.end, draw_seed(rng))
+            jobs[k] = pool.submit(_optimise, *args) if pool is not None else _done(_optimise(ctx, *args))
+    if pool is not None and jobs:
+        per_job = ctx.cfg.push_path.execute_time_s + ctx.cfg.push_path.simplify_time_s
+        bound = time.monotonic() + per_job * (len(jobs) / pool.workers + 1) * REFINE_SLACK + 1.0
+        while (waiting := [f for f in jobs.values() if not f.done()]) and time.monotonic() < bound:
+            pool.wait(waiting, bound - time.monotonic())
+    out = []
+    for k, a in enumerate(actions):
+        fut = jobs.get(k)
+        path = fut.result() if fut is not None and fut.done() and fut.exception() is None else None
+        if fut is not None and not fut.done() and pool is not None:
+            pool.cancel(fut)  # past its bound: the search path stays
+        if path is not None:
+            cost = action_cost(a.primitive, path, ctx.cfg.costs)
+            if cost < a.cost:
+                a = Action(a.object_id, a.primitive, path, cost)
         out.append(a)
-        state = state.copy()
-        state[i] = a.end
     return out
+
+
+def _optimise(ctx: PlanningContext, state: np.ndarray, i: int, end: np.ndarray, seed: int) -> np.ndarray | None:
+    return ctx.pushes.optimise(state, i, end, seed)
+
+
+def _done(value) -> Future:
+    fut: Future = Future()
+    fut.set_result(value)
+    return fut
 
 
 def merge_finished(ctx: PlanningContext, scene: Scene, actions: list[Action], seed: int,

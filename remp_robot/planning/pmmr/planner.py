@@ -104,7 +104,7 @@ def run_pmmr(scene: Scene, cfg: Config, opts: PlanOptions) -> Plan:
             status = "solved"
             if len(actions) > search.lower_bound:  # at the bound no move can be needless
                 actions = merge_finished(ctx, scene, actions, run.seed, hard)
-            actions = refine_pushes(ctx, scene, actions, run.seed, deadline=hard)
+            actions = refine_pushes(ctx, scene, actions, run.seed, deadline=hard, pool=pool)
         robot_time = ctx.robot_time.plan_time(actions)
     return Plan(
         scene=scene.name, planner="pmmr", solved=solved, actions=actions,
