@@ -33,6 +33,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from remp_robot.bench.isolation import call_isolated
 from remp_robot.procs import Child, die_with_parent, kill_all
 from remp_robot.bench.rows import Status
@@ -44,6 +46,10 @@ log = logging.getLogger(__name__)
 CLI = [sys.executable, "-m", "remp_robot"]
 EMULATOR_START_S = 180.0  # the emulator writes its config fragment once every port listens
 STEP_S = 120.0  # a goal photo, a state query
+# an outline that a turn moves by at most one pixel of the top-down view (perception.resolution_m,
+# 2 mm) is told from its turned self only by noise: see truth_errors
+TURN_AMBIGUITY_M = 0.002
+PRINTED = ("printed", "thin_printed")  # sim appearances whose tops carry a print that tells a turn
 # the emulator and the run stand for two machines: each in a session of its own, none outliving the bench
 _OWN_SESSION: dict[str, Any] = {"stdin": subprocess.DEVNULL, "start_new_session": True,
                                 "preexec_fn": die_with_parent}
@@ -62,6 +68,9 @@ class LoopSpec:
     overrides: tuple[str, ...] = ()
     record: bool = False
     emulator_rate_hz: int = 125  # `emulate serve --rate`: as the lab-path tests, a quarter of the CPU of 500 Hz
+    #: an object whose outline a turn moves by at most this (Hausdorff), on a top with no
+    #: print, is at goal when its footprint is, whichever way round (see ``truth_errors``)
+    turn_ambiguity_m: float = TURN_AMBIGUITY_M
 
 
 def settings(spec: LoopSpec) -> dict[str, Any]:
@@ -69,6 +78,7 @@ def settings(spec: LoopSpec) -> dict[str, Any]:
             "appearance": spec.cfg.sim.appearance, "budget_s": spec.cfg.planning.budget_s,
             "timeout_s": spec.timeout_s, "position_tolerance_m": spec.cfg.execution.position_tolerance_m,
             "angle_tolerance_rad": spec.cfg.execution.angle_tolerance_rad,
+            "turn_ambiguity_m": spec.turn_ambiguity_m,
             **({"emulator_rate_hz": spec.emulator_rate_hz} if spec.backend == "emulated" else {}),
             "config": spec.cfg.model_dump(mode="json")}
 
@@ -93,10 +103,27 @@ def goal_photo(scene, cfg: Config, path: Path) -> Path:
         return write_goal_photo(seen.view, path, cell.table.width_m, cell.table.depth_m)
 
 
-def loop_in_sim(scene, cfg: Config, seed: int, photo: Path, session: Path | None) -> dict[str, Any]:
+def truth_errors(scene, state, cfg: Config, turn_ambiguity_m: float) -> tuple[dict[str, tuple[float, float]], list[str]]:
+    """Each object's true error against its goal (exact symmetries folded).  With tops that
+    carry no print (``sim.appearance`` not printed), an object whose outline a turn leaves
+    within ``turn_ambiguity_m`` of itself is measured against its goal footprint so turned
+    too: no camera can tell which way round it lies, so the goal's footprint is what a run
+    can reach (:func:`~remp_robot.geometry.pose_error.goal_errors_up_to_turns`).  Returns
+    the errors and the ids measured so."""
+    from remp_robot.geometry.pose_error import goal_errors, goal_errors_up_to_turns
+
+    state = np.asarray(state, float)
+    if cfg.sim.appearance in PRINTED:
+        errors, turned = goal_errors(scene, state), []
+    else:
+        errors, turned = goal_errors_up_to_turns(scene, state, turn_ambiguity_m)
+    return {k: (e.position_m, e.angle_rad) for k, e in errors.items()}, turned
+
+
+def loop_in_sim(scene, cfg: Config, seed: int, photo: Path, session: Path | None,
+                turn_ambiguity_m: float = TURN_AMBIGUITY_M) -> dict[str, Any]:
     """The loop of ``run --backend sim`` from ``photo``; the loop's result and the sim's truth."""
     from remp_robot.backends.cell import make_cell
-    from remp_robot.geometry.pose_error import goal_errors
     from remp_robot.loop.observe import run_on_cell
     from remp_robot.perception.goal_photo import read_goal_photo
 
@@ -110,9 +137,9 @@ def loop_in_sim(scene, cfg: Config, seed: int, photo: Path, session: Path | None
                                        workspace=cell.table.workspace, declared=scene, seed=seed,
                                        color_format=cfg.loop.record_color, meta={"backend": "sim"})
         result = run_on_cell(cell, cfg, view, declared=scene, name=scene.name, seed=seed, recorder=recorder)
-        truth = goal_errors(scene, cell.world.state())
+        truth, turned = truth_errors(scene, cell.world.state(), cfg, turn_ambiguity_m)
     reports = [s.report for s in result.steps if s.report is not None]
-    return {"truth": {k: (e.position_m, e.angle_rad) for k, e in truth.items()},
+    return {"truth": truth, "turned": turned,
             "loop_says_at_goal": result.at_goal, "actions": result.actions, "replans": result.replans,
             "failed_actions": sum(not r.ok for r in reports),
             "robot_time_s": sum(r.robot_time_s for r in reports), "stopped": result.stopped,
@@ -156,7 +183,8 @@ def _sim(task: Task, spec: LoopSpec, cfg: Config, folder: Path, figures: dict, t
         figures["wall_s"] = round(time.monotonic() - t0, 2)
         return Outcome(bad[0], figures, "goal photo: " + bad[1])
     session = folder / "session" if spec.record else None
-    res = call_isolated(loop_in_sim, (task.case.scene, cfg, task.seed, photo, session), spec.timeout_s, task.start)
+    res = call_isolated(loop_in_sim, (task.case.scene, cfg, task.seed, photo, session, spec.turn_ambiguity_m),
+                        spec.timeout_s, task.start)
     figures["wall_s"] = round(time.monotonic() - t0, 2)
     if bad := failure(res, spec.timeout_s):
         return Outcome(bad[0], figures, "loop: " + bad[1])
@@ -166,6 +194,7 @@ def _sim(task: Task, spec: LoopSpec, cfg: Config, folder: Path, figures: dict, t
     figures.update({k: got[k] for k in ("loop_says_at_goal", "actions", "replans", "failed_actions", "stopped")})
     figures["robot_time_s"] = round(got["robot_time_s"], 2)
     figures.update(loop_times(got["timings_s"]))
+    figures["turned"] = ",".join(got["turned"])
     return _judge(figures, got["truth"], spec.cfg, got["stopped"])
 
 
@@ -270,7 +299,13 @@ def _emulated(task: Task, spec: LoopSpec, folder: Path, figures: dict, t0: float
     doc = json.loads(st.stdout)
     state = doc.get("state", doc)  # `emulate state --json` prints the state itself
     (folder / "emulator_state.json").write_text(json.dumps(state, indent=1), encoding="utf-8")
-    truth = {k: (v["position_error_m"], v["angle_error_rad"]) for k, v in state.get("objects", {}).items()}
+    objects = state.get("objects", {})
+    if objects and all("pose" in v for v in objects.values()) and set(objects) == set(case.scene.ids):
+        truth, turned = truth_errors(case.scene, [objects[i]["pose"] for i in case.scene.ids], spec.cfg,
+                                     spec.turn_ambiguity_m)
+        figures["turned"] = ",".join(turned)
+    else:  # an emulator that gives only the errors: as it measured them
+        truth = {k: (v["position_error_m"], v["angle_error_rad"]) for k, v in objects.items()}
     out = _judge(figures, truth, spec.cfg, result.get("stopped") or "")
     if status is not None:
         out.status, out.error = status, why + (f"; {out.error}" if out.error else "")

@@ -120,6 +120,7 @@ class LoopFigures(_Figures):
     worst_object: str = ""
     worst_position_error_m: float | None = None
     worst_angle_error_rad: float | None = None
+    turned: str = ""  # objects judged by their goal footprint turned (an outline a turn hardly changes, no print)
     stopped: str = ""  # the loop's own reason when it stopped early
 
 

@@ -135,11 +135,13 @@ def loop_tables(name: str, rows: Sequence[Row]) -> list[Table]:
                      _pct(within, len(pairs)), str(over), fmt(_mean(_vals(rs, "replans")), digits=2),
                      fmt(_med(_vals(rs, "robot_time_s")), " s", 1), fmt(_med(_vals(rs, "wall_s")), " s", 1),
                      fmt(None if not own else 100 * _med(own), " %", 0), fmt(_max(rs, "replan_max_s"), " s", 1),
+                     str(sum(bool(r.fig("turned")) for r in rs)),
                      _mm(_max([r for r in rs if r.ok], "worst_position_error_m")),
                      _deg(_max([r for r in rs if r.ok], "worst_angle_error_rad"))])
     head = ["planner", "backend", "appearance", "runs", "at goal in truth", "actions (at goal)",
             "within +1 of open loop", "over 2 × open loop", "replans", "robot time (median)", "wall (median)",
-            "looking and planning ÷ robot time (median)", "longest replan", "worst position error (at goal)", "worst angle error (at goal)"]
+            "looking and planning ÷ robot time (median)", "longest replan",
+            "runs judged by a footprint turned (no print)", "worst position error (at goal)", "worst angle error (at goal)"]
     return [Table(f"{name}: the closed loop", head, body, name, "loop"), *_failed(rows, name, "loop")]
 
 

@@ -109,8 +109,13 @@ def scene_from_views(start: Sequence[PerceivedObject], goal: Sequence[PerceivedO
     objs = []
     for i, o in enumerate(start):
         m = assoc.goal_of(i)
+        reg = m.registration
+        if reg.turn_ambiguous:
+            log.warning("o%d (seen as %s): its outline looks the same turned round and its top shows no print "
+                        "that tells which way: its goal is read at the smallest turn from where it lies, so its "
+                        "footprint matches the goal photo's either way (its angle cannot be checked)", i, o.color)
         objs.append(ObjectSpec(f"o{i}", np.asarray(o.polygon_local, float), float(o.height_m), prims[i],
-                               np.asarray(o.pose, float), np.asarray(m.registration.pose, float), o.color,
+                               np.asarray(o.pose, float), np.asarray(reg.pose, float), o.color,
                                label=f"seen as {o.color}"))
     scene = Scene(name, workspace, tuple(objs))
     breaks = scene_rule_breaks(scene)

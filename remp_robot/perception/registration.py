@@ -63,6 +63,9 @@ class Registration:
     symmetry: int
     settled_by: str = "shape"  # "shape", "prior" or "appearance": what chose among near-ties
     appearance_cost: float = float("nan")
+    #: the outline fits as well (within ``flip_tie_px``) at another turn and no print settled
+    #: which: the angle is a reading the camera cannot confirm, only the footprint is
+    turn_ambiguous: bool = False
 
 
 def rotational_symmetry(poly: np.ndarray, tol: float = 0.01, max_order: int = 12) -> int:
@@ -149,7 +152,8 @@ def register_mask(known_local: np.ndarray, mask: np.ndarray, grid: OrthoGrid, of
                   prior: np.ndarray | None = None, step_rad: float = 0.05, symmetry: int | None = None,
                   top_k: int = 4, tie_px: float = 0.15, appearance: TopAppearance | None = None,
                   target_lab: np.ndarray | None = None, flip_tie_px: float = FLIP_TIE_PX,
-                  starts: tuple[np.ndarray, ...] = (), truncate_px: float | None = None) -> Registration:
+                  starts: tuple[np.ndarray, ...] = (), truncate_px: float | None = None,
+                  flips_to_prior: bool = False) -> Registration:
     """Register ``known_local`` ``(V, 2)`` (object frame, metres) to a bool ``mask`` whose
     ``[0, 0]`` cell is grid cell ``offset_px`` = ``(col, row)``; see the module docstring.
 
@@ -159,7 +163,10 @@ def register_mask(known_local: np.ndarray, mask: np.ndarray, grid: OrthoGrid, of
     with ``target_lab`` (``(H, W, 3)`` Lab over the same cells as ``mask``) settles
     candidates within ``flip_tie_px``.  ``starts``: more poses ``(3,)`` of the known frame
     to refine from (e.g. the expected pose).  ``truncate_px``: cap each outline sample's
-    distance (a touching neighbour hides part of the outline).
+    distance (a touching neighbour hides part of the outline).  ``flips_to_prior``: turns
+    the outline hardly tells apart (within ``flip_tie_px``) that no print settled go to
+    the one nearest ``prior`` too (a goal registered from a start: the smallest turn, right
+    whichever reading is true, since both place the same footprint).
     """
     poly = ccw(np.asarray(known_local, dtype=float))
     res = grid.resolution_m
@@ -200,10 +207,12 @@ def register_mask(known_local: np.ndarray, mask: np.ndarray, grid: OrthoGrid, of
         if others and min(others) - costs[k] > APPEARANCE_MARGIN:
             best, settled, app_cost = close[k], "appearance", float(costs[k])
     ref = 0.0 if prior is None else float(prior[2])
+    ambiguous = bool(rivals) and settled != "appearance"
+    fit = best[2]  # how well the outline fits at all, whichever near-tie is kept
     if prior is not None and settled == "shape":
         # a nearly symmetric footprint fits well at several angles: within ``tie_px`` of
-        # the best score, the candidate nearest the prior wins
-        near = [r for r in refined if r[2] <= best[2] + tie_px]
+        # the best score (``flip_tie_px`` with ``flips_to_prior``), the candidate nearest the prior wins
+        near = [r for r in refined if r[2] <= best[2] + (flip_tie_px if flips_to_prior else tie_px)]
         pick = min(near, key=lambda r: _angle_gap(r[1], ref, period))
         if pick is not best:
             best, settled = pick, "prior"
@@ -214,7 +223,8 @@ def register_mask(known_local: np.ndarray, mask: np.ndarray, grid: OrthoGrid, of
         th = ref + float((th - ref + period / 2) % period - period / 2)
     pose = frame_pose(C, float(wrap_angle(th)), c_t)
     iou = _outline_iou(poly, pose, m, origin, grid)
-    return Registration(pose, float(s) * res, iou, n_sym, settled, app_cost)
+    error = fit if flips_to_prior else s  # a pairing's cost is the outline's fit, not the reading kept
+    return Registration(pose, float(error) * res, iou, n_sym, settled, app_cost, ambiguous)
 
 
 def _outline_iou(poly: np.ndarray, pose: np.ndarray, m: np.ndarray, origin: np.ndarray, grid: OrthoGrid) -> float:
@@ -230,7 +240,8 @@ def _outline_iou(poly: np.ndarray, pose: np.ndarray, m: np.ndarray, origin: np.n
 def register_object(known_local: np.ndarray, obj: PerceivedObject, grid: OrthoGrid,
                     prior: np.ndarray | None = None, step_rad: float = 0.05,
                     symmetry: int | None = None, appearance: TopAppearance | None = None,
-                    flip_tie_px: float = FLIP_TIE_PX) -> Registration:
+                    flip_tie_px: float = FLIP_TIE_PX, flips_to_prior: bool = False) -> Registration:
     """:func:`register_mask` on a perceived object's mask (and its colours, with ``appearance``)."""
     return register_mask(known_local, obj.mask, grid, (obj.bbox_px[0], obj.bbox_px[1]), prior, step_rad, symmetry,
-                         appearance=appearance, target_lab=obj.top_lab, flip_tie_px=flip_tie_px)
+                         appearance=appearance, target_lab=obj.top_lab, flip_tie_px=flip_tie_px,
+                         flips_to_prior=flips_to_prior)

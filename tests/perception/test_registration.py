@@ -91,3 +91,32 @@ def test_truncated_scoring_and_extra_starts():
                         prior=guess, starts=(guess,), truncate_px=3.0)
     assert np.linalg.norm(reg.pose[:2] - pa[:2]) < 0.0015
     assert abs(wrap(reg.pose[2] - pa[2])) < np.radians(1.0)
+
+
+def _near_symmetric_pair():
+    """A box with one corner pulled out 1 mm: a half turn changes its outline by about a
+    pixel, which the outline cannot settle; no print.  Seen at A, then turned by pi at B."""
+    poly = rect(0.10, 0.06)
+    poly[2] += [0.001, 0.001]
+    pa, pb = np.array([0.10, 0.09, 0.3]), np.array([0.18, 0.11, 0.3 + np.pi + 0.05])
+    (a,), (b,) = objects_of(view_of([place(poly, pa)])), objects_of(view_of([place(poly, pb)]))
+    return a, b
+
+
+def test_a_goal_the_outline_cannot_tell_from_its_turn_is_read_at_the_smallest_turn():
+    a, b = _near_symmetric_pair()
+    free = register_object(a.outline_local, b, GRID)  # no prior: the best score's reading
+    assert free.turn_ambiguous and free.settled_by == "shape"
+    for start_turn in (a.pose[2], a.pose[2] + np.pi):  # either reading of where it stands
+        prior = np.array([a.pose[0], a.pose[1], start_turn])
+        reg = register_object(a.outline_local, b, GRID, prior=prior, flips_to_prior=True)
+        assert reg.turn_ambiguous
+        # the goal reading nearest the prior: a turn of 0.05 rad, never of pi + 0.05
+        assert abs(wrap(reg.pose[2] - start_turn)) < 0.05 + np.radians(2.0)
+        assert reg.error_m == pytest.approx(free.error_m)  # the fit, whichever reading is kept
+
+
+def test_a_turn_the_outline_shows_is_not_ambiguous():
+    a, b = _printed_pair(0.7)
+    reg = register_object(a.outline_local, b, GRID, prior=np.array([0, 0, a.pose[2] + np.pi]), flips_to_prior=True)
+    assert not reg.turn_ambiguous  # a rectangle turned by 0.7 rad: the outline settles it
