@@ -47,6 +47,7 @@ push_path:
   execute_planner: aorrtc
   execute_time_s: 0.25
   simplify_time_s: 0.3
+  checks_per_s: 14000.0
   try_straight_first: true
 planning:
   workers: 0

@@ -91,6 +91,9 @@ class PushPathConfig(_Section):
     execute_planner: Literal["rrtstar", "informed_rrtstar", "aorrtc", "bitstar"] = "aorrtc"
     execute_time_s: float = Field(0.25, gt=0, description="time for the executed path's optimising planner")
     simplify_time_s: float = Field(0.3, ge=0)
+    checks_per_s: float = Field(14000.0, gt=0, description="under planning.clock cpu: OMPL validity checks "
+                                "a second of a push-path bound stands for (a query's work, not its CPU "
+                                "time, bounds it, so a seed gives the same path under load)")
     try_straight_first: bool = True
 
 

@@ -50,6 +50,22 @@ def die_with_parent(sig: int = signal.SIGTERM, parent_pid: int | None = None, wa
         threading.Thread(target=watch, name="parent-watch", daemon=True).start()
 
 
+def set_nice(value: int) -> bool:
+    """Set the nice value of the calling thread (and of the threads and children it starts
+    later: call it before starting any) to ``value``; ``False`` where refused (a value
+    below the current one needs ``CAP_SYS_NICE``).
+
+    Planner workers run at ``+5`` so that on a machine busy with planning the process that
+    drives the arm (its RTDE link and watchdog) never waits for CPU; their budgets count
+    CPU time or work, not wall time, so the plans are the same.  The emulated controller
+    stands for hardware with a CPU of its own and asks for ``-5``."""
+    try:
+        os.setpriority(os.PRIO_PROCESS, 0, int(value))
+        return True
+    except (OSError, AttributeError):
+        return False
+
+
 # ----------------------------------------------------------------------- in the parent
 class Child:
     """A child started by fork (``multiprocessing.Process``) or as a fresh interpreter

@@ -9,10 +9,12 @@ from typing import Optional
 
 import typer
 
-from remp_robot.procs import die_with_parent
+from remp_robot.procs import die_with_parent, set_nice
 from remp_robot.cli.common import EXIT_OK, Typer, fail_input, finish, stderr
 from remp_robot.cli.main import app
 from remp_robot.cli.options import ConfigFile, Json, Live, Overrides, State, Verbose, setup
+
+EMULATOR_NICE = -5  # procs.set_nice
 
 emulate = Typer(help="An emulated UR5e + VGC-10 + D455 cell on a loopback address (for the lab path).",
                       no_args_is_help=True)
@@ -55,6 +57,7 @@ def serve(
 ):
     """Serve the emulated cell until SIGINT or SIGTERM (or until the parent process dies)."""
     die_with_parent()  # no orphaned emulator
+    set_nice(EMULATOR_NICE)  # a controller has a CPU of its own: not starved by planning here, where allowed
     from remp_robot.emulator.cell import EmulatedCell, EmulatorOptions, check_loopback, write_config
     from remp_robot.emulator.rtde_wire import parse_version
     from remp_robot.geometry.scene_rules import load_scene

@@ -51,7 +51,7 @@ from concurrent.futures import Future
 import numpy as np
 
 from remp_robot.config import Config
-from remp_robot.procs import Child, die_with_parent, stop
+from remp_robot.procs import Child, die_with_parent, set_nice, stop
 from remp_robot.model.scene import Scene
 from remp_robot.planning.clock import Budget, ClockKind, RunMeter, cpu_time
 from remp_robot.planning.context import PlanningContext
@@ -59,6 +59,7 @@ from remp_robot.planning.context import PlanningContext
 log = logging.getLogger(__name__)
 
 PARENT_POLL_S = 0.2  # the parent-pid watch's period
+WORKER_NICE = 5  # procs.set_nice
 STOP_JOIN_S = 1.0  # how long an idle worker may take to stop before it is killed
 KILL_JOIN_S = 2.0
 READY = "ready"
@@ -80,6 +81,7 @@ def _serve(conn, scene: Scene, cfg: Config, parent_pid: int) -> None:
         os.dup2(devnull, 1)
         os.close(devnull)
     die_with_parent(signal.SIGKILL, parent_pid, watch_s=PARENT_POLL_S)
+    set_nice(max(WORKER_NICE, os.getpriority(os.PRIO_PROCESS, 0)))  # below the process that drives the arm
     ctx = PlanningContext(scene, cfg)
     try:
         conn.send(READY)

@@ -15,8 +15,9 @@ before it is returned, so a coarse motion check can never let a graze through.
 
 Every time bound here is counted in the planner's clock (``planning.clock``,
 :mod:`remp_robot.planning.clock`): under ``cpu`` OMPL is stopped by a termination
-condition that reads this process's CPU time (``ob.PlannerTerminationCondition`` from a
-Python callable), so a loaded machine does not cut a query short.
+condition (``ob.PlannerTerminationCondition`` from a Python callable) that counts the
+query's validity checks (``push_path.checks_per_s`` for each second of its bound), so a
+loaded machine neither cuts a query short nor changes its answer.
 
 OMPL's global RNG is reseeded before each call from a seed the caller draws from its
 own generator, so a run is reproducible for a given seed.
@@ -43,6 +44,7 @@ ou.setLogLevel(ou.LOG_NONE)  # OMPL's own messages (e.g. on reseeding) are not e
 
 EDGE_MARGIN_M = 0.002
 FIRST_TRY_S = 0.03  # RRT-Connect's quick first try before the map is consulted
+CPU_BACKSTOP = 4.0  # a query bounded by its checks still ends at this many times its seconds of CPU
 COARSE_STRIDE = 8  # straight pushes: every 8th pose is checked before all of them
 _OPTIMIZERS = {
     "rrtstar": og.RRTstar,
@@ -75,6 +77,7 @@ class PushPathPlanner:
         self._now = cpu_time if self.clock is ClockKind.CPU else time.perf_counter
         self.calls = 0
         self.ompl_calls = 0
+        self.checks = 0  # OMPL validity checks made so far (all queries)
         self.maps = CSpaceMaps(model)
         self.answers: dict[str, int] = {}  # how queries were answered (for profiling)
 
@@ -132,16 +135,16 @@ class PushPathPlanner:
         edge = max(0.0, min(EDGE_MARGIN_M, 0.9 * m.edge_clearance(i, start), 0.9 * m.edge_clearance(i, goal)))
         check = m.point_checker(state, i, polys, edge_margin_m=edge)
         omap = self.maps.cached(state, i)
-        if omap is None:
-            ss.setStateValidityChecker(lambda s: check(s.getX(), s.getY(), s.getYaw()))
-        else:
-            blocked = omap.blocked
+        blocked = omap.blocked if omap is not None else None
 
-            def valid(s) -> bool:
-                x, y, t = s.getX(), s.getY(), s.getYaw()
-                return not blocked(x, y, t) and check(x, y, t)
+        def valid(s) -> bool:
+            x, y, t = s.getX(), s.getY(), s.getYaw()
+            if blocked is not None and blocked(x, y, t):
+                return False
+            self.checks += 1  # the work counter that bounds OMPL under the cpu clock (_bound)
+            return check(x, y, t)
 
-            ss.setStateValidityChecker(valid)
+        ss.setStateValidityChecker(valid)
         si = ss.getSpaceInformation()
         resolution = self.cfg.resolution_m / (4.0 if fine else 1.0)
         si.setStateValidityCheckingResolution(min(0.5, resolution / space.getMaximumExtent()))
@@ -233,12 +236,19 @@ class PushPathPlanner:
 
     def _bound(self, time_s: float):
         """What OMPL's ``solve`` and ``simplifySolution`` take for ``time_s`` seconds of this
-        planner's clock: the seconds themselves (wall), or a termination condition that
-        reads this process's CPU clock."""
+        planner's clock: the seconds themselves (wall), or (cpu) a termination condition
+        that counts validity checks, ``push_path.checks_per_s`` for each second, and
+        stops at ``CPU_BACKSTOP`` times the seconds of this process's CPU clock.
+
+        Counting work, not CPU seconds, makes a query's answer a function of its seed:
+        the CPU time of the same work varies by a tenth on a shared machine, which moved
+        where an anytime planner (AORRTC, the simplifier) or a query near its bound
+        stopped, so a seed did not give the same plan under load."""
         if self.clock is ClockKind.WALL:
             return time_s
-        end = cpu_time() + time_s
-        return ob.PlannerTerminationCondition(lambda: cpu_time() >= end)
+        checks = self.checks + time_s * self.cfg.checks_per_s
+        end = cpu_time() + CPU_BACKSTOP * time_s
+        return ob.PlannerTerminationCondition(lambda: self.checks >= checks or cpu_time() >= end)
 
     def _answer(self, how: str, t0: float) -> PushResult:
         self.answers[how] = self.answers.get(how, 0) + 1

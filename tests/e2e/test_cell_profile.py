@@ -97,7 +97,7 @@ def test_a_profile_composed_from_the_emulator_and_both_calibrations_runs_the_cel
     goal = goal_photo(scene, tmp_path)
     r = cli("run", "--backend", "ur", "--cell", "emu", "--goal", str(goal), "--yes", "--record",
             str(tmp_path / "s1"), "--json", timeout_s=400)
-    assert r.returncode == 0, r.stderr[-3000:]
+    assert r.returncode == 0, r.stdout[-1500:] + r.stderr[-3000:]  # stdout: the result, with why it stopped
     assert json.loads(r.stdout)["success"] and emu.state()["success"]
     assert f"cell profile emu ({profile}/)" in r.stderr
     assert "hand-eye calibration 20" in r.stderr and "table calibration 20" in r.stderr

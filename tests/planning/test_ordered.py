@@ -46,8 +46,13 @@ def test_an_object_at_its_goal_in_a_corridor_is_parked_and_brought_back():
     ctx = PlanningContext(scene, load_config(None, ["push_path.search_time_s=1.0"]))
     actions = ordered_plan(ctx, scene, np.random.default_rng(0), Budget.of("cpu", 20))
     assert actions is not None
-    assert check_plan(scene, _plan(scene, actions)).valid
-    assert [a.object_id for a in actions].count("blk") == 2 and len(actions) == 3
+    verdict = check_plan(scene, _plan(scene, actions))
+    assert verdict.valid and verdict.reached_goal
+    ids = [a.object_id for a in actions]
+    # blk leaves the corridor before box crosses it and comes back last; the push queries
+    # of this narrow corridor (0.25 s each) find box's way in one or two moves by seed
+    assert ids.count("blk") == 2 and ids[-1] == "blk" and ids.index("blk") < ids.index("box")
+    assert len(actions) in (3, 4)  # the optimum is 3 (the bound, 1, counts only box)
 
 
 def test_no_plan_once_the_budget_is_spent(swap_scene):

@@ -52,6 +52,22 @@ def test_jobs_run_in_workers_and_errors_come_back(method):
     assert wait_gone(pids, 5.0) == []
 
 
+def _nice(ctx):
+    import os
+
+    return os.getpriority(os.PRIO_PROCESS, 0)
+
+
+def test_workers_run_below_their_parent(method):
+    """A planner worker yields the CPU to the process that drives the arm (procs.set_nice)."""
+    import os
+
+    mine = os.getpriority(os.PRIO_PROCESS, 0)
+    with JobPool(_scene(), Config(), 2) as pool:
+        got = [pool.result(pool.submit(_nice), 30.0) for _ in range(2)]
+    assert got == [min(19, max(mine, parallel.WORKER_NICE))] * 2
+
+
 def test_busy_workers_are_ended_on_exit(method):
     with JobPool(_scene(), Config(), 2) as pool:
         pids = pool.pids
