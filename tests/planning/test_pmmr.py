@@ -115,14 +115,15 @@ def test_pmmr_with_two_workers_and_warm_start(swap_scene):
 
 
 def test_a_run_never_exceeds_its_time_bound():
-    # a push object walled in: unsolvable, so the search runs until the bound
+    # the box's goal overlaps the goal of "n" (the walls can be pushed aside, so a walled-in
+    # box alone is solvable): no plan exists, so the search runs until the bound
     walls = [
         obj("n", rect(0.30, 0.04), [0.39, 0.40, 0], [0.39, 0.40, 0], "push"),
         obj("s", rect(0.30, 0.04), [0.39, 0.12, 0], [0.39, 0.12, 0], "push"),
         obj("w", rect(0.04, 0.24), [0.26, 0.26, 0], [0.26, 0.26, 0], "push"),
         obj("e", rect(0.04, 0.24), [0.52, 0.26, 0], [0.52, 0.26, 0], "push"),
     ]
-    scene = make_scene(obj("box", rect(0.08, 0.08), [0.39, 0.26, 0], [0.68, 0.26, 0], "push"), *walls)
+    scene = make_scene(obj("box", rect(0.08, 0.08), [0.39, 0.26, 0], [0.39, 0.44, 0], "push"), *walls)
     cfg = load_config(None, PURE)
     t = time.monotonic()
     plan = plan_scene(scene, "pmmr", cfg, PlanOptions(seed=0, workers=1, budget_s=1.0, time_limit_s=3.0))
