@@ -3,6 +3,12 @@ the session's size.  A benchmark, not a test.
 
     PYTHONPATH=. .venv/bin/python tools/live_overhead.py --repeats 5 --out docs/results/live-overhead
 
+The same demo's wall time drifts from run to run by more than recording costs (its CPU
+work is the same, the shared machine's speed is not), so each recorded run also gives
+recording's own time measured inside it (``writer_s``: the recorder on the run's threads;
+``arm_frames_s``: the arm sampler's thread; from the session's ``session.json``), a share
+of that run's wall time in which the drift cancels.
+
 Runs ``remp-robot demo --json`` (planning.workers=1) as: ``--no-record``; recording;
 recording with ``--live`` on a free loopback port and a Foxglove WebSocket client
 subscribed to every channel (tests/live/client.py) that receives every message
@@ -88,12 +94,14 @@ def main() -> int:
                                        error=str(e).splitlines()[0] if str(e) else type(e).__name__,
                                        figures={"wall_s": 0.0, "cpu_s": 0.0}))
                     continue
-                mb = (round((Path(res["session"]) / "session.mcap").stat().st_size / 1e6, 2)
-                      if res.get("session") else None)
+                folder = Path(res["session"]) if res.get("session") else None
+                mb = round((folder / "session.mcap").stat().st_size / 1e6, 2) if folder else None
+                cost = json.loads((folder / "session.json").read_text()).get("recording_s") or {} if folder else {}
                 sink.write(ctx.row(case="demo", planner=name, trial=r, seed=r,
                                    outcome=Status.SOLVED if res.get("success") else Status.UNSOLVED,
                                    figures={"wall_s": round(wall, 2), "cpu_s": round(cpu, 2), "session_mb": mb,
-                                            "received": received}))
+                                            "received": received, "writer_s": cost.get("writer"),
+                                            "arm_frames_s": cost.get("arm_frames")}))
         rows = sink.rows
     for t in live_tables(args.out.name, rows):
         print(markdown_table(t.header, t.rows))

@@ -149,6 +149,8 @@ class LiveFigures(_Figures):
     cpu_s: float  # the demo's own user + system time
     session_mb: float | None = None
     received: int = 0  # messages the viewer decoded
+    writer_s: float | None = None  # recording's own time on the run's threads (the session's recording_s)
+    arm_frames_s: float | None = None  # the arm sampler thread's time
 
 
 FIGURES: dict[str, type[_Figures]] = {"plan": PlanFigures, "sim": SimFigures, "loop": LoopFigures,

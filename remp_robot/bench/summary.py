@@ -161,7 +161,10 @@ def perception_tables(name: str, rows: Sequence[Row]) -> list[Table]:
 
 
 def live_tables(name: str, rows: Sequence[Row]) -> list[Table]:
-    """Per variant the median wall and CPU time of a ``demo`` and what it adds to ``no_record``'s."""
+    """Per variant the median wall and CPU time of a ``demo`` and what it adds to ``no_record``'s,
+    and recording's own time measured inside each run (the recorder's and the arm sampler's,
+    ``writer_s + arm_frames_s``) as a share of that run's wall time: the machine's speed,
+    which drifts between runs by more than recording costs, cancels in it."""
     groups = _groups(rows)
     base = groups.get("no_record", [])
     base_wall, base_cpu = _med(_vals(base, "wall_s")), _med(_vals(base, "cpu_s"))
@@ -169,15 +172,23 @@ def live_tables(name: str, rows: Sequence[Row]) -> list[Table]:
     def over(v: float | None, b: float | None) -> str:
         return f"{100 * (v / b - 1):+.1f} %" if v is not None and b else "–"
 
+    def own(r: Row) -> float | None:  # recording's own time in a run, a share of that run's wall time
+        f = r.figures
+        if f.get("writer_s") is None or not f.get("wall_s"):
+            return None
+        return 100 * (f["writer_s"] + (f.get("arm_frames_s") or 0.0)) / f["wall_s"]
+
     body = []
     for p, rs in groups.items():
         wall, cpu = _med(_vals(rs, "wall_s")), _med(_vals(rs, "cpu_s"))
+        shares = [v for v in map(own, rs) if v is not None]
         body.append([p, str(len(rs)), _pct(sum(r.ok for r in rs), len(rs)), fmt(wall, " s", 1),
                      "" if p == "no_record" else over(wall, base_wall), fmt(cpu, " s", 1),
-                     "" if p == "no_record" else over(cpu, base_cpu), fmt(_max(rs, "session_mb"), " MB", 1),
-                     fmt(_med(_vals(rs, "received")), digits=0)])
+                     "" if p == "no_record" else over(cpu, base_cpu),
+                     f"{_med(shares):.1f} % ({max(shares):.1f} %)" if shares else "–",
+                     fmt(_max(rs, "session_mb"), " MB", 1), fmt(_med(_vals(rs, "received")), digits=0)])
     head = ["variant", "runs", "demo at goal", "wall (median)", "wall added", "CPU (median)", "CPU added",
-            "session (largest)", "messages to the viewer (median)"]
+            "recording's own time ÷ wall (median, largest)", "session (largest)", "messages to the viewer (median)"]
     return [Table(f"{name}: what recording and the live view add to a demo", head, body, name, "live"),
             *_failed(rows, name, "live")]
 

@@ -84,6 +84,7 @@ class ArmSampler:
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name="remp-arm-frames", daemon=True)
         self.samples = 0
+        self.busy_s = 0.0  # wall time this thread spent reading the joints and sending frames
 
     def __enter__(self) -> "ArmSampler":
         self._thread.start()
@@ -126,6 +127,7 @@ class ArmSampler:
         self._last_at = None
         sent, sent_at = None, 0.0
         while not self._stop.wait(self.period):
+            tic = time.perf_counter()
             try:
                 q = self._joints()
                 if q is None or q.shape != (6,) or not np.all(np.isfinite(q)):
@@ -139,3 +141,5 @@ class ArmSampler:
                 failures += 1
                 if failures == 1:
                     log.debug("arm frames: cannot read the joints (%s); trying on", e)
+            finally:
+                self.busy_s += time.perf_counter() - tic

@@ -149,15 +149,19 @@ class FeedLogHandler(logging.Handler):
     def __init__(self, feed: SessionFeed, level: int = logging.INFO):
         super().__init__(level)
         self.feed = feed
+        self.busy_s = 0.0  # wall time spent sending lines (on the threads that logged them)
 
     def emit(self, record: logging.LogRecord) -> None:
         from remp_robot.session.view3d import log_line
 
+        tic = time.perf_counter()
         try:
             self.feed.log("/log", log_line(record.getMessage(), int(record.created * 1e9), level=record.levelname,
                                            name=record.name, file=record.pathname, line=record.lineno))
         except Exception:  # noqa: BLE001 - a log line must never break the run
             self.handleError(record)
+        finally:
+            self.busy_s += time.perf_counter() - tic
 
 
 @contextlib.contextmanager

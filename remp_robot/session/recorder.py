@@ -157,11 +157,14 @@ class SessionRecorder:
         self.feed = feed or SessionFeed()
         self._sent: dict[int, set[str]] = {}  # step -> the parts already sent (look, plan)
         self._plan: list = []  # the actions of the last plan, for drawing what is left of it
+        self.busy_s = 0.0  # wall time the run's own threads spent in this recorder (its cost to the run)
+        self._arm = None  # the ArmSampler of watch_arm, whose own thread's time is counted apart
         self._t0 = time.time()
         self._started = datetime.now(timezone.utc).astimezone().isoformat(timespec="seconds")
         # the SDK writes the file itself (a path, not a Python file object: its writer then
         # never needs the GIL, which a second thread logging at the same time may hold);
         # this read-only descriptor is for fsync, which syncs the file whichever fd asks
+        tic = time.perf_counter()
         self._writer = self.feed.open_mcap(self.path) if self.path is not None else None
         self._fd = os.open(self.path, os.O_RDONLY) if self.path is not None else None
         self._log_handler = FeedLogHandler(self.feed)
@@ -180,6 +183,7 @@ class SessionRecorder:
                         + (f", recording to {self.dir}" if self.dir is not None else ", not recorded"))
         self._sync()
         self._write_index("running")
+        self.busy_s += time.perf_counter() - tic
 
     # -- writing -----------------------------------------------------------------------
 
@@ -190,15 +194,18 @@ class SessionRecorder:
     def print_line(self, text: str, level: str = "INFO") -> None:
         """A line the command printed, as a ``foxglove.Log`` on ``/log``."""
         if not self.closed:
+            tic = time.perf_counter()
             with contextlib.suppress(Exception):
                 self.feed.log("/log", view3d.log_line(text, time.time_ns(), level=level))
+            self.busy_s += time.perf_counter() - tic
 
     def watch_arm(self, robot):
         """A context manager: the arm's frames on ``/tf`` from ``robot``'s joints while it is held
         (:class:`~remp_robot.session.arm.ArmSampler`)."""
         from remp_robot.session.arm import ArmSampler
 
-        return ArmSampler(self.feed, robot, self.cfg)
+        self._arm = ArmSampler(self.feed, robot, self.cfg)
+        return self._arm
 
     def _sync(self) -> None:
         if self._writer is None:
@@ -254,6 +261,7 @@ class SessionRecorder:
     def _guarded(self, step, what) -> None:
         if self.closed or self.failed:
             return
+        tic = time.perf_counter()
         try:
             what(step)
         except Exception as e:  # the run matters more than its recording
@@ -261,6 +269,8 @@ class SessionRecorder:
             log.error("session recording stopped: %s", self.failed, exc_info=True)
             if self.strict:
                 raise
+        finally:
+            self.busy_s += time.perf_counter() - tic
 
     def on_phase(self, name: str, step) -> None:
         """The loop's ``on_phase``: send the look, the plan, the next action as they happen."""
@@ -427,6 +437,7 @@ class SessionRecorder:
             summary["error"] = err
         if self.failed:
             summary["recording_error"] = self.failed
+        summary["recording_s"] = self.cost_s()
         self.print_line(f"session {self.name}: {outcome}, {self.steps} steps, {self.actions} actions"
                         + (f": {err}" if err else ""), "ERROR" if err else "INFO")
         try:
@@ -446,8 +457,16 @@ class SessionRecorder:
                 os.close(self._fd)
                 self._fd = None
         self._write_index(outcome, {"success": summary.get("success"), "stopped": summary.get("stopped", ""),
-                                    "error": err})
+                                    "error": err, "recording_s": summary["recording_s"]})
         return self.dir
+
+    def cost_s(self) -> dict[str, float]:
+        """What recording has cost the run so far, in seconds of wall time: ``writer``, spent
+        on the run's own threads (encoding, writing, flushing; the loop waits for it) and
+        ``arm_frames``, on the arm sampler's thread (beside the loop: it takes a core's time,
+        and the interpreter's lock, not the loop's turn)."""
+        return {"writer": round(self.busy_s + self._log_handler.busy_s, 4),
+                "arm_frames": round(self._arm.busy_s if self._arm is not None else 0.0, 4)}
 
     def _sync_file(self) -> None:
         if self._fd is not None and self.fsync:

@@ -155,6 +155,7 @@ class Summary(_Message):
     error: str | None = None
     recording_error: str | None = None
     dry_run_commands: list[dict[str, Any]] | None = None
+    recording_s: dict[str, float] | None = None  # what writing it took the run ("writer", "arm_frames")
 
 
 class Vacuum(_Message):

@@ -81,6 +81,18 @@ def test_a_recorded_run_reads_back_step_for_step(recorded):
     assert row["outcome"] == s.outcome and row["steps"] == len(s.steps) and row["duration_s"] > 0
 
 
+def test_a_session_says_what_recording_cost_the_run(recorded):
+    _, rec, _ = recorded
+    s = read_session(rec.dir)
+    cost = s.summary.recording_s
+    assert cost == json.loads((rec.dir / "session.json").read_text())["recording_s"]
+    assert cost["writer"] <= rec.cost_s()["writer"]  # what close did after writing the summary comes on top
+    # every look encodes and writes images and every step is flushed: never free, never the whole run
+    assert 0 < cost["writer"] < s.summary.duration_s
+    assert 0 < cost["arm_frames"] < s.summary.duration_s  # the arm moved: its frames were sent
+    assert rec._arm is not None and rec._arm.samples > 0
+
+
 def test_a_run_killed_mid_way_keeps_every_completed_step(tmp_path):
     out = tmp_path / "killed"
     cmd = [sys.executable, "-m", "remp_robot.session.simrun", str(CASE), str(out)]
