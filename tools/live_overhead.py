@@ -7,7 +7,9 @@ The same demo's wall time drifts from run to run by more than recording costs (i
 work is the same, the shared machine's speed is not), so each recorded run also gives
 recording's own time measured inside it (``writer_s``: the recorder on the run's threads;
 ``arm_frames_s``: the arm sampler's thread; from the session's ``session.json``), a share
-of that run's wall time in which the drift cancels.
+of that run's wall time in which the drift cancels; with ``--live``, ``server_s``: the CPU
+time of the SDK's server threads (``tokio-rt-worker``, read from ``/proc`` while it runs),
+which send to the viewer beside the loop.
 
 Runs ``remp-robot demo --json`` (planning.workers=1) as: ``--no-record``; recording;
 recording with ``--live`` on a free loopback port and a Foxglove WebSocket client
@@ -22,7 +24,9 @@ shared machine), the session's size, the messages the viewer decoded.  Prints th
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
+import os
 import resource
 import shlex
 import subprocess
@@ -51,7 +55,33 @@ def _children_cpu_s() -> float:
     return ru.ru_utime + ru.ru_stime
 
 
-def _demo(extra: list[str], live: str) -> tuple[float, float, dict, int]:
+def _threads_cpu_s(pid: int) -> dict[int, tuple[str, float]]:
+    """Each thread of ``pid``: its name and its CPU time (user + system) so far (Linux)."""
+    tick = os.sysconf("SC_CLK_TCK")
+    out = {}
+    for task in Path(f"/proc/{pid}/task").iterdir():
+        try:
+            name = (task / "comm").read_text().strip()
+            fields = (task / "stat").read_text().rsplit(")", 1)[1].split()
+            out[int(task.name)] = (name, (int(fields[11]) + int(fields[12])) / tick)
+        except (OSError, ValueError, IndexError):
+            continue  # ended between the listing and the read
+    return out
+
+
+def _server_cpu_s(proc: subprocess.Popen, every_s: float = 0.25) -> dict:
+    """The CPU time of the SDK's server threads (``tokio-rt-worker``: the WebSocket sends)
+    while ``proc`` runs, by reading its threads every ``every_s`` (the last reading is at
+    most that old when it ends)."""
+    seen: dict[int, tuple[str, float]] = {}
+    while proc.poll() is None:
+        with contextlib.suppress(OSError):
+            seen.update(_threads_cpu_s(proc.pid))
+        time.sleep(every_s)
+    return {"server_s": round(sum(c for n, c in seen.values() if n.startswith("tokio")), 2)}
+
+
+def _demo(extra: list[str], live: str) -> tuple[float, float, dict, int, float | None]:
     port = free_port()
     cmd = CLI + ["demo", "--json", *SETTINGS, *extra] + (["--live", f"127.0.0.1:{port}"] if live else [])
     t0, c0 = time.perf_counter(), _children_cpu_s()
@@ -63,12 +93,16 @@ def _demo(extra: list[str], live: str) -> tuple[float, float, dict, int]:
             f"ws://127.0.0.1:{port}", ALL_TOPICS, want=10 ** 9, timeout_s=900, alive=lambda: proc.poll() is None,
             decode=live == "decoding")))
         viewer.start()
+    server: dict = {}
+    poller = threading.Thread(target=lambda: server.update(_server_cpu_s(proc)), daemon=True)
+    poller.start()
     out, _ = proc.communicate(timeout=1800)
     wall, cpu = time.perf_counter() - t0, _children_cpu_s() - c0  # cpu: the demo's own, as it waited for
     if viewer is not None:
         viewer.join(60)
+    poller.join(5)
     received = sum(len(v) for v in got.get("messages", {}).values())
-    return wall, cpu, json.loads(out), received
+    return wall, cpu, json.loads(out), received, server.get("server_s")
 
 
 def main() -> int:
@@ -88,7 +122,7 @@ def main() -> int:
                 if name != "no_record":
                     extra += ["--set", f"loop.record_dir={sessions / name / str(r)}"]
                 try:
-                    wall, cpu, res, received = _demo(extra, live)
+                    wall, cpu, res, received, server_s = _demo(extra, live)
                 except Exception as e:  # noqa: BLE001 - a failed run is a row too
                     sink.write(ctx.row(case="demo", planner=name, trial=r, seed=r, outcome=Status.CRASHED,
                                        error=str(e).splitlines()[0] if str(e) else type(e).__name__,
@@ -101,7 +135,8 @@ def main() -> int:
                                    outcome=Status.SOLVED if res.get("success") else Status.UNSOLVED,
                                    figures={"wall_s": round(wall, 2), "cpu_s": round(cpu, 2), "session_mb": mb,
                                             "received": received, "writer_s": cost.get("writer"),
-                                            "arm_frames_s": cost.get("arm_frames")}))
+                                            "arm_frames_s": cost.get("arm_frames"),
+                                            "server_s": server_s if live else None}))
         rows = sink.rows
     for t in live_tables(args.out.name, rows):
         print(markdown_table(t.header, t.rows))

@@ -151,6 +151,7 @@ class LiveFigures(_Figures):
     received: int = 0  # messages the viewer decoded
     writer_s: float | None = None  # recording's own time on the run's threads (the session's recording_s)
     arm_frames_s: float | None = None  # the arm sampler thread's time
+    server_s: float | None = None  # CPU time of the live server's threads (the SDK's sends to the viewer)
 
 
 FIGURES: dict[str, type[_Figures]] = {"plan": PlanFigures, "sim": SimFigures, "loop": LoopFigures,

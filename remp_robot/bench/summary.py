@@ -162,8 +162,8 @@ def perception_tables(name: str, rows: Sequence[Row]) -> list[Table]:
 
 def live_tables(name: str, rows: Sequence[Row]) -> list[Table]:
     """Per variant the median wall and CPU time of a ``demo`` and what it adds to ``no_record``'s,
-    and recording's own time measured inside each run (the recorder's and the arm sampler's,
-    ``writer_s + arm_frames_s``) as a share of that run's wall time: the machine's speed,
+    and recording's own time measured inside each run (the recorder's, the arm sampler's and
+    the live server's threads', ``writer_s + arm_frames_s + server_s``) as a share of that run's wall time: the machine's speed,
     which drifts between runs by more than recording costs, cancels in it."""
     groups = _groups(rows)
     base = groups.get("no_record", [])
@@ -176,7 +176,7 @@ def live_tables(name: str, rows: Sequence[Row]) -> list[Table]:
         f = r.figures
         if f.get("writer_s") is None or not f.get("wall_s"):
             return None
-        return 100 * (f["writer_s"] + (f.get("arm_frames_s") or 0.0)) / f["wall_s"]
+        return 100 * (f["writer_s"] + (f.get("arm_frames_s") or 0.0) + (f.get("server_s") or 0.0)) / f["wall_s"]
 
     body = []
     for p, rs in groups.items():
@@ -188,7 +188,7 @@ def live_tables(name: str, rows: Sequence[Row]) -> list[Table]:
                      f"{_med(shares):.1f} % ({max(shares):.1f} %)" if shares else "–",
                      fmt(_max(rs, "session_mb"), " MB", 1), fmt(_med(_vals(rs, "received")), digits=0)])
     head = ["variant", "runs", "demo at goal", "wall (median)", "wall added", "CPU (median)", "CPU added",
-            "recording's own time ÷ wall (median, largest)", "session (largest)", "messages to the viewer (median)"]
+            "recording's and the server's own time ÷ wall (median, largest)", "session (largest)", "messages to the viewer (median)"]
     return [Table(f"{name}: what recording and the live view add to a demo", head, body, name, "live"),
             *_failed(rows, name, "live")]
 
