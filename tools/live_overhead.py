@@ -16,7 +16,8 @@ recording with ``--live`` on a free loopback port and a Foxglove WebSocket clien
 subscribed to every channel (tests/live/client.py) that receives every message
 (``record_live``), and one that also decodes each with its schema in Python
 (``record_live_decoding``: the viewer's own work, on the same two cores), the four in
-turn, ``--repeats`` times.  Each run is a ``live`` row (``remp-bench-row/1``) in ``DIR/rows.jsonl``: the
+turn, ``--repeats`` times, each repeat starting one variant later (a machine that slows
+as it stays busy would otherwise always hit the later variants).  Each run is a ``live`` row (``remp-bench-row/1``) in ``DIR/rows.jsonl``: the
 demo's wall time and its CPU time (user + system; steadier than the wall time on a
 shared machine), the session's size, the messages the viewer decoded.  Prints the table
 ``bench summary`` makes of them (medians, and what each variant adds to ``no_record``).
@@ -117,7 +118,10 @@ def main() -> int:
                           command=shlex.join(["tools/live_overhead.py", *sys.argv[1:]]))
     with RowSink(args.out, context=ctx) as sink:
         for r in range(args.repeats):
-            for name, (extra, live) in variants.items():  # interleaved: drift in the machine's load hits all alike
+            names = list(variants)
+            names = names[r % len(names):] + names[:r % len(names)]  # each repeat in another order: drift with time hits all alike
+            for name in names:
+                extra, live = variants[name]
                 extra = list(extra)
                 if name != "no_record":
                     extra += ["--set", f"loop.record_dir={sessions / name / str(r)}"]
