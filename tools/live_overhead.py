@@ -28,7 +28,6 @@ import argparse
 import contextlib
 import json
 import os
-import resource
 import shlex
 import subprocess
 import sys
@@ -51,11 +50,6 @@ ALL_TOPICS = ["/scene", "/tf", "/camera/color", "/camera/depth", "/camera/calibr
               "/perception/annotations", "/log", "/remp/vacuum", "/remp/step", "/remp/plan", "/robot_description"]
 
 
-def _children_cpu_s() -> float:
-    ru = resource.getrusage(resource.RUSAGE_CHILDREN)
-    return ru.ru_utime + ru.ru_stime
-
-
 def _threads_cpu_s(pid: int) -> dict[int, tuple[str, float]]:
     """Each thread of ``pid``: its name and its CPU time (user + system) so far (Linux)."""
     tick = os.sysconf("SC_CLK_TCK")
@@ -70,77 +64,120 @@ def _threads_cpu_s(pid: int) -> dict[int, tuple[str, float]]:
     return out
 
 
-def _server_cpu_s(proc: subprocess.Popen, every_s: float = 0.25) -> dict:
+def _server_cpu_s(pid: int, done: threading.Event, every_s: float = 0.25) -> dict:
     """The CPU time of the SDK's server threads (``tokio-rt-worker``: the WebSocket sends)
-    while ``proc`` runs, by reading its threads every ``every_s`` (the last reading is at
-    most that old when it ends)."""
+    of ``pid`` until ``done``, by reading its threads every ``every_s`` (the last reading
+    is at most that old when it ends)."""
     seen: dict[int, tuple[str, float]] = {}
-    while proc.poll() is None:
+    while not done.wait(every_s):
         with contextlib.suppress(OSError):
-            seen.update(_threads_cpu_s(proc.pid))
-        time.sleep(every_s)
+            seen.update(_threads_cpu_s(pid))
     return {"server_s": round(sum(c for n, c in seen.values() if n.startswith("tokio")), 2)}
 
 
-def _demo(extra: list[str], live: str) -> tuple[float, float, dict, int, float | None]:
+def _demo(extra: list[str], live: str, core: int | None = None) -> tuple[float, float, dict, int, float | None]:
+    """One demo: its wall time, its CPU time (its own and its children's, from ``wait4``),
+    its JSON, the messages its viewer got and its server threads' CPU.  ``core``: the demo,
+    its children and its viewer thread on that CPU only."""
     port = free_port()
     cmd = CLI + ["demo", "--json", *SETTINGS, *extra] + (["--live", f"127.0.0.1:{port}"] if live else [])
-    t0, c0 = time.perf_counter(), _children_cpu_s()
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
-    got = {}
-    viewer = None
-    if live:
-        viewer = threading.Thread(target=lambda: got.update(collect(
-            f"ws://127.0.0.1:{port}", ALL_TOPICS, want=10 ** 9, timeout_s=900, alive=lambda: proc.poll() is None,
-            decode=live == "decoding")))
-        viewer.start()
+    pin = (lambda: os.sched_setaffinity(0, {core})) if core is not None else None
+    t0 = time.perf_counter()
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True, preexec_fn=pin)
+    done = threading.Event()
+    got: dict = {}
     server: dict = {}
-    poller = threading.Thread(target=lambda: server.update(_server_cpu_s(proc)), daemon=True)
-    poller.start()
-    out, _ = proc.communicate(timeout=1800)
-    wall, cpu = time.perf_counter() - t0, _children_cpu_s() - c0  # cpu: the demo's own, as it waited for
-    if viewer is not None:
-        viewer.join(60)
-    poller.join(5)
+
+    def view() -> None:
+        if pin is not None:
+            pin()  # this thread only (Linux: a thread's own affinity)
+        got.update(collect(f"ws://127.0.0.1:{port}", ALL_TOPICS, want=10 ** 9, timeout_s=900,
+                           alive=lambda: not done.is_set(), decode=live == "decoding"))
+
+    threads = [threading.Thread(target=lambda: server.update(_server_cpu_s(proc.pid, done)), daemon=True)]
+    if live:
+        threads.append(threading.Thread(target=view, daemon=True))
+    for t in threads:
+        t.start()
+    try:
+        out = proc.stdout.read()
+        _, status, usage = os.wait4(proc.pid, 0)
+        proc.returncode = os.waitstatus_to_exitcode(status)
+    finally:
+        done.set()
+        if proc.returncode is None:
+            proc.kill()
+            proc.wait(30)
+    wall, cpu = time.perf_counter() - t0, usage.ru_utime + usage.ru_stime
+    for t in threads:
+        t.join(60)
     received = sum(len(v) for v in got.get("messages", {}).values())
     return wall, cpu, json.loads(out), received, server.get("server_s")
+
+
+VARIANTS = {"no_record": (["--no-record"], ""), "record": ([], ""), "record_live": ([], "receiving"),
+            "record_live_decoding": ([], "decoding")}
+
+
+def _run(name: str, r: int, sessions: Path, core: int | None = None) -> dict:
+    """One variant's demo as a row's fields (a failed run too)."""
+    extra, live = VARIANTS[name]
+    extra = list(extra) + ([] if name == "no_record" else ["--set", f"loop.record_dir={sessions / name / str(r)}"])
+    try:
+        wall, cpu, res, received, server_s = _demo(extra, live, core)
+    except Exception as e:  # noqa: BLE001 - a failed run is a row too
+        return dict(outcome=Status.CRASHED, error=str(e).splitlines()[0] if str(e) else type(e).__name__,
+                    figures={"wall_s": 0.0, "cpu_s": 0.0})
+    folder = Path(res["session"]) if res.get("session") else None
+    mb = round((folder / "session.mcap").stat().st_size / 1e6, 2) if folder else None
+    cost = json.loads((folder / "session.json").read_text()).get("recording_s") or {} if folder else {}
+    return dict(outcome=Status.SOLVED if res.get("success") else Status.UNSOLVED,
+                figures={"wall_s": round(wall, 2), "cpu_s": round(cpu, 2), "session_mb": mb, "received": received,
+                         "writer_s": cost.get("writer"), "arm_frames_s": cost.get("arm_frames"),
+                         "server_s": server_s if live else None})
+
+
+def _side_by_side(name: str, r: int, sessions: Path) -> tuple[dict, dict]:
+    """``no_record`` and ``name`` at the same time, each on a core of its own (swapped every
+    other repeat): the machine's drift hits both at once."""
+    cores = (0, 1) if r % 2 == 0 else (1, 0)
+    out: dict[str, dict] = {}
+    pair = [threading.Thread(target=lambda n=n, c=c: out.update({n: _run(n, r, sessions / "paired", c)}))
+            for n, c in zip(("no_record", name), cores)]
+    for t in pair:
+        t.start()
+    for t in pair:
+        t.join()
+    base, other = out["no_record"], out[name]
+    base["figures"].update(beside=name, beside_wall_s=other["figures"]["wall_s"] or None)
+    other["figures"].update(beside="no_record", beside_wall_s=base["figures"]["wall_s"] or None)
+    return base, other
 
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--paired", action="store_true",
+                    help="run each recorded variant at the same time as a no_record demo, on the other core")
     ap.add_argument("--out", type=Path, required=True, help="the rows' folder (rows.jsonl, command.txt)")
     args = ap.parse_args()
-    variants = {"no_record": (["--no-record"], ""), "record": ([], ""), "record_live": ([], "receiving"),
-                "record_live_decoding": ([], "decoding")}
+    if args.paired and len(os.sched_getaffinity(0)) < 2:
+        ap.error("--paired needs two CPUs")
     sessions = Path(tempfile.mkdtemp(prefix="remp-live-bench-"))
-    ctx = RowContext.here("live", {"bench": "live", "settings": " ".join(SETTINGS)},
+    ctx = RowContext.here("live", {"bench": "live", "settings": " ".join(SETTINGS),
+                                   **({"paired": "side by side"} if args.paired else {})},
                           command=shlex.join(["tools/live_overhead.py", *sys.argv[1:]]))
     with RowSink(args.out, context=ctx) as sink:
         for r in range(args.repeats):
-            names = list(variants)
+            if args.paired:
+                for name in ("record", "record_live"):
+                    for got in zip(("no_record", name), _side_by_side(name, r, sessions)):
+                        sink.write(ctx.row(case="demo", planner=got[0], trial=r, seed=r, **got[1]))
+                continue
+            names = list(VARIANTS)
             names = names[r % len(names):] + names[:r % len(names)]  # each repeat in another order: drift with time hits all alike
             for name in names:
-                extra, live = variants[name]
-                extra = list(extra)
-                if name != "no_record":
-                    extra += ["--set", f"loop.record_dir={sessions / name / str(r)}"]
-                try:
-                    wall, cpu, res, received, server_s = _demo(extra, live)
-                except Exception as e:  # noqa: BLE001 - a failed run is a row too
-                    sink.write(ctx.row(case="demo", planner=name, trial=r, seed=r, outcome=Status.CRASHED,
-                                       error=str(e).splitlines()[0] if str(e) else type(e).__name__,
-                                       figures={"wall_s": 0.0, "cpu_s": 0.0}))
-                    continue
-                folder = Path(res["session"]) if res.get("session") else None
-                mb = round((folder / "session.mcap").stat().st_size / 1e6, 2) if folder else None
-                cost = json.loads((folder / "session.json").read_text()).get("recording_s") or {} if folder else {}
-                sink.write(ctx.row(case="demo", planner=name, trial=r, seed=r,
-                                   outcome=Status.SOLVED if res.get("success") else Status.UNSOLVED,
-                                   figures={"wall_s": round(wall, 2), "cpu_s": round(cpu, 2), "session_mb": mb,
-                                            "received": received, "writer_s": cost.get("writer"),
-                                            "arm_frames_s": cost.get("arm_frames"),
-                                            "server_s": server_s if live else None}))
+                sink.write(ctx.row(case="demo", planner=name, trial=r, seed=r, **_run(name, r, sessions)))
         rows = sink.rows
     for t in live_tables(args.out.name, rows):
         print(markdown_table(t.header, t.rows))

@@ -152,6 +152,8 @@ class LiveFigures(_Figures):
     writer_s: float | None = None  # recording's own time on the run's threads (the session's recording_s)
     arm_frames_s: float | None = None  # the arm sampler thread's time
     server_s: float | None = None  # CPU time of the live server's threads (the SDK's sends to the viewer)
+    beside: str | None = None  # --paired: the variant that ran at the same time on the other core
+    beside_wall_s: float | None = None  # and its wall time
 
 
 FIGURES: dict[str, type[_Figures]] = {"plan": PlanFigures, "sim": SimFigures, "loop": LoopFigures,

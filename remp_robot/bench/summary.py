@@ -164,7 +164,9 @@ def live_tables(name: str, rows: Sequence[Row]) -> list[Table]:
     """Per variant the median wall and CPU time of a ``demo`` and what it adds to ``no_record``'s,
     and recording's own time measured inside each run (the recorder's, the arm sampler's and
     the live server's threads', ``writer_s + arm_frames_s + server_s``) as a share of that run's wall time: the machine's speed,
-    which drifts between runs by more than recording costs, cancels in it."""
+    which drifts between runs by more than recording costs, cancels in it; and for
+    ``--paired`` rows (run at the same time as a ``no_record`` demo on the other core) the
+    wall time over that demo's."""
     groups = _groups(rows)
     base = groups.get("no_record", [])
     base_wall, base_cpu = _med(_vals(base, "wall_s")), _med(_vals(base, "cpu_s"))
@@ -178,17 +180,25 @@ def live_tables(name: str, rows: Sequence[Row]) -> list[Table]:
             return None
         return 100 * (f["writer_s"] + (f.get("arm_frames_s") or 0.0) + (f.get("server_s") or 0.0)) / f["wall_s"]
 
+    def beside(r: Row) -> float | None:  # --paired: wall time over the no_record demo's run at the same time
+        f = r.figures
+        return (100 * (f["wall_s"] / f["beside_wall_s"] - 1) if f.get("beside") == "no_record"
+                and f.get("beside_wall_s") and f.get("wall_s") else None)
+
     body = []
     for p, rs in groups.items():
         wall, cpu = _med(_vals(rs, "wall_s")), _med(_vals(rs, "cpu_s"))
         shares = [v for v in map(own, rs) if v is not None]
+        pairs = [v for v in map(beside, rs) if v is not None]
         body.append([p, str(len(rs)), _pct(sum(r.ok for r in rs), len(rs)), fmt(wall, " s", 1),
                      "" if p == "no_record" else over(wall, base_wall), fmt(cpu, " s", 1),
                      "" if p == "no_record" else over(cpu, base_cpu),
                      f"{_med(shares):.1f} % ({max(shares):.1f} %)" if shares else "–",
+                     f"{_med(pairs):+.1f} % ({min(pairs):+.1f} .. {max(pairs):+.1f} %)" if pairs else "–",
                      fmt(_max(rs, "session_mb"), " MB", 1), fmt(_med(_vals(rs, "received")), digits=0)])
     head = ["variant", "runs", "demo at goal", "wall (median)", "wall added", "CPU (median)", "CPU added",
-            "recording's and the server's own time ÷ wall (median, largest)", "session (largest)", "messages to the viewer (median)"]
+            "recording's and the server's own time ÷ wall (median, largest)",
+            "wall over the no_record demo beside it (median, range)", "session (largest)", "messages to the viewer (median)"]
     return [Table(f"{name}: what recording and the live view add to a demo", head, body, name, "live"),
             *_failed(rows, name, "live")]
 
