@@ -46,9 +46,6 @@ log = logging.getLogger(__name__)
 CLI = [sys.executable, "-m", "remp_robot"]
 EMULATOR_START_S = 180.0  # the emulator writes its config fragment once every port listens
 STEP_S = 120.0  # a goal photo, a state query
-# an outline that a turn moves by at most one pixel of the top-down view (perception.resolution_m,
-# 2 mm) is told from its turned self only by noise: see truth_errors
-TURN_AMBIGUITY_M = 0.002
 PRINTED = ("printed", "thin_printed")  # sim appearances whose tops carry a print that tells a turn
 # the emulator and the run stand for two machines: each in a session of its own, none outliving the bench
 _OWN_SESSION: dict[str, Any] = {"stdin": subprocess.DEVNULL, "start_new_session": True,
@@ -69,8 +66,9 @@ class LoopSpec:
     record: bool = False
     emulator_rate_hz: int = 125  # `emulate serve --rate`: as the lab-path tests, a quarter of the CPU of 500 Hz
     #: an object whose outline a turn moves by at most this (Hausdorff), on a top with no
-    #: print, is at goal when its footprint is, whichever way round (see ``truth_errors``)
-    turn_ambiguity_m: float = TURN_AMBIGUITY_M
+    #: print, is at goal when its footprint is, whichever way round (see ``truth_errors``);
+    #: None: the execution's position tolerance (5 mm by default)
+    turn_ambiguity_m: float | None = None
 
 
 def settings(spec: LoopSpec) -> dict[str, Any]:
@@ -78,7 +76,7 @@ def settings(spec: LoopSpec) -> dict[str, Any]:
             "appearance": spec.cfg.sim.appearance, "budget_s": spec.cfg.planning.budget_s,
             "timeout_s": spec.timeout_s, "position_tolerance_m": spec.cfg.execution.position_tolerance_m,
             "angle_tolerance_rad": spec.cfg.execution.angle_tolerance_rad,
-            "turn_ambiguity_m": spec.turn_ambiguity_m,
+            "turn_ambiguity_m": _turn_tolerance(spec.cfg, spec.turn_ambiguity_m),
             **({"emulator_rate_hz": spec.emulator_rate_hz} if spec.backend == "emulated" else {}),
             "config": spec.cfg.model_dump(mode="json")}
 
@@ -103,7 +101,16 @@ def goal_photo(scene, cfg: Config, path: Path) -> Path:
         return write_goal_photo(seen.view, path, cell.table.width_m, cell.table.depth_m)
 
 
-def truth_errors(scene, state, cfg: Config, turn_ambiguity_m: float) -> tuple[dict[str, tuple[float, float]], list[str]]:
+def _turn_tolerance(cfg: Config, turn_ambiguity_m: float | None) -> float:
+    """How far a turn may move an outline for the turned goal to count: by default the
+    position tolerance, so that the goal's footprint so turned lies within it everywhere
+    (perception's own tie, ``FLIP_TIE_PX``, is a mean over the outline: a near-rectangle
+    it cannot tell from its half turn moves its corners by 3-4 mm)."""
+    return cfg.execution.position_tolerance_m if turn_ambiguity_m is None else float(turn_ambiguity_m)
+
+
+def truth_errors(scene, state, cfg: Config, turn_ambiguity_m: float | None = None
+                 ) -> tuple[dict[str, tuple[float, float]], list[str]]:
     """Each object's true error against its goal (exact symmetries folded).  With tops that
     carry no print (``sim.appearance`` not printed), an object whose outline a turn leaves
     within ``turn_ambiguity_m`` of itself is measured against its goal footprint so turned
@@ -116,12 +123,12 @@ def truth_errors(scene, state, cfg: Config, turn_ambiguity_m: float) -> tuple[di
     if cfg.sim.appearance in PRINTED:
         errors, turned = goal_errors(scene, state), []
     else:
-        errors, turned = goal_errors_up_to_turns(scene, state, turn_ambiguity_m)
+        errors, turned = goal_errors_up_to_turns(scene, state, _turn_tolerance(cfg, turn_ambiguity_m))
     return {k: (e.position_m, e.angle_rad) for k, e in errors.items()}, turned
 
 
 def loop_in_sim(scene, cfg: Config, seed: int, photo: Path, session: Path | None,
-                turn_ambiguity_m: float = TURN_AMBIGUITY_M) -> dict[str, Any]:
+                turn_ambiguity_m: float | None = None) -> dict[str, Any]:
     """The loop of ``run --backend sim`` from ``photo``; the loop's result and the sim's truth."""
     from remp_robot.backends.cell import make_cell
     from remp_robot.loop.observe import run_on_cell

@@ -47,3 +47,23 @@ def test_an_outline_a_turn_cannot_show_is_at_goal_by_its_footprint():
     errors, turned = goal_errors_up_to_turns(scene, state, 0.002)
     assert turned == ["box"]  # the box's footprint is at its goal; the L's turn shows
     assert errors["box"].within(0.005, math.radians(3)) and errors["ell"].angle_rad > 3.0
+
+
+def test_the_loop_bench_judges_a_turn_by_the_position_tolerance():
+    # r.4.3's o3: a near-rectangle whose half turn moves its outline by 3.0 mm (Hausdorff),
+    # 1.5 mm on average, which perception cannot tell from its turned self
+    from remp_robot.bench.loop import truth_errors
+    from remp_robot.config import load_config
+
+    poly = np.array([[0.0616, -0.0848], [0.0476, 0.0952], [-0.0644, 0.0832], [-0.0444, -0.0968]])
+    o3 = obj("o3", poly, [0.2, 0.2, 0.0], [0.5, 0.3, 0.4], "push")
+    scene = make_scene(o3)
+    state = scene.goal_state.copy()
+    state[0] = _turned_about_centroid(poly, o3.goal, math.pi)
+    cfg = load_config()
+    errors, turned = truth_errors(scene, state, cfg)  # the default: the position tolerance, 5 mm
+    assert turned == ["o3"] and errors["o3"][1] < math.radians(3)
+    errors, turned = truth_errors(scene, state, cfg, 0.002)  # one pixel: the turn shows
+    assert turned == [] and errors["o3"][1] > 3.0
+    printed = load_config(None, ["sim.appearance=printed"])  # a print tells the turn: judged by the angle
+    assert truth_errors(scene, state, printed)[1] == []
