@@ -633,7 +633,11 @@ class URRobot(Robot):
 
 def _reads(iface: Any, *names: str) -> list[Any]:
     """Argument-less getters of ``iface``: one exchange when hosted; each entry its value
-    or the exception it raised (see :func:`_value`)."""
+    or the exception it raised (see :func:`_value`).  None (an interface already ended
+    after a lost link): not connected, every other read an error."""
+    if iface is None:
+        return [False if n == "isConnected" else RuntimeError("the RTDE interface was closed: the link was lost")
+                for n in names]
     if isinstance(iface, HostedInterface):
         return iface.call_many(names)
     out: list[Any] = []

@@ -322,3 +322,11 @@ def test_a_timed_out_move_whose_stop_fails_claims_no_stop(monkeypatch):
     assert res.status is Status.TIMEOUT and "did not finish within" in res.message
     assert any(c[0] == "stopL" for c in ctrl.calls)
     assert "arm stopped" not in res.message and "no stop could be sent" in res.message
+
+
+def test_a_poll_after_the_link_was_lost_reads_as_not_connected():
+    # the interfaces are ended (None) after a lost link; the move loop may poll once more
+    from remp_robot.backends.ur.arm import _reads
+
+    up, q = _reads(None, "isConnected", "getActualQ")
+    assert up is False and isinstance(q, RuntimeError) and "link was lost" in str(q)
