@@ -17,10 +17,13 @@ subscribed to every channel (tests/live/client.py) that receives every message
 (``record_live``), and one that also decodes each with its schema in Python
 (``record_live_decoding``: the viewer's own work, on the same two cores), the four in
 turn, ``--repeats`` times, each repeat starting one variant later (a machine that slows
-as it stays busy would otherwise always hit the later variants).  Each run is a ``live`` row (``remp-bench-row/1``) in ``DIR/rows.jsonl``: the
-demo's wall time and its CPU time (user + system; steadier than the wall time on a
-shared machine), the session's size, the messages the viewer decoded.  Prints the table
-``bench summary`` makes of them (medians, and what each variant adds to ``no_record``).
+as it stays busy would otherwise always hit the later variants).  Each run is a ``live``
+row (``remp-bench-row/1``) in ``DIR/rows.jsonl``: the demo's wall time and its CPU time
+(user + system, its children's too), the session's size, the messages the viewer got.
+``--paired`` runs ``record`` and ``record_live`` each at the same time as a ``no_record``
+demo, each demo (and its viewer) pinned to a core of its own, swapped every other repeat.
+Prints the table ``bench summary`` makes of them (medians, and what each variant adds to
+``no_record``).
 """
 from __future__ import annotations
 
@@ -175,7 +178,8 @@ def main() -> int:
                         sink.write(ctx.row(case="demo", planner=got[0], trial=r, seed=r, **got[1]))
                 continue
             names = list(VARIANTS)
-            names = names[r % len(names):] + names[:r % len(names)]  # each repeat in another order: drift with time hits all alike
+            # each repeat in another order: a drift with time hits every variant alike
+            names = names[r % len(names):] + names[:r % len(names)]
             for name in names:
                 sink.write(ctx.row(case="demo", planner=name, trial=r, seed=r, **_run(name, r, sessions)))
         rows = sink.rows

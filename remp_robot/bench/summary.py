@@ -163,8 +163,9 @@ def perception_tables(name: str, rows: Sequence[Row]) -> list[Table]:
 def live_tables(name: str, rows: Sequence[Row]) -> list[Table]:
     """Per variant the median wall and CPU time of a ``demo`` and what it adds to ``no_record``'s,
     and recording's own time measured inside each run (the recorder's, the arm sampler's and
-    the live server's threads', ``writer_s + arm_frames_s + server_s``) as a share of that run's wall time: the machine's speed,
-    which drifts between runs by more than recording costs, cancels in it; and for
+    the live server's threads', ``writer_s + arm_frames_s + server_s``) as a share of that
+    run's wall time: the machine's speed, which drifts between runs by more than recording
+    costs, cancels in it; and for
     ``--paired`` rows (run at the same time as a ``no_record`` demo on the other core) the
     wall time over that demo's."""
     groups = _groups(rows)
@@ -198,7 +199,8 @@ def live_tables(name: str, rows: Sequence[Row]) -> list[Table]:
                      fmt(_max(rs, "session_mb"), " MB", 1), fmt(_med(_vals(rs, "received")), digits=0)])
     head = ["variant", "runs", "demo at goal", "wall (median)", "wall added", "CPU (median)", "CPU added",
             "recording's and the server's own time ÷ wall (median, largest)",
-            "wall over the no_record demo beside it (median, range)", "session (largest)", "messages to the viewer (median)"]
+            "wall over the no_record demo beside it (median, range)", "session (largest)",
+            "messages to the viewer (median)"]
     return [Table(f"{name}: what recording and the live view add to a demo", head, body, name, "live"),
             *_failed(rows, name, "live")]
 
