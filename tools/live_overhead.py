@@ -49,6 +49,7 @@ from remp_robot.bench.summary import live_tables  # noqa: E402
 from remp_robot.bench.table import markdown_table  # noqa: E402
 
 SETTINGS = ["--set", "planning.workers=1"]
+DEMO_BOUND_S = 1800.0  # one demo at most (about 30 s here)
 ALL_TOPICS = ["/scene", "/tf", "/camera/color", "/camera/depth", "/camera/calibration", "/perception/ortho",
               "/perception/annotations", "/log", "/remp/vacuum", "/remp/step", "/remp/plan", "/robot_description"]
 
@@ -102,11 +103,14 @@ def _demo(extra: list[str], live: str, core: int | None = None) -> tuple[float, 
         threads.append(threading.Thread(target=view, daemon=True))
     for t in threads:
         t.start()
+    bound = threading.Timer(DEMO_BOUND_S, proc.kill)  # a demo that hangs ends as a crashed row
+    bound.start()
     try:
         out = proc.stdout.read()
         _, status, usage = os.wait4(proc.pid, 0)
         proc.returncode = os.waitstatus_to_exitcode(status)
     finally:
+        bound.cancel()
         done.set()
         if proc.returncode is None:
             proc.kill()
@@ -114,6 +118,8 @@ def _demo(extra: list[str], live: str, core: int | None = None) -> tuple[float, 
     wall, cpu = time.perf_counter() - t0, usage.ru_utime + usage.ru_stime
     for t in threads:
         t.join(60)
+    if proc.returncode < 0:
+        raise RuntimeError(f"the demo ended by signal {-proc.returncode} (its bound: {DEMO_BOUND_S:.0f} s)")
     received = sum(len(v) for v in got.get("messages", {}).values())
     return wall, cpu, json.loads(out), received, server.get("server_s")
 
