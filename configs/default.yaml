@@ -189,6 +189,7 @@ perception:
   polygon_tolerance_m: 0.002
   registration_step_rad: 0.05
   flip_tie_px: 0.6
+  flip_footprint_m: 0.0025
   track_search_m: 0.03
   track_min_cover: 0.8
   match_max_cost: 1.0

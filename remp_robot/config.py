@@ -283,6 +283,10 @@ class PerceptionConfig(_Section):
     registration_step_rad: float = Field(0.05, gt=0, le=0.5, description="coarse angle step of the registration")
     flip_tie_px: float = Field(0.6, ge=0, description="registration: turns whose outline fit is within this (mean "
                                                       "pixels) of the best are told apart by the top's appearance")
+    flip_footprint_m: float = Field(0.0025, ge=0, description="goal photo: such a turn that no print settles and "
+                                                              "that moves the outline at most this far is read at the "
+                                                              "smallest turn from the start; farther, the best fit "
+                                                              "stands")
     track_search_m: float = Field(0.03, gt=0, description="later looks: a known object is searched this far around "
                                                           "where it is expected")
     track_min_cover: float = Field(0.8, gt=0, le=1, description="later looks: a known footprint counts as found when "

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import numpy as np
 import shapely
+from shapely import affinity
 
 
 def place_vertices(local: np.ndarray, poses: np.ndarray) -> np.ndarray:
@@ -37,3 +38,12 @@ def iou(a, b) -> np.ndarray:
     inter = shapely.area(shapely.intersection(a, b))
     union = shapely.area(shapely.union(a, b))
     return np.where(union > 0, inter / np.maximum(union, 1e-300), 0.0)
+
+
+def turn_displacement_m(polygon, angle_rad: float) -> float:
+    """How far turning the footprint by ``angle_rad`` about its centroid moves its outline:
+    the Hausdorff distance between the outline and the turned outline (m).  What a camera
+    that sees only outlines has to tell the turn by."""
+    base = valid_polygon(np.asarray(polygon, dtype=float))
+    turned = affinity.rotate(base, float(angle_rad), origin=base.centroid, use_radians=True)
+    return float(shapely.hausdorff_distance(base.exterior, turned.exterior))

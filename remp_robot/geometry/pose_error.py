@@ -6,10 +6,9 @@ from dataclasses import dataclass
 
 import numpy as np
 import shapely
-from shapely import affinity
 
 from remp_robot.geometry.collision import CollisionModel, Rules
-from remp_robot.geometry.footprint import place_vertices
+from remp_robot.geometry.footprint import place_vertices, turn_displacement_m
 from remp_robot.model.pose import angle_diff
 from remp_robot.model.scene import Scene
 
@@ -48,14 +47,11 @@ def turn_ambiguities(polygon: np.ndarray, tol_m: float, max_order: int = 8) -> t
     that move no point of its outline further than ``tol_m`` from the outline (Hausdorff):
     a camera that sees only the outline cannot tell the footprint from itself so turned.
     Exact symmetries are among them."""
-    base = shapely.Polygon(np.asarray(polygon, float))
-    centre = base.centroid
     found: set[float] = set()
     for order in range(2, max_order + 1):
         for k in range(1, order):
             a = round(2 * math.pi * k / order, 12)
-            if a not in found and shapely.hausdorff_distance(
-                    base.exterior, affinity.rotate(base, a, origin=centre, use_radians=True).exterior) <= tol_m:
+            if a not in found and turn_displacement_m(polygon, a) <= tol_m:
                 found.add(a)
     return tuple(sorted(found))
 

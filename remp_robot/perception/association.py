@@ -97,10 +97,11 @@ def pair_terms(a: PerceivedObject, b: PerceivedObject, goal_grid: OrthoGrid, cfg
     if not register:
         return (t_col, t_area, t_h, np.inf), None
     # the start's own pose as the prior: a goal the outline cannot tell from its turn (and
-    # no print settles) is read at the smallest turn from where the object stands
+    # no print settles, and the turn hardly moves the footprint) is read at the smallest
+    # turn from where the object stands
     reg = register_object(a.outline_local, b, goal_grid, prior=np.asarray(a.pose, float),
                           step_rad=cfg.registration_step_rad, appearance=appearance, flip_tie_px=cfg.flip_tie_px,
-                          flips_to_prior=True)
+                          flips_to_prior=True, flip_footprint_m=cfg.flip_footprint_m)
     return (t_col, t_area, t_h, reg.error_m / SHAPE_TOL_M), reg
 
 

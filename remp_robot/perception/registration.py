@@ -31,7 +31,7 @@ import cv2
 import numpy as np
 from shapely import affinity
 
-from remp_robot.geometry.footprint import place_vertices, valid_polygon
+from remp_robot.geometry.footprint import place_vertices, turn_displacement_m, valid_polygon
 from remp_robot.model.pose import wrap_angle
 from remp_robot.perception.appearance import TopAppearance, bilinear
 from remp_robot.perception.ortho import OrthoGrid
@@ -42,6 +42,13 @@ log = logging.getLogger(__name__)
 TWO_PI = 2.0 * np.pi
 STRICT_SYMMETRY_TOL = 0.002  # share of the area a turn may change for the footprint to be symmetric
 FLIP_TIE_PX = 0.6
+# a turn the outline fits about as well (``FLIP_TIE_PX``) that moves the seen outline at most
+# this far is read at the smallest turn from the prior, since either reading then places the
+# footprint within the position tolerance (5 mm) of the goal's: on the 40 paper cases' views
+# (plain and thin) a turn moved the true outline up to 2.0 mm more than the seen one.  A
+# turn that moves it farther is the outline's to tell, and the best fit stands: there it was
+# right for every object whose true outline the turn moves by more than 1.6 mm
+FLIP_FOOTPRINT_M = 0.0025
 # a top whose mean-free, trend-free Lab samples vary less than this (mean Lab distance) has no
 # print to compare: plain sim tops measure 0.9-6.3 (sensor noise, shading a plane cannot
 # take off), printed ones 9.6-39 (paper cases, five appearances); below it a cost would
@@ -66,6 +73,9 @@ class Registration:
     #: the outline fits as well (within ``flip_tie_px``) at another turn and no print settled
     #: which: the angle is a reading the camera cannot confirm, only the footprint is
     turn_ambiguous: bool = False
+    #: how much worse (mean pixels) the outline fits at the best other turn within
+    #: ``flip_tie_px`` than at the best turn (nan: no such turn)
+    rival_gap_px: float = float("nan")
 
 
 def rotational_symmetry(poly: np.ndarray, tol: float = 0.01, max_order: int = 12) -> int:
@@ -153,7 +163,7 @@ def register_mask(known_local: np.ndarray, mask: np.ndarray, grid: OrthoGrid, of
                   top_k: int = 4, tie_px: float = 0.15, appearance: TopAppearance | None = None,
                   target_lab: np.ndarray | None = None, flip_tie_px: float = FLIP_TIE_PX,
                   starts: tuple[np.ndarray, ...] = (), truncate_px: float | None = None,
-                  flips_to_prior: bool = False) -> Registration:
+                  flips_to_prior: bool = False, flip_footprint_m: float = FLIP_FOOTPRINT_M) -> Registration:
     """Register ``known_local`` ``(V, 2)`` (object frame, metres) to a bool ``mask`` whose
     ``[0, 0]`` cell is grid cell ``offset_px`` = ``(col, row)``; see the module docstring.
 
@@ -166,7 +176,9 @@ def register_mask(known_local: np.ndarray, mask: np.ndarray, grid: OrthoGrid, of
     distance (a touching neighbour hides part of the outline).  ``flips_to_prior``: turns
     the outline hardly tells apart (within ``flip_tie_px``) that no print settled go to
     the one nearest ``prior`` too (a goal registered from a start: the smallest turn, right
-    whichever reading is true, since both place the same footprint).
+    whichever reading is true, since both place the same footprint) when they move the
+    outline by at most ``flip_footprint_m`` (:func:`turn_displacement_m`); a turn that moves
+    it farther is the outline's to tell, and the best fit stands.
     """
     poly = ccw(np.asarray(known_local, dtype=float))
     res = grid.resolution_m
@@ -200,6 +212,7 @@ def register_mask(known_local: np.ndarray, mask: np.ndarray, grid: OrthoGrid, of
     settled, app_cost = "shape", float("nan")
     close = [r for r in refined if r[2] <= best[2] + flip_tie_px]
     rivals = [r for r in close if _angle_gap(r[1], best[1], period) > 0.2]
+    gap = min(r[2] for r in rivals) - best[2] if rivals else float("nan")
     if rivals and use_app:
         costs = appearance.costs(np.array([frame_pose(C, th, c_t) for C, th, _ in close]), target_lab, grid, offset_px)
         k = int(np.argmin(costs))
@@ -207,12 +220,16 @@ def register_mask(known_local: np.ndarray, mask: np.ndarray, grid: OrthoGrid, of
         if others and min(others) - costs[k] > APPEARANCE_MARGIN:
             best, settled, app_cost = close[k], "appearance", float(costs[k])
     ref = 0.0 if prior is None else float(prior[2])
-    ambiguous = bool(rivals) and settled != "appearance"
+    # the near-ties whose footprint the turn hardly moves: readings no outline can confirm
+    same_footprint = [r for r in rivals if turn_displacement_m(poly, r[1] - best[1]) <= flip_footprint_m]
+    ambiguous = bool(same_footprint) and settled != "appearance"
     fit = best[2]  # how well the outline fits at all, whichever near-tie is kept
     if prior is not None and settled == "shape":
         # a nearly symmetric footprint fits well at several angles: within ``tie_px`` of
-        # the best score (``flip_tie_px`` with ``flips_to_prior``), the candidate nearest the prior wins
-        near = [r for r in refined if r[2] <= best[2] + (flip_tie_px if flips_to_prior else tie_px)]
+        # the best score, the candidate nearest the prior wins; with ``flips_to_prior``,
+        # among those within ``flip_tie_px`` that place about the same footprint (a turn
+        # that moves it farther is the outline's to tell however close the scores)
+        near = [best, *same_footprint] if flips_to_prior else [r for r in refined if r[2] <= best[2] + tie_px]
         pick = min(near, key=lambda r: _angle_gap(r[1], ref, period))
         if pick is not best:
             best, settled = pick, "prior"
@@ -224,7 +241,7 @@ def register_mask(known_local: np.ndarray, mask: np.ndarray, grid: OrthoGrid, of
     pose = frame_pose(C, float(wrap_angle(th)), c_t)
     iou = _outline_iou(poly, pose, m, origin, grid)
     error = fit if flips_to_prior else s  # a pairing's cost is the outline's fit, not the reading kept
-    return Registration(pose, float(error) * res, iou, n_sym, settled, app_cost, ambiguous)
+    return Registration(pose, float(error) * res, iou, n_sym, settled, app_cost, ambiguous, float(gap))
 
 
 def _outline_iou(poly: np.ndarray, pose: np.ndarray, m: np.ndarray, origin: np.ndarray, grid: OrthoGrid) -> float:
@@ -240,8 +257,9 @@ def _outline_iou(poly: np.ndarray, pose: np.ndarray, m: np.ndarray, origin: np.n
 def register_object(known_local: np.ndarray, obj: PerceivedObject, grid: OrthoGrid,
                     prior: np.ndarray | None = None, step_rad: float = 0.05,
                     symmetry: int | None = None, appearance: TopAppearance | None = None,
-                    flip_tie_px: float = FLIP_TIE_PX, flips_to_prior: bool = False) -> Registration:
+                    flip_tie_px: float = FLIP_TIE_PX, flips_to_prior: bool = False,
+                    flip_footprint_m: float = FLIP_FOOTPRINT_M) -> Registration:
     """:func:`register_mask` on a perceived object's mask (and its colours, with ``appearance``)."""
     return register_mask(known_local, obj.mask, grid, (obj.bbox_px[0], obj.bbox_px[1]), prior, step_rad, symmetry,
                          appearance=appearance, target_lab=obj.top_lab, flip_tie_px=flip_tie_px,
-                         flips_to_prior=flips_to_prior)
+                         flips_to_prior=flips_to_prior, flip_footprint_m=flip_footprint_m)

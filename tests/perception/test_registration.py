@@ -4,6 +4,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from remp_robot.geometry.footprint import turn_displacement_m
 from remp_robot.model.pose import wrap_angle as wrap
 from remp_robot.perception import register_mask, rotational_symmetry
 from remp_robot.perception.appearance import appearance_of
@@ -120,3 +121,24 @@ def test_a_turn_the_outline_shows_is_not_ambiguous():
     a, b = _printed_pair(0.7)
     reg = register_object(a.outline_local, b, GRID, prior=np.array([0, 0, a.pose[2] + np.pi]), flips_to_prior=True)
     assert not reg.turn_ambiguous  # a rectangle turned by 0.7 rad: the outline settles it
+
+
+def test_a_near_tie_whose_turn_moves_the_footprint_is_read_by_the_outline():
+    """A box with one corner pulled out 6 mm each way: its half turn fits the outline
+    nearly as well (a mean over the outline) but moves the outline by 4.2 mm, more than
+    ``flip_footprint_m``; the best fit is kept even with the start's prior at the other turn."""
+    poly = rect(0.10, 0.06)
+    poly[2] += [0.006, 0.006]
+    assert 0.0040 < turn_displacement_m(poly, np.pi) < 0.0045
+    pa, pb = np.array([0.10, 0.09, 0.3]), np.array([0.18, 0.11, 0.3 + np.pi + 0.05])
+    (a,), (b,) = objects_of(view_of([place(poly, pa)])), objects_of(view_of([place(poly, pb)]))
+    free = register_object(a.outline_local, b, GRID)
+    assert free.rival_gap_px <= 0.6  # the outline's mean fit hardly tells the two turns
+    assert abs(wrap(free.pose[2] - pb[2])) < np.radians(2.0)
+    reg = register_object(a.outline_local, b, GRID, prior=np.asarray(a.pose, float), flips_to_prior=True)
+    assert not reg.turn_ambiguous and reg.settled_by == "shape"
+    assert abs(wrap(reg.pose[2] - pb[2])) < np.radians(2.0)
+    # with a looser footprint bound the same near tie is read at the smallest turn
+    loose = register_object(a.outline_local, b, GRID, prior=np.asarray(a.pose, float), flips_to_prior=True,
+                            flip_footprint_m=0.01)
+    assert loose.turn_ambiguous and abs(wrap(loose.pose[2] - pa[2])) < 0.05 + np.radians(2.0)
