@@ -49,6 +49,7 @@ push_path:
   simplify_time_s: 0.3
   checks_per_s: 14000.0
   try_straight_first: true
+  end_clearance_m: 0.0015
 planning:
   workers: 0
   budget_s: 3.0

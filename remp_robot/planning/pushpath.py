@@ -29,12 +29,14 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
+import shapely
 from ompl import base as ob
 from ompl import geometric as og
 from ompl import util as ou
 
 from remp_robot.config import PushPathConfig
 from remp_robot.geometry.collision import CollisionModel
+from remp_robot.geometry.footprint import place_polygons
 from remp_robot.model.pose import angle_diff, interpolate_segment, split_half_turns, straight_path, wrap_angle
 from remp_robot.planning.clock import ClockKind, cpu_time
 from remp_robot.planning.cspace import CSpaceMaps
@@ -59,7 +61,7 @@ class PushResult:
     """A push path (``(k, 3)`` poses, or ``None``) and how it was found."""
 
     path: np.ndarray | None
-    how: str  # "straight", "rrtconnect", "optimised", "no_path", "unreachable"
+    how: str  # "straight", "rrtconnect", "optimised", "no_path", "unreachable", "crowded_end"
     time_s: float
 
     @property
@@ -90,13 +92,41 @@ class PushPathPlanner:
         invalid segments before the dense check (:meth:`straight_valid_many` with one target)."""
         return bool(self.straight_valid_many(state, i, a, np.asarray(b, dtype=float)[None], polys)[0])
 
+    def ends_clear(self, state: np.ndarray, i: int, targets: np.ndarray,
+                   polys: np.ndarray | None = None) -> np.ndarray:
+        """``(k,)`` bool: a push of object ``i`` ending at each of ``targets`` stops at least
+        ``end_clearance_m`` from every other object, where the pair's planner margin is
+        smaller (a pair the case sets closer than that), unless both then stand at their
+        goals (the arrangement's own gap).
+
+        Perception's outlines are off by up to about this much: a push that ends closer to
+        a neighbour slides into it when the two really touch, and drags it along."""
+        targets = np.atleast_2d(np.asarray(targets, dtype=float))
+        ok = np.ones(len(targets), dtype=bool)
+        c, m = self.cfg.end_clearance_m, self.model
+        tight = [j for j in range(m.n) if j != i and m.pair_margin[i, j] < c]
+        if not tight or len(targets) == 0:
+            return ok
+        polys = m.polygons(state) if polys is None else polys
+        ends = place_polygons(m.local[i], targets)
+        at_goal: np.ndarray | None = None
+        for j in tight:
+            near = shapely.dwithin(ends, polys[j], c)
+            if near.any() and m.at_goal(j, state[j]):
+                if at_goal is None:
+                    at_goal = np.array([m.at_goal(i, t) for t in targets], dtype=bool)
+                near &= ~at_goal
+            ok &= ~near
+        return ok
+
     def straight_valid_many(self, state: np.ndarray, i: int, a: np.ndarray, targets: np.ndarray,
                             polys: np.ndarray | None = None) -> np.ndarray:
         """``(k,)`` bool: :meth:`straight_valid` from ``a`` to each of ``targets``.
 
         The same answers, checked together: one coarse batch for all segments, then one
         dense batch for the segments that passed it (a handful of calls into the exact
-        checker instead of one or two per segment)."""
+        checker instead of one or two per segment).  A target whose end is too close to a
+        neighbour (:meth:`ends_clear`) is not valid either."""
         targets = np.atleast_2d(np.asarray(targets, dtype=float))
         k = len(targets)
         alive = np.ones(k, dtype=bool)
@@ -104,6 +134,7 @@ class PushPathPlanner:
             return alive
         m = self.model
         polys = m.polygons(state) if polys is None else polys
+        alive &= self.ends_clear(state, i, targets, polys)
         segs = [interpolate_segment(a, b, m.rules.step_m, m.rules.step_rad, include_start=True) for b in targets]
         omap = self.maps.cached(state, i)
         if omap is not None:
@@ -185,6 +216,8 @@ class PushPathPlanner:
         polys = m.polygons(state)
         if not (m.valid_poses(state, i, goal[None], polys=polys)[0] and m.valid_poses(state, i, start[None], polys=polys)[0]):
             return self._answer("no_path", t0)
+        if not self.ends_clear(state, i, goal, polys)[0]:
+            return self._answer("crowded_end", t0)
         if self.cfg.try_straight_first and self.straight_valid(state, i, start, goal, polys):
             self.answers["straight"] = self.answers.get("straight", 0) + 1
             return PushResult(straight_path(start, goal), "straight", self._now() - t0)

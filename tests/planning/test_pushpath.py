@@ -95,3 +95,39 @@ def test_straight_checks_in_a_batch_answer_as_one_by_one():
             assert many.dtype == bool and many.tolist() == one.tolist()
         assert one.any()  # the case tested something that passes
     assert pp.straight_valid_many(state, 0, state[0], np.zeros((0, 3)), polys).shape == (0,)
+
+
+def test_a_push_never_ends_within_the_end_clearance_of_a_neighbour_off_its_goal():
+    """The case sets the push's goal 1 mm from where a pick object starts (the planner margin
+    shrinks to 0.9 mm for the pair): pushed there while the neighbour still stands, the box
+    would slide against it whenever perception's outlines are 1.5 mm off.  Once the
+    neighbour is at its goal the push may end there."""
+    scene = make_scene(obj("a", rect(0.1, 0.1), [0.2, 0.2, 0], [0.5, 0.2, 0], "push"),
+                       obj("b", rect(0.1, 0.1), [0.601, 0.2, 0], [0.6, 0.42, 0]))
+    model, pp = planner_for(scene)
+    assert model.pair_margin[0, 1] < 0.0015
+    state, goal = scene.start_state, scene.goal_state[0]
+    assert model.pose_valid(state, 0, goal)  # the margin alone allows it
+    assert not pp.straight_valid(state, 0, state[0], goal)
+    res = pp.plan(state, 0, goal, time_s=0.3, seed=1)
+    assert not res.ok and res.how == "crowded_end" and pp.ompl_calls == 0
+    moved = state.copy()
+    moved[1] = scene.goal_state[1]
+    assert pp.plan(moved, 0, goal, time_s=0.3, seed=1).how == "straight"
+    # with no end clearance the old answer comes back
+    _, loose = planner_for(scene, end_clearance_m=0.0)
+    assert loose.plan(state, 0, goal, time_s=0.3, seed=1).how == "straight"
+
+
+def test_a_push_may_end_at_its_goal_beside_a_neighbour_at_its_goal():
+    """Goals 1 mm apart are the arrangement's own gap: with both there the push stands, but a
+    push to another pose that close to the neighbour does not."""
+    scene = make_scene(obj("a", rect(0.1, 0.1), [0.2, 0.2, 0], [0.5, 0.2, 0], "push"),
+                       obj("b", rect(0.1, 0.1), [0.6, 0.42, 0], [0.601, 0.2, 0]))
+    model, pp = planner_for(scene)
+    state = scene.start_state.copy()
+    state[1] = scene.goal_state[1]
+    assert pp.plan(state, 0, scene.goal_state[0], time_s=0.3, seed=1).ok
+    beside = np.array([0.5, 0.21, 0.0])  # 1 mm from b too, but not a's goal
+    assert model.pose_valid(state, 0, beside)
+    assert not pp.ends_clear(state, 0, beside)[0]
