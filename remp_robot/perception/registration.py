@@ -14,7 +14,8 @@ SE(2) pose ``[x, y, theta]`` that places the polygon onto the mask:
    a nearly symmetric footprint turned by its near-symmetry) are settled by the top's
    appearance when one is given and it has something to compare
    (:mod:`~remp_robot.perception.appearance`: print, colour blocks); else, with a prior,
-   near-ties (within ``tie_px``) go to the candidate nearest it; else the best score wins;
+   near-ties (within ``tie_px``; for a goal, those within ``flip_tie_px`` whose turn
+   hardly moves the footprint) go to the candidate nearest it; else the best score wins;
 5. the symmetric equivalent nearest ``prior`` (or nearest theta = 0) is returned, so a
    symmetric object gets a stable theta.
 
