@@ -35,6 +35,7 @@ from remp_robot.backends.commands import CommandResult, Status
 from remp_robot.config import Config
 from remp_robot.execution.executor import GRASPS_PER_OBJECT, ActionReport
 from remp_robot.geometry.collision import CollisionModel, Rules
+from remp_robot.geometry.footprint import place_vertices
 from remp_robot.geometry.plan_check import check_plan
 from remp_robot.geometry.pose_error import PoseError, goal_errors
 from remp_robot.model.frame import Frame
@@ -79,6 +80,35 @@ def snap_to_goal(scene: Scene, state: np.ndarray, errors: dict[str, PoseError], 
             if not any(i in pair for pair in model.state_conflicts(trial)):
                 out = trial
     return out
+
+
+def onto_the_table(scene: Scene, state: np.ndarray, cfg: Config) -> np.ndarray:
+    """The state to plan from, with each object seen over the table's edge by no more than
+    the position tolerance moved in by its overhang: a push that ends at the edge can stop a
+    millimetre or two beyond it (execution and perception error), and the planner takes no
+    start off the table.  An object farther out, or one that moving in would make touch
+    another, is left where it is seen."""
+    model = CollisionModel(scene, Rules.formats())
+    out = np.array(state, dtype=float, copy=True)
+    size = np.array([model.width, model.depth])
+    for i in range(scene.n):
+        v = place_vertices(model.local[i], out[i])
+        shift = np.maximum(0.0, -v.min(axis=0)) - np.maximum(0.0, v.max(axis=0) - size)
+        if not shift.any() or float(np.hypot(*shift)) > cfg.execution.position_tolerance_m:
+            continue
+        trial = out.copy()
+        trial[i, :2] += shift
+        if not any(i in pair for pair in model.state_conflicts(trial)):
+            out = trial
+    return out
+
+
+def describe_conflict(scene: Scene, pair: tuple[int, int]) -> str:
+    """A conflict of :meth:`CollisionModel.state_conflicts` in words."""
+    i, j = pair
+    if j < 0:
+        return f"{_describe(scene, scene.objects[i].id)} lies over the table's edge"
+    return f"{_describe(scene, scene.objects[i].id)} and {_describe(scene, scene.objects[j].id)} overlap"
 
 
 def still_fits(here: Scene, pending: list[Action], cfg: Config) -> list[Action]:
@@ -293,9 +323,11 @@ def run_loop(observer: Observer, make_executor: Callable[[Scene], Executor], pla
             result.stopped = f"not at goal after {max_actions} actions"
             emit(step)
             break
-        plan_state = snap_to_goal(scene, obs.state, errors, cfg, settle_fraction)
-        if model.state_conflicts(plan_state):
-            result.stopped = "the observed state has overlapping objects (perception error?)"
+        plan_state = onto_the_table(scene, snap_to_goal(scene, obs.state, errors, cfg, settle_fraction), cfg)
+        conflicts = model.state_conflicts(plan_state)
+        if conflicts:
+            result.stopped = (f"the observed state cannot be planned from: {describe_conflict(scene, conflicts[0])} "
+                              "(a perception error, or something moved on the table); check the last look")
             emit(step)
             break
         here = scene.with_start(plan_state)

@@ -10,7 +10,8 @@ from remp_robot.backends.commands import Status
 from remp_robot.config import Config
 from remp_robot.execution.executor import ActionReport
 from remp_robot.geometry.pose_error import goal_errors
-from remp_robot.loop.engine import MAX_GRASP_FAILURES, Observation, Stop, run_loop, snap_to_goal, still_fits
+from remp_robot.loop.engine import (MAX_GRASP_FAILURES, Observation, Stop, onto_the_table, run_loop, snap_to_goal,
+                                    still_fits)
 from remp_robot.model.plan import Action, Plan
 from remp_robot.model.scene import Primitive
 
@@ -195,7 +196,23 @@ def test_overlapping_objects_in_the_observed_state_stop_before_planning():
     world = World()
     world.state[1] = world.state[0] + [0.01, 0.0, 0.0]
     result, _ = run(world)
-    assert "overlapping objects" in result.stopped and world.plans == []
+    assert "cannot be planned from: a and b overlap" in result.stopped and world.plans == []
+
+
+def test_an_object_seen_just_over_the_table_edge_is_planned_from_inside_it():
+    """A push that ends at the edge stops a couple of millimetres beyond it: the loop plans
+    from the object moved in by its overhang; farther out it stops and says which object."""
+    world = World()
+    world.state[0] = [0.028, 0.15, 0.0]  # 2 mm over the edge at x = 0
+    result, _ = run(world)
+    assert result.at_goal and world.plans == [7]
+    assert np.isclose(world.expected[0][0, 0], 0.60)  # a's plan ran from inside, to its goal
+    state = np.array([[0.028, 0.15, 0.0], [0.15, 0.40, 0.0]])
+    assert np.allclose(onto_the_table(SCENE, state, Config())[0], [0.030, 0.15, 0.0])
+    far = World()
+    far.state[0] = [0.02, 0.15, 0.0]  # 10 mm over: not an execution error
+    result, _ = run(far)
+    assert "cannot be planned from: a lies over the table's edge" in result.stopped and far.plans == []
 
 
 # --- the kept-plan rule and snapping ---------------------------------------------------------
