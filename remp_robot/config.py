@@ -95,10 +95,10 @@ class PushPathConfig(_Section):
                                 "a second of a push-path bound stands for (a query's work, not its CPU "
                                 "time, bounds it, so a seed gives the same path under load)")
     try_straight_first: bool = True
-    end_clearance_m: float = Field(0.0015, ge=0, description="a push may not end closer than this to an object "
-                                   "the case sets closer than its margin, unless both are then at their goals: "
-                                   "perception's worst outline error (1.45 mm), so a push never ends against a "
-                                   "neighbour it could drag")
+    end_clearance_m: float = Field(0.0015, ge=0, description="no move ends closer than this to an object the "
+                                   "case sets closer than its margin where a push will pass (a push ending there, "
+                                   "or one starting from there later), unless both are then at their goals: "
+                                   "perception's worst outline error (1.45 mm)")
 
 
 class PlanningConfig(_Section):

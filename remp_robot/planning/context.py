@@ -46,9 +46,12 @@ class PlanningContext:
 
     def make_action(self, state: np.ndarray, i: int, target: np.ndarray, seed: int, time_s: float,
                     refine: bool = False) -> Action | None:
-        """The action moving object ``i`` to a (valid) ``target``; ``None`` if no push path."""
+        """The action moving object ``i`` to a (valid) ``target``; ``None`` if no push path,
+        or if it would end too close to a push (:meth:`PushPathPlanner.ends_clear`)."""
         start = state[i].copy()
         if not self.pushed[i]:
+            if not self.pushes.ends_clear(state, i, target)[0]:
+                return None
             path = np.array([start, np.asarray(target, dtype=float)])
             return Action(self.scene.objects[i].id, Primitive.PICK_PLACE, path,
                           action_cost(Primitive.PICK_PLACE, path, self.cfg.costs))

@@ -94,29 +94,39 @@ class PushPathPlanner:
 
     def ends_clear(self, state: np.ndarray, i: int, targets: np.ndarray,
                    polys: np.ndarray | None = None) -> np.ndarray:
-        """``(k,)`` bool: a push of object ``i`` ending at each of ``targets`` stops at least
-        ``end_clearance_m`` from every other object, where the pair's planner margin is
-        smaller (a pair the case sets closer than that), unless both then stand at their
-        goals (the arrangement's own gap).
+        """``(k,)`` bool: object ``i`` may end a move at each of ``targets`` as far as the
+        pushes around it go.  Closer than ``end_clearance_m`` to an object of a pair the
+        case sets closer than that (the pair's planner margin is smaller), a move ends only
+        where no push will then pass that close: a push of ``i`` only onto its goal beside
+        an object at its own goal, and any move beside a push object only once that object
+        is at its goal (it is pushed away from there otherwise).
 
-        Perception's outlines are off by up to about this much: a push that ends closer to
-        a neighbour slides into it when the two really touch, and drags it along."""
+        Perception's outlines are off by up to about this much, and a pushed object lags
+        and turns a little behind the cups: a push that ends, or starts, that close to a
+        neighbour can slide into it and drag it along."""
         targets = np.atleast_2d(np.asarray(targets, dtype=float))
         ok = np.ones(len(targets), dtype=bool)
         c, m = self.cfg.end_clearance_m, self.model
         tight = [j for j in range(m.n) if j != i and m.pair_margin[i, j] < c]
         if not tight or len(targets) == 0:
             return ok
+        pushed = m.scene.pushed_mask
         polys = m.polygons(state) if polys is None else polys
         ends = place_polygons(m.local[i], targets)
-        at_goal: np.ndarray | None = None
+        i_at_goal: np.ndarray | None = None
         for j in tight:
             near = shapely.dwithin(ends, polys[j], c)
-            if near.any() and m.at_goal(j, state[j]):
-                if at_goal is None:
-                    at_goal = np.array([m.at_goal(i, t) for t in targets], dtype=bool)
-                near &= ~at_goal
-            ok &= ~near
+            if not near.any():
+                continue
+            j_at_goal = m.at_goal(j, state[j])
+            if pushed[j] and not j_at_goal:
+                ok &= ~near
+            elif pushed[i]:
+                if j_at_goal:
+                    if i_at_goal is None:
+                        i_at_goal = np.array([m.at_goal(i, t) for t in targets], dtype=bool)
+                    near &= ~i_at_goal
+                ok &= ~near
         return ok
 
     def straight_valid_many(self, state: np.ndarray, i: int, a: np.ndarray, targets: np.ndarray,

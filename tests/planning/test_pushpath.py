@@ -131,3 +131,21 @@ def test_a_push_may_end_at_its_goal_beside_a_neighbour_at_its_goal():
     beside = np.array([0.5, 0.21, 0.0])  # 1 mm from b too, but not a's goal
     assert model.pose_valid(state, 0, beside)
     assert not pp.ends_clear(state, 0, beside)[0]
+
+
+def test_nothing_is_placed_beside_a_push_object_that_has_still_to_be_pushed_away():
+    """The pick object's goal lies 1 mm from where the push object starts: placed there
+    first, it would stand against the box that is then pushed off beside it (the r.5.2
+    loop once dragged it so).  Placed once the box is at its goal, it is fine."""
+    from remp_robot.config import Config
+    from remp_robot.planning.context import PlanningContext
+
+    scene = make_scene(obj("a", rect(0.1, 0.1), [0.2, 0.2, 0], [0.45, 0.35, 0], "push"),
+                       obj("b", rect(0.1, 0.1), [0.6, 0.42, 0], [0.301, 0.2, 0]))
+    ctx = PlanningContext(scene, Config())
+    state = scene.start_state
+    assert ctx.model.pose_valid(state, 1, scene.goal_state[1])  # the margin alone allows it
+    assert ctx.make_action(state, 1, scene.goal_state[1], 0, 0.0) is None
+    moved = state.copy()
+    moved[0] = scene.goal_state[0]
+    assert ctx.make_action(moved, 1, scene.goal_state[1], 0, 0.0) is not None
