@@ -9,7 +9,10 @@ table.  The footprint used is the intersection of its rotations over the bin, sh
 the cell's half-diagonal, and pixels are tested exactly at their centres; so
 
 * a valid pose never lies in a blocked cell (OMPL's validity checks can reject a pose in
-  a blocked cell at once, without the exact checker), and
+  a blocked cell at once, without the exact checker), and an invalid one never in a
+  *surely valid* cell (one whose footprint reach over the cell and the heading bin, grown
+  by the pair margins, meets no other object and keeps 2 mm from the table's edges: those
+  checks accept at once), and
 * a continuous valid push path crosses only free cells, each next to the last
   (26-neighbourhood, headings wrapping), so when the start and goal cells lie in
   different connected components of the free cells, **no push path exists** that keeps
@@ -41,6 +44,7 @@ BINS = 36  # heading bins (10 deg)
 SUBSAMPLES = 5  # rotations per bin whose intersection / union stands for the bin
 DEPTH_M = 5e-4  # a blocked cell's overlap is at least this deep (area >> the formats' 0.1 mm^2)
 CACHE = 96  # maps kept per process (state x object)
+SURE_EDGE_M = 0.002  # surely valid cells keep this from the table's edges (the push planner's widest edge margin)
 
 
 @dataclass(frozen=True)
@@ -77,11 +81,12 @@ class ObjectKernels:
         h = math.pi / bins
         drift = self.radius * h / (SUBSAMPLES - 1)  # a point's travel between sub-rotations / 2
         shrink = drift + res * math.sqrt(0.5) + DEPTH_M
-        half = int(math.ceil(self.radius / res)) + 1
+        half = int(math.ceil((self.radius + drift) / res)) + 3  # the reach kernels' rim too
         self.half = half  # kernels are (2 half + 1)^2, anchored at the centre
         g = (np.arange(2 * half + 1) - half) * res
         gx, gy = np.meshgrid(g, g)  # rows = y, columns = x
         self.kernels = []
+        self.reach = []  # per bin: the footprint's reach over a cell, for the surely valid cells
         for k in range(bins):
             t0 = k * 2 * h
             rots = [affinity.rotate(poly, t0 + t, origin=(0, 0), use_radians=True)
@@ -89,14 +94,26 @@ class ObjectKernels:
             core = shapely.intersection_all(rots).buffer(-shrink)
             ker = shapely.contains_xy(core, gx, gy) if not core.is_empty else np.zeros(gx.shape, bool)
             self.kernels.append(ker.astype(np.float32))
+            # every point the footprint can cover from a pose of the cell and the bin lies
+            # within half a pixel's diagonal of a set pixel of this kernel
+            hull = shapely.union_all(rots).buffer(drift + 2 * res * math.sqrt(0.5))
+            self.reach.append(shapely.contains_xy(hull, gx, gy).astype(np.float32))
 
 
 class ObjectMap:
     """The map of one object in one state (see the module docstring)."""
 
-    def __init__(self, grid: Grid, labels: np.ndarray):
+    def __init__(self, grid: Grid, labels: np.ndarray, sure: np.ndarray | None = None):
         self.grid = grid
         self.labels = labels  # (bins, ny, nx) int32: component of a free cell, -1 blocked
+        self.sure = sure  # (bins, ny, nx) bool: every pose of the cell is valid
+
+    def surely_valid(self, x: float, y: float, theta: float) -> bool:
+        """True only when the pose is surely valid (then the exact checker would say so)."""
+        if self.sure is None:
+            return False
+        cell = self.grid.cell(x, y, theta)
+        return cell is not None and bool(self.sure[cell])
 
     def reachable(self, start, goal) -> bool:
         """False only when no push path from ``start`` to ``goal`` can exist."""
@@ -197,12 +214,40 @@ class CSpaceMaps:
         obst[:, (xs < -2e-4) | (xs > model.width + 2e-4)] = 1
         obst[(ys < -2e-4) | (ys > model.depth + 2e-4), :] = 1
         fo = obst.astype(np.float32)
+        near = _near_obstacles(model, i, polys, xs, ys).astype(np.float32)
         h = ker.half
         blocked = np.empty((self.bins, ny, nx), bool)
+        sure = np.empty((self.bins, ny, nx), bool)
         for k in range(self.bins):
             # correlation: dst(r, c) = sum_ab K(a, b) O(r + a - h, c + b - h)
             blocked[k] = cv2.filter2D(fo, -1, ker.kernels[k], anchor=(h, h), borderType=cv2.BORDER_CONSTANT) > 0.5
-        return ObjectMap(grid, _components(~blocked))
+            sure[k] = cv2.filter2D(near, -1, ker.reach[k], anchor=(h, h), borderType=cv2.BORDER_CONSTANT) < 0.5
+        return ObjectMap(grid, _components(~blocked), sure & ~blocked)
+
+
+def _near_obstacles(model: CollisionModel, i: int, polys, xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
+    """``(ny, nx)`` bool: pixels whose square may hold a point that comes within the pair
+    margin of another object, or within ``SURE_EDGE_M`` of the table's edge (their centres
+    within half a pixel's diagonal of those).  A cell whose footprint reach (an
+    :class:`ObjectKernels` reach kernel) meets none of them is valid at every pose."""
+    res = float(xs[1] - xs[0])
+    half_diag = res * math.sqrt(0.5)
+    near = np.zeros((len(ys), len(xs)), bool)
+    for j in range(model.n):
+        if j == i:
+            continue
+        g = polys[j].buffer(float(model.pair_margin[i, j]) + half_diag)
+        bx0, by0, bx1, by1 = g.bounds
+        c0, c1 = max(0, int(math.floor((bx0 - xs[0]) / res))), min(len(xs), int(math.ceil((bx1 - xs[0]) / res)) + 1)
+        r0, r1 = max(0, int(math.floor((by0 - ys[0]) / res))), min(len(ys), int(math.ceil((by1 - ys[0]) / res)) + 1)
+        if c0 >= c1 or r0 >= r1:
+            continue
+        gx, gy = np.meshgrid(xs[c0:c1], ys[r0:r1])
+        near[r0:r1, c0:c1] |= shapely.contains_xy(g, gx, gy)
+    edge = SURE_EDGE_M + half_diag
+    near[:, (xs < edge) | (xs > model.width - edge)] = True
+    near[(ys < edge) | (ys > model.depth - edge), :] = True
+    return near
 
 
 def _components(free: np.ndarray) -> np.ndarray:

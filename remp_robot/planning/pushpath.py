@@ -80,6 +80,7 @@ class PushPathPlanner:
         self.calls = 0
         self.ompl_calls = 0
         self.checks = 0  # OMPL validity checks made so far (all queries)
+        self.sure_checks = 0  # of those, answered by a map's surely valid cell
         self.maps = CSpaceMaps(model)
         self.answers: dict[str, int] = {}  # how queries were answered (for profiling)
 
@@ -177,12 +178,16 @@ class PushPathPlanner:
         check = m.point_checker(state, i, polys, edge_margin_m=edge)
         omap = self.maps.cached(state, i)
         blocked = omap.blocked if omap is not None else None
+        sure = omap.surely_valid if omap is not None else None
 
         def valid(s) -> bool:
             x, y, t = s.getX(), s.getY(), s.getYaw()
             if blocked is not None and blocked(x, y, t):
                 return False
             self.checks += 1  # the work counter that bounds OMPL under the cpu clock (_bound)
+            if sure is not None and sure(x, y, t):  # the exact checker's answer, known
+                self.sure_checks += 1
+                return True
             return check(x, y, t)
 
         ss.setStateValidityChecker(valid)

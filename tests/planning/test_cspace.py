@@ -42,6 +42,31 @@ def test_a_pose_valid_for_the_planner_is_never_in_a_blocked_cell(case):
         assert blocked[~valid].mean() > 0.5
 
 
+@pytest.mark.parametrize("case", ["paper40-4.1.json", "paper40-8.5.json", "paper40-r.8.3.json"])
+def test_a_surely_valid_cell_holds_no_invalid_pose(case):
+    """Checked against the exact checker with the push planner's widest edge margin, at
+    random poses and at poses crowding the object's neighbours."""
+    scene = load_scene(DATA / case)
+    planner = CollisionModel(scene, Rules.planner(0.004))
+    maps = CSpaceMaps(planner)
+    rng = np.random.default_rng(1)
+    state = scene.start_state
+    sure_total = valid_total = 0
+    for i in range(scene.n):
+        m = maps.get(state, i)
+        exact = planner.point_checker(state, i, edge_margin_m=0.002)
+        poses = np.column_stack([rng.uniform(0, 0.78, 3000), rng.uniform(0, 0.52, 3000),
+                                 rng.uniform(-math.pi, math.pi, 3000)])
+        near = state[rng.integers(0, scene.n, 2000)] + rng.normal(0, [0.05, 0.05, 1.0], size=(2000, 3))
+        for x, y, t in np.concatenate([poses, near]):
+            ok = exact(x, y, t)
+            sure = m.surely_valid(x, y, t)
+            assert ok or not sure, (i, x, y, t)
+            sure_total += sure
+            valid_total += ok
+    assert sure_total > 0.2 * valid_total  # and it answers a good part of the valid poses
+
+
 def test_slot_narrower_than_the_box_is_proved_impassable():
     scene = _gap_scene(0.045)  # the 6 cm box's narrowest width is 6 cm
     maps = CSpaceMaps(CollisionModel(scene, Rules.planner(0.004)))

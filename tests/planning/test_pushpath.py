@@ -149,3 +149,22 @@ def test_nothing_is_placed_beside_a_push_object_that_has_still_to_be_pushed_away
     moved = state.copy()
     moved[0] = scene.goal_state[0]
     assert ctx.make_action(moved, 1, scene.goal_state[1], 0, 0.0) is not None
+
+
+def test_surely_valid_cells_change_no_answer_of_a_push_query(wall_scene, monkeypatch):
+    """The map's surely valid cells answer checks the exact checker would answer the same:
+    the same path from the same seed, with the same count of checks, fewer of them exact."""
+    from remp_robot.planning import cspace
+
+    def query():
+        _, pp = planner_for(wall_scene)
+        state = wall_scene.start_state
+        pp.maps.get(state, 0)  # the map is there from the start, as after a failed first try
+        res = pp.plan(state, 0, wall_scene.goal_state[0], time_s=3.0, seed=3)
+        return res, pp
+
+    with_sure, pp_sure = query()
+    monkeypatch.setattr(cspace.ObjectMap, "surely_valid", lambda self, x, y, t: False)
+    exact, pp_exact = query()
+    assert with_sure.ok and np.array_equal(with_sure.path, exact.path)
+    assert pp_sure.checks == pp_exact.checks and pp_sure.sure_checks > 0 == pp_exact.sure_checks
