@@ -39,6 +39,17 @@ class ResultSet:
     name: str
     rows: list[Row]
     tables: list[Table] = field(default_factory=list)
+    note: str = ""  # the folder's NOTE.md: what the rows cannot say (the load a set ran under)
+
+
+def load_notes(folders: Sequence[str | Path]) -> dict[str, str]:
+    """Each folder's ``NOTE.md`` (stripped), by folder name, where there is one."""
+    out = {}
+    for folder in map(Path, folders):
+        note = folder / "NOTE.md"
+        if note.is_file():
+            out[folder.name] = note.read_text(encoding="utf-8").strip()
+    return out
 
 
 def load(specs: Sequence[str | Path]) -> dict[str, list[Row]]:
@@ -216,8 +227,9 @@ def tables(name: str, rows: Sequence[Row]) -> list[Table]:
     return out
 
 
-def summary(sets: dict[str, list[Row]]) -> list[ResultSet]:
-    return [ResultSet(name, rows, tables(name, rows)) for name, rows in sets.items()]
+def summary(sets: dict[str, list[Row]], notes: dict[str, str] | None = None) -> list[ResultSet]:
+    notes = notes or {}
+    return [ResultSet(name, rows, tables(name, rows), notes.get(name, "")) for name, rows in sets.items()]
 
 
 def common_runs(sets: dict[str, list[Row]]) -> dict[str, list[Row]]:
@@ -252,6 +264,7 @@ def markdown(sets: Sequence[ResultSet], header: str = "") -> str:
     parts = [header] if header else []
     for s in sets:
         parts += [f"## {s.name}", "", f"{len(s.rows)} rows.", "", *_provenance(s.rows), ""]
+        parts += [s.note, ""] if s.note else []
         parts += [tables_markdown(s.tables, in_set=True)] if s.tables else []
     return "\n".join(parts).rstrip() + "\n"
 

@@ -385,10 +385,11 @@ def bench_summary(
     markdown: bool = typer.Option(False, "--markdown", help="print Markdown (docs/results.md is made this way)"),
     as_json: Json = False,
 ):
-    """Tables from the rows of each folder, one section a folder."""
-    from remp_robot.bench.summary import RESULTS_HEADER, load, markdown as to_markdown, summary
+    """Tables from the rows of each folder, one section a folder (with the folder's NOTE.md under its heading)."""
+    from remp_robot.bench.summary import RESULTS_HEADER, load, load_notes, markdown as to_markdown, summary
 
-    sets = summary(load([f for f in folders if f.is_dir()]))
+    dirs = [f for f in folders if f.is_dir()]
+    sets = summary(load(dirs), load_notes(dirs))
     payload = {"rows": sum(len(s.rows) for s in sets), "tables": [t.to_json() for s in sets for t in s.tables]}
     if as_json:
         finish(payload, True)
