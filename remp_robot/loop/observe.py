@@ -113,7 +113,8 @@ def scene_from_views(start: Sequence[PerceivedObject], goal: Sequence[PerceivedO
         if reg.turn_ambiguous:
             log.warning("o%d (seen as %s): its outline looks the same turned round and its top shows no print "
                         "that tells which way: its goal is read at the smallest turn from where it lies, so its "
-                        "footprint matches the goal photo's either way (its angle cannot be checked)", i, o.color)
+                        "footprint matches the goal photo's to within %.1f mm either way (its angle cannot be "
+                        "checked)", i, o.color, cfg.perception.flip_footprint_m * 1000)
         objs.append(ObjectSpec(f"o{i}", np.asarray(o.polygon_local, float), float(o.height_m), prims[i],
                                np.asarray(o.pose, float), np.asarray(reg.pose, float), o.color,
                                label=f"seen as {o.color}"))
