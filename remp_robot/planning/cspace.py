@@ -103,15 +103,13 @@ class ObjectKernels:
 class ObjectMap:
     """The map of one object in one state (see the module docstring)."""
 
-    def __init__(self, grid: Grid, labels: np.ndarray, sure: np.ndarray | None = None):
+    def __init__(self, grid: Grid, labels: np.ndarray, sure: np.ndarray):
         self.grid = grid
         self.labels = labels  # (bins, ny, nx) int32: component of a free cell, -1 blocked
         self.sure = sure  # (bins, ny, nx) bool: every pose of the cell is valid
 
     def surely_valid(self, x: float, y: float, theta: float) -> bool:
         """True only when the pose is surely valid (then the exact checker would say so)."""
-        if self.sure is None:
-            return False
         cell = self.grid.cell(x, y, theta)
         return cell is not None and bool(self.sure[cell])
 
@@ -197,22 +195,9 @@ class CSpaceMaps:
         # Obstacles: pixel centres within (pair margin - DEPTH_M) of another object (inside
         # it by DEPTH_M where the pair keeps no margin), tested exactly; and the table's
         # outside (pixel centres strictly outside).
-        obst = np.zeros((ny, nx), np.uint8)
-        for j in range(model.n):
-            if j == i:
-                continue
-            g = polys[j].buffer(float(model.pair_margin[i, j]) - DEPTH_M)
-            if g.is_empty:
-                continue
-            bx0, by0, bx1, by1 = g.bounds
-            c0, c1 = max(0, int(math.floor((bx0 - x0) / res))), min(nx, int(math.ceil((bx1 - x0) / res)) + 1)
-            r0, r1 = max(0, int(math.floor((by0 - y0) / res))), min(ny, int(math.ceil((by1 - y0) / res)) + 1)
-            if c0 >= c1 or r0 >= r1:
-                continue
-            gx, gy = np.meshgrid(xs[c0:c1], ys[r0:r1])
-            obst[r0:r1, c0:c1] |= shapely.contains_xy(g, gx, gy).astype(np.uint8)
-        obst[:, (xs < -2e-4) | (xs > model.width + 2e-4)] = 1
-        obst[(ys < -2e-4) | (ys > model.depth + 2e-4), :] = 1
+        obst = _pixels_near_others(model, i, polys, xs, ys, -DEPTH_M)
+        obst[:, (xs < -2e-4) | (xs > model.width + 2e-4)] = True
+        obst[(ys < -2e-4) | (ys > model.depth + 2e-4), :] = True
         fo = obst.astype(np.float32)
         near = _near_obstacles(model, i, polys, xs, ys).astype(np.float32)
         h = ker.half
@@ -225,25 +210,35 @@ class CSpaceMaps:
         return ObjectMap(grid, _components(~blocked), sure & ~blocked)
 
 
-def _near_obstacles(model: CollisionModel, i: int, polys, xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
-    """``(ny, nx)`` bool: pixels whose square may hold a point that comes within the pair
-    margin of another object, or within ``SURE_EDGE_M`` of the table's edge (their centres
-    within half a pixel's diagonal of those).  A cell whose footprint reach (an
-    :class:`ObjectKernels` reach kernel) meets none of them is valid at every pose."""
+def _pixels_near_others(model: CollisionModel, i: int, polys, xs: np.ndarray, ys: np.ndarray,
+                        extra_m: float) -> np.ndarray:
+    """``(ny, nx)`` bool: pixel centres within each other object's pair margin plus
+    ``extra_m`` of it (tested exactly, only inside the object's bounds)."""
     res = float(xs[1] - xs[0])
-    half_diag = res * math.sqrt(0.5)
-    near = np.zeros((len(ys), len(xs)), bool)
+    out = np.zeros((len(ys), len(xs)), bool)
     for j in range(model.n):
         if j == i:
             continue
-        g = polys[j].buffer(float(model.pair_margin[i, j]) + half_diag)
+        g = polys[j].buffer(float(model.pair_margin[i, j]) + extra_m)
+        if g.is_empty:
+            continue
         bx0, by0, bx1, by1 = g.bounds
         c0, c1 = max(0, int(math.floor((bx0 - xs[0]) / res))), min(len(xs), int(math.ceil((bx1 - xs[0]) / res)) + 1)
         r0, r1 = max(0, int(math.floor((by0 - ys[0]) / res))), min(len(ys), int(math.ceil((by1 - ys[0]) / res)) + 1)
         if c0 >= c1 or r0 >= r1:
             continue
         gx, gy = np.meshgrid(xs[c0:c1], ys[r0:r1])
-        near[r0:r1, c0:c1] |= shapely.contains_xy(g, gx, gy)
+        out[r0:r1, c0:c1] |= shapely.contains_xy(g, gx, gy)
+    return out
+
+
+def _near_obstacles(model: CollisionModel, i: int, polys, xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
+    """``(ny, nx)`` bool: pixels whose square may hold a point that comes within the pair
+    margin of another object, or within ``SURE_EDGE_M`` of the table's edge (their centres
+    within half a pixel's diagonal of those).  A cell whose footprint reach (an
+    :class:`ObjectKernels` reach kernel) meets none of them is valid at every pose."""
+    half_diag = float(xs[1] - xs[0]) * math.sqrt(0.5)
+    near = _pixels_near_others(model, i, polys, xs, ys, half_diag)
     edge = SURE_EDGE_M + half_diag
     near[:, (xs < edge) | (xs > model.width - edge)] = True
     near[(ys < edge) | (ys > model.depth - edge), :] = True

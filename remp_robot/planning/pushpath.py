@@ -82,6 +82,9 @@ class PushPathPlanner:
         self.checks = 0  # OMPL validity checks made so far (all queries)
         self.sure_checks = 0  # of those, answered by a map's surely valid cell
         self.maps = CSpaceMaps(model)
+        # pairs the case sets closer than the end clearance (see ends_clear): fixed per scene
+        self._tight = model.pair_margin < cfg.end_clearance_m
+        np.fill_diagonal(self._tight, False)
         self.answers: dict[str, int] = {}  # how queries were answered (for profiling)
 
     # ---------------------------------------------------------------- helpers
@@ -108,8 +111,8 @@ class PushPathPlanner:
         targets = np.atleast_2d(np.asarray(targets, dtype=float))
         ok = np.ones(len(targets), dtype=bool)
         c, m = self.cfg.end_clearance_m, self.model
-        tight = [j for j in range(m.n) if j != i and m.pair_margin[i, j] < c]
-        if not tight or len(targets) == 0:
+        tight = np.flatnonzero(self._tight[i])
+        if len(tight) == 0 or len(targets) == 0:
             return ok
         pushed = m.scene.pushed_mask
         polys = m.polygons(state) if polys is None else polys
