@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import math
 import pickle
+import subprocess
+import sys
 import time
 
 import numpy as np
@@ -26,9 +28,15 @@ def test_default_clock_is_cpu_and_wall_can_be_chosen():
 
 
 def test_cpu_budget_does_not_expire_while_the_process_sleeps():
-    timer = Budget.of(ClockKind.CPU, 0.05).start()
-    time.sleep(0.2)  # four times the budget in wall time, ~no CPU
-    assert not timer.expired()
+    """In a process of its own: a test worker can hold other tests' threads (a viewer, a
+    sampler), whose CPU time the process clock counts while this thread sleeps."""
+    code = ("import time\n"
+            "from remp_robot.planning.clock import Budget, ClockKind\n"
+            "timer = Budget.of(ClockKind.CPU, 0.05).start()\n"
+            "time.sleep(0.2)  # four times the budget in wall time, ~no CPU\n"
+            "assert not timer.expired()\n")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert done.returncode == 0, done.stderr[-2000:]
 
 
 def test_wall_budget_expires_while_the_process_sleeps():
