@@ -31,13 +31,16 @@ def replay(
     live: Live = None,
     speed: float = typer.Option(1.0, "--speed", min=0.01, max=100.0,
                                 help="with --live: play the session this many times as fast as it was recorded"),
+    wait_viewer: float = typer.Option(30.0, "--wait-viewer", min=0.0, max=3600.0,
+                                      help="with --live: wait up to this long (s) for a viewer to subscribe "
+                                           "before playing; 0 plays at once"),
     as_json: Json = False,
     verbose: Verbose = 0,
 ):
     """Re-run perception and planning on a recorded session; report what differs.  With
     ``--live`` the session's own channels are also played to a Foxglove live view at their
-    recorded pace (``--speed`` times as fast), and the command ends once the whole session
-    was played."""
+    recorded pace (``--speed`` times as fast), from when a viewer subscribes (``--wait-viewer``
+    bounds the wait), and the command ends once the whole session was played."""
     from remp_robot.session.reader import read_session
     from remp_robot.config import load_config
     from remp_robot.session.replay import replay_session
@@ -58,13 +61,19 @@ def replay(
     from remp_robot.session.playback import Playback
 
     with live_feed(live, "remp-robot replay", announce_live(as_json), channels=False) as feed:
-        with Playback(feed.context, s.path, speed) if live is not None else nullcontext() as playing:
+        playing = Playback(feed.context, s.path, speed, wait_viewer) if live is not None else None
+        if playing is not None and wait_viewer > 0:
+            stderr.print(f"live view: playing from when a viewer subscribes (waiting up to {wait_viewer:g} s)")
+        with playing if playing is not None else nullcontext():
             result = replay_session(s, cfg, plan=not no_plan, tol_m=tol_m, tol_rad=tol_rad,
                                     progress=None if as_json else show)
             if playing is not None:
-                bound = (s.duration_s or 60.0) / speed + 30.0
+                bound = wait_viewer + (s.duration_s or 60.0) / speed + 30.0
                 if not playing.wait(bound):
                     stderr.print(f"live view: the session did not finish playing within {bound:.0f} s; stopped")
+    payload = result.to_json()
+    if playing is not None:
+        payload["played"] = {"messages": playing.sent, "of": playing.total, "watched": bool(playing.watched)}
     if result.ok:
         human = f"replayed {result.steps} steps: no differences beyond {tol_m * 1e3:g} mm / {tol_rad:g} rad"
     else:
@@ -74,7 +83,10 @@ def replay(
         human += "\nconfig changes: " + ", ".join(f"{k} {a} -> {b}" for k, (a, b) in result.config_changes.items())
     if s.truncated:
         human += f"\nnote: the session file is truncated ({s.note or 'no footer'})"
-    finish(result.to_json(), as_json, human, result.ok)
+    if playing is not None:
+        human += (f"\nlive view: played {playing.sent} of {playing.total} messages"
+                  + ("" if playing.watched else " (no viewer had subscribed)"))
+    finish(payload, as_json, human, result.ok)
 
 
 @app.command("report")

@@ -148,8 +148,9 @@ SAMPLE = Path(__file__).resolve().parents[2] / "recordings" / "sample-4.1"
 
 def test_replay_live_plays_the_sessions_own_channels(tmp_path):
     cmd = CLI + ["replay", str(SAMPLE), "--no-plan", "--speed", "4"]  # a quarter of the recorded time
-    out, got, _ = _run_live(cmd, tmp_path)
+    out, got, stderr = _run_live(cmd, tmp_path)
     assert out["ok"] and out["steps"] == 7
+    assert out["played"]["watched"] and out["played"]["messages"] == out["played"]["of"] > 300, stderr[-2000:]
     _check_stream(got, arm=False)
 
 
