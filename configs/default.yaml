@@ -4,6 +4,7 @@
 seed: 0
 geometry:
   margin_m: 0.004
+  push_end_zone_m: 0.02
 costs:
   pick_fixed: 0.3
   pick_per_m: 0.06

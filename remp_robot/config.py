@@ -33,6 +33,11 @@ _Positive = Annotated[float, Field(gt=0)]
 
 class GeometryConfig(_Section):
     margin_m: float = Field(0.004, ge=0.0, le=0.05, description="clearance kept between objects by planners")
+    push_end_zone_m: float | None = Field(0.02, ge=0.0, description="a pair the case sets closer than the margin "
+                                          "keeps only that closeness where a push path's footprint lies within "
+                                          "this of its footprint at the path's start or end; elsewhere on the path "
+                                          "the full margin (a pushed object lags and turns behind the cups). "
+                                          "null: the closer margin along the whole path")
 
 
 class CostConfig(_Section):

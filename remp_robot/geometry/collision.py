@@ -12,6 +12,13 @@ objects is the pair margin ``m_ij = min(margin, 0.9 gap_start_ij, 0.9 gap_goal_i
 objects whose start or goal poses sit closer than the margin keep only what their
 start and goal allow (down to plain non-overlap when they touch).  Start and goal
 states are therefore always valid under the planner rules.
+
+A pair margin below the margin is needed only where the case sets the pair that close:
+at the ends of a push.  With ``end_zone_m`` set (the planner rules), a pose of a push
+path whose footprint lies more than ``end_zone_m`` from the footprint at both of the
+path's ends keeps the full margin from every object (:meth:`CollisionModel.pass_floor`):
+a push may start or end beside a neighbour, but does not pass one that close on its way,
+where a pushed object lags and turns behind the cups and perception's outline error adds.
 """
 from __future__ import annotations
 
@@ -42,17 +49,19 @@ class Rules:
     overlap_tol_m2: float = OVERLAP_TOL_M2
     step_m: float = PATH_STEP_M
     step_rad: float = PATH_STEP_RAD
+    end_zone_m: float | None = None  # None: the pair margins along the whole of a push path
 
     @staticmethod
     def formats() -> "Rules":
         return Rules()
 
     @staticmethod
-    def planner(margin_m: float) -> "Rules":
+    def planner(margin_m: float, end_zone_m: float | None = None) -> "Rules":
         # A hair inside the format's containment tolerance, so that every planner-valid
         # pose is format-valid after the 1e-6 rounding of written files.
         # Likewise half the format's overlap tolerance, for pairs that keep no margin.
-        return Rules(margin_m=margin_m, contain_tol_m=CONTAIN_TOL_M - 2e-6, overlap_tol_m2=0.5 * OVERLAP_TOL_M2)
+        return Rules(margin_m=margin_m, contain_tol_m=CONTAIN_TOL_M - 2e-6, overlap_tol_m2=0.5 * OVERLAP_TOL_M2,
+                     end_zone_m=end_zone_m)
 
 
 def symmetry_angles(polygon: np.ndarray, min_iou: float = 0.995) -> tuple[float, ...]:
@@ -95,6 +104,7 @@ class CollisionModel:
         )
         self.pair_margin = self._pair_margins(scene, rules.margin_m)
         self._symmetries: list[tuple[float, ...]] | None = None  # computed on first use
+        self._tight: np.ndarray | None = None  # see _tight_rows
         self.centroids = np.array([shapely.Polygon(o.polygon).centroid.coords[0] for o in scene.objects])
 
     # ------------------------------------------------------------------ set-up
@@ -129,12 +139,42 @@ class CollisionModel:
         tol = self.rules.contain_tol_m
         return ((v >= -tol) & (v <= np.array([self.width + tol, self.depth + tol]))).all(axis=(1, 2))
 
+    def pass_floor(self, i: int, poses: np.ndarray, a, b) -> np.ndarray | None:
+        """``(k,)``: the least clearance each of ``poses`` of a push of ``i`` from ``a`` to
+        ``b`` keeps from every object, on top of the pair margins: the margin where the
+        footprint lies more than ``rules.end_zone_m`` from the footprint at both ends, 0
+        near them.  ``None`` (no floor) without an end zone, or when no pair margin of
+        ``i`` is below the margin.
+
+        How far a pose's footprint lies from an end's is bounded by ``|dxy| + r |dtheta|``
+        (``r``: the footprint's radius about its origin), which is what is compared."""
+        zone, margin = self.rules.end_zone_m, self.rules.margin_m
+        if zone is None or not self._tight_rows()[i]:
+            return None
+        poses = np.atleast_2d(np.asarray(poses, dtype=float))
+        r = float(self.radius[i])
+
+        def moved(end) -> np.ndarray:
+            end = np.asarray(end, dtype=float)
+            return np.hypot(poses[:, 0] - end[0], poses[:, 1] - end[1]) + r * np.abs(wrap_angle(poses[:, 2] - end[2]))
+
+        return np.where(np.minimum(moved(a), moved(b)) > zone, margin, 0.0)
+
+    def _tight_rows(self) -> np.ndarray:
+        """``(n,)`` bool: the object has a pair margin below the margin."""
+        if self._tight is None:
+            low = self.pair_margin < self.rules.margin_m
+            np.fill_diagonal(low, False)
+            self._tight = low.any(axis=1)
+        return self._tight
+
     def conflicts(self, state: np.ndarray, i: int, poses: np.ndarray, others=None,
-                  polys: np.ndarray | None = None) -> np.ndarray:
+                  polys: np.ndarray | None = None, floor_m: np.ndarray | None = None) -> np.ndarray:
         """``(k, n)`` bool: object ``i`` at pose ``k`` conflicts with object ``j`` at ``state[j]``.
 
         ``others``: indices of the objects to test against (default: all but ``i``).
         ``polys``: the placed footprints of ``state`` if the caller already has them.
+        ``floor_m``: ``(k,)`` least clearance per pose above the pair margins (:meth:`pass_floor`).
         """
         poses = np.atleast_2d(np.asarray(poses, dtype=float))
         k = len(poses)
@@ -143,6 +183,8 @@ class CollisionModel:
         if len(js) == 0 or k == 0:
             return out
         reach = self.radius[i] + self.radius[js] + self.pair_margin[i, js]
+        if floor_m is not None:
+            reach = np.maximum(reach, self.radius[i] + self.radius[js] + float(np.max(floor_m)))
         d = np.hypot(poses[:, None, 0] - state[None, js, 0], poses[:, None, 1] - state[None, js, 1])
         near_k, near_c = np.nonzero(d < reach[None, :] + 1e-9)
         if len(near_k) == 0:
@@ -155,6 +197,8 @@ class CollisionModel:
             other = polys[js[near_c]]
         a = cand[near_k]
         m = self.pair_margin[i, js[near_c]]
+        if floor_m is not None:
+            m = np.maximum(m, floor_m[near_k])
         hit = np.zeros(len(near_k), dtype=bool)
         pos = m > 0
         if pos.any():
@@ -169,27 +213,32 @@ class CollisionModel:
         return out
 
     def valid_poses(self, state: np.ndarray, i: int, poses: np.ndarray, others=None,
-                    polys: np.ndarray | None = None) -> np.ndarray:
-        """``(k,)`` bool: object ``i`` may stand at each pose (inside, no conflict)."""
+                    polys: np.ndarray | None = None, floor_m: np.ndarray | None = None) -> np.ndarray:
+        """``(k,)`` bool: object ``i`` may stand at each pose (inside, no conflict);
+        ``floor_m`` as for :meth:`conflicts`."""
         poses = np.atleast_2d(np.asarray(poses, dtype=float))
         ok = self.inside(i, poses)
         if ok.any():
             idx = np.nonzero(ok)[0]
-            ok[idx] = ~self.conflicts(state, i, poses[idx], others, polys).any(axis=1)
+            floor = None if floor_m is None else np.asarray(floor_m, dtype=float)[idx]
+            ok[idx] = ~self.conflicts(state, i, poses[idx], others, polys, floor).any(axis=1)
         return ok
 
     def pose_valid(self, state: np.ndarray, i: int, pose) -> bool:
         return bool(self.valid_poses(state, i, np.asarray(pose, dtype=float)[None])[0])
 
     def path_valid(self, state: np.ndarray, i: int, path: np.ndarray, polys: np.ndarray | None = None) -> bool:
-        """Every pose of a push path, checked at the rule set's resolution, is valid."""
+        """Every pose of a push path, checked at the rule set's resolution, is valid
+        (away from its ends with the full margin, :meth:`pass_floor`)."""
         poses = interpolate_path(path, self.rules.step_m, self.rules.step_rad)
-        return bool(self.valid_poses(state, i, poses, polys=polys).all())
+        floor = self.pass_floor(i, poses, path[0], path[-1])
+        return bool(self.valid_poses(state, i, poses, polys=polys, floor_m=floor).all())
 
     def path_conflicts(self, state: np.ndarray, i: int, path: np.ndarray) -> set[int]:
         """Objects (and -1 for the table edge) that some pose of a push path hits."""
         poses = interpolate_path(path, self.rules.step_m, self.rules.step_rad)
-        hits = set(np.nonzero(self.conflicts(state, i, poses).any(axis=0))[0].tolist())
+        floor = self.pass_floor(i, poses, path[0], path[-1])
+        hits = set(np.nonzero(self.conflicts(state, i, poses, floor_m=floor).any(axis=0))[0].tolist())
         if not self.inside(i, poses).all():
             hits.add(-1)
         return hits
@@ -209,11 +258,13 @@ class CollisionModel:
         return float(min(v[:, 0].min(), v[:, 1].min(), self.width - v[:, 0].max(), self.depth - v[:, 1].max()))
 
     def point_checker(self, state: np.ndarray, i: int, polys: np.ndarray | None = None,
-                      edge_margin_m: float = 0.0):
+                      edge_margin_m: float = 0.0, ends: tuple | None = None):
         """A fast scalar test ``f(x, y, theta) -> bool`` for object ``i`` among ``state``.
 
         ``edge_margin_m`` keeps that much extra distance from the table edges (a coarse
         motion check sampling the path may otherwise graze past them between samples).
+        ``ends``: the start and goal poses of the push being planned; away from them a
+        pose keeps the full margin (:meth:`pass_floor`).
 
         For callers that test one pose at a time (OMPL's validity callback): the other
         footprints are merged per pair margin into prepared geometries once, and one
@@ -222,14 +273,31 @@ class CollisionModel:
         """
         polys = self.polygons(state) if polys is None else polys
         others = [j for j in range(self.n) if j != i]
-        groups: dict[float, list[int]] = {}
-        for j in others:
-            groups.setdefault(float(self.pair_margin[i, j]), []).append(j)
-        merged = []
-        for margin, js in groups.items():
-            g = shapely.union_all(polys[js]) if len(js) > 1 else polys[js[0]]
-            shapely.prepare(g)
-            merged.append((margin, g, js))
+        r_i = float(self.radius[i])
+
+        def obstacles(floor: float):
+            """The others merged per margin (prepared), and their bounding circles
+            ``(x_j, y_j, squared reach)``, with every margin at least ``floor``."""
+            groups: dict[float, list[int]] = {}
+            for j in others:
+                groups.setdefault(max(float(self.pair_margin[i, j]), floor), []).append(j)
+            merged = []
+            for margin, js in groups.items():
+                g = shapely.union_all(polys[js]) if len(js) > 1 else polys[js[0]]
+                shapely.prepare(g)
+                merged.append((margin, g, js))
+            circles = [(float(state[j, 0]), float(state[j, 1]),
+                        (r_i + float(self.radius[j]) + max(float(self.pair_margin[i, j]), floor) + 1e-9) ** 2)
+                       for j in others]
+            return merged, circles
+
+        near_ends = obstacles(0.0)
+        zone = self.rules.end_zone_m
+        if ends is not None and zone is not None and self._tight_rows()[i]:
+            away = obstacles(self.rules.margin_m)
+            (ax, ay, at), (bx, by, bt) = (tuple(float(v) for v in e) for e in ends)
+        else:
+            away = None
         ring = np.vstack([self.local[i], self.local[i][:1]])
         lx, ly = ring[:, 0].copy(), ring[:, 1].copy()
         template = shapely.Polygon(ring)
@@ -237,12 +305,13 @@ class CollisionModel:
         tol = self.rules.contain_tol_m - edge_margin_m
         overlap_tol = self.rules.overlap_tol_m2
         lo_x, lo_y, hi_x, hi_y = -tol, -tol, self.width + tol, self.depth + tol
-        r_i = float(self.radius[i])
-        # Bounding circles: (x_j, y_j, squared reach) of every other object.
-        circles = [(float(state[j, 0]), float(state[j, 1]),
-                    (r_i + float(self.radius[j]) + float(self.pair_margin[i, j]) + 1e-9) ** 2) for j in others]
 
         def valid(x: float, y: float, theta: float) -> bool:
+            merged, circles = near_ends
+            if away is not None and \
+                    math.hypot(x - ax, y - ay) + r_i * abs(math.remainder(theta - at, 2 * math.pi)) > zone and \
+                    math.hypot(x - bx, y - by) + r_i * abs(math.remainder(theta - bt, 2 * math.pi)) > zone:
+                merged, circles = away
             c, s = math.cos(theta), math.sin(theta)
             np.multiply(lx, c, out=coords[:, 0])
             coords[:, 0] -= ly * s

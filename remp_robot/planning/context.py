@@ -29,7 +29,7 @@ class PlanningContext:
     def __init__(self, scene: Scene, cfg: Config):
         self.scene = scene
         self.cfg = cfg
-        self.model = CollisionModel(scene, Rules.planner(cfg.geometry.margin_m))
+        self.model = CollisionModel(scene, Rules.planner(cfg.geometry.margin_m, cfg.geometry.push_end_zone_m))
         self.sampler = PoseSampler(self.model, cfg.sampling)
         self.pushes = PushPathPlanner(self.model, cfg.push_path, cfg.planning.clock)
         self.free = FreeSpace(self.model)

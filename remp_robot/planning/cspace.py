@@ -211,15 +211,15 @@ class CSpaceMaps:
 
 
 def _pixels_near_others(model: CollisionModel, i: int, polys, xs: np.ndarray, ys: np.ndarray,
-                        extra_m: float) -> np.ndarray:
-    """``(ny, nx)`` bool: pixel centres within each other object's pair margin plus
-    ``extra_m`` of it (tested exactly, only inside the object's bounds)."""
+                        extra_m: float, floor_m: float = 0.0) -> np.ndarray:
+    """``(ny, nx)`` bool: pixel centres within each other object's pair margin (at least
+    ``floor_m``) plus ``extra_m`` of it (tested exactly, only inside the object's bounds)."""
     res = float(xs[1] - xs[0])
     out = np.zeros((len(ys), len(xs)), bool)
     for j in range(model.n):
         if j == i:
             continue
-        g = polys[j].buffer(float(model.pair_margin[i, j]) + extra_m)
+        g = polys[j].buffer(max(float(model.pair_margin[i, j]), floor_m) + extra_m)
         if g.is_empty:
             continue
         bx0, by0, bx1, by1 = g.bounds
@@ -236,9 +236,13 @@ def _near_obstacles(model: CollisionModel, i: int, polys, xs: np.ndarray, ys: np
     """``(ny, nx)`` bool: pixels whose square may hold a point that comes within the pair
     margin of another object, or within ``SURE_EDGE_M`` of the table's edge (their centres
     within half a pixel's diagonal of those).  A cell whose footprint reach (an
-    :class:`ObjectKernels` reach kernel) meets none of them is valid at every pose."""
+    :class:`ObjectKernels` reach kernel) meets none of them is valid at every pose.  With
+    an end zone (``rules.end_zone_m``) the pair margins count as at least the margin, so
+    that a surely valid pose is valid on every part of a push path
+    (:meth:`CollisionModel.pass_floor`)."""
     half_diag = float(xs[1] - xs[0]) * math.sqrt(0.5)
-    near = _pixels_near_others(model, i, polys, xs, ys, half_diag)
+    floor = model.rules.margin_m if model.rules.end_zone_m is not None else 0.0
+    near = _pixels_near_others(model, i, polys, xs, ys, half_diag, floor)
     edge = SURE_EDGE_M + half_diag
     near[:, (xs < edge) | (xs > model.width - edge)] = True
     near[(ys < edge) | (ys > model.depth - edge), :] = True

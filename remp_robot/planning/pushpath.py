@@ -158,7 +158,9 @@ class PushPathPlanner:
             if not idx:
                 continue
             parts = [segs[t][COARSE_STRIDE // 2::COARSE_STRIDE] if coarse else segs[t] for t in idx]
-            ok = m.valid_poses(state, i, np.concatenate(parts), polys=polys)
+            floors = [m.pass_floor(i, p, a, targets[t]) for p, t in zip(parts, idx)]
+            floor = None if floors[0] is None else np.concatenate(floors)  # all or none: one object
+            ok = m.valid_poses(state, i, np.concatenate(parts), polys=polys, floor_m=floor)
             ends = np.cumsum([len(p) for p in parts])
             for t, o in zip(idx, np.split(ok, ends[:-1])):
                 alive[t] = bool(o.all())
@@ -178,7 +180,7 @@ class PushPathPlanner:
         # Keep a little from the table edges during the coarse search (the edges have no
         # margin), but never more than start and goal themselves have.
         edge = max(0.0, min(EDGE_MARGIN_M, 0.9 * m.edge_clearance(i, start), 0.9 * m.edge_clearance(i, goal)))
-        check = m.point_checker(state, i, polys, edge_margin_m=edge)
+        check = m.point_checker(state, i, polys, edge_margin_m=edge, ends=(start, goal))
         omap = self.maps.cached(state, i)
         blocked = omap.blocked if omap is not None else None
         sure = omap.surely_valid if omap is not None else None

@@ -114,3 +114,43 @@ def test_pair_margin_ignores_overlapping_start_goal_pairs():
     )
     m = CollisionModel(scene, Rules.planner(0.004))
     assert m.pair_margin[0, 1] == pytest.approx(0.004)
+
+
+def _slide_scene(gap_m: float = 0.001):
+    """``a`` starts ``gap_m`` above ``b`` (a pair tighter than the margin) and is pushed
+    to the right, clear of ``b``; sliding along ``b``'s top would pass it ``gap_m`` close."""
+    scene = make_scene(
+        obj("a", rect(0.10, 0.10), [0.30, 0.40 + gap_m, 0], [0.60, 0.40 + gap_m, 0], "push"),
+        obj("b", rect(0.10, 0.10), [0.30, 0.30, 0], [0.30, 0.30, 0]),
+    )
+    return scene, CollisionModel(scene, Rules.planner(0.004, end_zone_m=0.02))
+
+
+def test_a_tight_pair_keeps_the_full_margin_away_from_the_push_ends():
+    scene, m = _slide_scene()
+    state, a0, a1 = scene.start_state, scene.start_state[0], scene.goal_state[0]
+    assert m.pair_margin[0, 1] < 0.001  # the case sets them 1 mm apart
+    slide = np.array([a0, a1])
+    floor = m.pass_floor(0, np.array([a0, a0 + [0.01, 0, 0], a0 + [0.05, 0, 0], a0 + [0, 0, 0.3], a1]), a0, a1)
+    assert floor.tolist() == [0.0, 0.0, 0.004, 0.004, 0.0]  # 1 cm away: near the start; 5 cm or a turn: not
+    assert not m.path_valid(state, 0, slide)  # slides 1 mm along b for 10 cm
+    assert m.path_conflicts(state, 0, slide) == {1}
+    up_over = np.array([a0, a0 + [0, 0.006, 0], a1 + [0, 0.006, 0], a1])  # off b first, then along
+    assert m.path_valid(state, 0, up_over)
+    # without an end zone (and under the formats' rules) the slide is allowed, as before
+    assert CollisionModel(scene, Rules.planner(0.004)).path_valid(state, 0, slide)
+    assert CollisionModel(scene, Rules.formats()).path_valid(state, 0, slide)
+
+
+def test_the_point_checker_keeps_the_end_zone_as_the_vectorised_test():
+    scene, m = _slide_scene()
+    state, a0, a1 = scene.start_state, scene.start_state[0], scene.goal_state[0]
+    rng = np.random.default_rng(4)
+    poses = np.concatenate([a0 + rng.normal(0, [0.04, 0.004, 0.1], size=(600, 3)),
+                            rng.uniform([0, 0, -4], [0.78, 0.52, 4], size=(200, 3))])
+    check = m.point_checker(state, 0, ends=(a0, a1))
+    want = m.valid_poses(state, 0, poses, floor_m=m.pass_floor(0, poses, a0, a1))
+    assert np.array_equal(want, [check(*p) for p in poses])
+    assert want.any() and not want.all()
+    near_only = m.valid_poses(state, 0, poses)
+    assert (near_only & ~want).any()  # some poses valid only under the pair margin: it bites

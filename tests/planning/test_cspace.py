@@ -42,19 +42,22 @@ def test_a_pose_valid_for_the_planner_is_never_in_a_blocked_cell(case):
         assert blocked[~valid].mean() > 0.5
 
 
-@pytest.mark.parametrize("case", ["paper40-4.1.json", "paper40-8.5.json", "paper40-r.8.3.json"])
-def test_a_surely_valid_cell_holds_no_invalid_pose(case):
+@pytest.mark.parametrize("case, zone", [("paper40-4.1.json", None), ("paper40-8.5.json", None),
+                                        ("paper40-r.8.3.json", None), ("paper40-7.3.json", 0.02)])
+def test_a_surely_valid_cell_holds_no_invalid_pose(case, zone):
     """Checked against the exact checker with the push planner's widest edge margin, at
-    random poses and at poses crowding the object's neighbours."""
+    random poses and at poses crowding the object's neighbours; with an end zone, against
+    the checker of a pose far from a push's ends (the full margin from every object)."""
     scene = load_scene(DATA / case)
-    planner = CollisionModel(scene, Rules.planner(0.004))
+    planner = CollisionModel(scene, Rules.planner(0.004, end_zone_m=zone))
     maps = CSpaceMaps(planner)
     rng = np.random.default_rng(1)
     state = scene.start_state
+    far = np.array([10.0, 10.0, 0.0])  # a push's ends nowhere near any pose tested
     sure_total = valid_total = 0
     for i in range(scene.n):
         m = maps.get(state, i)
-        exact = planner.point_checker(state, i, edge_margin_m=0.002)
+        exact = planner.point_checker(state, i, edge_margin_m=0.002, ends=(far, far))
         poses = np.column_stack([rng.uniform(0, 0.78, 3000), rng.uniform(0, 0.52, 3000),
                                  rng.uniform(-math.pi, math.pi, 3000)])
         near = state[rng.integers(0, scene.n, 2000)] + rng.normal(0, [0.05, 0.05, 1.0], size=(2000, 3))

@@ -168,3 +168,20 @@ def test_surely_valid_cells_change_no_answer_of_a_push_query(wall_scene, monkeyp
     exact, pp_exact = query()
     assert with_sure.ok and np.array_equal(with_sure.path, exact.path)
     assert pp_sure.checks == pp_exact.checks and pp_sure.sure_checks > 0 == pp_exact.sure_checks
+
+
+def test_a_push_leaves_a_tight_neighbour_before_it_travels():
+    from tests.geometry.test_collision import _slide_scene
+    import shapely
+    from remp_robot.geometry.footprint import place_polygons
+    from remp_robot.model.pose import interpolate_path
+
+    scene, model = _slide_scene()
+    pp = PushPathPlanner(model, PushPathConfig())
+    state = scene.start_state
+    res = pp.plan(state, 0, scene.goal_state[0], time_s=3.0, seed=2)
+    assert res.ok and res.how != "straight"  # the straight slide passes b at 1 mm
+    poses = interpolate_path(res.path, 0.002, np.radians(0.5))
+    gap = shapely.distance(place_polygons(scene.objects[0].polygon, poses), model.polygons(state)[1])
+    away = model.pass_floor(0, poses, res.path[0], res.path[-1]) > 0
+    assert away.any() and gap[away].min() >= 0.004 - 1e-9
