@@ -64,14 +64,15 @@ def all_within(errors: dict[str, PoseError], cfg: Config, fraction: float = 1.0)
 
 
 def snap_to_goal(scene: Scene, state: np.ndarray, errors: dict[str, PoseError], cfg: Config,
-                 fraction: float = 1.0) -> np.ndarray:
+                 fraction: float = 1.0, model: CollisionModel | None = None) -> np.ndarray:
     """The state to plan from: objects within ``fraction`` of the execution tolerance of
     their goal (the settled ones) are put exactly on it, so the planner (whose at-goal
     test is IoU >= 0.99, sub-millimetre for small objects) does not spend actions
     polishing what the robot cannot improve.  An object is left where it is if snapping
-    it would touch another object."""
+    it would touch another object.  ``model``: the scene's format-rule model, if the
+    caller holds one."""
     tol_m, tol_rad = _tolerance(cfg, fraction)
-    model = CollisionModel(scene, Rules.formats())
+    model = CollisionModel(scene, Rules.formats()) if model is None else model
     out = np.array(state, dtype=float, copy=True)
     for i, o in enumerate(scene.objects):
         if errors[o.id].within(tol_m, tol_rad):
@@ -82,13 +83,14 @@ def snap_to_goal(scene: Scene, state: np.ndarray, errors: dict[str, PoseError], 
     return out
 
 
-def onto_the_table(scene: Scene, state: np.ndarray, cfg: Config) -> np.ndarray:
+def onto_the_table(scene: Scene, state: np.ndarray, cfg: Config, model: CollisionModel | None = None
+                   ) -> np.ndarray:
     """The state to plan from, with each object seen over the table's edge by no more than
     the position tolerance moved in by its overhang: a push that ends at the edge can stop a
     millimetre or two beyond it (execution and perception error), and the planner takes no
     start off the table.  An object farther out, or one that moving in would make touch
-    another, is left where it is seen."""
-    model = CollisionModel(scene, Rules.formats())
+    another, is left where it is seen (``model`` as for :func:`snap_to_goal`)."""
+    model = CollisionModel(scene, Rules.formats()) if model is None else model
     out = np.array(state, dtype=float, copy=True)
     size = np.array([model.width, model.depth])
     for i in range(scene.n):
@@ -323,7 +325,8 @@ def run_loop(observer: Observer, make_executor: Callable[[Scene], Executor], pla
             result.stopped = f"not at goal after {max_actions} actions"
             emit(step)
             break
-        plan_state = onto_the_table(scene, snap_to_goal(scene, obs.state, errors, cfg, settle_fraction), cfg)
+        plan_state = onto_the_table(scene, snap_to_goal(scene, obs.state, errors, cfg, settle_fraction, model),
+                                    cfg, model)
         conflicts = model.state_conflicts(plan_state)
         if conflicts:
             result.stopped = (f"the observed state cannot be planned from: {describe_conflict(scene, conflicts[0])} "
