@@ -39,14 +39,18 @@ class Playback:
     """Plays ``mcap``'s messages on ``context`` (whose sink is the live server)."""
 
     def __init__(self, context: foxglove.Context, mcap: Path, speed: float = 1.0, wait_viewer_s: float = 30.0):
-        self.context, self.data, self.speed = context, Path(mcap).read_bytes(), float(speed)
+        self.context, self.speed = context, float(speed)
         self.wait_viewer_s = float(wait_viewer_s)
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name="remp-playback", daemon=True)
-        self.total = 0  # messages in the file (counted while advertising)
-        self.channels = self._advertise()
+        self.channels, self.messages = self._read(Path(mcap).read_bytes())
         self.sent = 0
         self.watched: bool | None = None  # whether a viewer had subscribed when playing began
+
+    @property
+    def total(self) -> int:
+        """The messages the file holds (on its channels)."""
+        return len(self.messages)
 
     def __enter__(self) -> "Playback":
         self._thread.start()
@@ -65,15 +69,18 @@ class Playback:
         if self._thread.is_alive():
             self._thread.join(timeout=2.0)
 
-    def _advertise(self) -> dict[int, foxglove.Channel]:
-        """A live channel for each channel of the file (the first record of each id)."""
+    def _read(self, data: bytes) -> tuple[dict[int, foxglove.Channel], list[tuple[int, int, bytes]]]:
+        """One pass over the file: a live channel for each of its channels (the first
+        record of each id), and its messages ``(channel id, log time, data)`` in order."""
         from mcap.records import Channel, Message, Schema
 
         schemas: dict[int, Schema] = {}
         channels: dict[int, foxglove.Channel] = {}
-        for rec in _records(self.data):
+        messages: list[tuple[int, int, bytes]] = []
+        for rec in _records(data):
             if isinstance(rec, Message):
-                self.total += 1
+                if rec.channel_id in channels:
+                    messages.append((rec.channel_id, rec.log_time, bytes(rec.data)))
             elif isinstance(rec, Schema):
                 schemas.setdefault(rec.id, rec)
             elif isinstance(rec, Channel) and rec.id not in channels:
@@ -82,7 +89,7 @@ class Playback:
                                                                   data=bytes(sch.data))
                 channels[rec.id] = foxglove.Channel(rec.topic, schema=schema, message_encoding=rec.message_encoding,
                                                     context=self.context)
-        return channels
+        return channels, messages
 
     def _wait_for_viewer(self) -> bool:
         """Until a viewer subscribed to any channel, bounded by ``wait_viewer_s``."""
@@ -96,22 +103,18 @@ class Playback:
         return True
 
     def _run(self) -> None:
-        from mcap.records import Message
-
         self.watched = self._wait_for_viewer()
         if not self.watched and not self._stop.is_set():
             log.warning("live view: no viewer subscribed within %.0f s; playing the session anyway",
                         self.wait_viewer_s)
         last_t: int | None = None
-        for rec in _records(self.data):
+        for channel_id, log_time, data in self.messages:
             if self._stop.is_set():
                 return
-            if not isinstance(rec, Message) or rec.channel_id not in self.channels:
-                continue
-            if last_t is not None and rec.log_time > last_t:
-                gap = min((rec.log_time - last_t) / 1e9, MAX_GAP_S) / self.speed
+            if last_t is not None and log_time > last_t:
+                gap = min((log_time - last_t) / 1e9, MAX_GAP_S) / self.speed
                 if self._stop.wait(gap):
                     return
-            last_t = max(last_t or 0, rec.log_time)
-            self.channels[rec.channel_id].log(bytes(rec.data), log_time=rec.log_time)
+            last_t = max(last_t or 0, log_time)
+            self.channels[channel_id].log(data, log_time=log_time)
             self.sent += 1
