@@ -58,6 +58,7 @@ planning:
   time_limit_s: 300.0
   clock: cpu
   merge_moves: true
+  corridor_bound: true
 hbfs:
   blocker_step_m: 0.02
   blocker_step_rad: 0.17453292519943295

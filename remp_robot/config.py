@@ -124,6 +124,9 @@ class PlanningConfig(_Section):
                                           "or elapsed seconds (wall); planning/clock.py")
     merge_moves: bool = Field(True, description="merge a solved plan's needless moves: two moves of one "
                               "object become one where the actions between allow it (planning/refine.py)")
+    corridor_bound: bool = Field(True, description="a plan longer than the lower bound is checked against the "
+                                 "corridor bound, and a search stops once it has that length "
+                                 "(planning/corridor_bound.py)")
 
 
 class HBFSConfig(_Section):

@@ -71,6 +71,7 @@ class PlanFigures(_Figures):
 
     n_objects: int
     lower_bound: int
+    proven_bound: int | None = None  # the corridor bound under the planner's rules, where proved
     valid: bool | None = None  # None when no plan came back
     actions: int | None = None
     push_actions: int | None = None
@@ -288,6 +289,7 @@ class RunRow:
     plan_path: str
     error: str
     host: str = ""
+    proven_bound: int | None = None  # no plan of the planner's action model is shorter
 
     @property
     def key(self) -> tuple[str, str, int]:
@@ -310,7 +312,7 @@ def as_run(row: Row) -> RunRow:
     f = PlanFigures.model_validate(row.figures)
     return RunRow(row.case, row.planner, row.trial, row.seed, row.outcome.value, row.ok, f.valid, f.actions,
                   f.push_actions, f.lower_bound, f.actions_over_bound, f.plan_time_s, f.wall_s, f.robot_time_s,
-                  f.planner_robot_time_s, f.n_objects, f.plan_path, row.error, row.host)
+                  f.planner_robot_time_s, f.n_objects, f.plan_path, row.error, row.host, f.proven_bound)
 
 
 # ----------------------------------------------------------------------- files

@@ -22,6 +22,7 @@ stopped benchmark keeps every finished row, and ``resume`` skips rows already th
 """
 from __future__ import annotations
 
+import dataclasses
 import logging
 import re
 from collections.abc import Callable, Iterable, Sequence
@@ -38,7 +39,9 @@ from remp_robot.geometry.scene_rules import validated
 from remp_robot.model.io import SCENE_FORMAT, plan_from_dict, read_json, scene_from_dict, write_json
 from remp_robot.model.scene import Scene
 from remp_robot.planning.api import PlanOptions
+from remp_robot.planning.context import planner_model
 from remp_robot.planning.costs import RobotTimeModel
+from remp_robot.planning.corridor_bound import corridor_bound
 from remp_robot.planning.lower_bound import action_lower_bound
 
 log = logging.getLogger(__name__)
@@ -46,12 +49,15 @@ log = logging.getLogger(__name__)
 
 @dataclass(frozen=True)
 class BenchCase:
-    """One case of a benchmark: its name (the file stem), scene and action lower bound."""
+    """One case of a benchmark: its name (the file stem), scene and action lower bound;
+    ``proven_bound``, the corridor bound under the planner's rules, where it was proved
+    (:func:`with_proven_bounds`)."""
 
     name: str
     path: Path
     scene: Scene
     lower_bound: int
+    proven_bound: int | None = None
 
 
 @dataclass(frozen=True)
@@ -118,6 +124,18 @@ def collect_cases(paths: Iterable[str | Path]) -> list[BenchCase]:
     return out
 
 
+def with_proven_bounds(cases: Sequence[BenchCase], cfg: Config) -> list[BenchCase]:
+    """The cases with their corridor bounds (:mod:`remp_robot.planning.corridor_bound`)
+    under the planner's rules of ``cfg``: no plan of the planner has fewer actions."""
+    out = []
+    for c in cases:
+        b = corridor_bound(planner_model(c.scene, cfg))
+        log.info("%s: lower bound %d, corridor bound %d%s", c.name, c.lower_bound, b.bound,
+                 f" ({b.stopped})" if b.stopped else "")
+        out.append(dataclasses.replace(c, proven_bound=max(b.bound, c.lower_bound)))
+    return out
+
+
 def natural_key(text: str) -> tuple:
     """Sort key that orders ``4.2`` before ``4.10`` and ``gen-8.1`` before ``gen-10.1``."""
     return tuple((0, int(t), "") if t.isdigit() else (1, 0, t) for t in re.split(r"(\d+)", text) if t)
@@ -171,7 +189,7 @@ def empty_row(job: Job, error: str = "", wall_s: float = 0.0) -> RunRow:
     """A ``crashed`` row with nothing measured but the wall time (the start of every row)."""
     return RunRow(job.case.name, job.planner, job.trial, job.seed, Status.CRASHED.value, False, None, None, None,
                   job.case.lower_bound, None, round(wall_s, 4), round(wall_s, 4), None, None, job.case.scene.n,
-                  "", error)
+                  "", error, proven_bound=job.case.proven_bound)
 
 
 def judge(job: Job, res: ChildResult, cfg: Config, options: BenchOptions, out_dir: str | Path) -> RunRow:

@@ -1,8 +1,10 @@
 """Benchmark tables: the paper's Table I per planner, and a per-case table.
 
 The per-case table says what the rows prove of each case's optimum
-(:attr:`CaseSummary.optimum`): ``optimal`` (a plan at the lower bound), ``bound B..U``
+(:attr:`CaseSummary.optimum`): ``optimal`` (a plan at a proved bound), ``bound B..U``
 (the optimum is between the bound and the shortest plan found) or ``gap`` (no plan).
+The bound is the larger of the case's lower bound and the corridor bound the rows carry
+(:mod:`remp_robot.planning.corridor_bound`).
 
 Which runs each figure averages over (the paper reports robot time and actions of
 successful runs):
@@ -59,17 +61,24 @@ class CaseSummary:
     lower_bound: int
     cells: dict[str, CaseCell]
     best_actions: int | None = None  # the shortest solved plan of any planner and seed
+    proven_bound: int | None = None  # the corridor bound, where the rows carry it
+
+    @property
+    def bound(self) -> int:
+        """The best proved bound: no plan of the planner's action model is shorter."""
+        return max(self.lower_bound, self.proven_bound or 0)
 
     @property
     def optimum(self) -> str:
-        """What the rows prove of the case's optimum (the fewest actions any valid plan
-        needs): ``optimal`` when a plan is at the lower bound; ``bound B..U`` when it lies
-        between the bound and the shortest plan found; ``gap`` when no plan was found."""
+        """What the rows prove of the case's optimum (the fewest actions a plan of the
+        planner's action model needs): ``optimal`` when a plan is at the proved bound;
+        ``bound B..U`` when it lies between the bound and the shortest plan found;
+        ``gap`` when no plan was found."""
         if self.best_actions is None:
             return "gap"
-        if self.best_actions <= self.lower_bound:
+        if self.best_actions <= self.bound:
             return "optimal"
-        return f"bound {self.lower_bound}..{self.best_actions}"
+        return f"bound {self.bound}..{self.best_actions}"
 
 
 def _mean(xs: Sequence[float]) -> float | None:
@@ -112,9 +121,10 @@ def per_case(rows: Sequence[RunRow]) -> list[CaseSummary]:
     for case in sorted({r.case for r in rows}, key=natural_key):
         rs = [r for r in rows if r.case == case]
         solved = [r.actions for r in rs if r.status == Status.SOLVED.value and r.actions is not None]
+        proven = [r.proven_bound for r in rs if r.proven_bound is not None]
         out.append(CaseSummary(case, rs[0].n_objects, rs[0].lower_bound,
                                {p: _case_cell([r for r in rs if r.planner == p]) for p in planners},
-                               min(solved) if solved else None))
+                               min(solved) if solved else None, max(proven) if proven else None))
     return out
 
 

@@ -96,7 +96,7 @@ def bench(
     or not); 1 when some run returned an invalid plan or crashed; 2 on bad input.
     """
     from remp_robot.bench.plot import plot_fig4
-    from remp_robot.bench.runner import BenchOptions, Status, collect_cases
+    from remp_robot.bench.runner import BenchOptions, Status, collect_cases, with_proven_bounds
     from remp_robot.bench.table import (
         TABLE_ONE_HEADER, per_case, per_case_compact, summarize, summary_markdown, table_one_rows,
     )
@@ -105,7 +105,7 @@ def bench(
     check_planners(planners)
     planners = list(dict.fromkeys(planners))
     cfg = setup(verbose, config, overrides)
-    bench_cases = collect_cases(cases)
+    bench_cases = with_proven_bounds(collect_cases(cases), cfg)
     if time_limit is None:  # the config's bound on a planning run: the kill follows it
         time_limit = cfg.planning.time_limit_s
     options = BenchOptions(tuple(planners), trials, seed, workers, budget, time_limit, hard_limit)

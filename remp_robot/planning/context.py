@@ -1,6 +1,7 @@
 """Per-scene planning context shared by the planners: rules, sampler, push paths, costs."""
 from __future__ import annotations
 
+import logging
 import math
 
 import numpy as np
@@ -13,14 +14,25 @@ from remp_robot.model.plan import Action
 from remp_robot.model.pose import interpolate_segment, straight_path
 from remp_robot.model.scene import Primitive, Scene
 from remp_robot.planning.buffers import FreeSpace
+from remp_robot.planning.corridor_bound import corridor_bound
 from remp_robot.planning.costs import RobotTimeModel, action_cost
 from remp_robot.planning.pushpath import PushPathPlanner
 from remp_robot.planning.sampling import PoseSampler
+
+log = logging.getLogger(__name__)
+
+SEARCH_MAPS = 150  # maps a planner's corridor-bound proof may build (about 50 ms each)
 
 
 def draw_seed(rng: np.random.Generator) -> int:
     """A seed for a seeded sub-call (e.g. one OMPL query) drawn from ``rng``."""
     return int(rng.integers(1, 2**31 - 1))
+
+
+def planner_model(scene: Scene, cfg: Config) -> CollisionModel:
+    """The collision model the planners plan with: the formats' rules, the configured
+    clearance margin and the push end zone."""
+    return CollisionModel(scene, Rules.planner(cfg.geometry.margin_m, cfg.geometry.push_end_zone_m))
 
 
 class PlanningContext:
@@ -29,13 +41,34 @@ class PlanningContext:
     def __init__(self, scene: Scene, cfg: Config):
         self.scene = scene
         self.cfg = cfg
-        self.model = CollisionModel(scene, Rules.planner(cfg.geometry.margin_m, cfg.geometry.push_end_zone_m))
+        self.model = planner_model(scene, cfg)
         self.sampler = PoseSampler(self.model, cfg.sampling)
         self.pushes = PushPathPlanner(self.model, cfg.push_path, cfg.planning.clock)
         self.free = FreeSpace(self.model)
         self.robot_time = RobotTimeModel(scene, cfg.robot_time)
         self.pushed = scene.pushed_mask
         self.goal_polys = np.array([place_polygons(o.polygon, o.goal[None])[0] for o in scene.objects], dtype=object)
+        self._shortest: dict[tuple[bytes, int], bool] = {}
+
+    def proved_shortest(self, state: np.ndarray, actions: int, lower_bound: int) -> bool:
+        """Whether no plan from ``state`` can have fewer than ``actions`` actions: at most
+        the ``lower_bound`` given, or (``planning.corridor_bound``) one above it and at
+        most the corridor bound under the planner's rules
+        (:mod:`remp_robot.planning.corridor_bound`), proved once per state and length with
+        at most ``SEARCH_MAPS`` maps.  The corridor bound of the paper's cases is never
+        more than one above their lower bound; two above, a proof would have to refute
+        two levels of the relaxation, most often in vain."""
+        if actions <= lower_bound:
+            return True
+        if not self.cfg.planning.corridor_bound or actions > lower_bound + 1:
+            return False
+        key = (np.round(np.asarray(state, dtype=float), 9).tobytes(), actions)
+        if key not in self._shortest:
+            b = corridor_bound(self.model, state, up_to=actions, max_maps=SEARCH_MAPS)
+            self._shortest[key] = b.bound >= actions
+            log.info("corridor bound %s %d actions (%d maps%s)", "reaches" if b.bound >= actions else "stays below",
+                     actions, b.maps, ", budget spent" if b.stopped == "maps" else "")
+        return self._shortest[key]
 
     @property
     def n(self) -> int:

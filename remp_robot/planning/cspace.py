@@ -147,9 +147,12 @@ class ObjectMap:
 class CSpaceMaps:
     """Maps of the objects of one scene, built on demand and cached per state."""
 
-    def __init__(self, model: CollisionModel, res: float = RES_M, bins: int = BINS):
+    def __init__(self, model: CollisionModel, res: float = RES_M, bins: int = BINS, sure: bool = True):
+        """``sure``: whether the maps mark their surely valid cells (about a third of a
+        map's cost; a caller that only asks :meth:`ObjectMap.reachable` does without)."""
         self.model = model
         self.res, self.bins = res, bins
+        self.with_sure = sure
         self._kernels: dict[int, ObjectKernels] = {}
         self._cache: OrderedDict = OrderedDict()
         self.built = 0
@@ -199,14 +202,15 @@ class CSpaceMaps:
         obst[:, (xs < -2e-4) | (xs > model.width + 2e-4)] = True
         obst[(ys < -2e-4) | (ys > model.depth + 2e-4), :] = True
         fo = obst.astype(np.float32)
-        near = _near_obstacles(model, i, polys, xs, ys).astype(np.float32)
+        near = _near_obstacles(model, i, polys, xs, ys).astype(np.float32) if self.with_sure else None
         h = ker.half
         blocked = np.empty((self.bins, ny, nx), bool)
-        sure = np.empty((self.bins, ny, nx), bool)
+        sure = np.zeros((self.bins, ny, nx), bool)
         for k in range(self.bins):
             # correlation: dst(r, c) = sum_ab K(a, b) O(r + a - h, c + b - h)
             blocked[k] = cv2.filter2D(fo, -1, ker.kernels[k], anchor=(h, h), borderType=cv2.BORDER_CONSTANT) > 0.5
-            sure[k] = cv2.filter2D(near, -1, ker.reach[k], anchor=(h, h), borderType=cv2.BORDER_CONSTANT) < 0.5
+            if near is not None:
+                sure[k] = cv2.filter2D(near, -1, ker.reach[k], anchor=(h, h), borderType=cv2.BORDER_CONSTANT) < 0.5
         return ObjectMap(grid, _components(~blocked), sure & ~blocked)
 
 

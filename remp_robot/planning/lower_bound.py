@@ -118,7 +118,7 @@ def feedback_sets(nodes: Iterable[int], edges: Iterable[tuple[int, int]], extra:
             mask = full
             for k in removed:
                 mask &= ~(1 << k)
-            if _acyclic(mask, succ):
+            if acyclic(mask, succ):
                 out.append(tuple(nodes[k] for k in removed))
                 if limit is not None and len(out) >= limit:
                     return out
@@ -138,12 +138,12 @@ def _component_fvs(comp: Sequence[int], adj: dict[int, set[int]]) -> list[int]:
             mask = full
             for k in removed:
                 mask &= ~(1 << k)
-            if _acyclic(mask, succ):
+            if acyclic(mask, succ):
                 return [comp[k] for k in removed]
     return list(comp[:-1])  # unreachable: removing all but one node leaves no cycle
 
 
-def _acyclic(mask: int, succ: list[int]) -> bool:
+def acyclic(mask: int, succ: list[int]) -> bool:
     """Whether the subgraph induced by the node bitmask ``mask`` has no cycle (Kahn)."""
     remaining = mask
     while remaining:

@@ -97,7 +97,7 @@ def ordered_plan(ctx: PlanningContext, scene: Scene, rng: np.random.Generator,
                          ", sampled parking" if sampled else "")
                 best = found
                 break
-        if best is not None and len(best) <= graph.lower_bound:
+        if best is not None and ctx.proved_shortest(start, len(best), graph.lower_bound):
             break
     return best
 

@@ -6,7 +6,7 @@ import json
 import pytest
 from pydantic import ValidationError
 
-from remp_robot.bench.rows import Row, RowContext, RowSink, RunRow, read_rows
+from remp_robot.bench.rows import Row, RowContext, RowSink, RunRow, read_rows, read_runs
 from remp_robot.bench.summary import compare, load, markdown, summary
 from remp_robot.errors import InputError
 
@@ -87,3 +87,18 @@ def test_the_per_case_table_says_what_is_known_of_each_optimum():
     head, body = per_case_compact(list(cases.values()), ["pmmr"])
     assert head[3] == "optimum" and {r[0]: r[3] for r in body} == {"at": "optimal", "above": "bound 4..5",
                                                                   "none": "gap"}
+
+
+def test_a_corridor_bound_in_the_rows_proves_a_plan_above_the_lower_bound_optimal(tmp_path):
+    from dataclasses import replace
+
+    from remp_robot.bench.table import per_case
+
+    rows = [replace(_row("proved", 0, "solved", 5), proven_bound=5), replace(_row("open", 0, "solved", 6), proven_bound=5),
+            _row("old", 0, "solved", 5)]  # a row from before the corridor bound: the lower bound alone
+    read = read_runs(_folder(tmp_path / "f", rows))
+    assert [r.proven_bound for r in read] == [5, 5, None]  # kept in the rows' figures
+    cases = {c.case: c for c in per_case(read)}
+    assert cases["proved"].optimum == "optimal"
+    assert cases["open"].optimum == "bound 5..6"
+    assert cases["old"].optimum == "bound 4..5"

@@ -164,12 +164,13 @@ def test_injected_solution_is_followed_and_kept_across_commits(swap_scene):
 
 @pytest.mark.parametrize("stale, decisions", [(1, 1), (0, 3)])
 def test_a_solution_no_decision_shortens_is_committed_whole(monkeypatch, swap_scene, stale, decisions):
-    # With a lower bound of 0 no solution is ever "at the bound", so only the stale rule
-    # ends the search early: the first decision does not shorten the warm start's 3 actions.
+    # With a lower bound of 0 (and no corridor bound) no solution is ever "at the bound", so
+    # only the stale rule ends the search early: the first decision does not shorten the
+    # warm start's 3 actions.
     from types import SimpleNamespace
     from remp_robot.planning.pmmr import search as search_module
     monkeypatch.setattr(search_module, "dependency_graph", lambda scene, state: SimpleNamespace(lower_bound=0))
-    cfg = load_config(None, [f"pmmr.commit_when_stale={stale}"])
+    cfg = load_config(None, [f"pmmr.commit_when_stale={stale}", "planning.corridor_bound=false"])
     plan = plan_scene(swap_scene, "pmmr", cfg, PlanOptions(seed=0, workers=1, budget_s=0.3))
     assert plan.solved and plan.n_actions == 3 and check_plan(swap_scene, plan).valid
     assert [d["best_actions"] for d in plan.extra["decisions"]] == [3] * decisions

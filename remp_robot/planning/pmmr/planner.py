@@ -56,7 +56,7 @@ def run_pmmr(scene: Scene, cfg: Config, opts: PlanOptions) -> Plan:
         if ordered is not None:
             search.inject(ordered)
         warm = None
-        if ordered is None or len(ordered) > search.lower_bound:  # the bound can't be beaten: no HBFS
+        if ordered is None or not search.proved_shortest(len(ordered)):  # at a bound: no HBFS
             warm = _warm_start(scene, cfg, run, pool, hard)
         if warm is not None:
             search.inject(warm.actions)
@@ -80,7 +80,7 @@ def run_pmmr(scene: Scene, cfg: Config, opts: PlanOptions) -> Plan:
             known = now
             decisions.append({"simulations": stats.simulations, "stop": stats.stop,
                               "root_visits": search.root.visits, "best_actions": now})
-            if best is not None and (run.mode is Mode.ONCE or len(best.actions) <= search.lower_bound
+            if best is not None and (run.mode is Mode.ONCE or search.proved_shortest(len(best.actions))
                                      or 0 < cfg.pmmr.commit_when_stale <= stale):
                 actions.extend(best.actions)
                 break

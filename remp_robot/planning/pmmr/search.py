@@ -9,7 +9,7 @@ the virtual visits are released.  Up to one simulation per worker is in flight.
 
 Rollouts that reach the goal are whole solutions (tree path + rollout actions): the
 best one is kept (fewest actions, then cost), and the search stops early once it has
-the action lower bound's length.
+a proved bound's length (the action lower bound's, or the corridor bound's).
 """
 from __future__ import annotations
 
@@ -88,6 +88,11 @@ class Search:
     def _rebase(self) -> None:
         self.base = float(self.per_object[self.root.at_goal].sum()) if self.cfg.base_reward else 0.0
         self.lower_bound = dependency_graph(self.ctx.scene, self.root.state).lower_bound
+
+    def proved_shortest(self, actions: int) -> bool:
+        """Whether no plan from the root has fewer than ``actions`` actions (the lower
+        bound, or the corridor bound: :meth:`PlanningContext.proved_shortest`)."""
+        return self.ctx.proved_shortest(self.root.state, actions, self.lower_bound)
 
     def _targets(self, node: Node) -> list[tuple[int, np.ndarray]]:
         """Sampled moves of a node, in the order children are made from them.
@@ -317,7 +322,7 @@ class Search:
         if root.visits >= cfg.max_root_visits:
             return "max_root_visits"
         if self.best is not None:
-            if cfg.stop_at_lower_bound and len(self.best.actions) <= self.lower_bound:
+            if cfg.stop_at_lower_bound and self.proved_shortest(len(self.best.actions)):
                 return "lower_bound"
             if first_solution_visits is not None and root.visits - first_solution_visits >= cfg.solution_visits:
                 return "solution_visits"
