@@ -8,13 +8,11 @@ from pathlib import Path
 
 import pytest
 
-from tests.conftest import DATA
 from tests.emulator.support import CLI, Emulator
 from tests.live.client import collect, free_port
 
 pytestmark = pytest.mark.slow  # whole runs with a viewer: started first when run in parallel
 
-CASE = DATA / "paper40-4.1.json"
 SMALL = ["camera.width=848", "camera.height=480", "camera.fx=424", "camera.fy=424", "camera.cx=424",
          "camera.cy=240", "loop.planner=hbfs", "planning.workers=1"]
 TOPICS = ["/scene", "/tf", "/camera/color"]
@@ -91,8 +89,11 @@ def _same_result(a: dict, b: dict) -> None:
 
 
 def test_a_sim_run_with_live_streams_its_channels_and_ends_as_without(tmp_path):
-    goal = _goal(CASE, tmp_path)
-    cmd = CLI + ["run", "--backend", "sim", "--scene", str(CASE), "--goal", str(goal), "--no-record",
+    from tests.e2e.test_lab_path import lab_case
+
+    scene = lab_case(tmp_path)  # two boxes: the whole run twice at a fraction of a paper case's cost
+    goal = _goal(scene, tmp_path)
+    cmd = CLI + ["run", "--backend", "sim", "--scene", str(scene), "--goal", str(goal), "--no-record",
                  *_sets(SMALL)]
     live, got, stderr = _run_live(cmd, tmp_path)
     assert "live view: ws://127.0.0.1:" in stderr and "warning" not in stderr

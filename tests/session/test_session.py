@@ -26,7 +26,6 @@ pytestmark = pytest.mark.slow  # records a whole sim run once for the module: st
 
 ROOT = Path(__file__).resolve().parents[2]
 SAMPLE = ROOT / "recordings" / "sample-4.1"
-CASE = DATA / "paper40-4.1.json"
 SMALL = ["camera.width=848", "camera.height=480", "camera.fx=424", "camera.fy=424", "camera.cx=424",
          "camera.cy=240", "loop.planner=hbfs", "planning.workers=1"]
 
@@ -41,9 +40,12 @@ def _invoke(args):
 def recorded(tmp_path_factory):
     from remp_robot.session.simrun import record_sim_run
 
-    out = tmp_path_factory.mktemp("rec") / "run-4.1"
+    from tests.e2e.test_lab_path import lab_case
+
+    base = tmp_path_factory.mktemp("rec")
+    out = base / "run-lab2"
     cfg = load_config(None, SMALL)
-    result, rec = record_sim_run(CASE, out, cfg, color_format="png")
+    result, rec = record_sim_run(lab_case(base), out, cfg, color_format="png")  # two boxes: a short whole run
     return result, rec, cfg
 
 
@@ -95,7 +97,9 @@ def test_a_session_says_what_recording_cost_the_run(recorded):
 
 def test_a_run_killed_mid_way_keeps_every_completed_step(tmp_path):
     out = tmp_path / "killed"
-    cmd = [sys.executable, "-m", "remp_robot.session.simrun", str(CASE), str(out)]
+    from tests.e2e.test_lab_path import lab_case
+
+    cmd = [sys.executable, "-m", "remp_robot.session.simrun", str(lab_case(tmp_path)), str(out)]
     for s in SMALL:
         cmd += ["--set", s]
     proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
@@ -122,7 +126,7 @@ def test_a_run_killed_mid_way_keeps_every_completed_step(tmp_path):
     assert len(s.steps) >= idx["steps"]  # the index is written after the step's records
     assert [st.index for st in s.steps] == list(range(len(s.steps)))
     for st in s.steps:
-        assert st.frame.depth_raw.shape == (480, 848) and len(st.state) == 4
+        assert st.frame.depth_raw.shape == (480, 848) and len(st.state) == 2
     assert s.steps[0].plan is not None
     (row,) = list_sessions(tmp_path)
     assert row.outcome == "interrupted"  # its process is gone
