@@ -9,10 +9,15 @@ This module decides, for each set ``M`` of objects moved more than once, whether
 objects outside ``M`` can be moved once each, in some order, under a relaxation of the
 planner's rules:
 
-* the objects of ``M`` leave at the very start and come back to their goals at the very
-  end, and while away they take up no room (a real plan parks them somewhere, which can
-  only block more, and leaving earlier only frees room); their return is checked only
-  against the objects that never move;
+* an object of ``M`` that is picked (or pushed three times or more, or starts at its
+  goal) leaves at the very start and comes back onto its goal at the very end, and while
+  away it takes up no room (a real plan parks it somewhere, which can only block more,
+  and leaving earlier only frees room); its return is checked only against the objects
+  that never move;
+* an object of ``M`` pushed exactly twice leaves and comes back where the search puts
+  it; while away it takes up no room, but some pose must lie both in the component of
+  its start in its configuration-space map when it leaves and in the component of a free
+  goal pose when it comes back;
 * an object outside ``M`` moves once, onto its goal (or a pose equivalent under its
   footprint's symmetry), where it must not conflict with any object then standing (the
   planner's :class:`~remp_robot.geometry.collision.CollisionModel` rule: its overlap and
@@ -24,14 +29,16 @@ planner's rules:
 
 Every real plan passes these tests, so when no order works for any ``M`` of a given cost,
 no plan of that many actions exists.  The cost of ``M`` is one action for each of its
-objects that starts away from its goal and two for each that starts at its goal (away
-and back), on top of one action for every object away from its goal:
+objects away from their goals moved twice, two for one pushed three times or more, and
+two for each that starts at its goal (away and back), on top of one action for every
+object away from its goal:
 
     actions >= (objects away from their goals) + min over feasible M of cost(M).
 
-The search is over subsets of the moved-once objects (a bitmask), memoised, so it takes
-milliseconds for the few objects of a tabletop case; the maps are the expensive part and
-are built only for the pushes the orders reach.
+The search is over the subsets of the moved-once objects on their goals (a bitmask) and
+where the twice-pushed objects are, memoised, so it takes milliseconds for the few
+objects of a tabletop case; the maps (about 50 ms each) are the expensive part and are
+built only for the pushes the orders reach, at most ``max_maps`` of them.
 """
 from __future__ import annotations
 
