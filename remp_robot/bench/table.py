@@ -14,8 +14,10 @@ successful runs):
 * ``actions_mean``, ``robot_time_mean_s``, ``actions_over_bound``: means over the
   *solved* runs (``None`` when a planner solved nothing); ``actions_over_bound`` is the
   mean of actions ÷ the case's lower bound (cases with a bound of 0 left out);
-* ``plan_time_mean_s``, ``plan_time_median_s``: over *all* runs; a timed-out or
-  crashed run counts with the wall time it ran for (a lower bound on its plan time).
+* ``plan_time_mean_s``, ``plan_time_median_s``, ``plan_time_p90_s`` (the 90th
+  percentile, linear between order statistics), ``plan_time_max_s``: over *all* runs; a
+  timed-out or crashed run counts with the wall time it ran for (a lower bound on its
+  plan time).
 """
 from __future__ import annotations
 
@@ -41,6 +43,8 @@ class PlannerSummary:
     plan_time_mean_s: float | None
     plan_time_median_s: float | None
     robot_time_mean_s: float | None
+    plan_time_p90_s: float | None = None
+    plan_time_max_s: float | None = None
 
 
 @dataclass(frozen=True)
@@ -85,6 +89,17 @@ def _mean(xs: Sequence[float]) -> float | None:
     return float(statistics.fmean(xs)) if xs else None
 
 
+def _quantile(xs: Sequence[float], q: float) -> float | None:
+    """The ``q`` quantile of ``xs``, linear between order statistics (numpy's default)."""
+    if not xs:
+        return None
+    xs = sorted(xs)
+    at = q * (len(xs) - 1)
+    lo = int(at)
+    hi = min(lo + 1, len(xs) - 1)
+    return float(xs[lo] + (at - lo) * (xs[hi] - xs[lo]))
+
+
 def planner_order(rows: Sequence[RunRow]) -> list[str]:
     """Planners in the order they first appear."""
     return list(dict.fromkeys(r.planner for r in rows))
@@ -111,6 +126,8 @@ def summarize(rows: Sequence[RunRow]) -> dict[str, PlannerSummary]:
             plan_time_mean_s=_mean(times),
             plan_time_median_s=float(statistics.median(times)) if times else None,
             robot_time_mean_s=_mean([r.robot_time_s for r in ok if r.robot_time_s is not None]),
+            plan_time_p90_s=_quantile(times, 0.9),
+            plan_time_max_s=max(times) if times else None,
         )
     return out
 
@@ -142,13 +159,15 @@ def fmt(value: float | None, unit: str = "", digits: int = 2) -> str:
 
 
 TABLE_ONE_HEADER = ["planner", "robot time", "completion", "actions", "plan time", "actions ÷ bound",
-                    "median plan time", "runs", "unsolved/timeout/crashed/invalid"]
+                    "median plan time", "p90 plan time", "max plan time", "runs",
+                    "unsolved/timeout/crashed/invalid"]
 
 
 def table_one_rows(summaries: dict[str, PlannerSummary]) -> list[list[str]]:
     return [
         [s.planner, fmt(s.robot_time_mean_s, "s"), f"{100 * s.completion:.2f}%", fmt(s.actions_mean),
-         fmt(s.plan_time_mean_s, "s"), fmt(s.actions_over_bound), fmt(s.plan_time_median_s, "s"), str(s.runs),
+         fmt(s.plan_time_mean_s, "s"), fmt(s.actions_over_bound), fmt(s.plan_time_median_s, "s"),
+         fmt(s.plan_time_p90_s, "s"), fmt(s.plan_time_max_s, "s"), str(s.runs),
          f"{s.unsolved}/{s.timeout}/{s.crashed}/{s.invalid}"]
         for s in summaries.values()
     ]
@@ -194,7 +213,8 @@ def summary_markdown(rows: Sequence[RunRow], title: str = "Benchmark") -> str:
         "",
         "Robot time, actions and actions ÷ bound: means over solved runs. Plan times: over all runs "
         "(a timed-out or crashed run counts with the time it ran). Bound: objects not at goal + "
-        "minimum feedback vertex set of the dependency graph.",
+        "minimum feedback vertex set of the dependency graph. Optimum: what the rows prove, with the "
+        "corridor bound where they carry it.",
         "",
         "## Table I",
         "",

@@ -28,11 +28,13 @@ from remp_robot.loop.signals import Terminated, interrupt_on_signals
 from remp_robot.model.files import ensure_dir
 
 _SHORT = {"robot time": "robot t", "completion": "done", "plan time": "plan t", "actions ÷ bound": "÷ bound",
-          "median plan time": "median t", "unsolved/timeout/crashed/invalid": "u/t/c/i"}
+          "median plan time": "median t", "p90 plan time": "p90 t", "max plan time": "max t",
+          "unsolved/timeout/crashed/invalid": "u/t/c/i"}
 
 
 _HEADLINE = ("completion", "actions_mean", "actions_over_bound", "plan_time_mean_s", "plan_time_median_s",
-             "robot_time_mean_s", "runs", "solved", "unsolved", "timeout", "crashed", "invalid")
+             "plan_time_p90_s", "plan_time_max_s", "robot_time_mean_s", "runs", "solved", "unsolved", "timeout",
+             "crashed", "invalid")
 
 
 class _PlanByDefault(TyperGroup):

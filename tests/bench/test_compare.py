@@ -102,3 +102,16 @@ def test_a_corridor_bound_in_the_rows_proves_a_plan_above_the_lower_bound_optima
     assert cases["proved"].optimum == "optimal"
     assert cases["open"].optimum == "bound 5..6"
     assert cases["old"].optimum == "bound 4..5"
+
+
+def test_table_one_gives_the_plan_times_tail():
+    from dataclasses import replace
+
+    from remp_robot.bench.table import TABLE_ONE_HEADER, summarize, table_one_rows
+
+    rows = [replace(_row(f"c{k}", 0, "solved", 4), plan_time_s=float(k)) for k in range(1, 11)]
+    s = summarize(rows)["pmmr"]
+    assert s.plan_time_median_s == 5.5 and s.plan_time_p90_s == 9.1 and s.plan_time_max_s == 10.0
+    (line,) = table_one_rows({"pmmr": s})
+    cells = dict(zip(TABLE_ONE_HEADER, line))
+    assert cells["p90 plan time"] == "9.10s" and cells["max plan time"] == "10.00s"
