@@ -20,6 +20,19 @@ if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
     signal.signal(signal.SIGINT, signal.default_int_handler)
 
 
+# The whole-run tests move the arm at the fence's speed caps (travel 0.5 m/s, joints 1.5
+# rad/s) and approach at twice the default; pushes keep theirs.  The commands, checks and
+# faults are the same; a run simulates (and the emulator plays out in real time) about a
+# third less motion.
+FAST_MOTION = ["robot_time.speed_m_s=0.5", "robot_time.accel_m_s2=2.0", "robot_time.approach_speed_m_s=0.2",
+               "cell.survey_joint_speed_rad_s=1.5"]
+
+
+def as_sets(items: list[str]) -> list[str]:
+    """``--set`` options for each ``key=value`` of ``items``."""
+    return [a for s in items for a in ("--set", s)]
+
+
 def rect(w: float, h: float) -> np.ndarray:
     return np.array([[-w / 2, -h / 2], [w / 2, -h / 2], [w / 2, h / 2], [-w / 2, h / 2]])
 

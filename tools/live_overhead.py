@@ -21,7 +21,9 @@ as it stays busy would otherwise always hit the later variants).  Each run is a 
 row (``remp-bench-row/1``) in ``DIR/rows.jsonl``: the demo's wall time and its CPU time
 (user + system, its children's too), the session's size, the messages the viewer got.
 ``--paired`` runs ``record`` and ``record_live`` each at the same time as a ``no_record``
-demo, each demo (and its viewer) pinned to a core of its own, swapped every other repeat.
+demo, each demo (and its viewer) pinned to a core of its own, swapped every other repeat;
+with ``--unpinned`` neither demo is pinned and the viewer runs in a process of its own
+(as Foxglove would), so the scheduler places the three.
 Prints the table ``bench summary`` makes of them (medians, and what each variant adds to
 ``no_record``).
 """
@@ -79,10 +81,27 @@ def _server_cpu_s(pid: int, done: threading.Event, every_s: float = 0.25) -> dic
     return {"server_s": round(sum(c for n, c in seen.values() if n.startswith("tokio")), 2)}
 
 
-def _demo(extra: list[str], live: str, core: int | None = None) -> tuple[float, float, dict, int, float | None]:
+def _viewer_process(port: int, demo_pid: int, decode: bool) -> dict:
+    """A viewer in a process of its own, subscribed to every channel until the demo ends:
+    ``{"messages": {topic: [None] * count}}`` (the counts, as :func:`collect` gives them)."""
+    code = ("import json, os, sys; from tests.live.client import collect\n"
+            "def alive():\n    try:\n        os.kill(int(sys.argv[2]), 0)\n        return True\n"
+            "    except OSError:\n        return False\n"
+            "got = collect(sys.argv[1], json.loads(sys.argv[3]), want=10 ** 9, timeout_s=900, alive=alive, "
+            "decode=sys.argv[4] == '1')\n"
+            "print(json.dumps({t: len(v) for t, v in got.get('messages', {}).items()}))")
+    r = subprocess.run([sys.executable, "-c", code, f"ws://127.0.0.1:{port}", str(demo_pid), json.dumps(ALL_TOPICS),
+                        "1" if decode else "0"], capture_output=True, text=True, cwd=ROOT, timeout=DEMO_BOUND_S + 60)
+    counts = json.loads(r.stdout.strip().splitlines()[-1]) if r.returncode == 0 and r.stdout.strip() else {}
+    return {"messages": {t: [None] * n for t, n in counts.items()}}
+
+
+def _demo(extra: list[str], live: str, core: int | None = None,
+          own_viewer: bool = False) -> tuple[float, float, dict, int, float | None]:
     """One demo: its wall time, its CPU time (its own and its children's, from ``wait4``),
     its JSON, the messages its viewer got and its server threads' CPU.  ``core``: the demo,
-    its children and its viewer thread on that CPU only."""
+    its children and its viewer thread on that CPU only.  ``own_viewer``: the viewer in a
+    process of its own (:func:`_viewer_process`), unpinned."""
     port = free_port()
     cmd = CLI + ["demo", "--json", *SETTINGS, *extra] + (["--live", f"127.0.0.1:{port}"] if live else [])
     pin = (lambda: os.sched_setaffinity(0, {core})) if core is not None else None
@@ -98,9 +117,12 @@ def _demo(extra: list[str], live: str, core: int | None = None) -> tuple[float, 
         got.update(collect(f"ws://127.0.0.1:{port}", ALL_TOPICS, want=10 ** 9, timeout_s=900,
                            alive=lambda: not done.is_set(), decode=live == "decoding"))
 
+    def view_process() -> None:
+        got.update(_viewer_process(port, proc.pid, live == "decoding"))
+
     threads = [threading.Thread(target=lambda: server.update(_server_cpu_s(proc.pid, done)), daemon=True)]
     if live:
-        threads.append(threading.Thread(target=view, daemon=True))
+        threads.append(threading.Thread(target=view_process if own_viewer else view, daemon=True))
     for t in threads:
         t.start()
     bound = threading.Timer(DEMO_BOUND_S, proc.kill)  # a demo that hangs ends as a crashed row
@@ -128,12 +150,12 @@ VARIANTS = {"no_record": (["--no-record"], ""), "record": ([], ""), "record_live
             "record_live_decoding": ([], "decoding")}
 
 
-def _run(name: str, r: int, sessions: Path, core: int | None = None) -> dict:
+def _run(name: str, r: int, sessions: Path, core: int | None = None, own_viewer: bool = False) -> dict:
     """One variant's demo as a row's fields (a failed run too)."""
     extra, live = VARIANTS[name]
     extra = list(extra) + ([] if name == "no_record" else ["--set", f"loop.record_dir={sessions / name / str(r)}"])
     try:
-        wall, cpu, res, received, server_s = _demo(extra, live, core)
+        wall, cpu, res, received, server_s = _demo(extra, live, core, own_viewer)
     except Exception as e:  # noqa: BLE001 - a failed run is a row too
         return dict(outcome=Status.CRASHED, error=str(e).splitlines()[0] if str(e) else type(e).__name__,
                     figures={"wall_s": 0.0, "cpu_s": 0.0})
@@ -146,12 +168,14 @@ def _run(name: str, r: int, sessions: Path, core: int | None = None) -> dict:
                          "server_s": server_s if live else None})
 
 
-def _side_by_side(name: str, r: int, sessions: Path) -> tuple[dict, dict]:
+def _side_by_side(name: str, r: int, sessions: Path, pinned: bool = True) -> tuple[dict, dict]:
     """``no_record`` and ``name`` at the same time, each on a core of its own (swapped every
-    other repeat): the machine's drift hits both at once."""
-    cores = (0, 1) if r % 2 == 0 else (1, 0)
+    other repeat) or, not ``pinned``, where the scheduler puts them with the viewer in a
+    process of its own: the machine's drift hits both at once."""
+    cores = ((0, 1) if r % 2 == 0 else (1, 0)) if pinned else (None, None)
     out: dict[str, dict] = {}
-    pair = [threading.Thread(target=lambda n=n, c=c: out.update({n: _run(n, r, sessions / "paired", c)}))
+    pair = [threading.Thread(target=lambda n=n, c=c: out.update({n: _run(n, r, sessions / "paired", c,
+                                                                          own_viewer=not pinned)}))
             for n, c in zip(("no_record", name), cores)]
     for t in pair:
         t.start()
@@ -168,19 +192,24 @@ def main() -> int:
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--paired", action="store_true",
                     help="run each recorded variant at the same time as a no_record demo, on the other core")
+    ap.add_argument("--unpinned", action="store_true",
+                    help="with --paired: no demo pinned, the viewer in a process of its own")
     ap.add_argument("--out", type=Path, required=True, help="the rows' folder (rows.jsonl, command.txt)")
     args = ap.parse_args()
+    if args.unpinned and not args.paired:
+        ap.error("--unpinned goes with --paired")
     if args.paired and len(os.sched_getaffinity(0)) < 2:
         ap.error("--paired needs two CPUs")
     sessions = Path(tempfile.mkdtemp(prefix="remp-live-bench-"))
     ctx = RowContext.here("live", {"bench": "live", "settings": " ".join(SETTINGS),
-                                   **({"paired": "side by side"} if args.paired else {})},
+                                   **({"paired": "side by side" + (", unpinned, viewer process" if args.unpinned
+                                                                   else "")} if args.paired else {})},
                           command=shlex.join(["tools/live_overhead.py", *sys.argv[1:]]))
     with RowSink(args.out, context=ctx) as sink:
         for r in range(args.repeats):
             if args.paired:
                 for name in ("record", "record_live"):
-                    for got in zip(("no_record", name), _side_by_side(name, r, sessions)):
+                    for got in zip(("no_record", name), _side_by_side(name, r, sessions, not args.unpinned)):
                         sink.write(ctx.row(case="demo", planner=got[0], trial=r, seed=r, **got[1]))
                 continue
             names = list(VARIANTS)

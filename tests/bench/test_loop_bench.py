@@ -10,6 +10,7 @@ import numpy as np
 from remp_robot.bench.rows import read_rows
 from remp_robot.model.io import scene_to_dict, write_json
 from remp_robot.model.scene import ObjectSpec, Primitive, Scene, Workspace
+from tests.conftest import FAST_MOTION, as_sets
 
 BOX = np.array([[-0.03, -0.03], [0.03, -0.03], [0.03, 0.03], [-0.03, 0.03]])
 
@@ -28,7 +29,7 @@ def test_loop_in_sim_gives_a_row_scored_by_the_truth(tmp_path):
     write_json(case.parent / "push.json", scene_to_dict(Scene("push", Workspace(0.78, 0.52), (pushed,))))
     out = tmp_path / "loop"
     res = _bench("loop", str(case.parent), "--backend", "sim", "--out", str(out), "--timeout", "240", "--json",
-                 "--set", "planning.workers=1")
+                 "--set", "planning.workers=1", *as_sets(FAST_MOTION))
     assert res.returncode in (0, 1), res.stderr[-2000:]
     payload = json.loads(res.stdout)
     assert payload["rows"] == 2 and payload["tables"][0]["bench"] == "loop"
@@ -45,6 +46,6 @@ def test_loop_in_sim_gives_a_row_scored_by_the_truth(tmp_path):
     assert (out / "runs" / "one.s0" / "goal.png").is_file()
     # Resuming a finished folder runs nothing and keeps the row.
     again = _bench("loop", str(case.parent), "--backend", "sim", "--resume", str(out), "--timeout", "240", "--json",
-                   "--set", "planning.workers=1", timeout=120)
+                   "--set", "planning.workers=1", *as_sets(FAST_MOTION), timeout=120)
     assert again.returncode == 0, again.stderr[-2000:]
     assert sorted(read_rows(out), key=lambda r: r.case) == [row, push]

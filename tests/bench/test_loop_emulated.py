@@ -15,6 +15,7 @@ pytest.importorskip("pyrealsense2")
 from remp_robot.bench.rows import read_rows  # noqa: E402
 from remp_robot.model.io import scene_to_dict, write_json  # noqa: E402
 from remp_robot.model.scene import ObjectSpec, Primitive, Scene, Workspace  # noqa: E402
+from tests.conftest import FAST_MOTION, as_sets  # noqa: E402
 
 BOX = np.array([[-0.04, -0.03], [0.04, -0.03], [0.04, 0.03], [-0.04, 0.03]])
 
@@ -30,7 +31,8 @@ def test_loop_on_the_emulated_cell_gives_a_row_scored_by_the_emulator(tmp_path):
     res = subprocess.run([sys.executable, "-m", "remp_robot", "bench", "loop", str(case), "--backend", "emulated",
                           "--planner", "hbfs", "--timeout", "400", "--out", str(out), "--json",
                           "--set", "planning.workers=1", "--set", "planning.budget_s=2",
-                          "--set", "ur.watchdog_hz=1"], capture_output=True, text=True, timeout=700)
+                          "--set", "ur.watchdog_hz=1", *as_sets(FAST_MOTION)], capture_output=True, text=True,
+                         timeout=700)
     assert res.returncode in (0, 1), res.stderr[-2000:]
     assert json.loads(res.stdout)["rows"] == 1
     (row,) = read_rows(out)

@@ -13,6 +13,7 @@ pytest.importorskip("rtde_control")
 pytest.importorskip("pyrealsense2")
 
 from remp_robot.config import Config  # noqa: E402
+from tests.conftest import FAST_MOTION  # noqa: E402
 from tests.e2e.test_lab_path import goal_photo, lab_case  # noqa: E402
 from tests.emulator.support import CLI, Emulator  # noqa: E402
 
@@ -60,6 +61,10 @@ def test_a_profile_composed_from_the_emulator_and_both_calibrations_runs_the_cel
     settings["loop"]["planner"] = "hbfs"
     settings["planning"] = {"budget_s": 2, "workers": 1}
     settings["ur"]["watchdog_hz"] = 1
+    for kv in FAST_MOTION:  # and the tests' arm speeds
+        key, value = kv.split("=")
+        section, name = key.split(".")
+        settings.setdefault(section, {})[name] = float(value)
     (profile / "cell.yaml").write_text(yaml.safe_dump(settings))
 
     r = cli("config", "show", "--cell", "emu", "--json")

@@ -12,7 +12,7 @@ pytest.importorskip("rtde_control")
 pytest.importorskip("pyrealsense2")
 
 from remp_robot.model.io import scene_to_dict, write_json  # noqa: E402
-from tests.conftest import make_scene, obj, rect  # noqa: E402
+from tests.conftest import FAST_MOTION, as_sets, make_scene, obj, rect  # noqa: E402
 from tests.emulator.support import CLI, Emulator  # noqa: E402
 
 # ur.watchdog_hz=1: on a 2-core CI box running the emulator (physics, RTDE, renders) beside the
@@ -20,7 +20,7 @@ from tests.emulator.support import CLI, Emulator  # noqa: E402
 # `yes`) gaps of 0.5 s tripped 2 Hz in 3 of 6 protective-stop-and-resume runs (the controller
 # then stops the script, as a real one would); the cable-pull test, which checks the stop
 # within 1 s of silence, sets 2 Hz itself (WATCHDOG_2HZ)
-RUN_ARGS = ["--planner", "hbfs", "--budget", "2", "--workers", "1", "--set", "ur.watchdog_hz=1"]
+RUN_ARGS = ["--planner", "hbfs", "--budget", "2", "--workers", "1", "--set", "ur.watchdog_hz=1", *as_sets(FAST_MOTION)]
 WATCHDOG_2HZ = ["--set", "ur.watchdog_hz=2"]
 
 

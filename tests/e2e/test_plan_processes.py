@@ -15,7 +15,7 @@ import time
 import pytest
 
 from remp_robot.model.io import scene_to_dict, write_json
-from tests.conftest import make_scene, obj, rect
+from tests.conftest import as_sets, make_scene, obj, rect
 from tests.procs import descendants, group_members, wait_gone
 
 CLI = [sys.executable, "-m", "remp_robot.cli.main"]
@@ -63,7 +63,7 @@ def _start_plan(case, tmp_path):
                "pmmr.max_root_visits=1000000000", "pmmr.goal_child_visits=1000000000"]
     return subprocess.Popen(CLI + ["plan", str(case), "--planner", "pmmr", "--workers", "2", "--budget", "60",
                                    "--no-warm-start", "-o", str(tmp_path / "p.json")]
-                            + [a for kv in no_stop for a in ("--set", kv)],
+                            + as_sets(no_stop),
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True)
 
 
@@ -108,7 +108,7 @@ def test_plan_without_time_limit_gets_the_configured_one(tmp_path):
                "pmmr.max_root_visits=1000000000", "pmmr.goal_child_visits=1000000000",
                "planning.time_limit_s=2", "planning.budget_s=600"]
     res = subprocess.run(CLI + ["plan", str(case), "--planner", "pmmr", "--workers", "2", "--no-warm-start",
-                                "--mode", "once", "--json"] + [a for kv in no_stop for a in ("--set", kv)],
+                                "--mode", "once", "--json"] + as_sets(no_stop),
                          capture_output=True, timeout=RUN_BOUND_S, start_new_session=True)
     out = json.loads(res.stdout)
     # In "once" mode the 600 s decision would run on; the run's limit cut it at about 2 s.

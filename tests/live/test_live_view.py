@@ -8,24 +8,21 @@ from pathlib import Path
 
 import pytest
 
+from tests.conftest import FAST_MOTION, as_sets
 from tests.emulator.support import CLI, Emulator
 from tests.live.client import collect, free_port
 
 pytestmark = pytest.mark.slow  # whole runs with a viewer: started first when run in parallel
 
 SMALL = ["camera.width=848", "camera.height=480", "camera.fx=424", "camera.fy=424", "camera.cx=424",
-         "camera.cy=240", "loop.planner=hbfs", "planning.workers=1"]
+         "camera.cy=240", "loop.planner=hbfs", "planning.workers=1", *FAST_MOTION]
 TOPICS = ["/scene", "/tf", "/camera/color"]
-
-
-def _sets(items):
-    return [a for s in items for a in ("--set", s)]
 
 
 def _goal(scene: Path, tmp_path: Path) -> Path:
     out = tmp_path / "goal.png"
     r = subprocess.run(CLI + ["capture", "--backend", "sim", "--scene", str(scene), "--state", "goal", "--out",
-                              str(out), *_sets(SMALL)], capture_output=True, text=True, timeout=180)
+                              str(out), *as_sets(SMALL)], capture_output=True, text=True, timeout=180)
     assert r.returncode == 0, r.stderr
     return out
 
@@ -94,7 +91,7 @@ def test_a_sim_run_with_live_streams_its_channels_and_ends_as_without(tmp_path):
     scene = lab_case(tmp_path)  # two boxes: the whole run twice at a fraction of a paper case's cost
     goal = _goal(scene, tmp_path)
     cmd = CLI + ["run", "--backend", "sim", "--scene", str(scene), "--goal", str(goal), "--no-record",
-                 *_sets(SMALL)]
+                 *as_sets(SMALL)]
     live, got, stderr = _run_live(cmd, tmp_path)
     assert "live view: ws://127.0.0.1:" in stderr and "warning" not in stderr
     assert live["live"].startswith("ws://127.0.0.1:") and live["session"] is None

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from tests.conftest import DATA
+from tests.conftest import DATA, FAST_MOTION
 from remp_robot.cli import session_cmds  # noqa: F401  (registers replay, report, sessions)
 from remp_robot.cli.main import app
 from remp_robot.config import load_config
@@ -27,7 +27,7 @@ pytestmark = pytest.mark.slow  # records a whole sim run once for the module: st
 ROOT = Path(__file__).resolve().parents[2]
 SAMPLE = ROOT / "recordings" / "sample-4.1"
 SMALL = ["camera.width=848", "camera.height=480", "camera.fx=424", "camera.fy=424", "camera.cx=424",
-         "camera.cy=240", "loop.planner=hbfs", "planning.workers=1"]
+         "camera.cy=240", "loop.planner=hbfs", "planning.workers=1", *FAST_MOTION]
 
 
 def _invoke(args):
