@@ -18,6 +18,8 @@ the receiving process :meth:`Budget.start`\\ s it, its wall part is an absolute
 """
 from __future__ import annotations
 
+import contextlib
+
 import enum
 import functools
 import math
@@ -94,6 +96,16 @@ class Timer:
     def expired(self) -> bool:
         return self.left() <= 0
 
+    @contextlib.contextmanager
+    def paused(self):
+        """CPU time spent inside is not counted (work that is not the budgeted search, e.g.
+        a bound's proof); a wall-clock budget's end stays where it is."""
+        t = cpu_time()
+        try:
+            yield
+        finally:
+            self._t0 += cpu_time() - t
+
     def push_time(self, cap: float) -> float:
         """A push-path query's bound: ``cap``, or what is left if less."""
         return max(0.0, min(cap, self.left()))
@@ -117,6 +129,15 @@ class RunMeter:
 
     def add_worker(self, cpu_s: float) -> None:
         self.worker_s += max(0.0, float(cpu_s))
+
+    @contextlib.contextmanager
+    def paused(self):
+        """Time spent inside (in the meter's clock) is not counted."""
+        t = read(self.kind)
+        try:
+            yield
+        finally:
+            self._t0 += read(self.kind) - t
 
     def elapsed(self) -> float:
         own = read(self.kind) - self._t0

@@ -259,7 +259,8 @@ class Search:
         while True:
             if left() <= 0:
                 break
-            stop = self._early_stop(first_solution_visits)
+            with meter.paused():  # a bound's proof is not the search's time
+                stop = self._early_stop(first_solution_visits)
             if stop:
                 stats.stop = stop
                 break
