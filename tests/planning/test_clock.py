@@ -180,3 +180,21 @@ def test_cpu_clock_uses_a_python_termination_condition(monkeypatch, wall_scene):
     assert res.ok and made
     assert all(isinstance(f(), bool) for f in made)
     np.testing.assert_allclose(res.path[-1], wall_scene.goal_state[0])
+
+
+def _burn(seconds: float) -> None:
+    from remp_robot.planning.clock import cpu_time
+
+    t = cpu_time()
+    while cpu_time() - t < seconds:
+        sum(range(1000))
+
+
+def test_work_done_paused_is_not_counted_against_a_cpu_budget_or_meter():
+    timer = Budget.of(ClockKind.CPU, 10.0).start()
+    meter = RunMeter(ClockKind.CPU)
+    with timer.paused(), meter.paused():
+        _burn(0.2)
+    assert timer.left() > 9.95 and meter.elapsed() < 0.05
+    _burn(0.2)
+    assert timer.left() < 9.85 and meter.elapsed() > 0.15
