@@ -90,14 +90,10 @@ def _mean(xs: Sequence[float]) -> float | None:
 
 
 def _quantile(xs: Sequence[float], q: float) -> float | None:
-    """The ``q`` quantile of ``xs``, linear between order statistics (numpy's default)."""
-    if not xs:
-        return None
-    xs = sorted(xs)
-    at = q * (len(xs) - 1)
-    lo = int(at)
-    hi = min(lo + 1, len(xs) - 1)
-    return float(xs[lo] + (at - lo) * (xs[hi] - xs[lo]))
+    """The ``q`` quantile (``q`` in tenths) of ``xs``, linear between order statistics."""
+    if len(xs) < 2:
+        return float(xs[0]) if xs else None
+    return float(statistics.quantiles(xs, n=10, method="inclusive")[round(10 * q) - 1])
 
 
 def planner_order(rows: Sequence[RunRow]) -> list[str]:

@@ -19,7 +19,6 @@ the receiving process :meth:`Budget.start`\\ s it, its wall part is an absolute
 from __future__ import annotations
 
 import contextlib
-
 import enum
 import functools
 import math

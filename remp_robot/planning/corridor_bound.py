@@ -210,21 +210,14 @@ class _Relaxation:
                     path.pop()
             for k, i in enumerate(pushed):
                 w = away[k]
-                if w is None:  # push it away: some pose reachable from its start now
-                    nxt = away[:k] + ((here & ~(1 << i), done),) + away[k + 1:]
-                elif w != ():  # push it back: a pose it could reach then, from which its goal is reachable now
-                    if not self._can_return(i, w, here, done):
-                        continue
-                    nxt = away[:k] + ((),) + away[k + 1:]
-                    path.append(i)
-                    if search(done | 1 << i, nxt):
-                        return True
-                    path.pop()
-                    continue
+                if w is None:  # push it away: to a pose checked when it comes back
+                    nxt, now_done = away[:k] + ((here & ~(1 << i), done),) + away[k + 1:], done
+                elif w != () and self._can_return(i, w, here, done):  # push it back
+                    nxt, now_done = away[:k] + ((),) + away[k + 1:], done | 1 << i
                 else:
                     continue
                 path.append(i)
-                if search(done, nxt):
+                if search(now_done, nxt):
                     return True
                 path.pop()
             dead.add(key)
@@ -245,10 +238,12 @@ class _Relaxation:
         """Whether the pushed ``i``, which left its start when ``left`` (``(here, there)``)
         stood, can come back to its goal now: some pose in the component of its start then
         lies in the component of a free goal option now."""
-        then = self._map(i, *left)
+        options = self._free_options(i, here, there)
+        if not options:
+            return False
+        then, now = self._map(i, *left), self._map(i, here, there)
         start = then.grid.cell(*map(float, self.state[i]))
-        for k in self._free_options(i, here, there):
-            now = self._map(i, here, there)
+        for k in options:
             goal = now.grid.cell(*map(float, self.options[i][k]))
             if start is None or goal is None or then.labels[start] < 0 or now.labels[goal] < 0:
                 return True  # off the grid or on a blocked cell (numerics): no conclusion
